@@ -1,0 +1,31 @@
+# python -m fingan.report report.sweep_dir=multirun/<date>/<time>   (or report.inputs=[run_dir,...])
+# Reads every grasps.parquet below the inputs and writes Tables I-III, the statistics, Figure 3 and a
+# README into report.out_dir; this run's own run.json goes to Hydra's output folder.
+defaults:
+  - profile: default
+  - _self_
+
+seed: 0
+output_dir: null        # run.json folder when called in process (fingan.runtime.output_dir)
+
+report:
+  inputs: []            # evaluation run folders (or grasps.parquet files, or folders searched recursively)
+  sweep_dir: null       # a sweep folder, searched recursively for grasps.parquet
+  out_dir: reports      # relative to the working directory
+  top_k: 10             # per object: mean of its top_k grasps by rank_by over all views (the paper: 10)
+  rank_by: epsilon      # epsilon (Ferrari-Canny) or legacy_epsilon (the released code's ranking)
+  alpha: 0.001          # decision level of every test (the paper's)
+  zero_method: wilcox   # wilcox (drop zero differences) | pratt | zsplit, see fingan.report.stats
+  min_pairs: 5          # fewer pairs: p = nan with the reason
+  baseline: annealing
+  treatment: multifingan
+  ablation_method: multifingan
+  full_variant: none    # the full model's loss-ablation name
+  table1_metrics: [epsilon, legacy_epsilon, interpenetration_cm3, time_s, force_closure_rate]
+  test_metrics: [epsilon, legacy_epsilon, interpenetration_cm3, time_s]
+  ablation_metrics: [epsilon, legacy_epsilon, interpenetration_cm3]
+  ablation_test_metrics: [epsilon, interpenetration_cm3]
+  figures: true
+  hist_bins: 20
+  n_picture_objects: 3  # best-grasp pictures (needs fingan.hand.draw.draw_grasp)
+  check_summary: true   # compare each run's summary.csv with the recomputed means (notes only)

@@ -1,0 +1,17 @@
+"""The hand: the project's Barrett BH8-280 description and a batched, differentiable `HandModel`.
+
+`load_hand(cfg.hand)` builds a `HandModel` from a hand config (`conf/hand/*.yaml`);
+`draw_hand` / `save_hand_picture` (in `fingan.hand.draw`) draw it with matplotlib.
+"""
+
+from .model import Finger, HandModel, load_hand, resolve_urdf
+
+__all__ = ["Finger", "HandModel", "load_hand", "resolve_urdf", "draw_hand", "save_hand_picture"]
+
+
+def __getattr__(name):  # matplotlib only when drawing is asked for
+    if name in ("draw_hand", "save_hand_picture"):
+        from . import draw
+
+        return getattr(draw, name)
+    raise AttributeError(name)

@@ -1,0 +1,87 @@
+"""Resumable, fault-isolated jobs for sweeps.
+
+Every entry point runs its work through `run_job`. It
+- hashes the composed config (without the `hydra` node) and skips the job when its output
+  folder already holds a `job.json` with status "done" for the same hash (re-running a sweep
+  with a fixed `hydra.sweep.dir` only runs what is missing or changed);
+- in a multirun, records a failing job's traceback in `job.json` (status "failed") and returns
+  instead of raising, so one bad job never sinks the others; in a single run it re-raises.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable
+
+from omegaconf import DictConfig, OmegaConf
+
+from .runtime import atomic_write_text, git_revision
+
+log = logging.getLogger(__name__)
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Stable hash of the resolved config (Hydra's own node and output paths excluded)."""
+    data = OmegaConf.to_container(cfg, resolve=True)
+    if isinstance(data, dict):
+        data = {k: v for k, v in data.items() if k not in ("hydra", "output_dir")}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _is_multirun() -> bool:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    except Exception:
+        return False
+
+
+def read_job(out_dir: Path) -> dict[str, Any] | None:
+    path = Path(out_dir) / "job.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, OSError):
+        return None
+
+
+def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str) -> Any:
+    """Run `fn()` as the job `name` writing to `out_dir`, with skip-if-done and failure isolation."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    h = config_hash(cfg)
+    prev = read_job(out_dir)
+    if prev and prev.get("status") == "done" and prev.get("config_hash") == h and cfg.get("skip_done", True):
+        log.info("%s: already done with the same config in %s, skipping", name, out_dir)
+        return prev.get("result")
+    start = time.time()
+    record = {"job": name, "config_hash": h, "git_revision": git_revision(), "started": start}
+    try:
+        result = fn()
+    except Exception as exc:  # noqa: BLE001 - the point is to record any failure
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(),
+                      seconds=time.time() - start)
+        atomic_write_text(out_dir / "job.json", json.dumps(record, indent=2, default=str))
+        if _is_multirun():
+            log.error("%s failed (recorded in %s/job.json): %s", name, out_dir, exc)
+            return None
+        raise
+    record.update(status="done", seconds=time.time() - start, result=_jsonable(result))
+    atomic_write_text(out_dir / "job.json", json.dumps(record, indent=2, default=str))
+    return result
+
+
+def _jsonable(x: Any) -> Any:
+    try:
+        json.dumps(x)
+        return x
+    except TypeError:
+        return str(x)

@@ -1,0 +1,545 @@
+"""Signed-distance grids: build from a watertight mesh, cache on disk, query in torch.
+
+Convention: signed distance in metres, negative inside the object, positive outside.
+
+Grid layout: values live on the nodes `origin + pitch * (i, j, k)`, `0 <= i < nx` etc., stored
+as one packed float32 array `(nx*ny*nz, 4)` = (distance, d/dx, d/dy, d/dz) in C order (x major),
+so one query gathers 8 corners x 4 channels with flat indices.
+
+Build (`build_sdf`):
+1. exact point-triangle distances for every node within `band` voxels of the surface: each
+   triangle is paired with the nodes of its (band-padded) bounding box, all pairs are evaluated
+   in batched torch and reduced with a scatter-min (no Python loop over points);
+2. every other node takes the distance to the closest surface point of its nearest band node
+   (`scipy.ndimage.distance_transform_edt` with indices), an upper bound that is exact when both
+   share the closest point and very close otherwise;
+3. sign: ray-parity `mesh.contains` (embree) for band nodes; the non-band nodes form connected
+   components, each signed by a majority vote of three of its nodes (components that touch the
+   grid border are outside);
+4. gradient channels: central differences of the distance grid, optionally Gaussian-smoothed.
+
+Query (`SDFGrid.query`): trilinear interpolation of all four channels, so the returned gradient
+is the smooth, interpolated gradient field (good normals) and the autograd derivative of the
+distance w.r.t. the points is that same field (custom autograd function). Points outside the
+grid box are clamped onto it: distance = boundary value + distance to the box, gradient = the
+in-box gradient in the unclamped axes + the outward unit vector, i.e. the exact derivative of
+that extension, so it stays positive and keeps growing with distance.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+log = logging.getLogger(__name__)
+
+# Bump when the build algorithm changes so stale cache files are not reused.
+SDF_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SDFSettings:
+    """Grid settings (all lengths in metres). They are part of the cache key.
+
+    pitch: node spacing; resolution: nodes along the longest padded side (overrides pitch when
+    set); margin: padding around the mesh's bounding box (hands approach from a distance);
+    max_nodes: the pitch grows until the grid has at most this many nodes; band: width of the
+    exact-distance band in voxels; smooth_gradient: Gaussian sigma (voxels) applied to the
+    gradient channels, 0 = plain central differences.
+    """
+
+    pitch: float = 0.002
+    resolution: int | None = None
+    margin: float = 0.04
+    max_nodes: int = 4_000_000
+    band: float = 1.5
+    smooth_gradient: float = 0.0
+
+    @classmethod
+    def from_cfg(cls, cfg: Any | None) -> "SDFSettings":
+        """From a mapping / DictConfig with any subset of the fields (others: defaults)."""
+        if cfg is None:
+            return cls()
+        get = cfg.get if hasattr(cfg, "get") else (lambda k, d=None: getattr(cfg, k, d))
+        kw = {}
+        for name in cls.__dataclass_fields__:
+            val = get(name, None)
+            if val is not None:
+                kw[name] = int(val) if name in ("resolution", "max_nodes") else float(val)
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+# --------------------------------------------------------------------------------------------
+# Query kernel
+
+
+def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Tensor,
+                      strides: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distance and gradient at points (P, 3) from the packed grid (N, 4).
+
+    meta (7,) float: origin (3), 1/pitch, nx-1, ny-1, nz-1; strides (3,) long: flat strides.
+    Everything is a tensor so one compiled graph serves every grid shape.
+    """
+    origin = meta[0:3]
+    inv_pitch = meta[3]
+    nmax = meta[4:7]
+    u = (points - origin) * inv_pitch                       # node coordinates (P, 3)
+    uc = torch.minimum(torch.clamp(u, min=0.0), nmax)       # clamped onto the grid box
+    i0 = torch.minimum(uc.floor(), (nmax - 1.0).clamp(min=0.0))
+    f = uc - i0
+    base = (i0.long() * strides).sum(-1)
+    fx, fy, fz = f[:, 0:1], f[:, 1:2], f[:, 2:3]
+    gx, gy = fx.new_ones(()) - fx, fy.new_ones(()) - fy
+    gz = fz.new_ones(()) - fz
+    sx, sy, sz = strides[0], strides[1], strides[2]
+    out = (packed[base] * (gx * gy * gz)
+           + packed[base + sz] * (gx * gy * fz)
+           + packed[base + sy] * (gx * fy * gz)
+           + packed[base + sy + sz] * (gx * fy * fz)
+           + packed[base + sx] * (fx * gy * gz)
+           + packed[base + sx + sz] * (fx * gy * fz)
+           + packed[base + sx + sy] * (fx * fy * gz)
+           + packed[base + sx + sy + sz] * (fx * fy * fz))
+    off = (u - uc) / inv_pitch                              # (P, 3) metres outside the box
+    d_out = off.norm(dim=-1)
+    outside = d_out > 0
+    inside_axis = off == 0
+    grad = torch.where(inside_axis, out[:, 1:4], torch.zeros_like(off))
+    grad = grad + torch.where(outside[:, None], off / d_out.clamp(min=1e-30)[:, None],
+                              torch.zeros_like(off))
+    return out[:, 0] + d_out, grad
+
+
+_COMPILED: dict[str, Any] = {"fn": None, "failed": False}
+
+
+def _compiled_kernel():
+    """torch.compile'd kernel (fused C++ loop: ~10x faster than eager for 1e6 points), or None."""
+    if _COMPILED["failed"] or os.environ.get("FINGAN_SDF_COMPILE", "1") == "0":
+        return None
+    if _COMPILED["fn"] is None:
+        try:
+            _COMPILED["fn"] = torch.compile(_trilinear_kernel, dynamic=True)
+        except Exception as exc:  # no compiler on this machine: stay eager
+            warnings.warn(f"SDF query: torch.compile unavailable ({exc}); using eager torch")
+            _COMPILED["failed"] = True
+            return None
+    return _COMPILED["fn"]
+
+
+def _run_kernel(points, packed, meta, strides, backend: str):
+    if backend == "auto":
+        backend = "compiled" if points.shape[0] >= SDFGrid.compile_threshold else "eager"
+    if backend == "compiled":
+        fn = _compiled_kernel()
+        if fn is not None:
+            try:
+                return fn(points, packed, meta, strides)
+            except Exception as exc:
+                warnings.warn(f"SDF query: compiled kernel failed ({type(exc).__name__}: {exc}); "
+                              "falling back to eager torch (set FINGAN_SDF_COMPILE=0 to skip)")
+                _COMPILED["failed"] = True
+    return _trilinear_kernel(points, packed, meta, strides)
+
+
+class _SDFQueryFn(torch.autograd.Function):
+    """d(distance)/d(points) = the interpolated gradient field (returned gradient: constant)."""
+
+    @staticmethod
+    def forward(ctx, points, packed, meta, strides, backend):
+        dist, grad = _run_kernel(points, packed, meta, strides, backend)
+        ctx.save_for_backward(grad)
+        ctx.mark_non_differentiable(grad)
+        return dist, grad
+
+    @staticmethod
+    def backward(ctx, g_dist, g_grad):
+        (grad,) = ctx.saved_tensors
+        return g_dist[:, None] * grad, None, None, None, None
+
+
+class SDFGrid:
+    """A dense signed-distance grid (metres, negative inside) with trilinear queries.
+
+    Attributes: `origin` (3,) numpy, metres (node (0,0,0)); `pitch` float, metres; `shape`
+    (nx, ny, nz); `packed` torch (nx*ny*nz, 4) float32 = (distance, gradient xyz); `key` the
+    cache key (hash of mesh content + settings); `settings`; `build_info` (timings, method).
+    """
+
+    # Point count from which `query(backend="auto")` uses the torch.compile'd kernel.
+    compile_threshold: int = 262_144
+
+    def __init__(self, values: np.ndarray, gradient: np.ndarray, origin: np.ndarray, pitch: float,
+                 key: str = "", settings: SDFSettings | None = None,
+                 build_info: dict[str, Any] | None = None):
+        values = np.asarray(values, dtype=np.float32)
+        gradient = np.asarray(gradient, dtype=np.float32)
+        if values.ndim != 3 or gradient.shape != values.shape + (3,) or min(values.shape) < 2:
+            raise ValueError(f"SDFGrid: values (nx,ny,nz>=2) and gradient (nx,ny,nz,3) expected, "
+                             f"got {values.shape} and {gradient.shape}")
+        self.shape = tuple(int(s) for s in values.shape)
+        self.origin = np.asarray(origin, dtype=np.float64).reshape(3)
+        self.pitch = float(pitch)
+        self.key = key
+        self.settings = settings or SDFSettings()
+        self.build_info = dict(build_info or {})
+        packed = np.concatenate([values[..., None], gradient], axis=-1).reshape(-1, 4)
+        self.packed = torch.from_numpy(np.ascontiguousarray(packed))
+        nx, ny, nz = self.shape
+        self._strides = torch.tensor([ny * nz, nz, 1], dtype=torch.long)
+        self._cache: dict[tuple, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+
+    # -- views --------------------------------------------------------------------------------
+    @property
+    def values(self) -> np.ndarray:
+        """(nx, ny, nz) float32 signed distances at the nodes."""
+        return self.packed[:, 0].numpy().reshape(self.shape)
+
+    @property
+    def gradient(self) -> np.ndarray:
+        """(nx, ny, nz, 3) float32 gradient channels at the nodes."""
+        return self.packed[:, 1:].numpy().reshape(self.shape + (3,))
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) metres: the grid box (first and last node)."""
+        return np.stack([self.origin, self.origin + self.pitch * (np.array(self.shape) - 1)])
+
+    def nodes(self) -> np.ndarray:
+        """(nx, ny, nz, 3) float64 node positions, metres."""
+        axes = [self.origin[i] + self.pitch * np.arange(self.shape[i]) for i in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+    def _tensors(self, dtype: torch.dtype, device: torch.device):
+        k = (dtype, device)
+        if k not in self._cache:
+            meta = torch.tensor([*self.origin, 1.0 / self.pitch, *(np.array(self.shape) - 1.0)],
+                                dtype=dtype, device=device)
+            self._cache[k] = (self.packed.to(device=device, dtype=dtype), meta,
+                              self._strides.to(device))
+        return self._cache[k]
+
+    # -- queries ------------------------------------------------------------------------------
+    def query(self, points: torch.Tensor, backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+        """Signed distance and gradient at `points`.
+
+        points: (..., 3) metres in the object frame, float32 or float64, any device.
+        Returns distance (...) metres (negative inside) and gradient (..., 3) (unit-ish, outward).
+        Differentiable w.r.t. points: autograd's d distance / d points equals the returned
+        gradient (the gradient output itself carries no graph). backend: "auto" (compiled
+        kernel from `compile_threshold` points, else eager), "eager" or "compiled".
+        """
+        points = torch.as_tensor(points)
+        if not points.is_floating_point():
+            points = points.to(torch.float32)
+        if points.shape[-1] != 3:
+            raise ValueError(f"SDFGrid.query: points must be (..., 3), got {tuple(points.shape)}")
+        lead = points.shape[:-1]
+        flat = points.reshape(-1, 3)
+        packed, meta, strides = self._tensors(flat.dtype, flat.device)
+        if flat.requires_grad and torch.is_grad_enabled():
+            dist, grad = _SDFQueryFn.apply(flat, packed, meta, strides, backend)
+        else:
+            with torch.no_grad():
+                dist, grad = _run_kernel(flat.detach(), packed, meta, strides, backend)
+        return dist.reshape(lead), grad.reshape(lead + (3,))
+
+    def distance(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distance only, (...) metres."""
+        return self.query(points)[0]
+
+    def to(self, device: str | torch.device) -> "SDFGrid":
+        """Warm the tensors for `device` (queries move them lazily anyway); returns self."""
+        self._tensors(torch.float32, torch.device(device))
+        return self
+
+    def __repr__(self) -> str:
+        return (f"SDFGrid(shape={self.shape}, pitch={self.pitch * 1000:.2f} mm, "
+                f"origin={np.round(self.origin, 4).tolist()})")
+
+    # -- persistence --------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write atomically to `path` (.npz)."""
+        from fingan.runtime import atomic_path
+
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, values=self.values, gradient=self.gradient, origin=self.origin,
+                         pitch=np.float64(self.pitch), key=np.array(self.key),
+                         settings=np.array(json.dumps(self.settings.to_dict())),
+                         build_info=np.array(json.dumps(self.build_info, default=str)),
+                         version=np.int64(SDF_VERSION))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, expect_key: str | None = None) -> "SDFGrid":
+        """Read a grid written by `save`; raises ValueError when it is corrupt or stale."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if int(z["version"]) != SDF_VERSION:
+                    raise ValueError(f"version {int(z['version'])} != {SDF_VERSION}")
+                key = str(z["key"])
+                if expect_key is not None and key != expect_key:
+                    raise ValueError("key mismatch")
+                values, gradient = z["values"], z["gradient"]
+                if not (np.isfinite(values).all() and np.isfinite(gradient).all()):
+                    raise ValueError("non-finite values")
+                settings = SDFSettings(**json.loads(str(z["settings"])))
+                grid = cls(values, gradient, z["origin"], float(z["pitch"]), key=key,
+                           settings=settings, build_info=json.loads(str(z["build_info"])))
+        except ValueError as exc:
+            raise ValueError(f"corrupt or stale SDF cache file {path}: {exc}") from exc
+        except Exception as exc:  # zip/pickle/key errors of a truncated or foreign file
+            raise ValueError(f"corrupt SDF cache file {path}: {type(exc).__name__}: {exc}") from exc
+        grid.build_info["cache"] = "hit"
+        return grid
+
+
+# --------------------------------------------------------------------------------------------
+# Exact point-triangle distances (batched)
+
+
+def closest_point_on_triangles(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor,
+                               c: torch.Tensor) -> torch.Tensor:
+    """Closest point to p on triangle (a, b, c), row-wise; all (N, 3) -> (N, 3).
+
+    Ericson, Real-Time Collision Detection 5.1.5 (Voronoi regions), vectorised with torch.where;
+    regions are applied from lowest to highest priority so the result matches the branchy code.
+    """
+    ab, ac = b - a, c - a
+    ap, bp, cp = p - a, p - b, p - c
+    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
+    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
+    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    tiny = torch.finfo(p.dtype).tiny
+    denom = (va + vb + vc)
+    denom = torch.where(denom.abs() > tiny, denom, torch.full_like(denom, tiny))
+    v, w = vb / denom, vc / denom
+    res = a + ab * v[:, None] + ac * w[:, None]                          # face interior
+
+    def _safe_div(n, d):
+        return n / torch.where(d.abs() > tiny, d, torch.full_like(d, tiny))
+
+    e43, e56 = d4 - d3, d5 - d6
+    m = (va <= 0) & (e43 >= 0) & (e56 >= 0)                               # edge BC
+    t = _safe_div(e43, e43 + e56).clamp(0, 1)
+    res = torch.where(m[:, None], b + (c - b) * t[:, None], res)
+    m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                                 # edge AC
+    t = _safe_div(d2, d2 - d6).clamp(0, 1)
+    res = torch.where(m[:, None], a + ac * t[:, None], res)
+    m = (d6 >= 0) & (d5 <= d6)                                            # vertex C
+    res = torch.where(m[:, None], c, res)
+    m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                                 # edge AB
+    t = _safe_div(d1, d1 - d3).clamp(0, 1)
+    res = torch.where(m[:, None], a + ab * t[:, None], res)
+    m = (d3 >= 0) & (d4 <= d3)                                            # vertex B
+    res = torch.where(m[:, None], b, res)
+    m = (d1 <= 0) & (d2 <= 0)                                             # vertex A
+    res = torch.where(m[:, None], a, res)
+    return res
+
+
+def _grid_for(mesh_bounds: np.ndarray, s: SDFSettings) -> tuple[np.ndarray, float, tuple[int, int, int]]:
+    """Origin, pitch and shape of the padded grid around `mesh_bounds` (2, 3)."""
+    lo = mesh_bounds[0] - s.margin
+    hi = mesh_bounds[1] + s.margin
+    ext = hi - lo
+    pitch = float(ext.max() / (s.resolution - 1)) if s.resolution else float(s.pitch)
+    while True:
+        shape = tuple(int(np.ceil(e / pitch - 1e-9)) + 1 for e in ext)
+        if int(np.prod(shape)) <= s.max_nodes:
+            break
+        pitch *= 1.05
+    # Centre the (slightly larger) node box on the padded box.
+    span = pitch * (np.array(shape) - 1)
+    origin = lo - (span - ext) / 2
+    return origin, pitch, shape  # type: ignore[return-value]
+
+
+def mesh_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """sha256 of the mesh content (float64 vertices + int64 faces bytes)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
+def sdf_cache_key(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings) -> str:
+    h = hashlib.sha256()
+    h.update(mesh_hash(vertices, faces).encode())
+    h.update(json.dumps({"v": SDF_VERSION, **settings.to_dict()}, sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pitch: float,
+                    shape: tuple[int, int, int], band: float, max_pairs: int = 600_000):
+    """Exact unsigned distance (squared) and closest point for nodes near the surface.
+
+    Returns best_d2 (N,) float64 (inf where no triangle's padded bbox covers the node) and
+    closest (N, 3) float64. Pairs (triangle, node in its padded bbox) are built with
+    repeat_interleave and processed in chunks of `max_pairs` to bound memory.
+    """
+    n = np.array(shape)
+    N = int(np.prod(n))
+    r = band * pitch
+    tri = verts[faces]                                           # (T, 3, 3)
+    lo = np.clip(np.floor((tri.min(1) - r - origin) / pitch), 0, n - 1).astype(np.int64)
+    hi = np.clip(np.ceil((tri.max(1) + r - origin) / pitch), 0, n - 1).astype(np.int64)
+    size = hi - lo + 1                                            # (T, 3)
+    counts = size.prod(1)
+    best = torch.full((N,), float("inf"), dtype=torch.float64)
+    closest = torch.zeros((N, 3), dtype=torch.float64)
+    tri_t = torch.from_numpy(tri)
+    cen = tri.mean(1)
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    cen_t, nrm_t = torch.from_numpy(cen), torch.from_numpy(nrm)
+    rad_t = torch.from_numpy(np.linalg.norm(tri - cen[:, None], axis=-1).max(1))
+    lo_t, size_t = torch.from_numpy(lo), torch.from_numpy(size)
+    origin_t = torch.from_numpy(origin)
+    strides = torch.tensor([shape[1] * shape[2], shape[2], 1], dtype=torch.long)
+    # Chunk boundaries over triangles by cumulative pair count.
+    cum = np.cumsum(counts)
+    starts = [0]
+    while starts[-1] < len(counts):
+        s0 = starts[-1]
+        base = cum[s0 - 1] if s0 > 0 else 0
+        s1 = int(np.searchsorted(cum, base + max_pairs, side="right"))
+        starts.append(max(s1, s0 + 1))
+    for s0, s1 in zip(starts[:-1], starts[1:]):
+        cnt = torch.from_numpy(counts[s0:s1])
+        tid = torch.repeat_interleave(torch.arange(s0, s1), cnt)
+        first = torch.cumsum(cnt, 0) - cnt
+        local = torch.arange(int(cnt.sum())) - torch.repeat_interleave(first, cnt)
+        sz = size_t[tid]
+        iz = local % sz[:, 2]
+        iy = (local // sz[:, 2]) % sz[:, 1]
+        ix = local // (sz[:, 2] * sz[:, 1])
+        ijk = lo_t[tid] + torch.stack([ix, iy, iz], -1)
+        p = origin_t + pitch * ijk.to(torch.float64)
+        # Cheap rejections before the exact test: plane slab and bounding sphere of radius r.
+        keep = ((p - cen_t[tid]) * nrm_t[tid]).sum(-1).abs() <= r
+        keep &= ((p - cen_t[tid]) ** 2).sum(-1) <= (rad_t[tid] + r) ** 2
+        tid, ijk, p = tid[keep], ijk[keep], p[keep]
+        t3 = tri_t[tid]
+        q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
+        d2 = ((p - q) ** 2).sum(-1)
+        flat = (ijk * strides).sum(-1)
+        best.scatter_reduce_(0, flat, d2, reduce="amin")
+        # The chunk that sets the final minimum writes its closest point (later, larger d2 don't).
+        win = d2 <= best[flat]
+        closest[flat[win]] = q[win]
+    return best.numpy(), closest.numpy()
+
+
+def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
+              mesh=None) -> SDFGrid:
+    """Build the signed-distance grid of a watertight mesh (metres). See the module docstring.
+
+    vertices (V, 3) float, faces (F, 3) int; `mesh`: the trimesh (for `contains`), built if None.
+    """
+    import time
+
+    import trimesh
+    from scipy import ndimage
+
+    s = settings or SDFSettings()
+    t0 = time.perf_counter()
+    verts = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    if mesh is None:
+        mesh = trimesh.Trimesh(verts, faces, process=False)
+    origin, pitch, shape = _grid_for(np.stack([verts.min(0), verts.max(0)]), s)
+    best, closest = _band_distances(verts, faces, origin, pitch, shape, s.band)
+    t_band = time.perf_counter()
+
+    band = best <= (s.band * pitch) ** 2
+    if not band.any():
+        raise ValueError("SDF build: no grid node near the surface (empty or degenerate mesh)")
+    axes = [origin[i] + pitch * np.arange(shape[i]) for i in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    band3 = band.reshape(shape)
+    # Far nodes: closest surface point of the nearest band node (and the bbox candidates' best).
+    idx = ndimage.distance_transform_edt(~band3, return_distances=False, return_indices=True)
+    near = np.ravel_multi_index(tuple(i.reshape(-1) for i in idx), shape)
+    dist = np.linalg.norm(nodes - closest[near], axis=-1)
+    dist = np.minimum(dist, np.sqrt(best))
+    t_far = time.perf_counter()
+
+    # Sign: band nodes by ray parity; far components by a vote of three of their nodes.
+    inside = np.zeros(len(nodes), dtype=bool)
+    band_idx = np.flatnonzero(band)
+    inside[band_idx] = mesh.contains(nodes[band_idx])
+    labels, n_comp = ndimage.label(~band3)
+    labels = labels.reshape(-1)
+    if n_comp:
+        far_idx = np.flatnonzero(labels)
+        order = far_idx[np.argsort(labels[far_idx], kind="stable")]
+        lab_sorted = labels[order]
+        starts = np.searchsorted(lab_sorted, np.arange(1, n_comp + 1))
+        ends = np.searchsorted(lab_sorted, np.arange(1, n_comp + 1), side="right") - 1
+        picks = np.stack([order[starts], order[(starts + ends) // 2], order[ends]], 1)
+        votes = mesh.contains(nodes[picks.reshape(-1)]).reshape(-1, 3).sum(1) >= 2
+        border = np.zeros(shape, dtype=bool)
+        border[[0, -1], :, :] = border[:, [0, -1], :] = border[:, :, [0, -1]] = True
+        touches = np.zeros(n_comp + 1, dtype=bool)
+        touches[np.unique(labels.reshape(shape)[border])] = True
+        comp_inside = votes & ~touches[1:]
+        inside[far_idx] = comp_inside[labels[far_idx] - 1]
+    values = np.where(inside, -dist, dist).reshape(shape)
+    t_sign = time.perf_counter()
+
+    grad = np.stack(np.gradient(values, pitch), axis=-1)
+    if s.smooth_gradient > 0:
+        grad = np.stack([ndimage.gaussian_filter(grad[..., i], s.smooth_gradient, mode="nearest")
+                         for i in range(3)], axis=-1)
+    t1 = time.perf_counter()
+    info = {"nodes": int(np.prod(shape)), "band_nodes": int(band.sum()), "far_components": int(n_comp),
+            "time_band_s": t_band - t0, "time_far_s": t_far - t_band, "time_sign_s": t_sign - t_far,
+            "time_total_s": t1 - t0, "cache": "built"}
+    return SDFGrid(values, grad, origin, pitch, key=sdf_cache_key(verts, faces, s), settings=s,
+                   build_info=info)
+
+
+def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
+            cache_dir: str | os.PathLike | None = None, use_cache: bool = True, mesh=None,
+            label: str = "") -> SDFGrid:
+    """The mesh's SDF grid from the disk cache, building (and caching) it when missing or corrupt.
+
+    Cache file: `<cache_dir or fingan.paths.cache_dir()/sdf>/<key>.npz`, key = hash of the mesh
+    content and the settings. A corrupt file is reported, rebuilt and overwritten.
+    """
+    from fingan.paths import cache_dir as default_cache_dir
+
+    s = settings or SDFSettings()
+    key = sdf_cache_key(vertices, faces, s)
+    path = None
+    if use_cache:
+        root = Path(cache_dir) if cache_dir else default_cache_dir() / "sdf"
+        path = root / f"{key}.npz"
+        if path.exists():
+            try:
+                return SDFGrid.load(path, expect_key=key)
+            except ValueError as exc:
+                warnings.warn(f"{exc} ({label or 'mesh'}); rebuilding it")
+    grid = build_sdf(vertices, faces, s, mesh=mesh)
+    if path is not None:
+        try:
+            grid.save(path)
+        except OSError as exc:  # a read-only cache must not stop the run
+            warnings.warn(f"could not write SDF cache {path}: {exc}")
+    return grid

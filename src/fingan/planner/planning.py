@@ -1,0 +1,212 @@
+"""`plan_grasps`: the GraspIt!-style annealing planner on one object (config `baseline=annealing`).
+
+Initial states: ``n_chains`` uniformly random palm orientations, each placed so that the palm
+faces the object's centre of mass (approach direction through it) with the palm centre at
+``max_radius + init.standoff`` from it; posture at the eigengrasp origin (GraspIt's
+``init.posture=origin``) or uniform in the posture box (``random``).  Class-seeded labelling
+passes ``initial_q`` (a preshape, (7,) or (n_chains, 7)) and optionally ``initial_pose``
+((M, 4, 4) poses drawn with replacement, or a callable ``(n, generator) -> (n, 4, 4)``).
+
+The result holds the best unique accepted states (open-hand preshapes: the lead closes the hand
+on each with the close-hand primitive and scores them), their energies and energy terms
+re-evaluated in one batch, the per-iteration best energy and the wall time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from ..geometry import pose_matrix, random_rotations
+from .annealing import BestUniqueKeeper, SearchSpace, SearchState, anneal
+from .eigengrasps import ORIGIN_DOF, dof_to_q, make_posture
+from .energies import make_energy
+
+Tensor = torch.Tensor
+
+
+@dataclass
+class PlanResult:
+    """Candidates of one planner run, best (lowest energy) first.
+
+    poses (K,4,4) T_object_palm, q (K,7) rad (open preshape), posture (K,P) search variables,
+    energies (K,), terms {name: (K,)} of the energy re-evaluated at the candidates, steps (K,)
+    iteration found (-1 = initial state), chains (K,); history (I+1,) best energy so far;
+    wall_time_s of the whole call; n_evaluations energy evaluations in the annealing.
+    """
+
+    poses: Tensor
+    q: Tensor
+    posture: Tensor
+    energies: Tensor
+    terms: dict[str, Tensor]
+    steps: Tensor
+    chains: Tensor
+    history: Tensor
+    wall_time_s: float
+    n_evaluations: int
+    n_iterations: int
+    n_chains: int
+    acceptance_rate: float
+    energy: str
+    search: str
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.energies.shape[0])
+
+
+def _get(cfg, key: str, default=None):
+    try:
+        v = cfg.get(key, default)
+    except AttributeError:
+        v = getattr(cfg, key, default)
+    return default if v is None else v
+
+
+def _as_dict(node) -> dict:
+    if node is None:
+        return {}
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(node, DictConfig):
+            return dict(OmegaConf.to_container(node, resolve=True))
+    except ImportError:  # pragma: no cover
+        pass
+    return dict(node)
+
+
+def _limits(hand, dtype) -> tuple[Tensor, Tensor]:
+    lo = torch.as_tensor(hand.joint_lower, dtype=dtype).flatten().cpu()
+    hi = torch.as_tensor(hand.joint_upper, dtype=dtype).flatten().cpu()
+    return lo, hi
+
+
+def palm_facing_poses(hand, center: Tensor, distance: float, rotations: Tensor) -> Tensor:
+    """Poses (n,4,4) with the given rotations (n,3,3) whose approach direction points at ``center``
+    (3,) and whose palm centre lies ``distance`` (m) from it (uses hand.approach_direction/palm_center)."""
+    zero = torch.zeros(rotations.shape[0], 3, dtype=rotations.dtype, device=rotations.device)
+    T0 = pose_matrix(zero, rotations)
+    a = hand.approach_direction(T0).to(rotations)
+    a = a / a.norm(dim=-1, keepdim=True)
+    p0 = hand.palm_center(T0).to(rotations)  # palm centre offset, rotated
+    t = center.to(rotations)[None, :] - distance * a - p0
+    return pose_matrix(t, rotations)
+
+
+def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, standoff: float = 0.05,
+                   posture_init: str = "origin", initial_q: Tensor | None = None,
+                   initial_pose: Tensor | Callable | None = None, dtype=torch.float32) -> SearchState:
+    """n starting `SearchState` s (see module doc)."""
+    center = torch.as_tensor(np.asarray(obj.center_of_mass, dtype=np.float64), dtype=dtype)
+    if initial_pose is None:
+        R = random_rotations(n, generator=generator, dtype=dtype)
+        poses = palm_facing_poses(hand, center, float(obj.max_radius) + standoff, R)
+    elif callable(initial_pose):
+        poses = torch.as_tensor(initial_pose(n, generator), dtype=dtype)
+    else:
+        P = torch.as_tensor(initial_pose, dtype=dtype)
+        P = P[None] if P.dim() == 2 else P
+        poses = P[torch.randint(P.shape[0], (n,), generator=generator)] if P.shape[0] != n else P
+    if poses.shape != (n, 4, 4):
+        raise ValueError(f"initial poses must be ({n}, 4, 4), got {tuple(poses.shape)}")
+    if initial_q is not None:
+        q0 = torch.as_tensor(initial_q, dtype=dtype)
+        q0 = q0.expand(n, 7) if q0.dim() == 1 else q0
+        if q0.shape != (n, 7):
+            raise ValueError(f"initial_q must be (7,) or ({n}, 7), got {tuple(q0.shape)}")
+        x = posture.from_q(q0)
+    elif posture_init == "origin":
+        x = posture.from_q(dof_to_q(torch.tensor(ORIGIN_DOF, dtype=dtype)).expand(n, 7))
+    elif posture_init == "random":
+        u = torch.rand(n, posture.dim, generator=generator, dtype=torch.float64).to(dtype)
+        x = posture.lower.to(dtype) + u * (posture.upper - posture.lower).to(dtype)
+    else:
+        raise ValueError(f"unknown init.posture {posture_init!r}: use 'origin' or 'random'")
+    return SearchState(poses[:, :3, 3].clone(), poses[:, :3, :3].clone(), x.clone())
+
+
+def build_search_space(hand, obj, cfg, dtype=torch.float32) -> SearchSpace:
+    """The `SearchSpace` of a `baseline=annealing` config for this hand and object."""
+    jumps = _get(cfg, "max_jump", {})
+    lo, hi = _limits(hand, dtype)
+    posture = make_posture(str(_get(cfg, "search", "eigengrasp")), lo, hi,
+                           eigengrasp_jump_fraction=float(_get(jumps, "eigengrasp_fraction", 0.25)),
+                           joint_jump_fraction=float(_get(jumps, "joint_fraction", 0.5)), dtype=dtype)
+    center = np.asarray(obj.center_of_mass, dtype=np.float64)
+    return SearchSpace(posture, translation_jump=float(_get(jumps, "translation", 0.1)),
+                       rotation_jump=float(_get(jumps, "rotation", 0.785398)), center=tuple(center),
+                       half_width=float(obj.max_radius) + float(_get(cfg, "translation_margin", 0.25)),
+                       resample_rounds=int(_get(cfg, "resample_rounds", 10)))
+
+
+def build_energy(hand, obj, cfg) -> Callable:
+    """The energy function of a `baseline=annealing` config (``cfg.energy`` and its parameter block)."""
+    name = str(_get(cfg, "energy", "potential_quality"))
+    params = _as_dict(_get(cfg, name, {}))
+    params["collision"] = _as_dict(_get(cfg, "collision", {}))
+    if name == "potential_quality" and "max_distance" in params:
+        params["max_distance"] = float(params["max_distance"])
+    return make_energy(name, hand, obj, **params)
+
+
+def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None = None,
+                initial_pose: Tensor | Callable | None = None) -> PlanResult:
+    """Run the annealing planner of ``cfg_baseline`` (the `baseline=annealing` node) on one object.
+
+    hand: a `fingan.hand.HandModel` (virtual_contacts, approach_direction, palm_center,
+    joint_lower/upper; surface_points when collision.points=surface); obj: a `GraspObject`
+    (sdf.query, center_of_mass, max_radius).  Returns a `PlanResult`, candidates sorted by
+    energy (at most ``keep_best``).  Deterministic for ``seed``.
+    """
+    t_start = time.perf_counter()
+    cfg = cfg_baseline
+    dtype = torch.float32
+    space = build_search_space(hand, obj, cfg, dtype)
+    energy_fn = build_energy(hand, obj, cfg)
+    n_chains = int(_get(cfg, "n_chains", 64))
+    init = _get(cfg, "init", {})
+    gen = torch.Generator().manual_seed(int(seed) * 7919 + 17)  # init stream, independent of the chains'
+    state = initial_states(hand, obj, space.posture, n_chains, generator=gen,
+                           standoff=float(_get(init, "standoff", 0.05)),
+                           posture_init=str(_get(init, "posture", "origin")),
+                           initial_q=initial_q, initial_pose=initial_pose, dtype=dtype)
+    uniq = _get(cfg, "unique", {})
+    keeper = BestUniqueKeeper(int(_get(cfg, "keep_best", 360)),
+                              translation=float(_get(uniq, "translation", 0.01)),
+                              rotation=float(_get(uniq, "rotation", 0.2)),
+                              joints=float(_get(uniq, "joints", 0.2)))
+    nbr_t0 = _get(cfg, "neighbour_t0", None)
+    res = anneal(energy_fn, state, space, steps_total=int(_get(cfg, "steps", 75000)),
+                 k0=int(_get(cfg, "k0", 30000)), n_chains=n_chains, seed=int(seed),
+                 t0=float(_get(cfg, "t0", 1.0e6)), yc=float(_get(cfg, "yc", 7.0)),
+                 hc=float(_get(cfg, "hc", 7.0)), dim=int(_get(cfg, "dim", 8)),
+                 err_adj=float(_get(cfg, "err_adj", 1.0e-6)), nbr_adj=float(_get(cfg, "nbr_adj", 1.0)),
+                 neighbour_t0=None if nbr_t0 is None else float(nbr_t0),
+                 count_from_k0=bool(_get(cfg, "count_from_k0", True)),
+                 compress_schedule=bool(_get(cfg, "compress_schedule", True)), keeper=keeper)
+    if res.kept:
+        k = res.kept
+        poses = pose_matrix(k["translation"], k["rotation"])
+        q = k["q"]
+        with torch.no_grad():
+            terms = {name: v.detach() for name, v in energy_fn(poses, q).items()}
+        energies, posture, steps, chains = k["energy"], k["posture"], k["step"], k["chain"]
+    else:  # every state collided: no candidate
+        P = space.posture.dim
+        poses, q = torch.zeros(0, 4, 4, dtype=dtype), torch.zeros(0, 7, dtype=dtype)
+        posture, energies = torch.zeros(0, P, dtype=dtype), torch.zeros(0, dtype=torch.float64)
+        steps = chains = torch.zeros(0, dtype=torch.long)
+        terms = {}
+    return PlanResult(poses=poses, q=q, posture=posture, energies=energies, terms=terms, steps=steps,
+                      chains=chains, history=res.history_best, wall_time_s=time.perf_counter() - t_start,
+                      n_evaluations=res.n_evaluations, n_iterations=res.n_iterations, n_chains=res.n_chains,
+                      acceptance_rate=res.acceptance_rate, energy=str(_get(cfg, "energy", "potential_quality")),
+                      search=str(_get(cfg, "search", "eigengrasp")),
+                      info=dict(anneal_wall_time_s=res.wall_time_s, history_mean=res.history_mean,
+                                temperatures=res.temperatures))

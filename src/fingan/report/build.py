@@ -1,0 +1,249 @@
+"""Build a report: results -> per-object top-k means -> tests -> tables, figures, README under out_dir.
+
+`run_report(cfg)` is what `python -m fingan.report` runs; `build_report(df, runs, out_dir, options)`
+does the work on an in-memory results frame (tests build from hand-made frames). The same inputs
+give byte-identical files: fixed orders, fixed float formats, no timestamps, reproducible PNGs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, seed_everything, write_run_record
+from . import figures, tables
+from .aggregate import check_summaries, dataset_labels, per_object_means, select_top_k
+from .compare import PairedTest, metric, run_tests
+from .inputs import RunInfo, find_grasp_files, load_frame, load_results
+from .readme import render_readme
+from .stats import ZERO_METHODS
+
+log = logging.getLogger(__name__)
+
+# Files this stage owns in out_dir: stale ones from an earlier build are removed.
+OWNED_PATTERNS = ("table*.md", "table*.tex", "statistics.*", "per_object.csv", "figure3_*.png", "best_grasps_*.png",
+                  "README.md")
+
+
+@dataclass
+class ReportOptions:
+    """The `report:` config group as a typed object (see conf/report.yaml for each key)."""
+
+    inputs: list[str] = field(default_factory=list)
+    sweep_dir: str | None = None
+    out_dir: str = "reports"
+    top_k: int = 10
+    rank_by: str = "epsilon"
+    alpha: float = 0.001
+    zero_method: str = "wilcox"
+    min_pairs: int = 5
+    baseline: str = "annealing"
+    treatment: str = "multifingan"
+    ablation_method: str = "multifingan"
+    full_variant: str = "none"
+    table1_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
+                                                               "time_s", "force_closure_rate"])
+    test_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
+                                                             "time_s"])
+    ablation_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3"])
+    ablation_test_metrics: list[str] = field(default_factory=lambda: ["epsilon", "interpenetration_cm3"])
+    figures: bool = True
+    hist_bins: int = 20
+    n_picture_objects: int = 3
+    check_summary: bool = True
+
+    @classmethod
+    def from_cfg(cls, cfg: DictConfig | dict) -> "ReportOptions":
+        data = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown report.* keys {unknown}; known keys: {sorted(known)}")
+        opts = cls(**data)
+        opts.inputs = [str(i) for i in (opts.inputs or [])]
+        opts.validate()
+        return opts
+
+    def validate(self) -> None:
+        if self.zero_method not in ZERO_METHODS:
+            raise ValueError(f"report.zero_method must be one of {ZERO_METHODS}, got {self.zero_method!r}")
+        if not 0 < self.alpha < 1:
+            raise ValueError(f"report.alpha must be in (0, 1), got {self.alpha}")
+        if self.top_k < 1:
+            raise ValueError(f"report.top_k must be >= 1, got {self.top_k}")
+        for name in (*self.table1_metrics, *self.test_metrics, *self.ablation_metrics, *self.ablation_test_metrics):
+            metric(name)
+
+    def command(self) -> str:
+        """The canonical command line that rebuilds this report."""
+        parts = ["python -m fingan.report"]
+        if self.inputs:
+            parts.append("report.inputs=[" + ",".join(_display_path(i) for i in self.inputs) + "]")
+        if self.sweep_dir:
+            parts.append(f"report.sweep_dir={_display_path(self.sweep_dir)}")
+        parts += [f"report.out_dir={_display_path(self.out_dir)}", f"report.top_k={self.top_k}",
+                  f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
+        return " ".join(parts)
+
+
+def _display_path(p: str) -> str:
+    """A path as given, relative to the working directory when it lies under it (no machine paths)."""
+    path = Path(p).expanduser()
+    if path.is_absolute():
+        try:
+            return path.resolve().relative_to(Path.cwd().resolve()).as_posix()
+        except ValueError:
+            return path.as_posix()
+    return path.as_posix()
+
+
+@dataclass
+class ReportResult:
+    """What a build produced: `out_dir`, `files` written (sorted), `tables` by key, the `tests`,
+    the `per_object` frame and `notes` (warnings shown in the README)."""
+
+    out_dir: Path
+    files: list[Path]
+    tables: dict[str, tables.Table]
+    tests: list[PairedTest]
+    per_object: pd.DataFrame
+    notes: list[str]
+
+
+def _write(path: Path, text: str, written: list[Path]) -> None:
+    atomic_write_text(path, text)
+    os.chmod(path, 0o644)  # mkstemp's 0600 would make committed reports unreadable to others
+    written.append(path)
+
+
+def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os.PathLike,
+                 options: ReportOptions | None = None, *, summary_files: list[Path] | None = None,
+                 drawer: figures.GraspDrawer | None = None) -> ReportResult:
+    """Build every table, figure and the README from a results frame (one row per grasp).
+
+    `runs`: provenance for the README (None: one anonymous run). `drawer`: the best-grasp picture
+    callable (default: fingan.hand.draw.draw_grasp when present)."""
+    # The README's command must name the folder actually written.
+    opts = dataclasses.replace(options or ReportOptions(), out_dir=str(out_dir))
+    opts.validate()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    df = load_frame(df)
+    if df.empty:
+        raise ValueError("the results hold no grasps; nothing to report")
+    runs = runs or [RunInfo(run="run", git_revision="unknown", n_rows=len(df))]
+    labels_map = dataset_labels(df)
+    df["label"] = [labels_map[(d, s)] for d, s in zip(df["dataset"], df["split"])]
+    notes: list[str] = []
+
+    per_obj = per_object_means(df, opts.top_k, opts.rank_by)
+    top = select_top_k(df, opts.top_k, opts.rank_by)
+    short = per_obj[per_obj["n_topk"] < opts.top_k]
+    if len(short):
+        notes.append(f"{len(short)} object(s) had fewer than {opts.top_k} grasps; their means use all they had: "
+                     + ", ".join(f"{r.method}/{r.variant}/{r.label}/{r.object} ({r.n_topk})" for r in short.itertuples()))
+    if opts.check_summary and summary_files:
+        notes += check_summaries(per_obj, summary_files)
+
+    labels = tables.order_labels(per_obj["label"])
+    variants = tables.order_variants(per_obj["variant"])
+    tests = run_tests(per_obj, labels=labels, treatment=opts.treatment, baseline=opts.baseline,
+                      metrics=list(opts.test_metrics), ablation_method=opts.ablation_method, variants=variants,
+                      ablation_metrics=list(opts.ablation_test_metrics), zero_method=opts.zero_method,
+                      min_pairs=opts.min_pairs, full_variant=opts.full_variant)
+    seen: set[tuple[str, str, str, str]] = set()
+    for t in tests:
+        if t.n_unpaired and (t.family, t.label, t.treatment, t.baseline) not in seen:
+            seen.add((t.family, t.label, t.treatment, t.baseline))
+            notes.append(f"{t.family} {t.label} {t.treatment} vs {t.baseline}: {t.n_unpaired} object(s) lack a "
+                         f"partner and are left out of the tests ({t.result.n_pairs} pairs)")
+    mus = sorted({f"{m:g}" for m in df["friction"].dropna().unique()})
+    if len(mus) > 1:
+        notes.append(f"results mix friction coefficients μ = {', '.join(mus)}; ε is only comparable at equal μ")
+
+    tabs = {
+        "table1": tables.table1(per_obj, tests, metrics=list(opts.table1_metrics), baseline=opts.baseline,
+                                treatment=opts.treatment, top_k=opts.top_k, friction=tables.friction_note(df),
+                                full_variant=opts.full_variant),
+        "table2": tables.table2(per_obj, tests, ablation_method=opts.ablation_method,
+                                metrics=list(opts.ablation_metrics), test_metrics=list(opts.ablation_test_metrics),
+                                top_k=opts.top_k, full_variant=opts.full_variant),
+        "table3": tables.table3(df, baseline=opts.baseline, treatment=opts.treatment),
+        "statistics": tables.stats_table(tests, alpha=opts.alpha, zero_method=opts.zero_method,
+                                         full_variant=opts.full_variant),
+    }
+    written: list[Path] = []
+    for key, tab in tabs.items():
+        _write(out / f"{key}.md", tables.to_markdown(tab), written)
+        _write(out / f"{key}.tex", tables.to_latex(tab), written)
+    _write(out / "statistics.csv", _stats_csv(tests, opts.alpha), written)
+    with atomic_path(out / "per_object.csv") as tmp:
+        per_obj.to_csv(tmp, index=False, float_format="%.10g", lineterminator="\n")
+    os.chmod(out / "per_object.csv", 0o644)
+    written.append(out / "per_object.csv")
+
+    figs: list[Path] = []
+    if opts.figures:
+        figs += figures.figure3(top, out, baseline=opts.baseline, treatment=opts.treatment, top_k=opts.top_k,
+                                full_variant=opts.full_variant, bins=opts.hist_bins)
+        pics, note = figures.best_grasp_pictures(top, out, baseline=opts.baseline, treatment=opts.treatment,
+                                                 draw=drawer, n_objects=opts.n_picture_objects,
+                                                 full_variant=opts.full_variant)
+        figs += pics
+        if note:
+            notes.append(note)
+    written += figs
+
+    readme = render_readme(tabs, figs=[f.name for f in figs], runs=runs, df=df, tests=tests, notes=notes,
+                           options=opts, report_revision=git_revision())
+    _write(out / "README.md", readme, written)
+    _remove_stale(out, written)
+    return ReportResult(out, sorted(written), tabs, tests, per_obj, notes)
+
+
+def _stats_csv(tests: list[PairedTest], alpha: float) -> str:
+    rows = [{"table": t.family, "dataset": t.label, "metric": t.metric, "treatment": t.treatment,
+             "baseline": t.baseline, "alternative": t.result.alternative, "zero_method": t.result.zero_method,
+             "n_pairs": t.result.n_pairs, "n_zero": t.result.n_zero, "n_used": t.result.n_used,
+             "n_unpaired": t.n_unpaired, "statistic": t.result.statistic, "pvalue": t.result.pvalue,
+             "method": t.result.method, "qvalue_bh": t.qvalue, "reject": t.reject(alpha),
+             "reject_bh": t.reject_bh(alpha), "reason": t.result.reason} for t in tests]
+    cols = ["table", "dataset", "metric", "treatment", "baseline", "alternative", "zero_method", "n_pairs", "n_zero",
+            "n_used", "n_unpaired", "statistic", "pvalue", "method", "qvalue_bh", "reject", "reject_bh", "reason"]
+    return pd.DataFrame(rows, columns=cols).to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+def _remove_stale(out: Path, written: list[Path]) -> None:
+    keep = {p.resolve() for p in written}
+    for pattern in OWNED_PATTERNS:
+        for p in sorted(out.glob(pattern)):
+            if p.is_file() and p.resolve() not in keep:
+                p.unlink()
+
+
+def run_report(cfg: DictConfig) -> ReportResult:
+    """`python -m fingan.report`: load the evaluation outputs named by `cfg.report`, build the report
+    into `cfg.report.out_dir`, and write `run.json` into this run's output folder."""
+    seed_everything(int(cfg.get("seed", 0)))
+    opts = ReportOptions.from_cfg(cfg.report)
+    files = find_grasp_files(opts.inputs, opts.sweep_dir)
+    root = Path(opts.sweep_dir).expanduser().resolve() if opts.sweep_dir and not opts.inputs else None
+    df, runs = load_results(files, root=root)
+    summaries = [f.parent / "summary.csv" for f in files if (f.parent / "summary.csv").is_file()]
+    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries)
+    metrics: dict[str, Any] = {
+        "n_runs": len(runs), "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
+        "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
+        "n_reject_bh": sum(t.reject_bh(opts.alpha) for t in result.tests),
+        "out_dir": str(result.out_dir), "files": [p.name for p in result.files], "command": opts.command(),
+    }
+    write_run_record(cfg, output_dir(cfg), metrics)
+    print(f"report: tables and figures in {result.out_dir}/ (README.md, table1.md, table2.md, table3.md, statistics.md)")
+    return result

@@ -1,0 +1,131 @@
+"""Figures as PNG, byte-reproducible: Figure 3 histograms and the best-grasp pictures hook.
+
+Drawn with matplotlib's object API on an Agg canvas (no pyplot state, no backend switch), under
+matplotlib's default style (a user's matplotlibrc cannot change the bytes), with the PNG
+"Software" text chunk removed; Agg PNGs carry no timestamp otherwise.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from pathlib import Path
+from typing import Callable
+
+import matplotlib
+import matplotlib.style
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .tables import label_name, method_name, order_methods
+
+log = logging.getLogger(__name__)
+
+PNG_METADATA = {"Software": None}
+DPI = 100
+COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+
+# Draws one grasp on a matplotlib 3-D Axes: draw(ax, grasp_row) with the row's dataset, split,
+# object, pose_t (3,), pose_r (3,) axis-angle and q (7,), in the object's frame (metres).
+GraspDrawer = Callable[[object, pd.Series], None]
+
+
+def file_label(label: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in label)
+
+
+def save_png(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png", dpi=DPI, metadata=PNG_METADATA)
+    return path
+
+
+def _bins(values: list[np.ndarray], n: int = 20) -> np.ndarray:
+    allv = np.concatenate([v for v in values if v.size] or [np.zeros(1)])
+    lo, hi = float(np.min(allv)), float(np.max(allv))
+    if hi - lo < 1e-12:
+        lo, hi = lo - 0.5, hi + 0.5
+    return np.linspace(lo, hi, n + 1)
+
+
+def figure3(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str, top_k: int,
+            full_variant: str = "none", bins: int = 20) -> list[Path]:
+    """Per dataset label, `figure3_<label>.png`: histograms of ε and interpenetration (cm³) of the
+    top-k grasps per object, one colour per method, shared bin edges per panel. Returns the files."""
+    files = []
+    full = top[top["variant"] == full_variant]
+    from .tables import order_labels
+
+    for label in order_labels(full["label"]):
+        here = full[full["label"] == label]
+        methods = order_methods(here["method"], [baseline, treatment])
+        with matplotlib.style.context("default"):
+            fig = Figure(figsize=(8.0, 3.2), dpi=DPI)
+            axes = fig.subplots(1, 2)
+            for ax, col, xlabel in ((axes[0], "epsilon", "ε-quality (Ferrari–Canny)"),
+                                    (axes[1], "interpenetration_cm3", "interpenetration (cm³)")):
+                vals = [here.loc[here["method"] == m, col].dropna().to_numpy(dtype=float) for m in methods]
+                edges = _bins(vals, bins)
+                for i, (m, v) in enumerate(zip(methods, vals)):
+                    ax.hist(v, bins=edges, alpha=0.5, color=COLORS[i % len(COLORS)], label=f"{method_name(m)} (n={v.size})")
+                ax.set_xlabel(xlabel)
+                ax.set_ylabel("grasps")
+                ax.legend(fontsize=8)
+            fig.suptitle(f"{label_name(label)}: top-{top_k} grasps per object")
+            fig.tight_layout()
+            files.append(save_png(fig, out_dir / f"figure3_{file_label(label)}.png"))
+    return files
+
+
+def find_drawer() -> GraspDrawer | None:
+    """`fingan.hand.draw.draw_grasp` when that module exists, else None."""
+    try:
+        mod = importlib.import_module("fingan.hand.draw")
+    except ImportError:
+        return None
+    return getattr(mod, "draw_grasp", None)
+
+
+def best_grasp_pictures(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str,
+                        draw: GraspDrawer | None = None, n_objects: int = 3,
+                        full_variant: str = "none") -> tuple[list[Path], str]:
+    """Per dataset label, `best_grasps_<label>.png`: the best grasp of each method on the first
+    `n_objects` objects (by name) that every method has. `draw(ax, row)` renders one grasp on a 3-D
+    Axes; default `fingan.hand.draw.draw_grasp`. Returns (files, note); without a drawer, or when it
+    fails, no file is written and the note says why (the report goes on)."""
+    from .tables import order_labels
+
+    draw = draw or find_drawer()
+    if draw is None:
+        return [], ("Pictures of the best grasps skipped: fingan.hand.draw.draw_grasp(ax, grasp_row) is not "
+                    "available in this checkout.")
+    if n_objects < 1:
+        return [], "Pictures of the best grasps skipped: report.n_picture_objects < 1."
+    full = top[(top["variant"] == full_variant) & (top["topk_rank"] == 0)]
+    files = []
+    for label in order_labels(full["label"]):
+        here = full[full["label"] == label]
+        methods = order_methods(here["method"], [baseline, treatment])
+        common = sorted(set.intersection(*(set(here.loc[here["method"] == m, "object"]) for m in methods)))
+        objects = common[:n_objects]
+        if not objects:
+            continue
+        with matplotlib.style.context("default"):
+            fig = Figure(figsize=(3.0 * len(methods), 3.0 * len(objects)), dpi=DPI)
+            for i, obj in enumerate(objects):
+                for j, m in enumerate(methods):
+                    rows = here[(here["object"] == obj) & (here["method"] == m)].sort_values("run", kind="stable")
+                    row = rows.iloc[0]
+                    ax = fig.add_subplot(len(objects), len(methods), i * len(methods) + j + 1, projection="3d")
+                    try:
+                        draw(ax, row)
+                    except Exception as exc:  # a drawing bug must not lose the tables
+                        log.warning("best-grasp drawing failed: %s", exc)
+                        return files, f"Pictures of the best grasps skipped: the drawer failed ({type(exc).__name__}: {exc})."
+                    ax.set_title(f"{obj}\n{method_name(m)}, ε = {row['epsilon']:.3f}", fontsize=8)
+            fig.tight_layout()
+            files.append(save_png(fig, out_dir / f"best_grasps_{file_label(label)}.png"))
+    return files, ""

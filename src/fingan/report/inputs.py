@@ -1,0 +1,155 @@
+"""Find and load evaluation outputs (`grasps.parquet` + `run.json`) with their provenance.
+
+A *run* is the folder holding one `grasps.parquet` (the evaluation stage writes `run.json` and,
+under Hydra, `.hydra/overrides.yaml` beside it). Rows get a `run` column naming their run folder
+relative to a common root, so reports do not depend on where the results live on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+
+GRASPS_FILE = "grasps.parquet"
+
+REQUIRED_COLUMNS = ("method", "dataset", "object", "view", "epsilon", "legacy_epsilon",
+                    "interpenetration_cm3", "time_s")
+# Optional columns and the value a missing one means.
+OPTIONAL_DEFAULTS = {"split": "", "variant": "none", "rank": -1, "n_contacts": np.nan, "class": "",
+                     "friction": np.nan, "volume": np.nan}
+# Ablation names: the evaluation stage may write the full model as "none", "full", "" or nothing.
+FULL_VARIANT_ALIASES = {"", "none", "full", "nan", "None"}
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Provenance of one evaluation run: `run` (folder relative to the common root),
+    `git_revision`, `overrides` (Hydra overrides of the evaluation command, [] when unknown),
+    `command` (recorded command line or ""), `n_rows`."""
+
+    run: str
+    git_revision: str
+    overrides: tuple[str, ...] = field(default_factory=tuple)
+    command: str = ""
+    n_rows: int = 0
+
+
+def find_grasp_files(inputs: Iterable[str | os.PathLike] = (), sweep_dir: str | os.PathLike | None = None) -> list[Path]:
+    """All `grasps.parquet` files: each input is a run folder or a parquet file; `sweep_dir` is
+    searched recursively. Returns resolved, de-duplicated paths in sorted order."""
+    found: set[Path] = set()
+    for item in inputs or ():
+        path = Path(str(item)).expanduser()
+        if path.is_file():
+            found.add(path.resolve())
+        elif (path / GRASPS_FILE).is_file():
+            found.add((path / GRASPS_FILE).resolve())
+        elif path.is_dir():
+            hits = sorted(path.rglob(GRASPS_FILE))
+            if not hits:
+                raise FileNotFoundError(f"report input {path} holds no {GRASPS_FILE}; pass evaluation run folders")
+            found.update(h.resolve() for h in hits)
+        else:
+            raise FileNotFoundError(f"report input {path} does not exist; check report.inputs")
+    if sweep_dir:
+        root = Path(str(sweep_dir)).expanduser()
+        if not root.is_dir():
+            raise FileNotFoundError(f"report.sweep_dir {root} is not a folder")
+        hits = sorted(root.rglob(GRASPS_FILE))
+        if not hits:
+            raise FileNotFoundError(f"no {GRASPS_FILE} under report.sweep_dir={root}; did the evaluation jobs finish?")
+        found.update(h.resolve() for h in hits)
+    if not found:
+        raise ValueError("nothing to report: set report.inputs=[run folders] or report.sweep_dir=<sweep folder>")
+    return sorted(found)
+
+
+def _common_root(paths: list[Path]) -> Path:
+    dirs = [p.parent for p in paths]
+    if len(dirs) == 1:
+        return dirs[0].parent
+    return Path(os.path.commonpath([str(d) for d in dirs]))
+
+
+def _read_provenance(run_dir: Path) -> tuple[str, tuple[str, ...], str]:
+    rev, overrides, command = "unknown", (), ""
+    record = run_dir / "run.json"
+    if record.is_file():
+        try:
+            data = json.loads(record.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{record} is not valid JSON ({exc}); re-run the evaluation or remove it") from exc
+        rev = str(data.get("git_revision", "unknown"))
+        cfg = data.get("config") or {}
+        command = str(data.get("command", "") or (cfg.get("command", "") if isinstance(cfg, dict) else ""))
+        recorded = data.get("overrides") or (cfg.get("overrides") if isinstance(cfg, dict) else None)
+        if isinstance(recorded, (list, tuple)):
+            overrides = tuple(str(o) for o in recorded)
+    hydra_overrides = run_dir / ".hydra" / "overrides.yaml"
+    if not overrides and hydra_overrides.is_file():
+        from omegaconf import OmegaConf
+
+        loaded = OmegaConf.to_container(OmegaConf.load(hydra_overrides))
+        if isinstance(loaded, list):
+            overrides = tuple(str(o) for o in loaded)
+    return rev, overrides, command
+
+
+def normalize_variant(v) -> str:
+    s = "none" if v is None or (isinstance(v, float) and np.isnan(v)) else str(v)
+    return "none" if s in FULL_VARIANT_ALIASES else s
+
+
+def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFrame, list[RunInfo]]:
+    """Concatenate `grasps.parquet` files into one DataFrame (one row per grasp) plus run provenance.
+
+    Adds `run` (run folder relative to `root`, default their common parent) and `git_revision`
+    columns, fills optional columns (`split` "", `variant` "none", ...) and normalises the full
+    model's variant name to "none". Raises ValueError naming the file and the missing columns.
+    """
+    files = sorted(Path(f) for f in files)
+    root = Path(root) if root is not None else _common_root(files)
+    frames, runs = [], []
+    for f in files:
+        df = pd.read_parquet(f)
+        missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+        if missing:
+            raise ValueError(f"{f} lacks columns {missing}; it must follow the evaluation schema "
+                             f"(docs/conventions.md, 'Results')")
+        run_dir = f.parent
+        try:
+            run_name = run_dir.relative_to(root).as_posix() or run_dir.name
+        except ValueError:
+            run_name = run_dir.name
+        if run_name == ".":
+            run_name = run_dir.name
+        rev, overrides, command = _read_provenance(run_dir)
+        df = load_frame(df)
+        df["run"] = run_name
+        df["git_revision"] = rev
+        frames.append(df)
+        runs.append(RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, n_rows=len(df)))
+    return pd.concat(frames, ignore_index=True), runs
+
+
+def load_frame(df: pd.DataFrame) -> pd.DataFrame:
+    """Fill the optional columns and normalise types of one results frame (a copy)."""
+    df = df.copy()
+    for col, default in OPTIONAL_DEFAULTS.items():
+        if col not in df.columns:
+            df[col] = default
+    df["variant"] = [normalize_variant(v) for v in df["variant"]]
+    for col in ("method", "dataset", "object", "split", "class"):
+        df[col] = df[col].fillna("").astype(str)
+    df["view"] = df["view"].astype(np.int64)
+    if "run" not in df.columns:
+        df["run"] = "run"
+    if "git_revision" not in df.columns:
+        df["git_revision"] = "unknown"
+    return df
