@@ -23,7 +23,7 @@ coefficient mu (GraspIt: rubber on plastic 1.0, dex-net 0.5): always report it w
 
 The hull is computed with qhull (``scipy.spatial.ConvexHull``) with the ``QJ`` option: qhull
 joggles the input by ~1e-11 instead of merging facets, which is about twice as fast in 6-D and
-moves epsilon/volume by ~1e-10, far below any physical meaning.  A wrench set of affine rank
+moves epsilon by ~1e-10 and the volume by ~1e-9 relative, far below any physical meaning.  A wrench set of affine rank
 < 6, or any qhull failure, gives (0, 0), never an exception.
 
 The legacy metric of the released Multi-FinGAN evaluation (NOT this epsilon) lives in

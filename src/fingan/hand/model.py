@@ -176,16 +176,20 @@ def _transform_grouped(T: Tensor, pts: Tensor, slices: Sequence[tuple[int, int, 
     """Apply per-link transforms to link-sorted points.
 
     T (B, L, 4, 4); pts (N, 3) sorted by link; slices [(link, start, stop)] -> (B, N, 3).
-    One broadcast matmul per link (L small), no loop over the batch.
+
+    One GEMM per link: (n_l, 4) homogeneous points times the stacked (4, B*3) transforms.  The result
+    is computed point-major, (N, B, 3), and returned as its (B, N, 3) transpose: a strided view, as
+    writing a batch-major copy costs more than the FK and the transform together (use `.reshape`, not
+    `.view`, or `.contiguous()` where a flat layout is needed).
     """
-    outs = []
-    for li, a, b in slices:
-        R = T[:, li, :3, :3]
-        o = torch.matmul(pts[a:b], R.transpose(-1, -2))
-        if not rotate_only:
-            o = o + T[:, li, None, :3, 3]
-        outs.append(o)
-    return torch.cat(outs, dim=1)
+    B, L = T.shape[:2]
+    M = T[:, :, :3, :3] if rotate_only else T[:, :, :3, :]                  # (B, L, 3, k)
+    M = M.permute(1, 3, 0, 2).reshape(L, M.shape[-1], B * 3)               # (L, k, B*3)
+    if not rotate_only:
+        pts = torch.cat([pts, torch.ones_like(pts[:, :1])], dim=1)
+    outs = [pts[a:b] @ M[li] for li, a, b in slices]                      # (n_l, B*3) each
+    out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)
+    return out.view(-1, B, 3).transpose(0, 1)
 
 
 class HandModel:

@@ -344,8 +344,9 @@ class SmallEncoder(nn.Module):
         """rgb (B, H, W, 3) uint8, depth (B, H, W) metres, mask (B, H, W) -> (B, 3|4, S, S).
 
         RGB: ImageNet mean/std normalised, 0 outside the mask when `mask_background`.
-        Depth: relative to each image's median depth over the (finite, masked) object pixels,
-        in units of `depth_scale`; no mask means every pixel is the object.
+        Depth: nearest-resampled to `resolution`, relative to each image's median depth over the
+        (finite, positive, masked) object pixels, in units of `depth_scale`; no mask means every
+        pixel is the object.
         """
         device = self.mean.device
         rgb, depth, mask = _batch_images(rgb, depth, mask, device)
@@ -362,11 +363,13 @@ class SmallEncoder(nn.Module):
         valid = torch.isfinite(d) & (d > 0)
         if mask is not None:
             valid = valid & mask
+        # nearest resampling first: no object/background blends, and the median runs on S*S pixels
+        d = _resize(d[:, None], self.resolution, "nearest")[:, 0]
+        valid = _resize(valid[:, None].float(), self.resolution, "nearest")[:, 0] > 0.5
         med = d.masked_fill(~valid, float("nan")).flatten(1).nanmedian(dim=1).values  # (B,)
         med = torch.nan_to_num(med, nan=0.0)  # empty mask: every pixel becomes background below
         rel = ((d - med[:, None, None]) / self.depth_scale).clamp(-self.depth_clip, self.depth_clip)
-        rel = torch.where(valid, rel, torch.full_like(rel, self.depth_background))
-        rel = _resize(rel[:, None], self.resolution, "nearest")  # nearest: no object/background blends
+        rel = torch.where(valid, rel, torch.full_like(rel, self.depth_background))[:, None]
         return torch.cat([x, rel], dim=1)
 
 

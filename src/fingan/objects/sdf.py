@@ -386,12 +386,14 @@ def sdf_cache_key(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings
 
 
 def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pitch: float,
-                    shape: tuple[int, int, int], band: float, max_pairs: int = 600_000):
-    """Exact unsigned distance (squared) and closest point for nodes near the surface.
+                    shape: tuple[int, int, int], band: float, max_pairs: int = 1_000_000):
+    """Exact unsigned squared distance and closest surface point for the nodes near the surface.
 
-    Returns best_d2 (N,) float64 (inf where no triangle's padded bbox covers the node) and
-    closest (N, 3) float64. Pairs (triangle, node in its padded bbox) are built with
-    repeat_interleave and processed in chunks of `max_pairs` to bound memory.
+    Every node within `band * pitch` of a triangle lies in that triangle's padded bounding box.
+    Triangles are grouped by bbox size so each group's (triangle, node) pairs are a dense
+    broadcast (no gathers); cheap plane-slab and bounding-sphere tests drop most pairs before
+    the exact closest-point test; a scatter-min reduces over triangles. Chunks of `max_pairs`
+    bound memory. Returns best_d2 (N,) float64 (inf where no candidate) and closest (N, 3).
     """
     n = np.array(shape)
     N = int(np.prod(n))
@@ -399,50 +401,47 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
     tri = verts[faces]                                           # (T, 3, 3)
     lo = np.clip(np.floor((tri.min(1) - r - origin) / pitch), 0, n - 1).astype(np.int64)
     hi = np.clip(np.ceil((tri.max(1) + r - origin) / pitch), 0, n - 1).astype(np.int64)
-    size = hi - lo + 1                                            # (T, 3)
-    counts = size.prod(1)
-    best = torch.full((N,), float("inf"), dtype=torch.float64)
-    closest = torch.zeros((N, 3), dtype=torch.float64)
-    tri_t = torch.from_numpy(tri)
+    size = hi - lo + 1                                            # (T, 3) nodes per axis
     cen = tri.mean(1)
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-    cen_t, nrm_t = torch.from_numpy(cen), torch.from_numpy(nrm)
-    rad_t = torch.from_numpy(np.linalg.norm(tri - cen[:, None], axis=-1).max(1))
-    lo_t, size_t = torch.from_numpy(lo), torch.from_numpy(size)
-    origin_t = torch.from_numpy(origin)
+    rad = np.linalg.norm(tri - cen[:, None], axis=-1).max(1)
+
+    best = torch.full((N,), float("inf"), dtype=torch.float64)
+    closest = torch.zeros((N, 3), dtype=torch.float64)
     strides = torch.tensor([shape[1] * shape[2], shape[2], 1], dtype=torch.long)
-    # Chunk boundaries over triangles by cumulative pair count.
-    cum = np.cumsum(counts)
-    starts = [0]
-    while starts[-1] < len(counts):
-        s0 = starts[-1]
-        base = cum[s0 - 1] if s0 > 0 else 0
-        s1 = int(np.searchsorted(cum, base + max_pairs, side="right"))
-        starts.append(max(s1, s0 + 1))
-    for s0, s1 in zip(starts[:-1], starts[1:]):
-        cnt = torch.from_numpy(counts[s0:s1])
-        tid = torch.repeat_interleave(torch.arange(s0, s1), cnt)
-        first = torch.cumsum(cnt, 0) - cnt
-        local = torch.arange(int(cnt.sum())) - torch.repeat_interleave(first, cnt)
-        sz = size_t[tid]
-        iz = local % sz[:, 2]
-        iy = (local // sz[:, 2]) % sz[:, 1]
-        ix = local // (sz[:, 2] * sz[:, 1])
-        ijk = lo_t[tid] + torch.stack([ix, iy, iz], -1)
-        p = origin_t + pitch * ijk.to(torch.float64)
-        # Cheap rejections before the exact test: plane slab and bounding sphere of radius r.
-        keep = ((p - cen_t[tid]) * nrm_t[tid]).sum(-1).abs() <= r
-        keep &= ((p - cen_t[tid]) ** 2).sum(-1) <= (rad_t[tid] + r) ** 2
-        tid, ijk, p = tid[keep], ijk[keep], p[keep]
-        t3 = tri_t[tid]
-        q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
-        d2 = ((p - q) ** 2).sum(-1)
-        flat = (ijk * strides).sum(-1)
-        best.scatter_reduce_(0, flat, d2, reduce="amin")
-        # The chunk that sets the final minimum writes its closest point (later, larger d2 don't).
-        win = d2 <= best[flat]
-        closest[flat[win]] = q[win]
+    tri_t, lo_t = torch.from_numpy(tri), torch.from_numpy(lo)
+    cen_t, nrm_t, rad_t = torch.from_numpy(cen), torch.from_numpy(nrm), torch.from_numpy(rad)
+    origin_t = torch.from_numpy(np.asarray(origin, dtype=np.float64))
+    keys, inv = np.unique(size, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    order = np.argsort(inv, kind="stable")
+    edges = np.searchsorted(inv[order], np.arange(len(keys) + 1))
+    for g, sz in enumerate(keys):
+        ids = torch.from_numpy(order[edges[g]:edges[g + 1]])
+        off = torch.from_numpy(np.stack(np.meshgrid(*[np.arange(k) for k in sz], indexing="ij"),
+                                        -1).reshape(-1, 3))
+        off_m = off.to(torch.float64) * pitch
+        step = max(1, max_pairs // len(off))
+        for s0 in range(0, len(ids), step):
+            tid = ids[s0:s0 + step]
+            rel = (origin_t + pitch * lo_t[tid].to(torch.float64) - cen_t[tid])[:, None, :] + off_m
+            keep = ((rel * nrm_t[tid][:, None, :]).sum(-1).abs() <= r)
+            keep &= (rel * rel).sum(-1) <= ((rad_t[tid] + r) ** 2)[:, None]
+            ti, ki = keep.nonzero(as_tuple=True)
+            if len(ti) == 0:
+                continue
+            tt = tid[ti]
+            ijk = lo_t[tt] + off[ki]
+            p = origin_t + pitch * ijk.to(torch.float64)
+            t3 = tri_t[tt]
+            q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
+            d2 = ((p - q) ** 2).sum(-1)
+            flat = (ijk * strides).sum(-1)
+            best.scatter_reduce_(0, flat, d2, reduce="amin")
+            # The chunk that sets the final minimum writes its closest point (later, larger d2 don't).
+            win = d2 <= best[flat]
+            closest[flat[win]] = q[win]
     return best.numpy(), closest.numpy()
 
 

@@ -26,9 +26,9 @@ alignment of the contact normal with it.
   at ``s``.  The hull epsilon is computed here (``backend="planner"``, scipy qhull per chain,
   only for chains with enough active contacts), or, with ``backend="grasp"``, by
   ``fingan.grasp.quality.epsilon_quality_batch`` imported at call time (unscaled cones at the
-  active contacts: that function knows nothing of GraspIt's scaling; expected call:
-  ``epsilon_quality_batch(points (B,C,3), normals (B,C,3) outward, mask=(B,C) bool,
-  friction=, torque_radius=, center=, cone_edges=) -> (B,)``).
+  active contacts: that function knows nothing of GraspIt's scaling; called as
+  ``epsilon_quality_batch(points (B,C,3), normals (B,C,3) outward, mask=(B,C) bool, friction=,
+  torque_radius=, center=, cone_edges=, n_jobs=1, compute_volume=False) -> (eps (B,), vol)``).
 - Collision (GraspIt rejects colliding states as illegal): points of the hand (its surface
   samples, or the virtual contacts) deeper than ``tolerance`` inside the object make the state
   illegal and add ``energy + depth_weight * depth_mm`` to the total, so an illegal state is
@@ -205,9 +205,14 @@ def _grasp_epsilon_batch(points: Tensor, outward_normals: Tensor, mask: Tensor, 
     except (ImportError, AttributeError) as exc:
         raise RuntimeError("potential quality backend 'grasp' needs fingan.grasp.quality.epsilon_quality_batch "
                            "(issue 3); use baseline.potential_quality.backend=planner until it exists") from exc
-    eps = fn(points, outward_normals, mask=mask, friction=friction, torque_radius=torque_radius,
-             center=center, cone_edges=cone_edges)
-    eps = torch.as_tensor(eps, dtype=torch.float64, device=points.device)
+    kwargs = dict(mask=mask, friction=friction, torque_radius=torque_radius, center=center, cone_edges=cone_edges)
+    try:  # the grasp module's batch returns (epsilon, volume); serial and epsilon-only is what pays here
+        eps = fn(points.detach().cpu(), outward_normals.detach().cpu(), n_jobs=1, compute_volume=False, **kwargs)
+    except TypeError:
+        eps = fn(points, outward_normals, **kwargs)
+    if isinstance(eps, tuple):
+        eps = eps[0]
+    eps = torch.as_tensor(np.asarray(eps), dtype=torch.float64, device=points.device)
     # GraspIt's convention for this energy: -1 for anything that is not force-closure.
     return torch.where(eps > 0, eps, torch.full_like(eps, -1.0))
 

@@ -18,6 +18,15 @@ TOPK_METRICS = ["epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts
 OBJECT_METRICS = TOPK_METRICS + ["time_s"]
 
 
+def _normalized(df: pd.DataFrame) -> pd.DataFrame:
+    """Fill optional columns (split, variant, run, ...) unless the frame came through load_frame already."""
+    if {"run", "variant", "split", "rank"} <= set(df.columns):
+        return df
+    from .inputs import load_frame
+
+    return load_frame(df)
+
+
 def dataset_labels(df: pd.DataFrame) -> dict[tuple[str, str], str]:
     """(dataset, split) -> column label: the dataset name, with ':split' only when a dataset has several."""
     pairs = sorted(set(zip(df["dataset"], df["split"])))
@@ -34,6 +43,7 @@ def select_top_k(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon") ->
     row order, so the choice is deterministic. Adds `topk_rank` (0 = best)."""
     if top_k < 1:
         raise ValueError(f"report.top_k must be >= 1, got {top_k}")
+    df = _normalized(df)
     if rank_by not in df.columns:
         raise ValueError(f"report.rank_by={rank_by!r} is not a results column; use epsilon or legacy_epsilon")
     work = df.assign(_row=np.arange(len(df)), _score=-df[rank_by].astype(float))
@@ -49,6 +59,7 @@ def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon"
     `n_grasps`, `n_runs` (runs averaged, e.g. seeds) and `label` (the dataset's column label).
 
     force_closure_rate = fraction of the top-k grasps with ε > 0. Sorted by KEY."""
+    df = _normalized(df)
     top = select_top_k(df, top_k, rank_by)
     top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float))
     per_run = top.groupby(["run", *KEY], sort=True).agg(

@@ -8,6 +8,7 @@ sides. LaTeX uses booktabs rules and escapes the few Unicode symbols the tables 
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -197,8 +198,9 @@ def table1(per_obj: pd.DataFrame, tests: list[PairedTest], *, metrics: list[str]
     table.notes.append(f"Per object: mean of its {top_k} best grasps by ε over all views (time: mean over views). "
                        "Cells: mean ± sample std (ddof = 1) over objects; best per dataset and row in bold "
                        "(higher ε, legacy ε and force-closure rate; lower interpenetration and time).")
-    table.notes.append(f"p: one-sided paired Wilcoxon signed-rank over objects, {treatment} vs {baseline}; "
-                       "see the statistics table for the method, BH q-values and decisions.")
+    if any(with_p for _, _, with_p in blocks):
+        table.notes.append(f"p: one-sided paired Wilcoxon signed-rank over objects, {treatment} vs {baseline}; "
+                           "see the statistics table for the method, BH q-values and decisions.")
     return table
 
 
@@ -312,7 +314,8 @@ def stats_table(tests: list[PairedTest], *, alpha: float, zero_method: str, full
 # ----------------------------------------------------------------------------- rendering
 
 _LATEX_SUBS = [("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("$", r"\$"), ("#", r"\#"), ("_", r"\_"),
-               ("{", r"\{"), ("}", r"\}"), ("~", r"\textasciitilde{}"), ("^", r"\textasciicircum{}")]
+               ("{", r"\{"), ("}", r"\}"), ("~", r"\textasciitilde{}"), ("^", r"\textasciicircum{}"),
+               ("|", r"\textbar{}")]
 _LATEX_UNICODE = {"±": r"$\pm$", "ε": r"$\epsilon$", "μ": r"$\mu$", "α": r"$\alpha$", "³": r"$^3$", "–": "--",
                   "—": "---", "≤": r"$\le$", "−": "$-$", ">": r"$>$", "<": r"$<$", "×": r"$\times$"}
 
@@ -331,6 +334,18 @@ def latex_escape(text: str) -> str:
     return "".join(out)
 
 
+_NUMERIC = re.compile(r"^(\*\*)?[-+\d.\[(]")
+
+
+def column_alignment(table: Table) -> list[str]:
+    """'l' for the first and any text column, 'r' for columns whose cells all look like numbers."""
+    out = ["l"]
+    for j in range(1, len(table.columns)):
+        texts = [r[j].text for r in table.rows if r[j].text != DASH]
+        out.append("r" if texts and all(_NUMERIC.match(t) for t in texts) else "l")
+    return out
+
+
 def _md_escape(text: str) -> str:
     return text.replace("|", r"\|")
 
@@ -343,7 +358,7 @@ def to_markdown(table: Table, heading_level: int = 3) -> str:
     groups = table._column_groups()
     header = [(f"{g} · {c}" if g else c) for g, c in zip(groups, table.columns)]
     lines.append("| " + " | ".join(_md_escape(h) for h in header) + " |")
-    lines.append("|" + "|".join([":---"] + ["---:"] * (len(header) - 1)) + "|")
+    lines.append("|" + "|".join(":---" if a == "l" else "---:" for a in column_alignment(table)) + "|")
     for row in table.rows:
         texts = [(f"**{c.text}**" if c.bold else c.text) for c in row]
         lines.append("| " + " | ".join(_md_escape(t) for t in texts) + " |")
@@ -359,9 +374,8 @@ def to_latex(table: Table) -> str:
     cap = latex_escape(table.title)
     if table.empty:
         return f"% {cap}\n% {latex_escape(table.empty)}\n"
-    ncol = len(table.columns)
     lines = [r"\begin{table}[t]", r"\centering", r"\small", f"\\caption{{{cap}}}", f"\\label{{tab:{table.key}}}",
-             r"\begin{tabular}{l" + "r" * (ncol - 1) + "}", r"\toprule"]
+             r"\begin{tabular}{" + "".join(column_alignment(table)) + "}", r"\toprule"]
     if table.groups and any(g for g, _ in table.groups):
         cells, rules, start = [], [], 1
         for name, span in table.groups:

@@ -1,0 +1,235 @@
+"""Mesh loading, unit handling and repair into a watertight, outward-wound mesh in metres.
+
+Repair ladder (the method taken is recorded in `RepairReport.method`):
+1. `merge`     merge vertices by position only (UV seams split vertices in textured OBJs);
+2. `clean`     drop zero-area faces and cancel duplicated faces (a face and its reversed twin
+               form a zero-volume fin, as in several YCB scans), drop unreferenced vertices;
+3. `fill_holes` trimesh's hole filling for small boundary loops;
+4. `voxel_remesh` the documented fallback for what is still not watertight (non-manifold edges,
+               large holes, self-overlaps): voxelise the surface at `remesh_pitch`, fill the
+               enclosed cells, and extract the 0-level set of the (smoothed) signed distance of
+               that solid with manifold3d's marching tetrahedra -> a manifold mesh. It closes
+               gaps up to about a voxel and rounds details finer than a voxel.
+Every successful path ends with consistent outward winding (`fix_normals`, positive volume).
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+# Largest plausible object extent in metres; above it `units: auto` assumes millimetres.
+AUTO_MM_THRESHOLD = 2.0
+MIN_VOLUME = 1e-9  # m^3 (1 mm^3): anything smaller is "zero volume"
+
+
+class ObjectLoadError(Exception):
+    """An object that cannot be used (unreadable, NaN vertices, zero volume, not repairable)."""
+
+
+@dataclass
+class RepairReport:
+    """What repair did. watertight_before: after the position merge, before any repair."""
+
+    method: str = "merge"
+    watertight_before: bool = False
+    watertight_after: bool = False
+    steps: list[str] = field(default_factory=list)
+    removed_faces: int = 0
+
+
+def read_mesh_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) float64 and faces (F, 3) int64 of a mesh file, as stored (no processing).
+
+    Multi-part files (scenes) are concatenated. Raises ObjectLoadError for unreadable/empty files.
+    """
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise ObjectLoadError(f"mesh file not found: {path}")
+    if path.stat().st_size == 0:
+        raise ObjectLoadError(f"empty mesh file: {path}")
+    try:
+        # process=False: keep the file's vertices; we merge by position ourselves (ignoring UVs).
+        loaded = trimesh.load(str(path), process=False, force="mesh", skip_materials=True)
+    except Exception as exc:
+        raise ObjectLoadError(f"unreadable mesh file {path}: {type(exc).__name__}: {exc}") from exc
+    vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
+    if len(vertices) == 0 or len(faces) == 0:
+        raise ObjectLoadError(f"mesh file has no triangles: {path}")
+    return vertices.reshape(-1, 3), faces.reshape(-1, 3)
+
+
+def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str) -> tuple[float, str]:
+    """The factor that brings `vertices * scale` to metres, and the unit it assumed.
+
+    units: "m", "mm" or "auto" (auto: a max extent above AUTO_MM_THRESHOLD metres means
+    millimetres, with a warning). Declared "m" with an implausible size warns instead of
+    silently producing a 100 m object.
+    """
+    ext = float((vertices.max(0) - vertices.min(0)).max()) * scale
+    units = str(units).lower()
+    if units == "mm":
+        return scale * 1e-3, "mm"
+    if units == "m":
+        if ext > AUTO_MM_THRESHOLD:
+            warnings.warn(f"{label}: declared units 'm' but the mesh spans {ext:.1f} m; "
+                          f"set units=mm (or units=auto) if it is in millimetres")
+        return scale, "m"
+    if units == "auto":
+        if ext > AUTO_MM_THRESHOLD:
+            warnings.warn(f"{label}: max extent {ext:.1f} > {AUTO_MM_THRESHOLD} m, assuming "
+                          f"millimetres (declare units=mm or units=m to silence this)")
+            return scale * 1e-3, "mm"
+        return scale, "m"
+    raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+
+
+def merge_by_position(vertices: np.ndarray, faces: np.ndarray):
+    """A trimesh whose vertices are merged by position only (UV/normal splits ignored)."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    # No visuals are attached, so this merges purely on (rounded) position.
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    return mesh
+
+
+def _clean(mesh) -> int:
+    """Drop degenerate faces, cancel face/reversed-face fins, dedupe; return faces removed."""
+    from trimesh.grouping import group_rows
+
+    n0 = len(mesh.faces)
+    mesh.update_faces(mesh.nondegenerate_faces())
+    faces = mesh.faces
+    groups = group_rows(np.sort(faces, axis=1), require_count=None)
+    drop = np.zeros(len(faces), dtype=bool)
+    for g in groups:
+        if len(g) < 2:
+            continue
+        # Orientation relative to the first face: an even permutation keeps the winding.
+        ref = faces[g[0]]
+        same = np.array([_same_winding(ref, faces[i]) for i in g])
+        net = int(same.sum()) - int((~same).sum())
+        drop[g] = True
+        if net > 0:            # keep one face with the majority winding
+            drop[g[np.flatnonzero(same)[0]]] = False
+        elif net < 0:
+            drop[g[np.flatnonzero(~same)[0]]] = False
+    if drop.any():
+        mesh.update_faces(~drop)
+    mesh.remove_unreferenced_vertices()
+    return n0 - len(mesh.faces)
+
+
+def _same_winding(a: np.ndarray, b: np.ndarray) -> bool:
+    k = int(np.flatnonzero(b == a[0])[0])
+    return bool(b[(k + 1) % 3] == a[1])
+
+
+def _ok(mesh) -> bool:
+    return bool(mesh.is_watertight and mesh.is_winding_consistent)
+
+
+def voxel_remesh(mesh, pitch: float):
+    """Watertight manifold approximation of any triangle soup (see module docstring)."""
+    import manifold3d
+    import trimesh
+    from scipy import ndimage
+
+    vox = mesh.voxelized(pitch)  # surface voxels (subdivision-based)
+    surf = np.pad(vox.matrix, 3)
+    # Close one-voxel gaps, fill enclosed cells, then undo the dilation.
+    solid = ndimage.binary_fill_holes(ndimage.binary_dilation(surf, iterations=1))
+    solid = ndimage.binary_erosion(solid, iterations=1, border_value=0) | surf
+    if solid.sum() == 0:
+        raise ObjectLoadError("voxel remesh produced an empty solid")
+    sdf = ndimage.distance_transform_edt(solid) - ndimage.distance_transform_edt(~solid)
+    sdf = ndimage.gaussian_filter(sdf.astype(np.float64), 0.7)  # positive inside (manifold3d)
+    # Voxel (i, j, k) centre in the mesh frame (trimesh's transform maps indices -> points).
+    tf = np.asarray(vox.transform)
+    origin = tf[:3, 3] - 3 * pitch
+    shape = np.array(sdf.shape)
+    flat = sdf.ravel().tolist()
+    sy, sz = int(shape[1] * shape[2]), int(shape[2])
+    nx1, ny1, nz1 = (shape - 1).tolist()
+    ox, oy, oz = origin.tolist()
+    inv = 1.0 / pitch
+
+    def f(x: float, y: float, z: float) -> float:  # trilinear lookup, called from C++
+        u, v, w = (x - ox) * inv, (y - oy) * inv, (z - oz) * inv
+        if u < 0 or v < 0 or w < 0 or u > nx1 or v > ny1 or w > nz1:
+            return -1.0
+        i, j, k = min(int(u), nx1 - 1), min(int(v), ny1 - 1), min(int(w), nz1 - 1)
+        a, b, c = u - i, v - j, w - k
+        o = i * sy + j * sz + k
+        c00 = flat[o] * (1 - c) + flat[o + 1] * c
+        c01 = flat[o + sz] * (1 - c) + flat[o + sz + 1] * c
+        c10 = flat[o + sy] * (1 - c) + flat[o + sy + 1] * c
+        c11 = flat[o + sy + sz] * (1 - c) + flat[o + sy + sz + 1] * c
+        return (c00 * (1 - b) + c01 * b) * (1 - a) + (c10 * (1 - b) + c11 * b) * a
+
+    lo = origin
+    hi = origin + pitch * (shape - 1)
+    man = manifold3d.Manifold.level_set(f, [*lo.tolist(), *hi.tolist()], pitch)
+    out = man.to_mesh()
+    verts = np.asarray(out.vert_properties)[:, :3].astype(np.float64)
+    faces = np.asarray(out.tri_verts).astype(np.int64)
+    if len(faces) == 0:
+        raise ObjectLoadError("voxel remesh produced no triangles")
+    result = trimesh.Trimesh(verts, faces, process=True)
+    return result
+
+
+def make_watertight(vertices: np.ndarray, faces: np.ndarray, *, remesh_pitch: float = 0.002,
+                    allow_remesh: bool = True, label: str = ""):
+    """(mesh, RepairReport): a watertight, outward-wound trimesh from raw arrays (metres).
+
+    Raises ObjectLoadError when nothing in the repair ladder yields a closed mesh.
+    """
+    import trimesh
+
+    mesh = merge_by_position(vertices, faces)
+    rep = RepairReport(watertight_before=bool(mesh.is_watertight))
+    if not _ok(mesh):
+        removed = _clean(mesh)
+        rep.removed_faces += removed
+        if removed:
+            rep.steps.append(f"clean(-{removed} faces)")
+            rep.method = "clean"
+    if not _ok(mesh) and len(mesh.faces):
+        trimesh.repair.fill_holes(mesh)
+        rep.steps.append("fill_holes")
+        if mesh.is_watertight:
+            rep.method = "fill_holes"
+    if mesh.is_watertight:
+        trimesh.repair.fix_normals(mesh)
+        if not mesh.is_winding_consistent:
+            trimesh.repair.fix_winding(mesh)
+    if not _ok(mesh):
+        if not allow_remesh:
+            raise ObjectLoadError(f"{label}: not watertight after merge/clean/fill_holes "
+                                  f"and voxel remeshing is disabled")
+        try:
+            mesh = voxel_remesh(merge_by_position(vertices, faces), remesh_pitch)
+        except ObjectLoadError:
+            raise
+        except Exception as exc:
+            raise ObjectLoadError(f"{label}: voxel remesh failed: {type(exc).__name__}: {exc}") from exc
+        trimesh.repair.fix_normals(mesh)
+        rep.method = "voxel_remesh"
+        rep.steps.append(f"voxel_remesh(pitch={remesh_pitch})")
+        if not _ok(mesh):
+            raise ObjectLoadError(f"{label}: could not be made watertight (voxel remesh not closed)")
+    if mesh.volume < 0:  # fix_normals orients outward for closed meshes; guard anyway
+        mesh.invert()
+    rep.watertight_after = bool(mesh.is_watertight)
+    return mesh, rep
