@@ -34,7 +34,11 @@ def _time(fn, repeats=REPEATS, warmup=3) -> dict:
 
 def main() -> dict:
     rows = []
-    for name, dtype in (("bh280", torch.float32), ("bh280", torch.float64)):
+    default_threads = torch.get_num_threads()
+    # Both thread counts: on a shared 2-core machine one thread is often faster (no oversubscription).
+    for threads, name, dtype in ((1, "bh280", torch.float32), (default_threads, "bh280", torch.float32),
+                                 (1, "bh280", torch.float64)):
+        torch.set_num_threads(threads)
         hand = load_hand(name, dtype=dtype)
         gen = torch.Generator().manual_seed(0)
         t = torch.randn(B, 3, generator=gen, dtype=dtype) * 0.1
@@ -66,15 +70,16 @@ def main() -> dict:
         for label, fn in (("fk", fk), ("fk+surface", fk_surface), ("fk+surface fwd+bwd", fk_surface_grad),
                           ("fk+interior", interior)):
             res = _time(fn)
-            rows.append({"hand": name, "dtype": str(dtype).replace("torch.", ""), "op": label, "batch": B,
+            rows.append({"hand": name, "threads": threads, "dtype": str(dtype).replace("torch.", ""), "op": label, "batch": B,
                          "surface_points": len(hand.surface_area), "interior_points": len(hand.interior_volume),
                          **res})
-    print(f"{'hand':8} {'dtype':8} {'op':22} {'B':>5} {'N':>5} {'M':>5} {'median ms':>10} {'min ms':>8}")
+    torch.set_num_threads(default_threads)
+    print(f"{'hand':8} {'thr':>3} {'dtype':8} {'op':22} {'B':>5} {'N':>5} {'M':>5} {'median ms':>10} {'min ms':>8}")
     for row in rows:
-        print(f"{row['hand']:8} {row['dtype']:8} {row['op']:22} {row['batch']:5d} {row['surface_points']:5d} "
+        print(f"{row['hand']:8} {row['threads']:3d} {row['dtype']:8} {row['op']:22} {row['batch']:5d} {row['surface_points']:5d} "
               f"{row['interior_points']:5d} {row['median_ms']:10.2f} {row['min_ms']:8.2f}")
     out = {"benchmark": "hand", "target": "fk+surface float32 no_grad <= 20 ms for 1000 hands",
-           "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(), "machine": platform.processor(),
+           "torch_threads_default": default_threads, "cpu_count": os.cpu_count(), "machine": platform.processor(),
            "torch": torch.__version__, "rows": rows}
     path = Path(__file__).resolve().parent / "results" / "hand.json"
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -62,6 +62,8 @@ def main() -> dict:
     rows["auto (n_jobs=None), eps+volume"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, **kw))
     rows["serial, eps only"], (e_o, _) = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, compute_volume=False, **kw))
     rows["2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, compute_volume=False, **kw))
+    kw4 = dict(kw, cone_edges=4)
+    rows["serial, eps+volume, 4-edge cones (not GraspIt)"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, **kw4))
     assert np.allclose(e_s, e_p, atol=1e-9) and np.allclose(v_s, v_p, rtol=1e-7) and np.allclose(e_s, e_o, atol=1e-9)
 
     # half the grasps one-sided (contacts within 30 deg of one pole: never force-closure),
@@ -95,9 +97,9 @@ def main() -> dict:
 
     print(f"{args.n} grasps, contacts {counts.min()}-{counts.max()} (mean {counts.mean():.1f}), mu=0.5, 8 edges; "
           f"force-closure {np.mean(e_s > 0):.0%}, cpus={os.cpu_count()}")
-    print(f"{'case':45s} {'seconds':>9s} {'ms/grasp':>9s}")
+    print(f"{'case':48s} {'seconds':>9s} {'ms/grasp':>9s}")
     for k, v in rows.items():
-        print(f"{k:45s} {v:9.3f} {1e3 * v / args.n:9.3f}")
+        print(f"{k:48s} {v:9.3f} {1e3 * v / args.n:9.3f}")
     print("single hull, ms by contact count: " + ", ".join(f"C={c}: {t:.2f}" for c, t in per_c.items()))
 
     result = {

@@ -284,3 +284,14 @@ def test_bad_config_errors_name_the_problem():
     cfg.urdf = "missing/hand.urdf"
     with pytest.raises(FileNotFoundError, match="missing/hand.urdf"):
         load_hand(cfg)
+
+
+def test_hand_picture_is_written(hand, tmp_path):
+    from fingan.hand import save_hand_picture
+
+    out = save_hand_picture(hand, tmp_path / "hand.png", configs=[("closed", [0.5, 1.6, 1.6, 1.6, 0.8, 0.8, 0.8])],
+                            dpi=40)
+    from PIL import Image
+
+    img = np.asarray(Image.open(out).convert("L"))
+    assert img.shape[0] > 50 and img.std() > 5  # an actual drawing, not a blank canvas

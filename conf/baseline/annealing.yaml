@@ -14,6 +14,7 @@ err_adj: 1.0e-6
 nbr_adj: 1.0
 neighbour_t0: null      # null = t0, as GraspIt; 1.0 = normalised neighbour temperature (smaller steps)
 n_chains: 64
+torch_threads: 1        # intra-op threads during a run (small batches; null = leave torch's setting)
 search: eigengrasp      # eigengrasp (spread + flexion amplitudes) | full (7 joints)
 energy: potential_quality  # potential_quality | hand_contacts
 max_jump:

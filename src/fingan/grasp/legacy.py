@@ -23,6 +23,11 @@ import torch
 __all__ = ["legacy_epsilon", "legacy_epsilon_batch", "min_norm_point"]
 
 
+def _dot(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    # explicit components: torch reductions over a trailing size-3 dim are several times slower
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
 def min_norm_point(points: Any) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-norm point of conv(points), exactly (active-set NNLS, Lawson–Hanson).
 
@@ -99,7 +104,7 @@ def legacy_epsilon_batch(normals: torch.Tensor, mask: torch.Tensor | None = None
 
     def consider(x: torch.Tensor, ok: torch.Tensor) -> None:  # x (B, S, 3), ok (B, S)
         nonlocal best, best_x
-        d2 = torch.where(ok, (x * x).sum(-1), inf)
+        d2 = torch.where(ok, _dot(x, x), inf)
         v, j = d2.min(1)
         better = v < best
         best = torch.where(better, v, best)
@@ -112,26 +117,27 @@ def legacy_epsilon_batch(normals: torch.Tensor, mask: torch.Tensor | None = None
         ij = torch.tensor(list(combinations(range(C), 2)), device=dev)
         a, b = N[:, ij[:, 0]], N[:, ij[:, 1]]
         ab = b - a
-        den = (ab * ab).sum(-1)
-        t = (-(a * ab).sum(-1) / den.clamp_min(1e-300)).clamp(0.0, 1.0)
+        den = _dot(ab, ab)
+        t = (-_dot(a, ab) / den.clamp_min(1e-300)).clamp(0.0, 1.0)
         ok = valid[:, ij[:, 0]] & valid[:, ij[:, 1]] & (den > 1e-24)
         consider(a + t[..., None] * ab, ok)
-    # triangles: projection onto the plane, kept when its barycentric weights are >= 0
+    # triangles: projection x = a + s e1 + t e2 of the origin onto the plane (2x2 normal
+    # equations), kept when s, t >= 0 and s + t <= 1 (inside the triangle)
     if C >= 3:
         ijk = torch.tensor(list(combinations(range(C), 3)), device=dev)
-        a, b, c = N[:, ijk[:, 0]], N[:, ijk[:, 1]], N[:, ijk[:, 2]]
-        nvec = torch.linalg.cross(b - a, c - a)
-        n2 = (nvec * nvec).sum(-1)
-        x = nvec * ((a * nvec).sum(-1) / n2.clamp_min(1e-300))[..., None]
-        # barycentric weights from sub-triangle areas (signed along nvec)
-        wa = (torch.linalg.cross(b - x, c - x) * nvec).sum(-1)
-        wb = (torch.linalg.cross(c - x, a - x) * nvec).sum(-1)
-        wc = (torch.linalg.cross(a - x, b - x) * nvec).sum(-1)
-        inside = (wa >= -tol * n2) & (wb >= -tol * n2) & (wc >= -tol * n2)
-        ok = valid[:, ijk[:, 0]] & valid[:, ijk[:, 1]] & valid[:, ijk[:, 2]] & (n2 > 1e-24) & inside
-        consider(x, ok)
+        a = N[:, ijk[:, 0]]
+        e1, e2 = N[:, ijk[:, 1]] - a, N[:, ijk[:, 2]] - a
+        g11, g12, g22 = _dot(e1, e1), _dot(e1, e2), _dot(e2, e2)
+        r1, r2 = -_dot(a, e1), -_dot(a, e2)
+        det = g11 * g22 - g12 * g12
+        dsafe = torch.where(det > 1e-24, det, torch.ones_like(det))
+        s = (g22 * r1 - g12 * r2) / dsafe
+        t = (g11 * r2 - g12 * r1) / dsafe
+        inside = (s >= -tol) & (t >= -tol) & (s + t <= 1 + tol)
+        ok = valid[:, ijk[:, 0]] & valid[:, ijk[:, 1]] & valid[:, ijk[:, 2]] & (det > 1e-24) & inside
+        consider(a + s[..., None] * e1 + t[..., None] * e2, ok)
     # optimality: x* is the min-norm point iff x* . n_k >= ||x*||^2 for every point n_k
-    proj = torch.where(valid, (N * best_x[:, None]).sum(-1), inf).min(1).values
+    proj = torch.where(valid, _dot(N, best_x[:, None]), inf).min(1).values
     optimal = proj >= best - tol
     out = torch.where(optimal & valid.any(1), best.clamp_min(0).sqrt(), out)
     return out

@@ -179,7 +179,9 @@ def voxel_remesh(mesh, pitch: float):
 
     lo = origin
     hi = origin + pitch * (shape - 1)
-    man = manifold3d.Manifold.level_set(f, [*lo.tolist(), *hi.tolist()], pitch)
+    # level 0.5 voxel: the surface voxels straddle the true surface, so the solid is ~half a
+    # voxel too fat; inset by that much.
+    man = manifold3d.Manifold.level_set(f, [*lo.tolist(), *hi.tolist()], pitch, level=0.5)
     out = man.to_mesh()
     verts = np.asarray(out.vert_properties)[:, :3].astype(np.float64)
     faces = np.asarray(out.tri_verts).astype(np.int64)

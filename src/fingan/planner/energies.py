@@ -51,6 +51,13 @@ Tensor = torch.Tensor
 # --------------------------------------------------------------------------- geometry helpers
 
 
+def object_center(obj) -> Tensor:
+    """obj.center_of_mass (numpy, list or torch on any device) -> (3,) float64 CPU tensor."""
+    c = obj.center_of_mass
+    c = c.detach().cpu() if isinstance(c, Tensor) else torch.as_tensor(np.asarray(c, dtype=np.float64))
+    return c.to(torch.float64).flatten()
+
+
 def contact_geometry(obj, points: Tensor, normals: Tensor) -> dict[str, Tensor]:
     """SDF at contacts points (B,V,3) with link normals (B,V,3) ->
     distance (B,V) m, gradient (B,V,3) unit, cos (B,V) alignment of n with -g, surface (B,V,3)."""
@@ -237,7 +244,7 @@ def potential_quality_energy(hand, obj, pose: Tensor, q: Tensor, *, friction: fl
     n_active = active.sum(-1)
     enough = n_active >= min_contacts
     B, V = active.shape
-    center = torch.as_tensor(np.asarray(obj.center_of_mass, dtype=np.float64), dtype=pts.dtype, device=pts.device)
+    center = object_center(obj).to(dtype=pts.dtype, device=pts.device)
     radius = float(obj.max_radius)
     gq = torch.full((B,), -1.0, dtype=torch.float64, device=pts.device)
     if bool(enough.any()):

@@ -15,16 +15,16 @@ re-evaluated in one batch, the per-iteration best energy and the wall time.
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
 import torch
 
 from ..geometry import pose_matrix, random_rotations
 from .annealing import BestUniqueKeeper, SearchSpace, SearchState, anneal
 from .eigengrasps import ORIGIN_DOF, dof_to_q, make_posture
-from .energies import make_energy
+from .energies import make_energy, object_center
 
 Tensor = torch.Tensor
 
@@ -90,20 +90,23 @@ def _limits(hand, dtype) -> tuple[Tensor, Tensor]:
 def palm_facing_poses(hand, center: Tensor, distance: float, rotations: Tensor) -> Tensor:
     """Poses (n,4,4) with the given rotations (n,3,3) whose approach direction points at ``center``
     (3,) and whose palm centre lies ``distance`` (m) from it (uses hand.approach_direction/palm_center)."""
-    zero = torch.zeros(rotations.shape[0], 3, dtype=rotations.dtype, device=rotations.device)
-    T0 = pose_matrix(zero, rotations)
-    a = hand.approach_direction(T0).to(rotations)
+    dev = getattr(hand, "device", rotations.device)
+    zero = torch.zeros(rotations.shape[0], 3, dtype=rotations.dtype, device=dev)
+    T0 = pose_matrix(zero, rotations.to(dev))
+    a = hand.approach_direction(T0).to(rotations.device)
     a = a / a.norm(dim=-1, keepdim=True)
-    p0 = hand.palm_center(T0).to(rotations)  # palm centre offset, rotated
+    p0 = hand.palm_center(T0).to(rotations.device)  # palm centre offset, rotated
     t = center.to(rotations)[None, :] - distance * a - p0
     return pose_matrix(t, rotations)
 
 
 def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, standoff: float = 0.05,
                    posture_init: str = "origin", initial_q: Tensor | None = None,
-                   initial_pose: Tensor | Callable | None = None, dtype=torch.float32) -> SearchState:
-    """n starting `SearchState` s (see module doc)."""
-    center = torch.as_tensor(np.asarray(obj.center_of_mass, dtype=np.float64), dtype=dtype)
+                   initial_pose: Tensor | Callable | None = None, dtype=torch.float32,
+                   device=None) -> SearchState:
+    """n starting `SearchState` s (see module doc), on ``device`` (default CPU).  Random numbers
+    are drawn on the CPU from ``generator`` so a seed gives the same states on every device."""
+    center = object_center(obj).to(dtype)
     if initial_pose is None:
         R = random_rotations(n, generator=generator, dtype=dtype)
         poses = palm_facing_poses(hand, center, float(obj.max_radius) + standoff, R)
@@ -128,7 +131,8 @@ def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, st
         x = posture.lower.to(dtype) + u * (posture.upper - posture.lower).to(dtype)
     else:
         raise ValueError(f"unknown init.posture {posture_init!r}: use 'origin' or 'random'")
-    return SearchState(poses[:, :3, 3].clone(), poses[:, :3, :3].clone(), x.clone())
+    return SearchState(poses[:, :3, 3].clone().to(device), poses[:, :3, :3].clone().to(device),
+                       x.clone().to(device))
 
 
 def build_search_space(hand, obj, cfg, dtype=torch.float32) -> SearchSpace:
@@ -138,9 +142,9 @@ def build_search_space(hand, obj, cfg, dtype=torch.float32) -> SearchSpace:
     posture = make_posture(str(_get(cfg, "search", "eigengrasp")), lo, hi,
                            eigengrasp_jump_fraction=float(_get(jumps, "eigengrasp_fraction", 0.25)),
                            joint_jump_fraction=float(_get(jumps, "joint_fraction", 0.5)), dtype=dtype)
-    center = np.asarray(obj.center_of_mass, dtype=np.float64)
+    center = object_center(obj)
     return SearchSpace(posture, translation_jump=float(_get(jumps, "translation", 0.1)),
-                       rotation_jump=float(_get(jumps, "rotation", 0.785398)), center=tuple(center),
+                       rotation_jump=float(_get(jumps, "rotation", 0.785398)), center=tuple(center.tolist()),
                        half_width=float(obj.max_radius) + float(_get(cfg, "translation_margin", 0.25)),
                        resample_rounds=int(_get(cfg, "resample_rounds", 10)))
 
@@ -155,6 +159,20 @@ def build_energy(hand, obj, cfg) -> Callable:
     return make_energy(name, hand, obj, **params)
 
 
+@contextmanager
+def torch_threads(n: int | None):
+    """Temporarily set torch's intra-op thread count (None/0: leave it)."""
+    if not n:
+        yield
+        return
+    old = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
 def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None = None,
                 initial_pose: Tensor | Callable | None = None) -> PlanResult:
     """Run the annealing planner of ``cfg_baseline`` (the `baseline=annealing` node) on one object.
@@ -162,8 +180,16 @@ def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None 
     hand: a `fingan.hand.HandModel` (virtual_contacts, approach_direction, palm_center,
     joint_lower/upper; surface_points when collision.points=surface); obj: a `GraspObject`
     (sdf.query, center_of_mass, max_radius).  Returns a `PlanResult`, candidates sorted by
-    energy (at most ``keep_best``).  Deterministic for ``seed``.
+    energy (at most ``keep_best``).  Deterministic for ``seed``.  ``torch_threads`` (default 1)
+    bounds torch's intra-op threads during the run: the per-iteration batches are small, and on a
+    busy 2-core machine extra threads cost more in synchronisation than they gain (measured: a
+    (16, 360) elementwise op 28 ms with 2 threads under load vs 10 us with 1).
     """
+    with torch_threads(_get(cfg_baseline, "torch_threads", None)):
+        return _plan(hand, obj, cfg_baseline, seed=seed, initial_q=initial_q, initial_pose=initial_pose)
+
+
+def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose) -> PlanResult:
     t_start = time.perf_counter()
     cfg = cfg_baseline
     dtype = torch.float32
@@ -175,7 +201,8 @@ def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None 
     state = initial_states(hand, obj, space.posture, n_chains, generator=gen,
                            standoff=float(_get(init, "standoff", 0.05)),
                            posture_init=str(_get(init, "posture", "origin")),
-                           initial_q=initial_q, initial_pose=initial_pose, dtype=dtype)
+                           initial_q=initial_q, initial_pose=initial_pose, dtype=dtype,
+                           device=getattr(hand, "device", None))
     uniq = _get(cfg, "unique", {})
     keeper = BestUniqueKeeper(int(_get(cfg, "keep_best", 360)),
                               translation=float(_get(uniq, "translation", 0.01)),

@@ -67,7 +67,7 @@ class SimSettings:
     """All knobs of `fingan.sim` (defaults = `conf/sim/lift_rotate.yaml`)."""
     protocol: str = "lift_rotate"
     time_step: float = 1.0 / 240.0
-    solver_iterations: int = 100
+    solver_iterations: int = 50
     gravity: float = 9.81
     # approach: the scene is turned so the approach points down (a top-down pick: the object hangs in the
     # fingers, the frame convention of the mesh does not matter); object_z: gravity along -z of the

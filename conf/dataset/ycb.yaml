@@ -1,0 +1,28 @@
+# YCB objects in the official layout: <root>/<id>_<name>/google_16k/textured.obj (or nontextured.*).
+# python -m fingan.objects dataset=ycb dataset.root=../shared/datasets/ycb
+name: ycb
+loader: ycb
+root: null                 # required: the YCB folder (relative to the repo root, or absolute)
+units: auto                # google_16k meshes are in metres; auto also catches a mm export
+scale: 1.0
+select: null               # optional name patterns kept before splitting
+max_objects: null          # cap on the chosen split (sorted by name)
+n_jobs: 1                  # joblib processes for building objects
+surface_samples: 2048      # S surface points with normals per object
+sample_seed: 0
+remesh_pitch: 0.002        # voxel size (m) of the voxel-remesh repair fallback
+allow_remesh: true
+cache: true
+cache_dir: null            # SDF cache; null = fingan.paths.cache_dir()/sdf
+sdf:
+  pitch: 0.002             # node spacing (m)
+  resolution: null         # nodes along the longest side; overrides pitch when set
+  margin: 0.04             # padding around the bounding box (m)
+  max_nodes: 4000000       # the pitch grows to stay under this
+  band: 1.5                # exact-distance band (voxels)
+  smooth_gradient: 0.0     # Gaussian sigma (voxels) on the gradient channels
+# Patterns over names ('!pat' excludes, '@split' / '!@split' refer to another split).
+# The paper trains on YCB and tests on unseen objects: 6 of the 36 held out here.
+splits:
+  unseen: [006_mustard_bottle, 011_banana, 025_mug, 037_scissors, 055_baseball, 072-b_toy_airplane]
+  train: ["*", "!@unseen"]

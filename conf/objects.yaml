@@ -1,0 +1,13 @@
+# python -m fingan.objects [dataset=ycb dataset.root=../shared/datasets/ycb] [split=unseen]
+# Loads every object of the dataset (repair, units, surface samples, SDF grid: cached on disk),
+# prints the table and writes manifest.csv + run.json to the run's output folder.
+defaults:
+  - dataset: random_urdfs
+  - _self_
+  - profile: default
+
+seed: 0
+split: null          # a key of dataset.splits (train / unseen), null = the whole dataset
+names: null          # explicit object names or patterns (override split and dataset.max_objects)
+progress: true       # tqdm bar over the objects
+output_dir: null     # manifest folder when called in process (fingan.runtime.output_dir)

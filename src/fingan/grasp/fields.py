@@ -1,0 +1,74 @@
+"""Distance fields the grasp analysis queries: one object, or one object per grasp of a batch.
+
+Both expose `query(points, batch_index)`: points (..., 3) metres in the object frame and the
+index (...,) long of the grasp each point belongs to; they return the signed distance (...)
+(negative inside) and its gradient (..., 3).  `batch_index` lets one call serve a training
+batch whose grasps are on different objects.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, Sequence
+
+import torch
+
+Tensor = torch.Tensor
+
+
+class DistanceField(Protocol):
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]: ...
+
+
+class SingleObjectField:
+    """Every grasp of the batch is on the same object (an `SDFGrid`)."""
+
+    def __init__(self, sdf):
+        self.sdf = sdf
+
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        return self.sdf.query(points)
+
+    def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
+        return self.sdf.query(points)[0]
+
+
+class MultiObjectField:
+    """Grasp b is on object `object_index[b]` of `grids` (a list of `SDFGrid`s).
+
+    Points are grouped by object, so the cost is one query per distinct object in the batch.
+    """
+
+    def __init__(self, grids: Sequence, object_index: Tensor):
+        self.grids = list(grids)
+        self.object_index = object_index.long()
+
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        if batch_index is None:
+            raise ValueError("MultiObjectField.query needs batch_index (which grasp each point belongs to)")
+        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])]
+        flat_p = points.reshape(-1, 3)
+        flat_o = obj.reshape(-1)
+        dist = flat_p.new_empty(flat_p.shape[0])
+        grad = flat_p.new_empty(flat_p.shape)
+        parts_d, parts_g, parts_i = [], [], []
+        for o in torch.unique(flat_o).tolist():
+            idx = (flat_o == o).nonzero().squeeze(-1)
+            d, g = self.grids[o].query(flat_p[idx])
+            parts_d.append(d), parts_g.append(g), parts_i.append(idx)
+        if parts_i:
+            idx = torch.cat(parts_i)
+            # index_put keeps autograd through the per-object queries (training losses need it).
+            dist = dist.index_put((idx,), torch.cat(parts_d))
+            grad = grad.index_put((idx,), torch.cat(parts_g))
+        return dist.reshape(points.shape[:-1]), grad.reshape(points.shape)
+
+    def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
+        return self.query(points, batch_index)[0]
+
+
+def as_field(obj_or_field) -> DistanceField:
+    """A GraspObject, an SDFGrid or a field -> a field."""
+    if hasattr(obj_or_field, "query") and hasattr(obj_or_field, "distance") and not hasattr(obj_or_field, "packed"):
+        return obj_or_field
+    sdf = getattr(obj_or_field, "sdf", obj_or_field)
+    return SingleObjectField(sdf)

@@ -1,0 +1,162 @@
+"""`GraspObject` and `load_object`: one object as every later stage sees it."""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .mesh import MIN_VOLUME, ObjectLoadError, make_watertight, read_mesh_arrays, resolve_units
+from .sdf import SDFGrid, SDFSettings, get_sdf
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class GraspObject:
+    """An object ready for grasping, everything in metres in the object (mesh) frame.
+
+    name, dataset, path (source file or a `primitives://` id); mesh: watertight trimesh;
+    center_of_mass (3,) float32 torch (uniform density); max_radius: largest COM-to-vertex
+    distance (m); volume (m^3); surface_points / surface_normals (S, 3) float32 torch, uniform
+    area samples with outward face normals; sdf: SDFGrid; info: units, scale, extents, repair.
+    """
+
+    name: str
+    dataset: str
+    path: str
+    mesh: Any
+    center_of_mass: torch.Tensor
+    max_radius: float
+    volume: float
+    surface_points: torch.Tensor
+    surface_normals: torch.Tensor
+    sdf: SDFGrid
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def extents(self) -> np.ndarray:
+        """(3,) bounding-box size, metres."""
+        return np.asarray(self.mesh.extents, dtype=np.float64)
+
+    def signed_distance(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`self.sdf.query(points)`: (distance (...), gradient (..., 3)), negative inside."""
+        return self.sdf.query(points)
+
+    def to(self, device: str | torch.device) -> "GraspObject":
+        """Move the torch fields (and warm the SDF tensors) to `device`, in place; returns self."""
+        self.center_of_mass = self.center_of_mass.to(device)
+        self.surface_points = self.surface_points.to(device)
+        self.surface_normals = self.surface_normals.to(device)
+        self.sdf.to(device)
+        return self
+
+    def __repr__(self) -> str:
+        ext = np.round(self.extents, 3).tolist()
+        return (f"GraspObject({self.dataset}/{self.name}, extents={ext} m, "
+                f"faces={len(self.mesh.faces)}, repair={self.info.get('repair_method')})")
+
+
+def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset: str = "custom",
+                 path: str = "", units: str = "auto", scale: float = 1.0,
+                 sdf: SDFSettings | dict | None = None, surface_samples: int = 2048,
+                 sample_seed: int = 0, cache: bool = True, cache_dir: str | os.PathLike | None = None,
+                 remesh_pitch: float = 0.002, allow_remesh: bool = True) -> GraspObject:
+    """A GraspObject from raw vertex/face arrays (any units; see `load_object`)."""
+    import trimesh
+
+    label = path or name
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) == 0 or len(faces) == 0:
+        raise ObjectLoadError(f"{label}: no vertices or faces")
+    if not np.isfinite(vertices).all():
+        bad = int((~np.isfinite(vertices)).any(1).sum())
+        raise ObjectLoadError(f"{label}: {bad} vertices are NaN/inf")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise ObjectLoadError(f"{label}: face indices out of range")
+    factor, unit = resolve_units(vertices, units, scale, label)
+    raw_ext = (vertices.max(0) - vertices.min(0)) * factor
+    if float(raw_ext.max()) <= 0:
+        raise ObjectLoadError(f"{label}: zero extent (all vertices coincide)")
+    mesh, rep = make_watertight(vertices * factor, faces, remesh_pitch=remesh_pitch,
+                                allow_remesh=allow_remesh, label=label)
+    volume = float(mesh.volume)
+    if not np.isfinite(volume) or volume < MIN_VOLUME:
+        raise ObjectLoadError(f"{label}: zero volume ({volume:.3g} m^3) after repair")
+    com = np.asarray(mesh.center_mass, dtype=np.float64)
+    max_radius = float(np.linalg.norm(mesh.vertices - com, axis=1).max())
+
+    pts, fid = trimesh.sample.sample_surface(mesh, int(surface_samples), seed=int(sample_seed))
+    nrm = mesh.face_normals[fid]
+    settings = sdf if isinstance(sdf, SDFSettings) else SDFSettings.from_cfg(sdf)
+    grid = get_sdf(mesh.vertices, mesh.faces, settings, cache_dir=cache_dir, use_cache=cache,
+                   mesh=mesh, label=label)
+    info = {
+        "units": unit, "unit_factor": factor, "scale": scale,
+        "extents": [float(x) for x in mesh.extents],
+        "faces_in": int(len(faces)), "faces": int(len(mesh.faces)), "vertices_in": int(len(vertices)),
+        "vertices": int(len(mesh.vertices)),
+        "watertight_before": rep.watertight_before, "watertight_after": rep.watertight_after,
+        "repair_method": rep.method, "repair_steps": list(rep.steps),
+        "sdf_shape": list(grid.shape), "sdf_pitch": grid.pitch, "sdf_cache": grid.build_info.get("cache"),
+        "sdf_build_s": grid.build_info.get("time_total_s"),
+    }
+    return GraspObject(
+        name=name, dataset=dataset, path=str(path), mesh=mesh,
+        center_of_mass=torch.tensor(com, dtype=torch.float32), max_radius=max_radius,
+        volume=volume, surface_points=torch.tensor(pts, dtype=torch.float32),
+        surface_normals=torch.tensor(nrm, dtype=torch.float32), sdf=grid, info=info)
+
+
+def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: str = "custom",
+                units: str = "auto", scale: float = 1.0, sdf: SDFSettings | dict | None = None,
+                surface_samples: int = 2048, sample_seed: int = 0, cache: bool = True,
+                cache_dir: str | os.PathLike | None = None, remesh_pitch: float = 0.002,
+                allow_remesh: bool = True) -> GraspObject:
+    """Load one mesh file (OBJ/STL/PLY/... or a URDF with one mesh) as a GraspObject.
+
+    units: "auto" (max extent > 2 m -> millimetres, with a warning), "m" or "mm"; `scale`
+    multiplies the file's coordinates before the unit conversion (a URDF's mesh scale is read
+    and applied automatically). sdf: SDFSettings or a mapping of its fields. Raises
+    ObjectLoadError (with the file and the reason) for unusable objects.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".urdf":
+        mesh_path, urdf_scale = read_urdf_mesh(path)
+        path, scale = mesh_path, scale * urdf_scale
+    vertices, faces = read_mesh_arrays(path)
+    return build_object(vertices, faces, name=name or path.stem, dataset=dataset, path=str(path),
+                        units=units, scale=scale, sdf=sdf, surface_samples=surface_samples,
+                        sample_seed=sample_seed, cache=cache, cache_dir=cache_dir,
+                        remesh_pitch=remesh_pitch, allow_remesh=allow_remesh)
+
+
+def read_urdf_mesh(urdf: str | os.PathLike) -> tuple[Path, float]:
+    """(mesh file, uniform scale) of a one-mesh URDF (collision geometry, else visual)."""
+    import xml.etree.ElementTree as ET
+
+    urdf = Path(urdf)
+    try:
+        root = ET.parse(urdf).getroot()
+    except Exception as exc:
+        raise ObjectLoadError(f"unreadable URDF {urdf}: {exc}") from exc
+    # (Elements without children are falsy, so no `or` chaining here.)
+    node = None
+    for xpath in (".//collision/geometry/mesh", ".//visual/geometry/mesh", ".//mesh"):
+        node = root.find(xpath)
+        if node is not None:
+            break
+    if node is None or not node.get("filename"):
+        raise ObjectLoadError(f"URDF {urdf} has no <mesh filename=...>")
+    fname = node.get("filename").replace("package://", "")
+    scale_txt = node.get("scale", "1 1 1").split()
+    scales = [float(s) for s in scale_txt] if scale_txt else [1.0]
+    if len(set(scales)) != 1:
+        raise ObjectLoadError(f"URDF {urdf}: non-uniform mesh scale {scales} is not supported")
+    return (urdf.parent / fname).resolve(), scales[0]
