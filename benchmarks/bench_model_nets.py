@@ -1,6 +1,6 @@
 """Speed of the Multi-FinGAN networks on this CPU (no refinement / closing / scoring).
 
-    python -m benchmarks.bench_model_nets   # prints a table, writes benchmarks/results/model_nets.json
+    python -m benchmarks.bench_model_nets [--threads N]   # table + benchmarks/results/model_nets.json
 
 Cases: the small RGB-D encoder's training step (batch 100 forward + backward), the ResNet-50
 encoder (one 256x256 view forward; batch 100 forward + backward), the heads (classifier,
@@ -35,7 +35,9 @@ def _time(fn, repeats: int = 5) -> float:
     return best
 
 
-def main() -> list[dict]:
+def main(threads: int | None = None) -> list[dict]:
+    if threads:
+        torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg_model = OmegaConf.load(CONF_DIR / "model" / "multifingan.yaml")
     rows: list[dict] = []
@@ -96,4 +98,8 @@ def main() -> list[dict]:
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    main(parser.parse_args().threads)

@@ -3,6 +3,7 @@ generator, critic and the WGAN-GP losses."""
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -61,8 +62,19 @@ def torchvision_resnet50_spec(include_fc: bool = True) -> dict[str, tuple[int, .
     return spec
 
 
-def test_resnet50_state_dict_matches_torchvision_structure():
-    net = ResNet50(include_fc=True)
+@pytest.fixture(scope="module")
+def resnet_fc() -> ResNet50:
+    """One randomly initialised ResNet-50 with head (construction costs ~0.5 s; tests only read it)."""
+    return ResNet50(include_fc=True).eval()
+
+
+@pytest.fixture(scope="module")
+def resnet_enc() -> ResNet50Encoder:
+    return ResNet50Encoder().eval()
+
+
+def test_resnet50_state_dict_matches_torchvision_structure(resnet_fc, resnet_enc):
+    net = resnet_fc
     sd = net.state_dict()
     spec = torchvision_resnet50_spec()
     assert len(spec) == 320
@@ -78,17 +90,17 @@ def test_resnet50_state_dict_matches_torchvision_structure():
     assert tuple(sd["layer3.0.downsample.0.weight"].shape) == (1024, 512, 1, 1)
     assert tuple(sd["layer2.0.conv2.weight"].shape) == (128, 128, 3, 3)
     # the encoder drops only the ImageNet head
-    enc = ResNet50Encoder()
+    enc = resnet_enc
     assert list(enc.state_dict().keys()) == list(torchvision_resnet50_spec(include_fc=False).keys())
     assert sum(p.numel() for p in enc.parameters()) == 25_557_032 - (1000 * 2048 + 1000)
     # v1.5: the stride sits in the 3x3 conv
     assert net.layer2[0].conv2.stride == (2, 2) and net.layer2[0].conv1.stride == (1, 1)
 
 
-def _randomised_resnet(seed: int = 0) -> ResNet50:
-    """A ResNet-50 with non-trivial weights and BN statistics (as a 'downloaded' file would have)."""
+def _randomised_resnet(base: ResNet50, seed: int = 0) -> ResNet50:
+    """A copy of `base` with non-trivial BN parameters and statistics (as a 'downloaded' file has)."""
     g = torch.Generator().manual_seed(seed)
-    net = ResNet50(include_fc=True)
+    net = copy.deepcopy(base)
     with torch.no_grad():
         for k, v in net.state_dict().items():
             if k.endswith("num_batches_tracked"):
@@ -100,8 +112,8 @@ def _randomised_resnet(seed: int = 0) -> ResNet50:
     return net.eval()
 
 
-def test_resnet50_weights_round_trip(tmp_path):
-    src = _randomised_resnet()
+def test_resnet50_weights_round_trip(tmp_path, resnet_fc):
+    src = _randomised_resnet(resnet_fc)
     path = tmp_path / "resnet50-test.pth"
     torch.save(src.state_dict(), path)  # torchvision's format: a plain state dict with fc
     enc = build_encoder({"name": "resnet50", "weights": str(path)}).eval()
@@ -111,8 +123,9 @@ def test_resnet50_weights_round_trip(tmp_path):
     assert set(got) == set(want) - {"fc.weight", "fc.bias"}
     assert all(torch.equal(got[k], want[k]) for k in got)
     x = torch.randn(2, 3, 64, 64, generator=torch.Generator().manual_seed(1))
-    with torch.no_grad():
-        assert torch.allclose(enc(x), src.features(x), atol=1e-6)
+    with torch.no_grad():  # channels-last vs plain layout: equal up to float32 summation order
+        a, b = enc(x), src.features(x)
+    assert torch.allclose(a, b, rtol=1e-5, atol=1e-5 * b.abs().max().item())
     # DataParallel prefixes, a {"state_dict": ...} wrapper and old files without num_batches_tracked
     old = {("module." + k): v for k, v in want.items() if not k.endswith("num_batches_tracked")}
     torch.save({"state_dict": old}, tmp_path / "old.pth")
@@ -121,30 +134,30 @@ def test_resnet50_weights_round_trip(tmp_path):
     assert int(enc2.state_dict()["bn1.num_batches_tracked"]) == 0
 
 
-def test_resnet50_missing_or_mismatched_weights_raise_clear_errors(tmp_path):
+def test_resnet50_missing_or_mismatched_weights_raise_clear_errors(tmp_path, resnet_fc, resnet_enc):
     missing = tmp_path / "nope" / "resnet50.pth"
     with pytest.raises(FileNotFoundError) as info:
         build_encoder({"name": "resnet50", "weights": str(missing)})
     msg = str(info.value)
     assert "encoder.weights" in msg and "resnet50" in msg and "download.pytorch.org" in msg
 
-    sd = ResNet50(include_fc=True).state_dict()
+    sd = dict(resnet_fc.state_dict())
     sd["layer9.0.conv1.weight"] = sd.pop("layer1.0.conv1.weight")
     sd["layer4.2.conv3.weight"] = torch.zeros(2048, 512, 3, 3)
     torch.save(sd, tmp_path / "bad.pth")
     with pytest.raises(ValueError) as info:
-        load_resnet50_weights(ResNet50(), tmp_path / "bad.pth")
+        load_resnet50_weights(resnet_enc, tmp_path / "bad.pth")  # raises before touching the model
     msg = str(info.value)
     assert "encoder.weights" in msg
     assert "layer1.0.conv1.weight" in msg and "layer9.0.conv1.weight" in msg and "layer4.2.conv3.weight" in msg
 
     torch.save(torch.zeros(3), tmp_path / "tensor.pth")
     with pytest.raises(ValueError, match="not a state dict"):
-        load_resnet50_weights(ResNet50(), tmp_path / "tensor.pth")
+        load_resnet50_weights(resnet_enc, tmp_path / "tensor.pth")
 
 
-def test_resnet50_preprocess_and_forward_shape():
-    enc = ResNet50Encoder().eval()
+def test_resnet50_preprocess_and_forward_shape(resnet_enc):
+    enc = resnet_enc
     rgb = np.zeros((1, 128, 160, 3), np.uint8)
     rgb[..., 0] = round(0.485 * 255)
     x = enc.preprocess(rgb, np.ones((1, 128, 160), np.float32), np.ones((1, 128, 160), bool))
@@ -157,8 +170,10 @@ def test_resnet50_preprocess_and_forward_shape():
     assert f.shape == (1, 2048) and (f >= 0).all()  # pooled post-ReLU feature
 
 
-def test_resnet50_masked_background_becomes_zero():
-    enc = ResNet50Encoder(mask_background=True, resolution=32)
+def test_resnet50_masked_background_becomes_zero(resnet_enc, monkeypatch):
+    enc = resnet_enc
+    monkeypatch.setattr(enc, "mask_background", True)
+    monkeypatch.setattr(enc, "resolution", 32)
     rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8)
     mask = torch.zeros(2, 32, 32, dtype=torch.bool)
     mask[:, 8:24, 8:24] = True
@@ -195,6 +210,12 @@ def test_small_encoder_batch_100_forward_backward():
     assert f.shape == (100, 128)
     f.pow(2).mean().backward()
     assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in enc.parameters())
+    # the channels-last fast path computes the same function
+    plain = SmallEncoder(channels_last=False)
+    plain.load_state_dict(enc.state_dict())
+    enc.eval(), plain.eval()
+    with torch.no_grad():
+        assert torch.allclose(enc(x[:8]), plain(x[:8]), atol=1e-5)
     avg = SmallEncoder(resolution=40, out_dim=64, head="avg", use_depth=False)
     assert avg(torch.randn(3, 3, 40, 40)).shape == (3, 64)
     with pytest.raises(ValueError, match="preprocess"):

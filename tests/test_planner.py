@@ -564,3 +564,77 @@ def test_config_composes_with_hydra():
     assert node.t0 == 1.0e6 and node.k0 == 30000 and node.steps == 75000 and node.dim == 8
     assert node.yc == 7.0 and node.hc == 7.0 and node.keep_best == 360
     assert node.energy in ("potential_quality", "hand_contacts") and node.search in ("eigengrasp", "full")
+
+
+def test_anneal_records_graspit_temperatures_and_neighbour_t0():
+    energy, space, init, _ = _quadratic_problem(8)
+    res = A.anneal(energy, init, space, steps_total=30000 + 8 * 21, seed=0)
+    ks = res.steps
+    assert ks[0] == 30000 and torch.allclose(ks[1:] - ks[:-1], torch.full((19,), 8 * 21 / 20, dtype=torch.float64))
+    assert torch.allclose(res.temperatures[:, 0], A.temperature(ks), rtol=1e-12)  # GraspIt: same T0
+    assert torch.allclose(res.temperatures[:, 1], A.temperature(ks), rtol=1e-12)
+    res1 = A.anneal(energy, init, space, steps_total=30000 + 8 * 21, seed=0, neighbour_t0=1.0,
+                    compress_schedule=False)
+    assert torch.equal(res1.steps, 30000 + torch.arange(20, dtype=torch.float64))
+    assert torch.allclose(res1.temperatures[:, 0], torch.exp(-7 * res1.steps ** 0.125), rtol=1e-12)
+    assert torch.allclose(res1.temperatures[:, 1], 1e6 * torch.exp(-7 * res1.steps ** 0.125), rtol=1e-12)
+    with pytest.raises(ValueError, match="n_chains"):
+        A.anneal(energy, init, space, n_chains=5)
+
+
+def test_initial_pose_distribution_callable():
+    hand, obj = FakeHand(), SphereObject((0.0, 0.0, 0.0), 0.04)
+
+    def sample(n, gen):
+        t = torch.zeros(n, 3)
+        t[:, 2] = -0.2 - 0.01 * torch.rand(n, generator=gen)
+        return pose_matrix(t, torch.eye(3).expand(n, 3, 3))
+
+    s = initial_states(hand, obj, EigengraspPosture(), 6, generator=torch.Generator().manual_seed(0),
+                       initial_pose=sample)
+    assert torch.all(s.translation[:, 2] <= -0.2) and torch.allclose(s.rotation, torch.eye(3).expand(6, 3, 3))
+    with pytest.raises(ValueError, match="initial_q"):
+        initial_states(hand, obj, EigengraspPosture(), 6, generator=torch.Generator(), initial_q=torch.zeros(5, 7))
+
+
+def test_potential_quality_with_the_grasp_modules_epsilon():
+    quality = pytest.importorskip("fingan.grasp.quality")
+    if not hasattr(quality, "epsilon_quality_batch"):
+        pytest.skip("fingan.grasp.quality.epsilon_quality_batch not there yet")
+    obj = SphereObject((0.0, 0.0, 0.0), 0.04)
+    tri = [[math.cos(a), math.sin(a), 0.0] for a in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
+    hand = _contacts_on_sphere(obj, tri)
+    out = En.potential_quality_energy(hand, obj, torch.eye(4)[None], torch.zeros(1, 7), backend="grasp")
+    pts, _ = hand.virtual_contacts(torch.eye(4)[None], None)
+    ref = quality.epsilon_quality(pts[0].double().numpy(), pts[0].double().numpy() / 0.04, friction=1.0,
+                                  torque_radius=0.04, center=(0.0, 0.0, 0.0))
+    assert ref > 0 and float(out["epsilon"]) == pytest.approx(ref, rel=1e-4)
+    side = [[1, 0.1, 0], [1, -0.1, 0], [1, 0, 0.1], [1, 0, -0.1]]
+    out = En.potential_quality_energy(_contacts_on_sphere(obj, side), obj, torch.eye(4)[None], torch.zeros(1, 7),
+                                      backend="grasp")
+    assert float(out["total"]) == 1.0
+
+
+def test_collision_uses_surface_points_and_subsets():
+    obj = SphereObject((0.0, 0.0, 0.0), 0.04)
+
+    class SurfHand(FakeHand):
+        def surface_points(self, pose, q):
+            B = pose.shape[0]
+            pts = torch.zeros(B, 100, 3)
+            pts[:, :, 0] = 0.2  # far outside...
+            pts[:, 37, 0] = 0.03  # ...except one sample 10 mm inside
+            return pts, torch.zeros_like(pts)
+
+    pose, q = torch.eye(4)[None], torch.zeros(1, 7)
+    full = En.collision_terms(SurfHand(), obj, pose, q)
+    assert not bool(full["legal"]) and float(full["penetration_mm"]) == pytest.approx(8.0, abs=1e-3)
+    assert float(full["penalty"]) == pytest.approx(1000.0 + 80.0, abs=1e-2)
+    sub = En._spread_subset(100, 10)
+    assert len(sub) == 10 and int(sub[0]) == 0 and int(sub[-1]) == 99 and 37 not in sub.tolist()
+    coarse = En.collision_terms(SurfHand(), obj, pose, q, max_points=10)
+    assert bool(coarse["legal"])  # the documented price of subsampling
+    assert bool(En.collision_terms(SurfHand(), obj, pose, q, points="none")["legal"])
+    # a hand without surface samples falls back to its virtual contacts
+    assert bool(En.collision_terms(FakeHand(), obj, pose_matrix(torch.tensor([[0.0, 0.0, 0.5]]), torch.eye(3)[None]),
+                                   q)["legal"])

@@ -45,6 +45,8 @@ potential_quality:
   backend: planner      # planner (scaled wrenches, here) | grasp (fingan.grasp.quality.epsilon_quality_batch)
 collision:
   points: surface       # surface (hand.surface_points) | virtual | none
+  max_points: null      # surface samples tested per state, evenly spread (null = all, exact; 512 ~4x cheaper, misses ~mm)
+  sdf_backend: null     # null = obj.sdf.query(points); "compiled" = SDFGrid's compiled kernel (~5x faster, ~30 s compile)
   tolerance: 0.002      # m below the surface before a state is illegal
   energy: 1000.0        # added to an illegal state's energy
   depth_weight: 10.0    # per mm of penetration

@@ -7,3 +7,4 @@ freeze: false            # true = trainable_layers 0 (feature extractor only)
 trainable_layers: 5      # trainable stages from the top: layer4, layer3, layer2, layer1, conv1
 resolution: 256          # input side in px (images are resized)
 mask_background: false   # true: pixels outside the object mask become the mean colour
+channels_last: true      # channels-last memory format: faster convs on CPU

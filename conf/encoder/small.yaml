@@ -10,3 +10,4 @@ depth_scale: 0.1         # m: depth channel = (depth - median object depth) / de
 depth_clip: 1.0          # clip the depth channel to +-depth_clip
 depth_background: 1.0    # depth channel value outside the mask / where depth is invalid
 mask_background: true    # RGB outside the object mask -> 0 (after ImageNet normalisation)
+channels_last: true       # channels-last memory format: faster convs on CPU

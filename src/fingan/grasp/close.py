@@ -43,11 +43,17 @@ class _FingerGeometry:
     prox_valid: Tensor     # (F, P) bool
     dist_pts: Tensor       # (F, D, 3) samples on the distal link, link frame
     dist_valid: Tensor     # (F, D) bool
-    prox_center: Tensor    # (F, 3) bounding-sphere centre of the proximal link, link frame
+    prox_sparse: Tensor    # (F, Ps, 3) coarse samples (farthest-point subset of the dense ones)
+    prox_sparse_valid: Tensor
+    dist_sparse: Tensor    # (F, Ds, 3)
+    dist_sparse_valid: Tensor
+    prox_center: Tensor    # (F, 3) bounding-sphere centre of each proximal link, link frame
     prox_radius: Tensor    # (F,)
     dist_center: Tensor    # (F, 3)
     dist_radius: Tensor    # (F,)
-    sample_spacing: float  # largest distance from a link's surface to its nearest sample (m)
+    one: Tensor            # (F, 1) True, the validity mask of a single point
+    sparse_spacing: float  # largest distance from a dense sample to its nearest coarse one (m)
+    sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
 
 _GEOMETRY_CACHE: dict[tuple, _FingerGeometry] = {}
@@ -70,17 +76,34 @@ def _joint_axis(hand, link: int, qi: int, dtype) -> Tensor:
 
 
 def _even_samples(mesh: trimesh.Trimesh, spacing: float, seed: int) -> np.ndarray:
-    """Surface samples about `spacing` apart plus the mesh's vertices (corners touch first)."""
-    n = max(32, int(mesh.area / (spacing**2 * 0.8)))
-    pts, _ = trimesh.sample.sample_surface_even(mesh, n, radius=spacing * 0.9, seed=seed)
-    return np.concatenate([np.asarray(pts), np.asarray(mesh.vertices)])
+    """Surface samples about `spacing` apart (farthest-point thinning of dense random samples)
+    plus the mesh's vertices, since corners and edges are what touch first."""
+    n = max(32, int(mesh.area / spacing**2))
+    cand, _ = trimesh.sample.sample_surface(mesh, 20 * n, seed=seed)
+    cand = np.asarray(cand)
+    pts = cand[_farthest_points(cand, n)]
+    return np.unique(np.concatenate([pts, np.asarray(mesh.vertices)]).round(7), axis=0)
 
 
-def finger_geometry(hand, *, spacing: float = 0.003, seed: int = 0) -> _FingerGeometry:
-    """Build (and cache per hand) the sweep geometry with samples about `spacing` apart."""
-    key = (id(hand), spacing, seed, hand.dtype)
+def _farthest_points(pts: np.ndarray, k: int) -> np.ndarray:
+    """Indices of k farthest-point samples of pts (N, 3), deterministic (starts at index 0)."""
+    k = min(k, len(pts))
+    idx = np.zeros(k, dtype=np.int64)
+    d = np.linalg.norm(pts - pts[0], axis=1)
+    for j in range(1, k):
+        idx[j] = int(d.argmax())
+        d = np.minimum(d, np.linalg.norm(pts - pts[idx[j]], axis=1))
+    return idx
+
+
+def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: int = 0) -> _FingerGeometry:
+    """Build (and cache per hand) the sweep geometry: dense samples about `spacing` apart and
+    `n_sparse` coarse samples per link."""
+    key = (id(hand), spacing, n_sparse, seed, hand.dtype)
     if key in _GEOMETRY_CACHE:
         return _GEOMETRY_CACHE[key]
+    from scipy.spatial import cKDTree
+
     dtype = hand.dtype
     names = hand.link_names
     F = len(hand.fingers)
@@ -96,46 +119,49 @@ def finger_geometry(hand, *, spacing: float = 0.003, seed: int = 0) -> _FingerGe
             valid[i, : len(s)] = True
         return torch.as_tensor(pts, dtype=dtype), torch.as_tensor(valid)
 
-    spacing_bound = 0.0
-    sets = {}
-    spheres = {}
+    dense_gap = sparse_gap = 0.0
+    dense, sparse, spheres = {}, {}, {}
     for role, links in (("prox", prox_link), ("dist", dist_link)):
-        s, centers, radii = [], [], []
+        ds, ss, cs, rs = [], [], [], []
         for li in links:
             mesh = hand.link_meshes[names[li]]
-            pts = _even_samples(mesh, spacing, seed)
-            s.append(pts)
             c = mesh.bounding_box.centroid
-            centers.append(c)
-            radii.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
-            # Check coverage: the farthest a dense surface point is from its nearest sample.
-            dense, _ = trimesh.sample.sample_surface(mesh, 4000, seed=seed + 1)
-            from scipy.spatial import cKDTree
-
-            spacing_bound = max(spacing_bound, float(cKDTree(pts).query(dense)[0].max()))
-        sets[role] = pad(s)
-        spheres[role] = (torch.as_tensor(np.array(centers), dtype=dtype), torch.as_tensor(np.array(radii), dtype=dtype))
+            cs.append(c), rs.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
+            pts = _even_samples(mesh, spacing, seed)
+            sub = pts[_farthest_points(pts, n_sparse)]
+            check, _ = trimesh.sample.sample_surface(mesh, 4000, seed=seed + 1)
+            dense_gap = max(dense_gap, float(cKDTree(pts).query(check)[0].max()))
+            sparse_gap = max(sparse_gap, float(cKDTree(sub).query(pts)[0].max()))
+            ds.append(pts), ss.append(sub)
+        dense[role], sparse[role] = pad(ds), pad(ss)
+        spheres[role] = (torch.as_tensor(np.array(cs), dtype=dtype), torch.as_tensor(np.array(rs), dtype=dtype))
     geo = _FingerGeometry(
         prox_link=torch.tensor(prox_link), dist_link=torch.tensor(dist_link),
         prox_q=torch.tensor([f.proximal_q for f in hand.fingers]),
         dist_q=torch.tensor([f.distal_q for f in hand.fingers]),
         axis_prox=torch.stack([_joint_axis(hand, prox_link[i], hand.fingers[i].proximal_q, dtype) for i in range(F)]),
         axis_dist=torch.stack([_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]),
-        prox_pts=sets["prox"][0], prox_valid=sets["prox"][1],
-        dist_pts=sets["dist"][0], dist_valid=sets["dist"][1],
+        prox_pts=dense["prox"][0], prox_valid=dense["prox"][1],
+        dist_pts=dense["dist"][0], dist_valid=dense["dist"][1],
+        prox_sparse=sparse["prox"][0], prox_sparse_valid=sparse["prox"][1],
+        dist_sparse=sparse["dist"][0], dist_sparse_valid=sparse["dist"][1],
         prox_center=spheres["prox"][0], prox_radius=spheres["prox"][1],
-        dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1],
-        sample_spacing=spacing_bound,
+        dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1], one=torch.ones(F, 1, dtype=torch.bool),
+        sparse_spacing=sparse_gap, sample_spacing=dense_gap,
     )
     _GEOMETRY_CACHE[key] = geo
     return geo
 
 
 def _rot4(axis: Tensor, angle: Tensor) -> Tensor:
-    """axis (F, 3), angle (..., F) -> homogeneous rotations (..., F, 4, 4)."""
-    R = axis_angle_to_matrix(axis * angle[..., None])
+    """Homogeneous rotations (S, 4, 4) about unit axes (S, 3) by angles (S,) (Rodrigues)."""
+    K = torch.zeros(axis.shape[:-1] + (3, 3), dtype=axis.dtype, device=axis.device)
+    x, y, z = axis.unbind(-1)
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -z, y, -x
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = z, -y, x
+    s, c = torch.sin(angle)[..., None, None], torch.cos(angle)[..., None, None]
     T = torch.zeros(angle.shape + (4, 4), dtype=angle.dtype, device=angle.device)
-    T[..., :3, :3] = R
+    T[..., :3, :3] = torch.eye(3, dtype=angle.dtype, device=angle.device) + s * K + (1 - c) * (K @ K)
     T[..., 3, 3] = 1.0
     return T
 
@@ -146,91 +172,164 @@ def _apply(T: Tensor, p: Tensor) -> Tensor:
 
 
 class _Sweep:
-    """Evaluates the finger clearance (min signed distance of a finger's samples) for angle pairs."""
+    """Finger clearance (min signed distance of a finger's samples) for swept angle pairs."""
 
     def __init__(self, geo: _FingerGeometry, field: DistanceField, T_prox: Tensor, T_pd: Tensor):
         self.geo, self.field = geo, field
         self.T_prox, self.T_pd = T_prox, T_pd  # (B, F, 4, 4) each
 
-    def clearance(self, d_prox: Tensor, d_dist: Tensor, *, with_proximal: bool, threshold: float) -> Tensor:
-        """Min distance (B, F, K) of the finger's samples for swept angles d_prox, d_dist (B, F, K).
+    def _min_dist(self, b, frames, pts, valid):
+        p = _apply(frames, pts)
+        d = self.field.query(p, b[:, None].expand(p.shape[:-1]))[0]
+        return torch.where(valid, d, torch.full_like(d, float("inf"))).min(-1).values
 
-        Triples whose bounding spheres are farther than `threshold` get the (lower-bound) sphere
-        clearance instead of the exact sample minimum: either way they do not touch.
-        """
+    def _all_dense(self, b, f, d_prox, d_dist, with_proximal):
+        """Dense samples of the rows' moving links, posed: points (S, P, 3), valid (S, P)."""
         g = self.geo
-        B, F, K = d_prox.shape
-        A = self.T_prox[:, :, None] @ _rot4(g.axis_prox, d_prox.transpose(1, 2)).transpose(1, 2)  # (B,F,K,4,4)
-        Dm = A @ self.T_pd[:, :, None] @ _rot4(g.axis_dist, d_dist.transpose(1, 2)).transpose(1, 2)
-        bidx = torch.arange(B, device=d_prox.device)[:, None, None].expand(B, F, K)
-        # Bounding spheres: clearance >= d(centre) - radius (a signed distance is 1-Lipschitz).
-        cd = _apply(Dm, g.dist_center[None, :, None, None, :].expand(B, F, K, 1, 3)).squeeze(-2)
-        lower = self.field.query(cd, bidx)[0] - g.dist_radius[None, :, None]
+        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
+        D = A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
+        pts, valid = _apply(D, g.dist_pts[f]), g.dist_valid[f]
         if with_proximal:
-            cp = _apply(A, g.prox_center[None, :, None, None, :].expand(B, F, K, 1, 3)).squeeze(-2)
-            lower = torch.minimum(lower, self.field.query(cp, bidx)[0] - g.prox_radius[None, :, None])
-        out = lower.clone()
-        near = (lower <= threshold).nonzero(as_tuple=True)
-        if near[0].numel():
-            b, f, k = near
-            pts = _apply(Dm[b, f, k], g.dist_pts[f])
-            d = self.field.query(pts, b[:, None].expand(pts.shape[:-1]))[0]
-            m = torch.where(g.dist_valid[f], d, torch.full_like(d, float("inf"))).min(-1).values
-            if with_proximal:
-                pp = _apply(A[b, f, k], g.prox_pts[f])
-                dp = self.field.query(pp, b[:, None].expand(pp.shape[:-1]))[0]
-                m = torch.minimum(m, torch.where(g.prox_valid[f], dp, torch.full_like(dp, float("inf"))).min(-1).values)
-            out[b, f, k] = m
-        return out
+            pts = torch.cat([pts, _apply(A, g.prox_pts[f])], 1)
+            valid = torch.cat([valid, g.prox_valid[f]], 1)
+        return pts, valid
 
+    def nearest_samples(self, b, f, d_prox, d_dist, *, with_proximal: bool, k: int) -> tuple[Tensor, Tensor]:
+        """Local coordinates (S, k, 3) and link flags (S, k) (True = distal) of each row's k dense
+        samples nearest the object at the given angles."""
+        g = self.geo
+        pts, valid = self._all_dense(b, f, d_prox, d_dist, with_proximal)
+        d = self.field.query(pts, b[:, None].expand(pts.shape[:-1]))[0]
+        d = torch.where(valid, d, torch.full_like(d, float("inf")))
+        idx = d.topk(min(k, d.shape[1]), dim=1, largest=False).indices
+        local = g.dist_pts[f]
+        is_dist = torch.ones(idx.shape[0], local.shape[1], dtype=torch.bool)
+        if with_proximal:
+            local = torch.cat([local, g.prox_pts[f]], 1)
+            is_dist = torch.cat([is_dist, torch.zeros(idx.shape[0], g.prox_pts.shape[1], dtype=torch.bool)], 1)
+        return local.gather(1, idx[..., None].expand(-1, -1, 3)), is_dist.gather(1, idx)
 
-def _first_contact(clear: Tensor, stop: float) -> tuple[Tensor, Tensor]:
-    """clear (B, F, K+1) over increasing angles -> (index of first candidate <= stop or K+1, any)."""
-    hit = clear <= stop
-    anyhit = hit.any(-1)
-    first = torch.where(anyhit, hit.float().argmax(-1), torch.full_like(anyhit, clear.shape[-1], dtype=torch.long))
-    return first, anyhit
+    def clearance_subset(self, b, f, d_prox, d_dist, active: tuple[Tensor, Tensor]) -> Tensor:
+        """(S,) min distance of the `active` samples (from `nearest_samples`) at the given angles."""
+        g = self.geo
+        local, is_dist = active
+        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
+        D = A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
+        pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
+        return self.field.query(pts, b[:, None].expand(pts.shape[:-1]))[0].min(-1).values
+
+    def _frames(self, b, f, d_prox, d_dist):
+        g = self.geo
+        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
+        return A, A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
+
+    def clearance(self, b: Tensor, f: Tensor, d_prox: Tensor, d_dist: Tensor, *, with_proximal: bool,
+                  level: str = "dense") -> Tensor:
+        """(S,) clearance for S rows (grasp b, finger f, absolute swept angles d_prox, d_dist).
+
+        level "dense": the minimum over the dense samples.  "sparse": a lower bound from the
+        coarse samples (their minimum minus the coarse spacing).  "sphere": a lower bound from each
+        link's bounding sphere (centre distance minus radius; a signed distance is 1-Lipschitz)."""
+        g = self.geo
+        A, D = self._frames(b, f, d_prox, d_dist)
+        if level == "sphere":
+            pd, vd, pp, vp = g.dist_center[f][:, None], g.one[f], g.prox_center[f][:, None], g.one[f]
+            sub_d, sub_p = g.dist_radius[f], g.prox_radius[f]
+        elif level == "sparse":
+            pd, vd, pp, vp = g.dist_sparse[f], g.dist_sparse_valid[f], g.prox_sparse[f], g.prox_sparse_valid[f]
+            sub_d = sub_p = g.sparse_spacing
+        else:
+            pd, vd, pp, vp = g.dist_pts[f], g.dist_valid[f], g.prox_pts[f], g.prox_valid[f]
+            sub_d = sub_p = 0.0
+        m = self._min_dist(b, D, pd, vd) - sub_d
+        if with_proximal:
+            m = torch.minimum(m, self._min_dist(b, A, pp, vp) - sub_p)
+        return m
 
 
 def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tensor, *, moving: str,
-                 coupling: float, dist_room: Tensor, stop: float, steps: int, bisect: int) -> Tensor:
+                 coupling: float, dist_room: Tensor, stop: float, steps: int, bisect: int,
+                 window: int = 1, active_k: int = 24) -> Tensor:
     """Sweep one joint per finger from 0 to `span` (B, F); returns the swept angle (B, F).
 
     moving = "proximal": the proximal angle sweeps (distal follows by `coupling`, capped at
     `dist_room`), both links count; "distal": the distal angle sweeps, only the distal link counts.
+    Coarse-to-fine: a lower bound from the sparse samples at every candidate angle finds where a
+    contact may start; dense samples check a window of candidates from there (moving on while none
+    touches); bisection refines between the last free and the first touching candidate.
     """
-    frac = torch.linspace(0.0, 1.0, steps + 1, dtype=span.dtype, device=span.device)
+    B, F = span.shape
+    K1 = steps + 1
+    frac = torch.linspace(0.0, 1.0, K1, dtype=span.dtype, device=span.device)
     delta = span[..., None] * frac  # (B, F, K+1)
+    with_prox = moving == "proximal"
 
-    def angles(dlt):
-        if moving == "proximal":
-            return base_prox[..., None] + dlt, base_dist[..., None] + torch.minimum(coupling * dlt, dist_room[..., None])
-        return base_prox[..., None].expand_as(dlt), base_dist[..., None] + dlt
+    def angles_of(b, f, dlt):
+        if with_prox:
+            return base_prox[b, f] + dlt, base_dist[b, f] + torch.minimum(coupling * dlt, dist_room[b, f])
+        return base_prox[b, f], base_dist[b, f] + dlt
 
-    def clear(dlt):
-        dp, dd = angles(dlt)
-        return sweep.clearance(dp, dd, with_proximal=moving == "proximal", threshold=stop)
+    def clear(b, f, dlt, level):
+        dp, dd = angles_of(b, f, dlt)
+        return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level)
 
-    c = clear(delta)
-    first, anyhit = _first_contact(c, stop)
-    # Start already touching (or inside): the finger does not move.
-    result = torch.where(anyhit, torch.zeros_like(span), span)
-    need = anyhit & (first > 0)
-    lo = torch.gather(delta, -1, (first - 1).clamp(0, steps)[..., None]).squeeze(-1)
-    hi = torch.gather(delta, -1, first.clamp(0, steps)[..., None]).squeeze(-1)
-    for _ in range(bisect):
-        mid = (lo + hi) / 2
-        cm = clear(mid[..., None]).squeeze(-1)
-        free = cm > stop
-        lo = torch.where(free, mid, lo)
-        hi = torch.where(free, hi, mid)
-    return torch.where(need, lo, result)
+    # Only the FIRST touching candidate matters, so candidates are examined in windows from the
+    # first one the cheap sphere bound cannot rule out, coarse bound before dense samples.
+    bb, ff = torch.meshgrid(torch.arange(B), torch.arange(F), indexing="ij")
+    bb = bb[..., None].expand(B, F, K1).reshape(-1)
+    ff = ff[..., None].expand(B, F, K1).reshape(-1)
+    maybe = (clear(bb, ff, delta.reshape(-1), "sphere") <= stop).reshape(B, F, K1)
+    ar = torch.arange(K1)
+    first = torch.full((B, F), K1, dtype=torch.long)        # first dense-confirmed touching index
+    cursor = torch.where(maybe.any(-1), maybe.float().argmax(-1), torch.full_like(first, K1))
+    pending = cursor < K1
+    while pending.any():
+        b, f = pending.nonzero(as_tuple=True)
+        ks = cursor[b, f][:, None] + torch.arange(window)[None]              # (S, W)
+        ok = (ks < K1) & maybe[b[:, None], f[:, None], ks.clamp(max=K1 - 1)]
+        sb, sf, sk = b[:, None].expand_as(ks)[ok], f[:, None].expand_as(ks)[ok], ks[ok]
+        hit_rows = torch.zeros(sb.shape[0], dtype=torch.bool)
+        if sb.numel():
+            coarse = clear(sb, sf, delta[sb, sf, sk], "sparse") <= stop
+            maybe[sb[~coarse], sf[~coarse], sk[~coarse]] = False
+            if coarse.any():
+                c = coarse.nonzero().squeeze(-1)
+                hit_rows[c] = clear(sb[c], sf[c], delta[sb[c], sf[c], sk[c]], "dense") <= stop
+        hit = torch.zeros_like(ok)
+        hit[ok] = hit_rows
+        found = hit.any(-1)
+        kfirst = ks.gather(1, hit.float().argmax(-1, keepdim=True)).squeeze(1)
+        first[b[found], f[found]] = kfirst[found]
+        # None touched in the window: continue from the next candidate after it.
+        later = maybe[b, f] & (ar[None] >= (cursor[b, f] + window)[:, None])
+        nxt = torch.where(later.any(-1), later.float().argmax(-1), torch.full_like(b, K1))
+        cursor[b, f] = torch.where(found, torch.full_like(b, K1), nxt)
+        pending = cursor < K1
+
+    touched = first < K1
+    result = torch.where(touched, torch.zeros_like(span), span)  # untouched: full span (the limit)
+    need = touched & (first > 0)                                 # first == 0: already touching, stay
+    if need.any():
+        b, f = need.nonzero(as_tuple=True)
+        lo = delta[b, f, first[b, f] - 1]   # verified free (dense check, or sparse bound > stop)
+        hi = delta[b, f, first[b, f]]       # verified touching
+        # Bisect with the `active` samples nearest the object at `hi` only: a sample farther than
+        # the others can still be the first to touch, so the result is checked with all of them.
+        active = sweep.nearest_samples(b, f, *angles_of(b, f, hi), with_proximal=with_prox, k=active_k)
+        for _ in range(bisect):
+            mid = (lo + hi) / 2
+            free = sweep.clearance_subset(b, f, *angles_of(b, f, mid), active) > stop
+            lo = torch.where(free, mid, lo)
+            hi = torch.where(free, hi, mid)
+        ok = clear(b, f, lo, "dense") > stop
+        result[b, f] = torch.where(ok, lo, delta[b, f, first[b, f] - 1])
+    return result
 
 
 @torch.no_grad()
 def close_fingers(hand, obj_or_field, pose: Tensor, q: Tensor, *, stop_distance: float = 0.0,
                   distal_coupling: float = 0.344, steps: int = 32, bisect: int = 7,
-                  sample_spacing: float = 0.003, fingers_only: bool = True) -> Tensor:
+                  sample_spacing: float = 0.005) -> Tensor:
     """Close every finger of every grasp until contact or joint limit.
 
     hand: HandModel; obj_or_field: GraspObject, SDFGrid or a DistanceField (fields.py);

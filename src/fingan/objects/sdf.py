@@ -10,17 +10,18 @@ Build (`build_sdf`):
 1. exact point-triangle distances for every node within `band` voxels of the surface: each
    triangle is paired with the nodes of its (band-padded) bounding box, all pairs are evaluated
    in batched torch and reduced with a scatter-min (no Python loop over points);
-2. every other node takes the distance to the closest surface point of its nearest band node
-   (`scipy.ndimage.distance_transform_edt` with indices), an upper bound that is exact when both
-   share the closest point and very close otherwise;
+2. every other node takes the exact distance to the closest *triangle* of its nearest band node
+   (`scipy.ndimage.distance_transform_edt` with indices): an upper bound, exact when the true
+   closest point lies on that triangle and very close otherwise;
 3. sign: ray-parity `mesh.contains` (embree) for band nodes; the non-band nodes form connected
    components, each signed by a majority vote of three of its nodes (components that touch the
    grid border are outside);
 4. gradient channels: central differences of the distance grid, optionally Gaussian-smoothed.
 
 Query (`SDFGrid.query`): trilinear interpolation of all four channels, so the returned gradient
-is the smooth, interpolated gradient field (good normals) and the autograd derivative of the
-distance w.r.t. the points is that same field (custom autograd function). Points outside the
+is the smooth, interpolated gradient field (good normals); autograd back-propagates the exact
+derivative of the returned distance (custom autograd function, computed in the same pass from
+the 8 corner values), or optionally the smooth field. Points outside the
 grid box are clamped onto it: distance = boundary value + distance to the box, gradient = the
 in-box gradient in the unclamped axes + the outward unit vector, i.e. the exact derivative of
 that extension, so it stays positive and keeps growing with distance.
@@ -86,11 +87,13 @@ class SDFSettings:
 
 
 def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Tensor,
-                      strides: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Distance and gradient at points (P, 3) from the packed grid (N, 4).
+                      strides: torch.Tensor, exact: bool = False):
+    """Distance, gradient field (and optionally the exact derivative) at points (P, 3).
 
-    meta (7,) float: origin (3), 1/pitch, nx-1, ny-1, nz-1; strides (3,) long: flat strides.
-    Everything is a tensor so one compiled graph serves every grid shape.
+    packed (N, 4): (distance, gradient xyz) per node; meta (7,) float: origin (3), 1/pitch,
+    nx-1, ny-1, nz-1; strides (3,) long. Everything is a tensor so one compiled graph serves
+    every grid shape. exact=True also returns d(distance)/d(points) of this very function
+    (trilinear derivative inside the box, outward unit vector outside), else None.
     """
     origin = meta[0:3]
     inv_pitch = meta[3]
@@ -101,25 +104,38 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
     f = uc - i0
     base = (i0.long() * strides).sum(-1)
     fx, fy, fz = f[:, 0:1], f[:, 1:2], f[:, 2:3]
-    gx, gy = fx.new_ones(()) - fx, fy.new_ones(()) - fy
-    gz = fz.new_ones(()) - fz
+    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
     sx, sy, sz = strides[0], strides[1], strides[2]
-    out = (packed[base] * (gx * gy * gz)
-           + packed[base + sz] * (gx * gy * fz)
-           + packed[base + sy] * (gx * fy * gz)
-           + packed[base + sy + sz] * (gx * fy * fz)
-           + packed[base + sx] * (fx * gy * gz)
-           + packed[base + sx + sz] * (fx * gy * fz)
-           + packed[base + sx + sy] * (fx * fy * gz)
-           + packed[base + sx + sy + sz] * (fx * fy * fz))
+    c000, c001 = packed[base], packed[base + sz]
+    c010, c011 = packed[base + sy], packed[base + sy + sz]
+    c100, c101 = packed[base + sx], packed[base + sx + sz]
+    c110, c111 = packed[base + sx + sy], packed[base + sx + sy + sz]
+    # interpolate along z, then y, then x (all four channels at once)
+    c00 = c000 * gz + c001 * fz
+    c01 = c010 * gz + c011 * fz
+    c10 = c100 * gz + c101 * fz
+    c11 = c110 * gz + c111 * fz
+    c0 = c00 * gy + c01 * fy
+    c1 = c10 * gy + c11 * fy
+    out = c0 * gx + c1 * fx
     off = (u - uc) / inv_pitch                              # (P, 3) metres outside the box
     d_out = off.norm(dim=-1)
-    outside = d_out > 0
+    unit_out = off / d_out.clamp(min=1e-30)[:, None]        # zero inside the box
     inside_axis = off == 0
-    grad = torch.where(inside_axis, out[:, 1:4], torch.zeros_like(off))
-    grad = grad + torch.where(outside[:, None], off / d_out.clamp(min=1e-30)[:, None],
-                              torch.zeros_like(off))
-    return out[:, 0] + d_out, grad
+    zero = torch.zeros_like(off)
+    grad = torch.where(inside_axis, out[:, 1:4], zero) + unit_out
+    exact_grad = None
+    if exact:
+        ddx = (c1[:, 0] - c0[:, 0])
+        ddy = ((c01[:, 0] - c00[:, 0]) * gx[:, 0] + (c11[:, 0] - c10[:, 0]) * fx[:, 0])
+        e00 = c001[:, 0] - c000[:, 0]
+        e01 = c011[:, 0] - c010[:, 0]
+        e10 = c101[:, 0] - c100[:, 0]
+        e11 = c111[:, 0] - c110[:, 0]
+        ddz = ((e00 * gy[:, 0] + e01 * fy[:, 0]) * gx[:, 0] + (e10 * gy[:, 0] + e11 * fy[:, 0]) * fx[:, 0])
+        tri = torch.stack([ddx, ddy, ddz], -1) * inv_pitch
+        exact_grad = torch.where(inside_axis, tri, zero) + unit_out
+    return out[:, 0] + d_out, grad, exact_grad
 
 
 _COMPILED: dict[str, Any] = {"fn": None, "failed": False}
@@ -139,35 +155,37 @@ def _compiled_kernel():
     return _COMPILED["fn"]
 
 
-def _run_kernel(points, packed, meta, strides, backend: str):
+def _run_kernel(points, packed, meta, strides, backend: str, exact: bool):
     if backend == "auto":
         backend = "compiled" if points.shape[0] >= SDFGrid.compile_threshold else "eager"
     if backend == "compiled":
         fn = _compiled_kernel()
         if fn is not None:
             try:
-                return fn(points, packed, meta, strides)
+                return fn(points, packed, meta, strides, exact)
             except Exception as exc:
                 warnings.warn(f"SDF query: compiled kernel failed ({type(exc).__name__}: {exc}); "
                               "falling back to eager torch (set FINGAN_SDF_COMPILE=0 to skip)")
                 _COMPILED["failed"] = True
-    return _trilinear_kernel(points, packed, meta, strides)
+    elif backend != "eager":
+        raise ValueError(f"SDFGrid.query: backend must be 'auto', 'eager' or 'compiled', got {backend!r}")
+    return _trilinear_kernel(points, packed, meta, strides, exact)
 
 
 class _SDFQueryFn(torch.autograd.Function):
-    """d(distance)/d(points) = the interpolated gradient field (returned gradient: constant)."""
+    """Backward: grad_points = grad_distance * (exact derivative, or the gradient field)."""
 
     @staticmethod
-    def forward(ctx, points, packed, meta, strides, backend):
-        dist, grad = _run_kernel(points, packed, meta, strides, backend)
-        ctx.save_for_backward(grad)
+    def forward(ctx, points, packed, meta, strides, backend, exact):
+        dist, grad, exact_grad = _run_kernel(points, packed, meta, strides, backend, exact)
+        ctx.save_for_backward(exact_grad if exact else grad)
         ctx.mark_non_differentiable(grad)
         return dist, grad
 
     @staticmethod
     def backward(ctx, g_dist, g_grad):
-        (grad,) = ctx.saved_tensors
-        return g_dist[:, None] * grad, None, None, None, None
+        (dd,) = ctx.saved_tensors
+        return g_dist[:, None] * dd, None, None, None, None, None
 
 
 class SDFGrid:
@@ -232,15 +250,20 @@ class SDFGrid:
         return self._cache[k]
 
     # -- queries ------------------------------------------------------------------------------
-    def query(self, points: torch.Tensor, backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+    def query(self, points: torch.Tensor, backend: str = "auto",
+              autograd: str = "exact") -> tuple[torch.Tensor, torch.Tensor]:
         """Signed distance and gradient at `points`.
 
         points: (..., 3) metres in the object frame, float32 or float64, any device.
-        Returns distance (...) metres (negative inside) and gradient (..., 3) (unit-ish, outward).
-        Differentiable w.r.t. points: autograd's d distance / d points equals the returned
-        gradient (the gradient output itself carries no graph). backend: "auto" (compiled
+        Returns distance (...) metres (negative inside) and gradient (..., 3): the interpolated
+        (smooth) gradient field, ~unit, outward; use it as the surface normal.
+        Differentiable w.r.t. points (the gradient output carries no graph): autograd="exact"
+        back-propagates the exact derivative of the returned distance (matches finite
+        differences), "field" the smooth gradient field instead. backend: "auto" (compiled
         kernel from `compile_threshold` points, else eager), "eager" or "compiled".
         """
+        if autograd not in ("exact", "field"):
+            raise ValueError(f"SDFGrid.query: autograd must be 'exact' or 'field', got {autograd!r}")
         points = torch.as_tensor(points)
         if not points.is_floating_point():
             points = points.to(torch.float32)
@@ -250,10 +273,10 @@ class SDFGrid:
         flat = points.reshape(-1, 3)
         packed, meta, strides = self._tensors(flat.dtype, flat.device)
         if flat.requires_grad and torch.is_grad_enabled():
-            dist, grad = _SDFQueryFn.apply(flat, packed, meta, strides, backend)
+            dist, grad = _SDFQueryFn.apply(flat, packed, meta, strides, backend, autograd == "exact")
         else:
             with torch.no_grad():
-                dist, grad = _run_kernel(flat.detach(), packed, meta, strides, backend)
+                dist, grad, _ = _run_kernel(flat.detach(), packed, meta, strides, backend, False)
         return dist.reshape(lead), grad.reshape(lead + (3,))
 
     def distance(self, points: torch.Tensor) -> torch.Tensor:
@@ -393,26 +416,30 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
     Triangles are grouped by bbox size so each group's (triangle, node) pairs are a dense
     broadcast (no gathers); cheap plane-slab and bounding-sphere tests drop most pairs before
     the exact closest-point test; a scatter-min reduces over triangles. Chunks of `max_pairs`
-    bound memory. Returns best_d2 (N,) float64 (inf where no candidate) and closest (N, 3).
+    bound memory. Returns best_d2 (N,) float64 (inf where no candidate), closest (N, 3) float64
+    (metres) and closest_tri (N,) int64 (-1 where no candidate).
     """
     n = np.array(shape)
     N = int(np.prod(n))
     r = band * pitch
-    tri = verts[faces]                                           # (T, 3, 3)
-    lo = np.clip(np.floor((tri.min(1) - r - origin) / pitch), 0, n - 1).astype(np.int64)
-    hi = np.clip(np.ceil((tri.max(1) + r - origin) / pitch), 0, n - 1).astype(np.int64)
+    # float32 relative to the grid origin: ~3e-8 m resolution over a 0.5 m grid, 2x faster.
+    tri = verts[faces] - origin                                  # (T, 3, 3)
+    lo = np.clip(np.floor((tri.min(1) - r) / pitch), 0, n - 1).astype(np.int64)
+    hi = np.clip(np.ceil((tri.max(1) + r) / pitch), 0, n - 1).astype(np.int64)
     size = hi - lo + 1                                            # (T, 3) nodes per axis
     cen = tri.mean(1)
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
     rad = np.linalg.norm(tri - cen[:, None], axis=-1).max(1)
 
-    best = torch.full((N,), float("inf"), dtype=torch.float64)
-    closest = torch.zeros((N, 3), dtype=torch.float64)
+    f32 = torch.float32
+    best = torch.full((N,), float("inf"), dtype=f32)
+    closest = torch.zeros((N, 3), dtype=f32)
+    closest_tri = torch.full((N,), -1, dtype=torch.long)
     strides = torch.tensor([shape[1] * shape[2], shape[2], 1], dtype=torch.long)
-    tri_t, lo_t = torch.from_numpy(tri), torch.from_numpy(lo)
-    cen_t, nrm_t, rad_t = torch.from_numpy(cen), torch.from_numpy(nrm), torch.from_numpy(rad)
-    origin_t = torch.from_numpy(np.asarray(origin, dtype=np.float64))
+    tri_t, lo_t = torch.from_numpy(tri).to(f32), torch.from_numpy(lo)
+    cen_t, nrm_t = torch.from_numpy(cen).to(f32), torch.from_numpy(nrm).to(f32)
+    rad_t = torch.from_numpy(rad).to(f32)
     keys, inv = np.unique(size, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     order = np.argsort(inv, kind="stable")
@@ -421,11 +448,11 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
         ids = torch.from_numpy(order[edges[g]:edges[g + 1]])
         off = torch.from_numpy(np.stack(np.meshgrid(*[np.arange(k) for k in sz], indexing="ij"),
                                         -1).reshape(-1, 3))
-        off_m = off.to(torch.float64) * pitch
+        off_m = off.to(f32) * pitch
         step = max(1, max_pairs // len(off))
         for s0 in range(0, len(ids), step):
             tid = ids[s0:s0 + step]
-            rel = (origin_t + pitch * lo_t[tid].to(torch.float64) - cen_t[tid])[:, None, :] + off_m
+            rel = (pitch * lo_t[tid].to(f32) - cen_t[tid])[:, None, :] + off_m
             keep = ((rel * nrm_t[tid][:, None, :]).sum(-1).abs() <= r)
             keep &= (rel * rel).sum(-1) <= ((rad_t[tid] + r) ** 2)[:, None]
             ti, ki = keep.nonzero(as_tuple=True)
@@ -433,7 +460,7 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
                 continue
             tt = tid[ti]
             ijk = lo_t[tt] + off[ki]
-            p = origin_t + pitch * ijk.to(torch.float64)
+            p = pitch * ijk.to(f32)
             t3 = tri_t[tt]
             q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
             d2 = ((p - q) ** 2).sum(-1)
@@ -442,7 +469,9 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
             # The chunk that sets the final minimum writes its closest point (later, larger d2 don't).
             win = d2 <= best[flat]
             closest[flat[win]] = q[win]
-    return best.numpy(), closest.numpy()
+            closest_tri[flat[win]] = tt[win]
+    return (best.numpy().astype(np.float64), closest.numpy().astype(np.float64) + origin,
+            closest_tri.numpy())
 
 
 def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
@@ -463,7 +492,7 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
     if mesh is None:
         mesh = trimesh.Trimesh(verts, faces, process=False)
     origin, pitch, shape = _grid_for(np.stack([verts.min(0), verts.max(0)]), s)
-    best, closest = _band_distances(verts, faces, origin, pitch, shape, s.band)
+    best, closest, closest_tri = _band_distances(verts, faces, origin, pitch, shape, s.band)
     t_band = time.perf_counter()
 
     band = best <= (s.band * pitch) ** 2
@@ -475,8 +504,17 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
     # Far nodes: closest surface point of the nearest band node (and the bbox candidates' best).
     idx = ndimage.distance_transform_edt(~band3, return_distances=False, return_indices=True)
     near = np.ravel_multi_index(tuple(i.reshape(-1) for i in idx), shape)
-    dist = np.linalg.norm(nodes - closest[near], axis=-1)
-    dist = np.minimum(dist, np.sqrt(best))
+    dist = np.sqrt(best)
+    far = np.flatnonzero(~band)
+    # Exact distance to the nearest band node's closest *triangle*: exact wherever the true
+    # closest point is on that triangle, and never worse than its closest point.
+    tri = torch.from_numpy((verts[faces] - origin).astype(np.float32))
+    for c0 in range(0, len(far), 1_000_000):
+        sel = far[c0:c0 + 1_000_000]
+        t3 = tri[torch.from_numpy(closest_tri[near[sel]])]
+        p = torch.from_numpy((nodes[sel] - origin).astype(np.float32))
+        q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
+        dist[sel] = np.minimum(dist[sel], (p - q).norm(dim=-1).numpy())
     t_far = time.perf_counter()
 
     # Sign: band nodes by ray parity; far components by a vote of three of their nodes.

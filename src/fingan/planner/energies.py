@@ -71,13 +71,28 @@ def contact_geometry(obj, points: Tensor, normals: Tensor) -> dict[str, Tensor]:
     return dict(distance=d, gradient=g, cos=cos, surface=surface)
 
 
+def _spread_subset(n: int, k: int | None) -> Tensor | None:
+    """Evenly spaced indices of at most k of n samples (None: all)."""
+    if not k or k >= n:
+        return None
+    return torch.unique(torch.linspace(0, n - 1, int(k)).round().long())
+
+
 def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surface", tolerance: float = 0.002,
-                    energy: float = 1000.0, depth_weight: float = 10.0,
-                    contact_points: Tensor | None = None) -> dict[str, Tensor]:
+                    energy: float = 1000.0, depth_weight: float = 10.0, max_points: int | None = None,
+                    sdf_backend: str | None = None, contact_points: Tensor | None = None) -> dict[str, Tensor]:
     """Interpenetration test of a batch of hand states.
 
     points: "surface" (``hand.surface_points``; falls back to the virtual contacts when the hand
     has none), "virtual" (the virtual contacts, ``contact_points`` (B,V,3) if given) or "none".
+    max_points: at most this many surface samples, evenly spaced through the (link-sorted)
+    sample list so every link keeps its share (None/0: all, exact; the default).
+    sdf_backend: passed as ``obj.sdf.query(points, backend=...)`` when set (an `SDFGrid` option).
+    Why these knobs: the SDF query of all samples of every chain dominates an iteration
+    (2032 samples x 64 chains = 130k points: ~160 ms with the eager kernel on this busy CPU,
+    ~30 ms with the compiled one after a one-off ~30 s compile, vs ~15 ms for everything else).
+    512 samples (~1 cm apart on the BH8-280) are ~4x cheaper but miss shallow penetrations
+    (measured: up to ~6 mm deep on a box), so the exact test is the default.
     Returns penetration_mm (B,) = deepest point beyond ``tolerance`` (mm, 0 when none),
     legal (B,) bool, penalty (B,) = ``energy + depth_weight * penetration_mm`` where illegal.
     """
@@ -87,11 +102,14 @@ def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surfac
         return dict(penetration_mm=zeros, legal=torch.ones(B, dtype=torch.bool, device=pose.device), penalty=zeros)
     if points == "surface" and hasattr(hand, "surface_points"):
         pts = hand.surface_points(pose, q)[0]
+        sub = _spread_subset(pts.shape[1], max_points)
+        if sub is not None:
+            pts = pts[:, sub.to(pts.device)]
     elif points in ("surface", "virtual"):
         pts = contact_points if contact_points is not None else hand.virtual_contacts(pose, q)[0]
     else:
         raise ValueError(f"unknown collision points {points!r}: use 'surface', 'virtual' or 'none'")
-    d, _ = obj.sdf.query(pts)
+    d, _ = obj.sdf.query(pts) if sdf_backend is None else obj.sdf.query(pts, backend=sdf_backend)
     depth = (-d.to(pose.dtype) - tolerance).clamp_min(0.0).amax(-1)
     colliding = depth > 0
     pen_mm = depth * 1000.0

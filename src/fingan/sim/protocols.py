@@ -33,7 +33,7 @@ import torch
 from ..geometry import axis_angle_to_matrix
 from .assets import HandSpec, SimObject
 from .scene import GraspScene, matrix_to_pb, rotation_angle, rotation_between
-from .settings import (DIRECTION_VECTORS, DISTURBANCE, DROPPED_ROTATION, ERROR, INITIAL_COLLISION, MISSED,
+from .settings import (DIRECTION_VECTORS, DIRECTIONS, DISTURBANCE, DROPPED_ROTATION, ERROR, INITIAL_COLLISION, MISSED,
                        SLIPPED_LIFT, SUCCESS, UNSTABLE, SimSettings)
 
 
@@ -72,7 +72,7 @@ class _Stop(Exception):
 def grasp_matrix(pose_t: Sequence[float], pose_r: Sequence[float]) -> np.ndarray:
     """T_object_palm (4, 4) from translation (3,) m and axis-angle (3,) rad."""
     T = np.eye(4)
-    T[:3, :3] = axis_angle_to_matrix(torch.as_tensor(np.asarray(pose_r, dtype=np.float64))).numpy()
+    T[:3, :3] = axis_angle_to_matrix(torch.tensor(np.asarray(pose_r, dtype=np.float64))).numpy()
     T[:3, 3] = np.asarray(pose_t, dtype=np.float64)
     return T
 
@@ -183,12 +183,12 @@ class _Runner:
             state["k"] += 1
             for f, (pi, di) in enumerate(fingers):
                 still_p[f] = still_p[f] + 1 if abs(dq[pi]) < hd.stall_velocity else 0
-                if not broke[f] and k > grace and (still_p[f] >= n_stall or q[pi] >= upper[pi] - 1e-3):
+                if not broke[f] and k > grace and (still_p[f] >= n_stall or q[pi] >= upper[pi] - 0.01):
                     broke[f] = True
                 if broke[f]:
                     self.q_target[di] = upper[di]
                     still_d[f] = still_d[f] + 1 if abs(dq[di]) < hd.stall_velocity else 0
-                    done[f] = done[f] or still_d[f] >= n_stall or q[di] >= upper[di] - 1e-3
+                    done[f] = done[f] or still_d[f] >= n_stall or q[di] >= upper[di] - 0.01
                 else:
                     self.q_target[di] = float(np.clip(q0[di] + hd.coupling * (q[pi] - q0[pi]), lower[di], upper[di]))
             self.apply_commands()
@@ -266,6 +266,8 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         T_pre[:3, 3] -= approach_w * s.approach_offset
         scene.set_palm_pose(T_pre)
         scene.attach_base()
+        if s.hold_scale > 0:
+            scene.hold_object(s.hold_scale * scene.mass * s.gravity)
         runner = _Runner(scene, s, t0)
         dof = hand.dof
         hd = s.hand
@@ -283,7 +285,9 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         scene.move_palm(grasp)
         # 3. close and squeeze, gravity off
         runner.close_hand()
-        runner.run(s.squeeze_time)
+        runner.run(s.squeeze_time / 2)
+        scene.release_object()           # the fingers alone hold it from here on
+        runner.run(s.squeeze_time / 2)
         links = scene.contact_links()
         if len(links) < s.min_contact_links:
             raise _Stop(MISSED, f"{len(links)} hand link(s) touch the object after closing "
@@ -330,8 +334,6 @@ def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, t0: float, 
     magnitude = d.force_scale * scene.mass * s.gravity
     R_wo = scene.T_world_object[:3, :3]
     resisted, worst_t, worst_r, lost = [], 0.0, 0.0, []
-    from .settings import DIRECTIONS
-
     for name, vec in zip(DIRECTIONS, DIRECTION_VECTORS):
         scene.restore(state)
         runner.apply_commands()  # motor targets are not part of the saved state

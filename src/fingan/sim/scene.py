@@ -267,6 +267,19 @@ class GraspScene:
         pts = p.getClosestPoints(self.hand, self.body, distance=0.0, physicsClientId=self.cid)
         return max([0.0] + [-c[8] for c in pts])
 
+    def hold_object(self, max_force: float) -> None:
+        """Pin the object where it is with a force-limited JOINT_FIXED constraint (`release_object` ends it)."""
+        p = self.p
+        pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+        self.hold = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos,
+                                       childFrameOrientation=orn, physicsClientId=self.cid)
+        p.changeConstraint(self.hold, maxForce=float(max_force), physicsClientId=self.cid)
+
+    def release_object(self) -> None:
+        if getattr(self, "hold", None) is not None:
+            self.p.removeConstraint(self.hold, physicsClientId=self.cid)
+            self.hold = None
+
     def set_gravity(self, on: bool) -> None:
         g = self.settings.gravity if on else 0.0
         self.p.setGravity(0, 0, -g, physicsClientId=self.cid)

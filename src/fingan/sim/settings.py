@@ -88,6 +88,10 @@ class SimSettings:
     vhacd_concavity: float = 0.0025
     cache_dir: str | None = None      # null = fingan.paths.cache_dir() / "vhacd"
     preshape: str = "open"            # open: spread from the grasp, fingers at 0; grasp: the grasp's q
+    # The object is held in place with this many times its weight (a constraint with that force limit)
+    # while the hand approaches and closes, standing in for the paper's table (which resists pushes);
+    # released before gravity comes on. 0 = a free-floating object that a first touch can knock away.
+    hold_scale: float = 2.0
     approach_offset: float = 0.1      # m, the pre-grasp pose is -approach x offset from the grasp pose
     approach_time: float = 0.5        # s
     close_time: float = 2.0           # s, at most (closing ends earlier once every joint has stalled)

@@ -1,0 +1,127 @@
+"""One call from grasps to the record every later stage uses.
+
+`evaluate_grasps(hand, obj, pose, q, cfg)` closes the hand (optional), finds the contacts and
+scores them: Ferrari–Canny epsilon and hull volume (friction `cfg.friction`, torques about the
+object's centre of mass divided by its max radius unless `cfg.torque_radius`), the released
+Multi-FinGAN code's legacy metric, the interpenetration volume (cm^3) and the contact count.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from .close import close_fingers
+from .contacts import Contacts, find_contacts
+from .interpenetration import interpenetration_volume
+from .legacy import legacy_epsilon_batch
+from .quality import epsilon_quality_batch
+
+Tensor = torch.Tensor
+
+DEFAULTS: dict[str, Any] = {
+    "friction": 0.5, "cone_edges": 8, "torque_radius": None, "contact_tolerance": 0.002,
+    "cluster_radius": 0.01, "max_contacts_per_link": 2, "quality_n_jobs": None,
+    "close": {"stop_distance": 0.0, "distal_coupling": 0.344, "steps": 32, "bisect": 7, "sample_spacing": 0.005},
+}
+
+
+def _settings(cfg: Mapping | None) -> dict[str, Any]:
+    out = {**DEFAULTS, "close": dict(DEFAULTS["close"])}
+    if cfg is not None:
+        for k, v in dict(cfg).items():
+            if k == "close" and v is not None:
+                out["close"].update(dict(v))
+            else:
+                out[k] = v
+    return out
+
+
+@dataclass
+class GraspRecord:
+    """Scores of B grasps on one object (all tensors on the CPU).
+
+    pose (B, 4, 4) T_object_palm; q (B, 7) as given; q_closed (B, 7) after closing; contacts;
+    epsilon (B,) Ferrari–Canny L1 (0 = not force-closure); volume (B,) wrench-hull volume;
+    legacy_epsilon (B,) the released code's metric (NOT Ferrari–Canny); interpenetration_cm3 (B,);
+    n_contacts (B,) long; friction; timings (s) per stage.
+    """
+
+    pose: Tensor
+    q: Tensor
+    q_closed: Tensor
+    contacts: Contacts
+    epsilon: Tensor
+    volume: Tensor
+    legacy_epsilon: Tensor
+    interpenetration_cm3: Tensor
+    n_contacts: Tensor
+    friction: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+    def rows(self) -> dict[str, Any]:
+        """Columns for a results table (one entry per grasp)."""
+        from ..geometry import matrix_to_axis_angle
+
+        r = matrix_to_axis_angle(self.pose[:, :3, :3].double()).float()
+        return {
+            "epsilon": self.epsilon.numpy().astype(np.float64),
+            "volume": self.volume.numpy().astype(np.float64),
+            "legacy_epsilon": self.legacy_epsilon.numpy().astype(np.float64),
+            "interpenetration_cm3": self.interpenetration_cm3.numpy().astype(np.float64),
+            "n_contacts": self.n_contacts.numpy().astype(np.int64),
+            "pose_t": list(self.pose[:, :3, 3].numpy().astype(np.float64)),
+            "pose_r": list(r.numpy().astype(np.float64)),
+            "q": list(self.q_closed.numpy().astype(np.float64)),
+            "q_open": list(self.q.numpy().astype(np.float64)),
+            "friction": np.full(len(self), self.friction),
+        }
+
+
+@torch.no_grad()
+def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = None, *,
+                    close: bool = True, field=None) -> GraspRecord:
+    """Close (optionally), find contacts and score B grasps on one object.
+
+    hand: HandModel; obj: GraspObject (mesh, sdf, center_of_mass, max_radius); pose (B, 4, 4)
+    or (t, r); q (B, 7). `cfg`: the `grasp` config (conf/grasp/default.yaml); `field` overrides
+    the distance field (default: the object's SDF grid).
+    """
+    s = _settings(cfg)
+    field = field if field is not None else obj.sdf
+    pose = hand.pose_matrix(pose).to(hand.dtype)
+    q = q.to(hand.dtype)
+    t = {}
+    t0 = time.perf_counter()
+    qc = close_fingers(hand, field, pose, q, **s["close"]) if close else hand.clamp_joints(q)
+    t["close_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    contacts = find_contacts(hand, field, pose, qc, tolerance=float(s["contact_tolerance"]),
+                             cluster_radius=float(s["cluster_radius"]), max_per_link=int(s["max_contacts_per_link"]))
+    t["contacts_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    radius = float(s["torque_radius"]) if s["torque_radius"] is not None else float(obj.max_radius)
+    centre = obj.center_of_mass.detach().cpu().numpy().astype(np.float64)
+    eps, vol = epsilon_quality_batch(contacts.points.double().numpy(), contacts.normals.double().numpy(),
+                                     contacts.mask.numpy(), friction=float(s["friction"]), torque_radius=radius,
+                                     center=centre, cone_edges=int(s["cone_edges"]), n_jobs=s["quality_n_jobs"])
+    t["epsilon_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    legacy = legacy_epsilon_batch(contacts.normals.double(), contacts.mask).float()
+    t["legacy_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    inter = interpenetration_volume(hand, field, pose, qc) * 1e6
+    t["interpenetration_s"] = time.perf_counter() - t0
+    return GraspRecord(
+        pose=pose.cpu(), q=q.cpu(), q_closed=qc.cpu(), contacts=contacts,
+        epsilon=torch.as_tensor(np.asarray(eps), dtype=torch.float32),
+        volume=torch.as_tensor(np.asarray(vol), dtype=torch.float32),
+        legacy_epsilon=legacy.cpu(), interpenetration_cm3=inter.float().cpu(),
+        n_contacts=contacts.count.cpu(), friction=float(s["friction"]), timings=t)

@@ -1,0 +1,129 @@
+"""`python -m fingan.simulate`: simulate the grasps of a `grasps.parquet` and tabulate success.
+
+    python -m fingan.simulate input=outputs/.../grasps.parquet dataset=ycb dataset.root=../shared/datasets/ycb \
+        sim=lift_rotate top_k=1
+
+Writes to the run folder: `grasps_sim.parquet` (the simulated rows with the `sim_*` columns),
+`success.csv` (per dataset, method and protocol: n, successes, rate, 95% Wilson interval) and
+`run.json`. Only rows of the configured dataset are simulated (a table holding YCB and EGAD grasps is
+run once per dataset); `top_k` keeps each object's best grasps per method.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig
+
+from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
+from .assets import HandSpec, SimObject
+from .batch import simulate_table, success_table
+from .settings import SimSettings
+
+log = logging.getLogger(__name__)
+
+
+def select_top_k(df: pd.DataFrame, top_k: int | None, rank_by: str = "rank") -> pd.DataFrame:
+    """Per run/method/variant/dataset/object, the `top_k` best rows: by `rank` ascending (negative ranks,
+    i.e. unranked, last) or by any other column descending; ties keep the table's order. None = all."""
+    if top_k is None:
+        return df.reset_index(drop=True)
+    if int(top_k) < 1:
+        raise ValueError(f"top_k={top_k}: use a positive number of grasps per object, or null for all")
+    if rank_by not in df.columns:
+        raise ValueError(f"rank_by={rank_by!r} is not a column of the grasp table ({sorted(df.columns)})")
+    keys = [c for c in ("run", "method", "variant", "dataset", "object") if c in df.columns]
+    score = df[rank_by].astype(float)
+    if rank_by == "rank":
+        score = score.where(score >= 0, np.inf)
+    else:
+        score = -score
+    work = df.assign(_score=score.fillna(np.inf), _row=np.arange(len(df)))
+    work = work.sort_values(keys + ["_score", "_row"], kind="stable")
+    top = work.groupby(keys, sort=False).head(int(top_k)).sort_values("_row")
+    return top.drop(columns=["_score", "_row"]).reset_index(drop=True)
+
+
+def resolve_objects(cfg_dataset: Any, names: list[str]) -> dict[str, SimObject | str]:
+    """name -> SimObject for every name the dataset config can load, -> the reason otherwise."""
+    from ..objects import discover, load_dataset
+
+    out: dict[str, SimObject | str] = {}
+    try:
+        entries, bad = discover(cfg_dataset)
+    except Exception as exc:  # noqa: BLE001
+        raise RuntimeError(f"could not open dataset {cfg_dataset.get('name')!r}: {exc}; check dataset= and "
+                           "dataset.root=") from exc
+    pool = {e.name for e in entries} | {b[0] for b in bad}
+    present = [n for n in names if n in pool]
+    for name in names:
+        if name not in pool:
+            out[name] = f"object {name!r} is not in dataset {cfg_dataset.get('name')} (root {cfg_dataset.get('root')})"
+    if present:
+        # Explicit names bypass the dataset's split and max_objects: every named object is wanted.
+        objset = load_dataset(cfg_dataset, names=present, lazy=True)
+        for name in present:
+            try:
+                out[name] = SimObject.from_grasp_object(objset.get(name))
+            except Exception as exc:  # noqa: BLE001 - a broken object only fails its own grasps
+                out[name] = f"object {name!r} could not be loaded: {exc}"
+    return out
+
+
+def run_simulate(cfg: DictConfig) -> dict[str, Any]:
+    """The command: read `cfg.input`, select rows, simulate, write outputs; returns the metrics and the
+    two tables (`grasps`, `success`) for callers in process."""
+    t_start = time.perf_counter()
+    seed_everything(int(cfg.seed))
+    if not cfg.get("input"):
+        raise ValueError("no input: pass input=path/to/grasps.parquet")
+    path = Path(str(cfg.input)).expanduser()
+    if path.is_dir():
+        path = path / "grasps.parquet"
+    if not path.is_file():
+        raise FileNotFoundError(f"input {path} does not exist; pass input= a grasps.parquet (or its run folder)")
+    df = pd.read_parquet(path)
+    n_in = len(df)
+    ds_name = str(cfg.dataset.get("name", ""))
+    notes = []
+    if "dataset" in df.columns and ds_name:
+        keep = df["dataset"].astype(str) == ds_name
+        if not keep.any():
+            raise ValueError(f"no rows of dataset {ds_name!r} in {path} (it holds {sorted(df['dataset'].unique())}); "
+                             "pick the matching dataset=")
+        if not keep.all():
+            notes.append(f"{int((~keep).sum())} rows of other datasets left out; run once per dataset")
+        df = df[keep]
+    df = select_top_k(df, cfg.get("top_k"), str(cfg.get("rank_by", "rank")))
+    if cfg.get("max_grasps") is not None:
+        df = df.head(int(cfg.max_grasps)).reset_index(drop=True)
+    settings = SimSettings.from_cfg(cfg.sim)
+    hand = HandSpec.from_cfg(cfg.hand)
+    objects = resolve_objects(cfg.dataset, sorted(df["object"].astype(str).unique()))
+    result = simulate_table(df, objects, hand, settings, seed=int(cfg.seed), n_jobs=settings.n_jobs,
+                            progress=bool(cfg.get("progress", True)))
+    table = success_table(result)
+    out = output_dir(cfg)
+    with atomic_path(out / "grasps_sim.parquet") as tmp:
+        result.to_parquet(tmp, index=False)
+    with atomic_path(out / "success.csv") as tmp:
+        table.to_csv(tmp, index=False)
+    n = len(result)
+    k = int(result["sim_success"].sum()) if n else 0
+    metrics = {"input": str(path), "rows_in": n_in, "grasps": n, "successes": k,
+               "success_rate": k / n if n else math.nan,
+               "time_per_grasp_s": float(result["sim_time_s"].mean()) if n else math.nan,
+               "wall_s": time.perf_counter() - t_start,
+               "reasons": {str(r): int(c) for r, c in result["sim_reason"].value_counts().items()},
+               "success": table.to_dict(orient="records"), "notes": notes}
+    write_run_record(cfg, out, metrics)
+    for r in table.itertuples():
+        log.info("%s/%s %s: %d/%d = %.3f [%.3f, %.3f]", r.dataset, r.method, r.sim_protocol, r.successes, r.n,
+                 r.rate, r.ci_low, r.ci_high)
+    return {"metrics": metrics, "grasps": result, "success": table, "output_dir": out}

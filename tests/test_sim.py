@@ -1,0 +1,297 @@
+"""Physics check (fingan.sim): scene frames, the BH8-280 close command, both protocols, outcome
+reasons, determinism, the VHACD cache and the grasps.parquet round trip.
+
+Grasps are built by hand on a box 8 x 6 x 6 cm (6 cm between the opposing fingers): the palm frame's
++z is the approach, finger 3 sits at -y, fingers 1 and 2 at +y, so with the identity rotation and the
+palm 2 mm below the box's -z face the three fingers wrap the box across y (a power grasp)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+pytest.importorskip("pybullet")
+
+from fingan.sim import (HandSpec, SimObject, SimSettings, simulate_grasp, simulate_table,  # noqa: E402
+                        success_table)
+from fingan.sim.scene import GraspScene, rotation_between  # noqa: E402
+from fingan.sim.protocols import grasp_matrix  # noqa: E402
+
+HALF = 0.03                         # box half-size along y and z
+PALM_Z = 0.0795
+FIRM_T = [0.0, 0.0, -(HALF + PALM_Z + 0.002)]   # palm surface 2 mm below the box
+Q0 = [0.0] * 7
+
+
+def fast(**kw) -> SimSettings:
+    """Shorter phases than the paper's timings (same physics, fewer steps)."""
+    base = dict(collision="hull", approach_time=0.3, close_time=2.0, squeeze_time=0.2, settle_time=0.2,
+                lift_time=0.5, rotate_time=0.5, hold_time=0.25)
+    base.update(kw)
+    return SimSettings(**base)
+
+
+@pytest.fixture(scope="module")
+def hand() -> HandSpec:
+    return HandSpec.from_cfg("bh280")
+
+
+@pytest.fixture(scope="module")
+def box() -> SimObject:
+    return SimObject.from_mesh(trimesh.creation.box((0.08, 2 * HALF, 2 * HALF)), name="box")
+
+
+@pytest.fixture(scope="module")
+def firm(hand, box):
+    return simulate_grasp(hand, box, FIRM_T, [0, 0, 0], Q0, fast())
+
+
+# ---- frames and settings -------------------------------------------------------------------------
+
+def test_scene_frames_and_base_constraint(hand, box):
+    """The palm and object frames read back as placed (PyBullet reports inertial frames, which sit
+    elsewhere on both bodies), and the constraint carries the palm to a commanded pose."""
+    off = trimesh.creation.box((0.05, 0.03, 0.02))
+    off.apply_translation([0.02, -0.01, 0.03])        # COM away from the object origin
+    obj = SimObject.from_mesh(off, name="off")
+    assert np.allclose(obj.center_of_mass, [0.02, -0.01, 0.03])
+    rng = np.random.default_rng(0)
+    T_wo = grasp_matrix(rng.normal(size=3) * 0.1, rng.normal(size=3))
+    T_wp = grasp_matrix([0.3, 0.2, 0.1], rng.normal(size=3))
+    sc = GraspScene(hand, obj, SimSettings(collision="hull"), T_wo, T_wp, np.zeros(7))
+    assert np.allclose(sc.object_pose(), T_wo, atol=1e-6)
+    assert np.allclose(sc.palm_pose(), T_wp, atol=1e-6)
+    # The object's collision geometry sits in the object frame: a ray along world -z through the
+    # box centre meets its top face 1 cm above the centre.
+    centre = T_wo[:3, :3] @ np.array([0.02, -0.01, 0.03]) + T_wo[:3, 3]
+    top = T_wo[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    sc.p.performCollisionDetection(physicsClientId=sc.cid)   # fills the broadphase the ray uses
+    hit = sc.p.rayTest((centre + 0.2 * top).tolist(), centre.tolist(), physicsClientId=sc.cid)[0]
+    assert hit[0] == sc.body
+    assert abs(np.dot(np.asarray(hit[3]) - centre, top) - 0.01) < 2e-3
+    # Zero gravity, no contact: the palm follows the constraint to a new target.
+    sc.attach_base()
+    target = grasp_matrix([0.35, 0.15, 0.12], [0.0, 0.3, 0.0])
+    from fingan.sim.scene import matrix_to_pb
+
+    sc.move_palm(matrix_to_pb(target))
+    for _ in range(240):
+        sc.step()
+    got = sc.palm_pose()
+    assert np.linalg.norm(got[:3, 3] - target[:3, 3]) < 2e-3
+    assert np.allclose(got[:3, :3], target[:3, :3], atol=1e-2)
+
+
+def test_rotation_between_is_minimal_and_handles_opposites():
+    for a, b in [([0, 0, 1], [0, 0, -1]), ([1, 0, 0], [0, 1, 0]), ([0.3, -0.2, 0.9], [0, 0, -1])]:
+        a, b = np.asarray(a, float) / np.linalg.norm(a), np.asarray(b, float) / np.linalg.norm(b)
+        R = rotation_between(a, b)
+        assert np.allclose(R @ a, b, atol=1e-9)
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0
+
+
+def test_settings_from_cfg_and_errors():
+    from fingan.runtime import compose
+
+    cfg = compose("simulate", ["input=x", "sim=disturbance", "sim.hand.proximal_force=1.5"])
+    s = SimSettings.from_cfg(cfg.sim)
+    assert s.protocol == "disturbance" and s.hand.proximal_force == 1.5
+    assert s.friction == 0.5 and math.isclose(s.time_step, 1 / 240)
+    with pytest.raises(ValueError, match="unknown sim settings"):
+        SimSettings.from_cfg({"protocl": "lift_rotate"})
+    with pytest.raises(ValueError, match="sim.protocol"):
+        SimSettings(protocol="shake")
+
+
+# ---- outcomes ---------------------------------------------------------------------------------------
+
+def test_firm_power_grasp_succeeds(firm, box):
+    assert firm.success and firm.reason == "success", firm
+    assert firm.n_contact_links >= 3                 # palm and fingers
+    assert firm.translation < 0.02 and firm.rotation < 0.3
+    assert math.isclose(firm.mass, box.volume * 500.0)
+    q = np.asarray(firm.final_q)
+    # Each finger's proximal joint stopped on the box, well short of its 2.44 rad limit.
+    assert np.all((q[1:4] > 0.5) & (q[1:4] < 2.3))
+    assert firm.penetration < 1e-3
+
+
+def test_grasp_beside_object_is_missed(hand, box):
+    t = [FIRM_T[0] + 0.15, FIRM_T[1], FIRM_T[2]]
+    res = simulate_grasp(hand, box, t, [0, 0, 0], Q0, fast())
+    assert not res.success and res.reason == "missed", res
+    assert res.n_contact_links == 0
+    # With nothing to stop them, the fingers closed to their limits (the breakaway then the distal).
+    q = np.asarray(res.final_q)
+    assert np.allclose(q[1:4], 2.44, atol=0.02) and np.allclose(q[4:7], 0.84, atol=0.02)
+
+
+def test_interpenetrating_grasp_is_initial_collision(hand, box):
+    res = simulate_grasp(hand, box, [0, 0, -0.04], [0, 0, 0], Q0, fast())   # palm centre inside the box
+    assert res.reason == "initial_collision" and not res.success
+    assert res.penetration > 0.02 and res.steps == 0
+
+
+def test_fingertip_grasp_fails_under_load(hand, box):
+    """Backed off 7 cm only the fingertips reach the box edge: it slips out as soon as it is loaded."""
+    t = [FIRM_T[0], FIRM_T[1], FIRM_T[2] - 0.07]
+    res = simulate_grasp(hand, box, t, [0, 0, 0], Q0, fast())
+    assert not res.success and res.reason in ("missed", "slipped_lift", "dropped_rotation"), res
+
+
+def test_bad_input_is_an_error_outcome_not_an_exception(hand, box):
+    res = simulate_grasp(hand, box, [np.nan, 0, 0], [0, 0, 0], Q0, fast())
+    assert res.reason == "error" and "finite" in res.detail
+    res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], [0.0] * 5, fast())
+    assert res.reason == "error" and "7" in res.detail
+
+
+def test_disturbance_protocol(hand, box, firm):
+    res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], Q0, fast(protocol="disturbance"))
+    assert res.protocol == "disturbance" and len(res.resisted) == 6
+    assert sum(res.resisted) >= 3 and res.success == all(res.resisted)
+    assert res.success and res.reason == "success"
+    # A fingertip grasp pushed with 3x the weight loses the object in some direction.
+    weak = simulate_grasp(hand, box, [0, 0, FIRM_T[2] - 0.06], [0, 0, 0], Q0,
+                          fast(protocol="disturbance", disturbance={"force_scale": 3.0}))
+    assert not weak.success and weak.reason in ("disturbance", "missed")
+    if weak.reason == "disturbance":
+        assert not all(weak.resisted) and weak.detail.startswith("lost along")
+
+
+def test_gravity_direction_modes_agree_on_a_firm_grasp(hand, box):
+    """object_z hangs the same box with gravity across the palm instead of along the approach."""
+    res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], Q0, fast(gravity_direction="object_z"))
+    assert res.success, res
+
+
+# ---- determinism, tables --------------------------------------------------------------------------------
+
+def _grasp_table(n_side: int = 1) -> pd.DataFrame:
+    rows = [dict(method="hand", dataset="toy", object="box", view=0, rank=0, pose_t=FIRM_T, pose_r=[0.0, 0, 0], q=Q0)]
+    for k in range(n_side):
+        rows.append(dict(method="hand", dataset="toy", object="box", view=0, rank=k + 1,
+                         pose_t=[0.15 + 0.01 * k, 0.0, FIRM_T[2]], pose_r=[0.0, 0, 0], q=Q0))
+    rows.append(dict(method="hand", dataset="toy", object="ghost", view=0, rank=0, pose_t=FIRM_T,
+                     pose_r=[0.0, 0, 0], q=Q0))
+    return pd.DataFrame(rows)
+
+
+def _outcomes(df: pd.DataFrame) -> pd.DataFrame:
+    cols = ["sim_success", "sim_reason", "sim_steps", "sim_translation", "sim_rotation", "sim_contact_links"]
+    return df[cols]
+
+
+def test_same_seed_same_outcomes_and_batch_independent(hand, box, firm):
+    """Same seed twice (with a seeded pose jitter): identical outcomes row by row. Without jitter, a
+    grasp's outcome is the same alone, first or last in a batch (the scene is reset per grasp)."""
+    s = fast(jitter_translation=0.002, jitter_rotation=0.02)
+    df = _grasp_table()
+    objects = {"box": box, "ghost": "object 'ghost' could not be loaded: test"}
+    a = simulate_table(df, objects, hand, s, seed=3)
+    b = simulate_table(df, objects, hand, s, seed=3)
+    pd.testing.assert_frame_equal(_outcomes(a), _outcomes(b))
+    assert a.loc[0, "sim_translation"] != firm.translation       # the jitter did act
+    assert list(a["sim_reason"]) == ["success", "missed", "error"]
+    assert "could not be loaded" in a.loc[2, "sim_detail"]
+    rev = simulate_table(df.iloc[::-1], objects, hand, fast(), seed=3)   # firm grasp simulated last
+    assert list(rev["sim_reason"]) == ["error", "missed", "success"]
+    assert rev.loc[2, "sim_translation"] == firm.translation and rev.loc[2, "sim_steps"] == firm.steps
+
+
+def test_success_table_wilson():
+    from fingan.report.stats import wilson_interval
+
+    df = pd.DataFrame({"dataset": ["d"] * 5, "method": ["m"] * 4 + ["n"], "object": list("abcde"),
+                       "sim_protocol": ["lift_rotate"] * 5, "sim_success": [True, True, True, False, False],
+                       "sim_reason": ["success"] * 3 + ["missed", "slipped_lift"], "sim_time_s": [1.0] * 5})
+    t = success_table(df).set_index("method")
+    assert t.loc["m", "n"] == 4 and t.loc["m", "successes"] == 3 and t.loc["m", "rate"] == 0.75
+    lo, hi = wilson_interval(3, 4)
+    assert math.isclose(t.loc["m", "ci_low"], lo) and math.isclose(t.loc["m", "ci_high"], hi)
+    assert t.loc["m", "failures"] == "missed:1" and t.loc["n", "rate"] == 0.0
+
+
+def test_select_top_k():
+    from fingan.sim import select_top_k
+
+    df = pd.DataFrame({"method": ["a"] * 4 + ["b"] * 2, "object": ["x", "x", "y", "x", "x", "x"],
+                       "rank": [2, 0, 5, -1, 1, 0], "epsilon": [0.1, 0.3, 0.2, 0.9, 0.5, 0.4]})
+    top = select_top_k(df, 1)
+    assert sorted(map(tuple, top[["method", "object", "rank"]].values.tolist())) == [("a", "x", 0), ("a", "y", 5), ("b", "x", 0)]
+    assert select_top_k(df, 1, "epsilon").query("method == 'a' and object == 'x'")["rank"].item() == -1
+    assert len(select_top_k(df, None)) == 6
+
+
+# ---- VHACD cache -----------------------------------------------------------------------------------------
+
+def test_vhacd_keeps_concavity_and_is_cached(tmp_path):
+    import pybullet as p
+
+    from fingan.sim import vhacd_file
+
+    parts = [trimesh.creation.box((0.02, 0.1, 0.1)), trimesh.creation.box((0.02, 0.1, 0.1)),
+             trimesh.creation.box((0.1, 0.1, 0.02))]
+    parts[0].apply_translation((-0.04, 0, 0)), parts[1].apply_translation((0.04, 0, 0))
+    parts[2].apply_translation((0, 0, -0.06))
+    u = SimObject.from_mesh(trimesh.util.concatenate(parts), name="u")   # a U: slot 6 cm wide
+    f = vhacd_file(u, p, resolution=20000, depth=8, cache=tmp_path)
+    mtime = f.stat().st_mtime_ns
+    assert vhacd_file(u, p, resolution=20000, depth=8, cache=tmp_path) == f and f.stat().st_mtime_ns == mtime
+    assert f.read_text().count("\no ") + f.read_text().startswith("o ") >= 2   # several convex parts
+    assert list(tmp_path.glob("*.tmp")) == []
+    # A ball dropped into the slot falls past the hull's top (0.05) to the slot floor (-0.05).
+    cid = p.connect(p.DIRECT)
+    try:
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        cs = p.createCollisionShape(p.GEOM_MESH, fileName=str(f), physicsClientId=cid)
+        p.createMultiBody(0, cs, physicsClientId=cid)
+        ball = p.createMultiBody(0.01, p.createCollisionShape(p.GEOM_SPHERE, radius=0.01, physicsClientId=cid),
+                                 basePosition=[0, 0, 0.1], physicsClientId=cid)
+        for _ in range(360):
+            p.stepSimulation(physicsClientId=cid)
+        z = p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0][2]
+        assert z < 0.0
+    finally:
+        p.disconnect(physicsClientId=cid)
+
+
+# ---- the command -----------------------------------------------------------------------------------------
+
+def test_run_simulate_parquet_round_trip(tmp_path):
+    """grasps.parquet in, the same rows plus sim_* columns out, success.csv and run.json beside them."""
+    from fingan.runtime import compose
+    from fingan.sim import OUTCOME_COLUMNS, run_simulate
+
+    # primitives/box_00 is 9.1 x 6.2 x 4.3 cm: a power grasp across y from below its -z face.
+    t_firm = [0.0, 0.0, -(0.0215 + PALM_Z + 0.002)]
+    df = pd.DataFrame([
+        dict(method="m1", dataset="primitives", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0], q=Q0,
+             epsilon=0.1),
+        dict(method="m1", dataset="primitives", object="box_00", view=0, rank=1, pose_t=[0.2, 0.0, t_firm[2]],
+             pose_r=[0.0, 0, 0], q=Q0, epsilon=0.0),
+        dict(method="m1", dataset="other", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0], q=Q0,
+             epsilon=0.1),
+    ])
+    src = tmp_path / "grasps.parquet"
+    df.to_parquet(src, index=False)
+    out = tmp_path / "out"
+    cfg = compose("simulate", [f"input={src}", "dataset=primitives", "dataset.sdf.pitch=0.01",
+                               "dataset.surface_samples=64", f"output_dir={out}", "progress=false",
+                               "sim.collision=hull", "sim.rotate_time=0.5", "sim.lift_time=0.5",
+                               "sim.hold_time=0.2", "top_k=2"])
+    res = run_simulate(cfg)
+    back = pd.read_parquet(out / "grasps_sim.parquet")
+    assert len(back) == 2 and set(back["dataset"]) == {"primitives"}
+    assert set(OUTCOME_COLUMNS) <= set(back.columns) and {"epsilon", "view", "rank", "q"} <= set(back.columns)
+    assert back["sim_success"].dtype == bool and back["sim_resist_px"].isna().all()
+    assert np.allclose(np.stack(back["pose_t"].to_numpy())[0], t_firm)
+    assert list(back["sim_reason"]) == ["success", "missed"]
+    succ = pd.read_csv(out / "success.csv")
+    assert succ.loc[0, "n"] == 2 and succ.loc[0, "successes"] == 1 and succ.loc[0, "rate"] == 0.5
+    assert (out / "run.json").is_file() and res["metrics"]["grasps"] == 2
+    assert any("other datasets" in n for n in res["metrics"]["notes"])
