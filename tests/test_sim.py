@@ -295,3 +295,19 @@ def test_run_simulate_parquet_round_trip(tmp_path):
     assert succ.loc[0, "n"] == 2 and succ.loc[0, "successes"] == 1 and succ.loc[0, "rate"] == 0.5
     assert (out / "run.json").is_file() and res["metrics"]["grasps"] == 2
     assert any("other datasets" in n for n in res["metrics"]["notes"])
+
+
+def test_object_hold_pins_until_released(hand, box):
+    """The stand-in for the table: a force-limited pin that holds against its limit and lets go on release."""
+    T_far = grasp_matrix([0.5, 0.0, 0.0], [0.0, 0.0, 0.0])     # hand well away from the box
+    sc = GraspScene(hand, box, SimSettings(collision="hull"), np.eye(4), T_far, np.zeros(7))
+    sc.attach_base()
+    sc.set_gravity(True)
+    sc.hold_object(2.0 * sc.mass * 9.81)                        # twice the weight: holds
+    for _ in range(120):
+        sc.step()
+    assert abs(sc.object_com()[2]) < 2e-3
+    sc.release_object()
+    for _ in range(120):                                         # 0.5 s of free fall: ~1.2 m
+        sc.step()
+    assert sc.object_com()[2] < -0.9

@@ -25,6 +25,10 @@ vhacd_resolution: 100000
 vhacd_max_hulls: 32          # VHACD clipping depth
 vhacd_concavity: 0.0025
 cache_dir: null              # null = fingan.paths.cache_dir()/vhacd
+# While the hand approaches and closes (gravity off), the object is pinned by a constraint limited to
+# hold_scale x its weight: a stand-in for the paper's table (a first finger touch cannot knock it away);
+# released half-way through squeeze_time. 0 = free-floating.
+hold_scale: 2.0
 preshape: open               # open: the grasp's spread, fingers at 0; grasp: start from the grasp's q
 approach_offset: 0.1         # m back along the approach direction for the pre-grasp pose
 approach_time: 0.5

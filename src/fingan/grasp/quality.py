@@ -371,7 +371,8 @@ def epsilon_quality_batch(
     (m): scalars or (B,); center (3,) or (B, 3) m.  n_jobs: None = automatic (serial unless the
     estimated hull work makes worker processes pay), 1 = serial, k = k processes, -1 = all CPUs.
     compute_volume=False skips qhull for grasps already proven non-force-closure and returns
-    NaN volumes (use it when only epsilon is needed; it is much faster on poor grasps).
+    NaN volumes for them (the others' volumes come free with their hull); much faster on poor
+    grasps.
     dedupe_tol: contacts closer than this in position (m) and unit normal are merged.
 
     Pipeline: wrenches for the whole batch in numpy; grasps with < 3 distinct contacts or an
@@ -430,6 +431,5 @@ def epsilon_quality_batch(
                 res[i] = v
     e, v = np.array(res, float).reshape(-1, 2).T
     eps[idx] = e
-    if compute_volume:
-        vol[idx] = v
+    vol[idx] = v  # free wherever the hull was computed, also with compute_volume=False
     return eps, vol

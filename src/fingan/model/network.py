@@ -104,7 +104,8 @@ class MultiFinGAN(nn.Module):
 
         images (B, C, S, S) preprocessed, t0 (B, 3) object centres -> dict with `feature` (B, F),
         `logits` (B, 7), `classes` (B*n,), `r0` (B*n, 3) and `q`, `t`, `r` (B*n, ...) rows grouped
-        per image (image i owns rows i*n .. i*n+n-1).
+        per image (image i owns rows i*n .. i*n+n-1). Call `model.eval()` first (BatchNorm in the
+        encoder) and wrap in `torch.no_grad()` when no gradient is needed.
         """
         feature = self.encode(images)
         logits = self.classifier(feature)

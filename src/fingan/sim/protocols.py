@@ -5,10 +5,11 @@ Both start the same way:
 1. the open hand (spread from the grasp, fingers at 0 for `preshape=open`) is placed at the grasp pose
    and checked for penetration: deeper than `initial_collision_depth` -> "initial_collision";
 2. it is moved back to the pre-grasp pose (-approach x `approach_offset`) and driven to the grasp pose;
-3. the fingers close the way the BH8-280 does (`close_hand`), gravity off: the object rests in free
-   space until the fingers hold it (stands in for the paper's table, which a top-down pick leaves
-   behind on lifting); then `squeeze_time` more of squeezing; fewer than `min_contact_links` hand links
-   touching the object -> "missed".
+3. the fingers close the way the BH8-280 does (`close_hand`) with gravity off, the object pinned by a
+   constraint of `hold_scale` x its weight (it stands in for the paper's table: a first touch cannot
+   knock the object away, a strong push still moves it); half-way through `squeeze_time` of further
+   squeezing the pin is released; fewer than `min_contact_links` hand links touching the object ->
+   "missed".
 lift_rotate then switches gravity on (`settle_time`: not held -> "missed"), lifts `lift_height` straight
 up ("slipped_lift"), turns the palm +`rotate_angle`, then to -`rotate_angle` about its approach axis
 and holds ("dropped_rotation"). "Held" means the object's pose in the palm frame stays within
