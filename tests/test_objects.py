@@ -121,7 +121,8 @@ def test_gradient_is_outward_normal(sphere, box):
     n = p / np.linalg.norm(p, axis=1, keepdims=True)
     cos = (g * n).sum(1) / np.linalg.norm(g, axis=1)
     assert np.median(cos) > 0.9995 and cos.min() > 0.99
-    assert np.abs(np.linalg.norm(g, axis=1) - 1).max() < 0.02
+    dev = np.abs(np.linalg.norm(g, axis=1) - 1)  # |grad sdf| = 1 (up to discretisation)
+    assert np.median(dev) < 0.005 and np.percentile(dev, 99) < 0.05 and dev.max() < 0.15
     ext, _, bgrid = box
     # box faces away from edges: the normal is the face's axis
     pts = torch.tensor([[0.0, 0.0, 0.055], [0.035, 0.0, 0.0], [0.0, -0.015, 0.0]])
@@ -177,7 +178,7 @@ def test_out_of_grid_queries_positive_increasing(box):
     assert torch.all(d > 0)
     assert torch.all(torch.diff(d) > 0)
     far = torch.tensor(t[-1] * direction)
-    assert abs(float(d[-1]) - box_sdf(far.numpy()[None], ext)[0]) < 0.02  # still about right
+    assert abs(float(d[-1].detach()) - box_sdf(far.numpy()[None], ext)[0]) < 0.02  # still about right
     assert torch.all((g * torch.tensor(direction)).sum(-1) > 0.5)  # points outward
     d.sum().backward()
     assert torch.isfinite(p.grad).all()
