@@ -44,7 +44,7 @@ import torch
 log = logging.getLogger(__name__)
 
 # Bump when the build algorithm changes so stale cache files are not reused.
-SDF_VERSION = 1
+SDF_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -126,13 +126,20 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
     grad = torch.where(inside_axis, out[:, 1:4], zero) + unit_out
     exact_grad = None
     if exact:
-        ddx = (c1[:, 0] - c0[:, 0])
-        ddy = ((c01[:, 0] - c00[:, 0]) * gx[:, 0] + (c11[:, 0] - c10[:, 0]) * fx[:, 0])
-        e00 = c001[:, 0] - c000[:, 0]
-        e01 = c011[:, 0] - c010[:, 0]
-        e10 = c101[:, 0] - c100[:, 0]
-        e11 = c111[:, 0] - c110[:, 0]
-        ddz = ((e00 * gy[:, 0] + e01 * fy[:, 0]) * gx[:, 0] + (e10 * gy[:, 0] + e11 * fy[:, 0]) * fx[:, 0])
+        # Fresh scalar loads of the distance channel (rather than reusing the 4-channel corner
+        # tensors) keep this a single fused loop under torch.compile.
+        v = packed[:, 0]
+        v000, v001, v010, v011 = v[base], v[base + sz], v[base + sy], v[base + sy + sz]
+        v100, v101 = v[base + sx], v[base + sx + sz]
+        v110, v111 = v[base + sx + sy], v[base + sx + sy + sz]
+        ax, ay, az = fx[:, 0], fy[:, 0], fz[:, 0]
+        bx, by, bz = 1.0 - ax, 1.0 - ay, 1.0 - az
+        ddx = ((v100 - v000) * by * bz + (v101 - v001) * by * az
+               + (v110 - v010) * ay * bz + (v111 - v011) * ay * az)
+        ddy = ((v010 - v000) * bx * bz + (v011 - v001) * bx * az
+               + (v110 - v100) * ax * bz + (v111 - v101) * ax * az)
+        ddz = ((v001 - v000) * bx * by + (v011 - v010) * bx * ay
+               + (v101 - v100) * ax * by + (v111 - v110) * ax * ay)
         tri = torch.stack([ddx, ddy, ddz], -1) * inv_pitch
         exact_grad = torch.where(inside_axis, tri, zero) + unit_out
     return out[:, 0] + d_out, grad, exact_grad

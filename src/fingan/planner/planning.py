@@ -135,10 +135,18 @@ def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, st
                        x.clone().to(device))
 
 
-def build_search_space(hand, obj, cfg, dtype=torch.float32) -> SearchSpace:
-    """The `SearchSpace` of a `baseline=annealing` config for this hand and object."""
+def build_search_space(hand, obj, cfg, dtype=torch.float32, joint_limits=None) -> SearchSpace:
+    """The `SearchSpace` of a `baseline=annealing` config for this hand and object.
+
+    joint_limits: optional (lower (7,), upper (7,)) inside the hand's limits that the posture
+    search keeps to (class-seeded labelling holds the spread in its class's band this way)."""
     jumps = _get(cfg, "max_jump", {})
     lo, hi = _limits(hand, dtype)
+    if joint_limits is not None:
+        lo = torch.maximum(lo, torch.as_tensor(joint_limits[0], dtype=dtype).flatten())
+        hi = torch.minimum(hi, torch.as_tensor(joint_limits[1], dtype=dtype).flatten())
+        if bool((lo > hi).any()):
+            raise ValueError(f"joint_limits leave an empty range: lower {lo.tolist()} > upper {hi.tolist()}")
     posture = make_posture(str(_get(cfg, "search", "eigengrasp")), lo, hi,
                            eigengrasp_jump_fraction=float(_get(jumps, "eigengrasp_fraction", 0.25)),
                            joint_jump_fraction=float(_get(jumps, "joint_fraction", 0.5)), dtype=dtype)
@@ -174,7 +182,7 @@ def torch_threads(n: int | None):
 
 
 def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None = None,
-                initial_pose: Tensor | Callable | None = None) -> PlanResult:
+                initial_pose: Tensor | Callable | None = None, joint_limits=None) -> PlanResult:
     """Run the annealing planner of ``cfg_baseline`` (the `baseline=annealing` node) on one object.
 
     hand: a `fingan.hand.HandModel` (virtual_contacts, approach_direction, palm_center,
@@ -184,16 +192,18 @@ def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None 
     bounds torch's intra-op threads during the run: the per-iteration batches are small, and on a
     busy 2-core machine extra threads cost more in synchronisation than they gain (measured: a
     (16, 360) elementwise op 28 ms with 2 threads under load vs 10 us with 1).
+    ``joint_limits`` (lower (7,), upper (7,)) narrows the posture search (see `build_search_space`).
     """
     with torch_threads(_get(cfg_baseline, "torch_threads", None)):
-        return _plan(hand, obj, cfg_baseline, seed=seed, initial_q=initial_q, initial_pose=initial_pose)
+        return _plan(hand, obj, cfg_baseline, seed=seed, initial_q=initial_q, initial_pose=initial_pose,
+                     joint_limits=joint_limits)
 
 
-def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose) -> PlanResult:
+def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limits=None) -> PlanResult:
     t_start = time.perf_counter()
     cfg = cfg_baseline
     dtype = torch.float32
-    space = build_search_space(hand, obj, cfg, dtype)
+    space = build_search_space(hand, obj, cfg, dtype, joint_limits)
     energy_fn = build_energy(hand, obj, cfg)
     n_chains = int(_get(cfg, "n_chains", 64))
     init = _get(cfg, "init", {})

@@ -1,0 +1,165 @@
+"""Multi-FinGAN's losses (DexGraspNet style: each term in a dict beside the weighted total).
+
+Generator side (`generator_losses`):  total = w_class L_class + w_disc L_disc + w_cont L_cont
++ w_int L_int + w_orient L_orient; critic side (`critic_losses`): total = L_critic + w_gp L_gp.
+
+- L_class: BCE of the grasp-type logits against the object's feasible classes (multi-hot).
+- L_disc: -E[D(fake)] on the refined generated grasps (WGAN generator loss).
+- L_gp: WGAN-GP gradient penalty, critic step only.
+- L_cont: mean |SDF| (m) of the hand's contact-prone surface samples V_cont (`contact_prone_mask`:
+  the samples within `contact_threshold` (5 mm) of the object in at least `contact_fraction` (8 %)
+  of the training grasps) to the object.
+- L_int: for the hand's surface samples inside the object (SDF < 0), the area-weighted mean depth
+  (m): sum_i a_i relu(-SDF_i) / sum_i a_i, a_i = `hand.surface_area` (m^2), per grasp, then the
+  batch mean. Normalising by the hand's area keeps the term in metres.
+- L_orient: 1 - a.o, a the approach direction (palm normal), o the unit vector from the palm
+  centre to the object centre (`center`), batch mean.
+All geometry is in the object frame: pose (B, 4, 4) T_object_palm and q (B, 7) = q* from the
+refinement layer; the field answers `query(points, batch_index)` (fingan.grasp.MultiObjectField).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from .classifier import classification_loss
+from .wgan import critic_loss, generator_adversarial_loss, gradient_penalty
+
+WEIGHT_KEYS = ("w_class", "w_disc", "w_gp", "w_cont", "w_int", "w_orient")
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """The paper's weights by default (1, 1, 10, 100, 100, 1); `conf/loss/*.yaml`."""
+
+    w_class: float = 1.0
+    w_disc: float = 1.0
+    w_gp: float = 10.0
+    w_cont: float = 100.0
+    w_int: float = 100.0
+    w_orient: float = 1.0
+    contact_threshold: float = 0.005
+    contact_fraction: float = 0.08
+
+    @classmethod
+    def from_cfg(cls, cfg: Mapping | None) -> "LossWeights":
+        if cfg is None:
+            return cls()
+        d = dict(cfg)
+        known = set(cls.__dataclass_fields__)
+        return cls(**{k: float(v) for k, v in d.items() if k in known})
+
+
+def _batch_index(points: Tensor) -> Tensor:
+    """(B, N, 3) -> (B, N) long: the grasp each point belongs to."""
+    B, N = points.shape[:2]
+    return torch.arange(B, device=points.device)[:, None].expand(B, N)
+
+
+def hand_surface_distance(hand, field, pose: Tensor, q: Tensor) -> Tensor:
+    """Signed distance (B, N) m of the hand's surface samples to each grasp's object (differentiable)."""
+    pts, _ = hand.surface_points(pose, q)
+    return field.query(pts, _batch_index(pts))[0]
+
+
+def contact_loss(dist: Tensor, v_cont: Tensor) -> Tensor:
+    """L_cont: dist (B, N) signed distances of the hand surface samples, v_cont (N,) bool -> scalar m."""
+    if not bool(v_cont.any()):
+        return dist.new_zeros(())
+    return dist[:, v_cont.to(dist.device)].abs().mean()
+
+
+def interpenetration_loss(dist: Tensor, area: Tensor) -> Tensor:
+    """L_int: dist (B, N) signed distances, area (N,) m^2 per sample -> scalar area-weighted mean depth (m)."""
+    a = area.to(dist)
+    return (F.relu(-dist) * a).sum(-1).div(a.sum()).mean()
+
+
+def orientation_loss(hand, pose: Tensor, center: Tensor) -> Tensor:
+    """L_orient: pose (B, 4, 4) T_object_palm, center (B, 3) object centre, object frame -> scalar.
+
+    1 - a.o with a the approach direction and o = unit(center - palm centre); 0 when the palm faces
+    the centre, 2 when it faces away."""
+    a = hand.approach_direction(pose)
+    o = F.normalize(center.to(a) - hand.palm_center(pose), dim=-1, eps=1e-9)
+    return (1.0 - (a * o).sum(-1)).mean()
+
+
+def generator_losses(weights: LossWeights, *, hand, field, pose: Tensor, q: Tensor, center: Tensor,
+                     v_cont: Tensor, d_fake: Tensor | None = None, logits: Tensor | None = None,
+                     labels: Tensor | None = None) -> dict[str, Tensor]:
+    """The generator-side terms and their weighted `total` (scalars).
+
+    pose (B, 4, 4) T_object_palm and q (B, 7) the refined grasp in the object frame (gradient to
+    t, r through `pose`, to q_r through the straight-through q); center (B, 3) object centres;
+    v_cont (N,) bool contact-prone samples; d_fake (B,) critic scores of the same grasps (None:
+    L_disc = 0); logits (B, C) / labels (B, C) multi-hot (None: L_class = 0). Terms with weight 0
+    are still computed for logging, but detached from the total's graph.
+    """
+    dist = hand_surface_distance(hand, field, pose, q)
+    zero = dist.new_zeros(())
+    terms = {
+        "class": classification_loss(logits, labels) if logits is not None else zero,
+        "disc": generator_adversarial_loss(d_fake) if d_fake is not None else zero,
+        "cont": contact_loss(dist, v_cont),
+        "int": interpenetration_loss(dist, hand.surface_area),
+        "orient": orientation_loss(hand, pose, center),
+    }
+    total = zero
+    for k, v in terms.items():
+        w = getattr(weights, f"w_{k}")
+        if w != 0.0:
+            total = total + w * v
+    out = {f"L_{k}": v for k, v in terms.items()}
+    out["total"] = total
+    return out
+
+
+def critic_losses(weights: LossWeights, critic, real: Tensor, fake: Tensor, *,
+                  generator: torch.Generator | None = None, context: Tensor | None = None) -> dict[str, Tensor]:
+    """Critic step: real/fake (B, D) critic inputs (`GraspCritic.grasp_features`, fake detached here).
+
+    Returns `L_critic` = E[D(fake)] - E[D(real)], `L_gp` and `total` = L_critic + w_gp L_gp, plus
+    `wasserstein` = -L_critic (the critic's estimate of the distance, detached)."""
+    fake = fake.detach()
+    d_real = critic(real) if context is None else critic(real, context)
+    d_fake = critic(fake) if context is None else critic(fake, context)
+    lc = critic_loss(d_real, d_fake)
+    gp = gradient_penalty(critic, real, fake, generator=generator, context=context) if weights.w_gp != 0.0 \
+        else lc.new_zeros(())
+    return {"L_critic": lc, "L_gp": gp, "total": lc + weights.w_gp * gp, "wasserstein": (-lc).detach()}
+
+
+@torch.no_grad()
+def contact_prone_mask(hand, field, pose: Tensor, q: Tensor, *, threshold: float = 0.005,
+                       fraction: float = 0.08, chunk: int = 256) -> tuple[Tensor, Tensor]:
+    """V_cont: the hand surface samples within `threshold` (m, |SDF|) of the object in at least
+    `fraction` of the given grasps.
+
+    pose (G, 4, 4) T_object_palm and q (G, 7) the training grasps (closed joints), field with
+    `query(points, batch_index)` over those G grasps (e.g. MultiObjectField(grids, object_index)).
+    Returns (mask (N,) bool, rate (N,) float: the fraction of grasps where each sample is near).
+    Chunked over grasps (`chunk`) to bound memory.
+    """
+    G = pose.shape[0]
+    if G == 0:
+        raise ValueError("contact_prone_mask needs at least one training grasp")
+    count = torch.zeros(hand.surface_area.shape[0], dtype=torch.float64)
+    for s in range(0, G, chunk):
+        e = min(G, s + chunk)
+        pts, _ = hand.surface_points(pose[s:e].to(hand.dtype), q[s:e].to(hand.dtype))
+        idx = torch.arange(s, e)[:, None].expand(pts.shape[:-1])
+        d = field.query(pts, idx)[0]
+        count += (d.abs() <= threshold).sum(0).double().cpu()
+    rate = (count / G).float()
+    return rate >= fraction, rate
+
+
+def loss_weights_dict(weights: LossWeights) -> dict[str, float]:
+    """The six weights as a plain dict (logging, run records)."""
+    return {k: getattr(weights, k) for k in WEIGHT_KEYS}

@@ -1,0 +1,81 @@
+"""The finger refinement layer of Multi-FinGAN: parameter-free, differentiable (straight-through).
+
+Per finger, the proximal joint is swept within its limits until the finger comes within the
+offset `epsilon` (5 mm) of the object, then the distal joint the same way (the close-hand
+primitive `fingan.grasp.close_fingers` with `stop_distance=offset` and `distal_coupling=0`: the
+paper treats the 7 joints as independent).  A finger that touches therefore ends with its
+clearance in (offset, t_d], t_d the contact threshold (`refine.t_d`); a finger that never gets
+near the object ends at its joint limit.  The spread is not moved.
+
+Gradient: the sweep itself has no useful derivative, so it runs without gradient and is added
+as a constant,  q* = q_r + (q_closed - q_r).detach().  The value of q* is the closed joint vector;
+d q* / d q_r = I, and the losses evaluated at (t, r, q*) reach t and r through the hand's forward
+kinematics.  (The released code's refinement gave zero gradient to the finger joints and never
+swept the distal joint at test time; this one does both.)
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, NamedTuple
+
+import torch
+from torch import Tensor
+
+from ..grasp import close_fingers
+
+DEFAULT_REFINE: dict[str, Any] = {"offset": 0.005, "t_d": 0.010, "steps": 16, "bisect": 5, "sample_spacing": 0.005}
+
+
+class Refined(NamedTuple):
+    """q (B, 7) rad: q* (value = q_closed, gradient identity to q_r); q_closed (B, 7) detached; dq (B, 7)."""
+
+    q: Tensor
+    q_closed: Tensor
+    dq: Tensor
+
+
+def refine_settings(cfg: Mapping | None) -> dict[str, Any]:
+    """`cfg.refine` (conf/train.yaml) merged over the defaults."""
+    out = dict(DEFAULT_REFINE)
+    if cfg is not None:
+        out.update({k: v for k, v in dict(cfg).items() if v is not None})
+    if not 0 <= float(out["offset"]) < float(out["t_d"]):
+        raise ValueError(f"refine: need 0 <= offset < t_d, got offset={out['offset']} t_d={out['t_d']}")
+    return out
+
+
+def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None = None) -> Refined:
+    """Close every finger of B coarse grasps to `offset` from the object, straight-through.
+
+    hand: HandModel; field: a distance field with `query(points, batch_index)` (e.g.
+    `fingan.grasp.MultiObjectField` for a batch over several objects) or a GraspObject/SDFGrid;
+    pose (B, 4, 4) T_object_palm (may carry gradient; the sweep uses its value); q_r (B, 7) rad,
+    the generator's joints (not necessarily within the limits); cfg: `refine` settings
+    (offset m, t_d m, steps, bisect, sample_spacing m).
+    Returns `Refined(q, q_closed, dq)` with q = q_r + dq, dq = (q_closed - q_r) detached.
+    """
+    s = refine_settings(cfg)
+    with torch.no_grad():
+        q_closed = close_fingers(hand, field, pose.detach().to(hand.dtype), q_r.detach().to(hand.dtype),
+                                 stop_distance=float(s["offset"]), distal_coupling=0.0, steps=int(s["steps"]),
+                                 bisect=int(s["bisect"]), sample_spacing=float(s["sample_spacing"]))
+        q_closed = q_closed.to(q_r.dtype)
+        dq = q_closed - q_r.detach()
+    return Refined(q=q_r + dq, q_closed=q_closed, dq=dq)
+
+
+@torch.no_grad()
+def finger_clearance(hand, field, pose: Tensor, q: Tensor) -> Tensor:
+    """(B, F) smallest signed distance of each finger's moving surface samples (proximal and
+    distal links) to the object, metres; `field.query(points, batch_index)` as in `refine_fingers`."""
+    from ..grasp import as_field
+
+    fld = as_field(field)
+    pts, _ = hand.surface_points(pose, q)
+    B = pts.shape[0]
+    d = fld.query(pts, torch.arange(B, device=pts.device)[:, None].expand(pts.shape[:-1]))[0]
+    out = []
+    for f in hand.fingers:
+        m = f.surface_mask_proximal.to(d.device)
+        out.append(d[:, m].min(-1).values)
+    return torch.stack(out, -1)

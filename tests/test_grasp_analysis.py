@@ -1,0 +1,186 @@
+"""Close-hand primitive, contacts, interpenetration volume and the evaluation record."""
+
+import os
+
+os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from fingan.geometry import random_rotations
+from fingan.grasp import (close_fingers, evaluate_grasps, find_contacts, finger_geometry,
+                          interpenetration_volume)
+from fingan.hand import load_hand
+from fingan.objects import build_object
+
+
+@pytest.fixture(scope="module")
+def hand():
+    torch.set_num_threads(1)
+    return load_hand("bh280")
+
+
+@pytest.fixture(scope="module")
+def box():
+    m = trimesh.creation.box((0.06, 0.08, 0.10))
+    return build_object(m.vertices, m.faces, name="box", cache=False)
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+    return build_object(m.vertices, m.faces, name="sphere", cache=False)
+
+
+def _facing(axis_world: torch.Tensor, offset: float, lateral=(0.0, 0.0)) -> torch.Tensor:
+    """A palm pose whose approach (+z) points along -axis_world, palm surface `offset` from the origin."""
+    z = -axis_world / axis_world.norm()
+    x = torch.linalg.cross(z, torch.tensor([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else torch.tensor([1.0, 0.0, 0.0]))
+    x = x / x.norm()
+    y = torch.linalg.cross(z, x)
+    R = torch.stack([x, y, z], -1)
+    T = torch.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -z * (offset + 0.0795) + x * lateral[0] + y * lateral[1]
+    return T
+
+
+def _exact_overlap_cm3(hand, obj_mesh, pose, q) -> float:
+    """Reference: manifold3d boolean of the union of the posed link solids with the object."""
+    T = hand.link_transforms(pose[None], q[None])[0].double().numpy()
+    parts = []
+    for i, n in enumerate(hand.link_names):
+        m = hand.link_meshes[n].copy()
+        m.apply_transform(T[i])
+        parts.append(m)
+    solid = trimesh.boolean.union(parts, engine="manifold")
+    inter = trimesh.boolean.intersection([solid, obj_mesh], engine="manifold")
+    return float(inter.volume) * 1e6 if len(inter.faces) else 0.0
+
+
+def test_finger_meeting_nothing_ends_at_its_limits(hand, box):
+    far = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.5)[None]
+    q0 = torch.tensor([[0.3, 0.1, 0.2, 0.0, 0.0, 0.1, 0.0]])
+    qc = close_fingers(hand, box, far, q0)
+    assert qc[0, 0] == pytest.approx(0.3)  # the spread never moves
+    assert torch.allclose(qc[0, 1:], hand.joint_upper[1:])
+
+
+def test_closing_never_ends_inside_and_touches(hand, sphere):
+    """Fingers that start clear of the object end no deeper than the tolerance, and a finger that
+    stopped short of its limits touches the object."""
+    m = trimesh.creation.box((0.04, 0.04, 0.10))
+    slim = build_object(m.vertices, m.faces, name="slim", cache=False)
+    g = torch.Generator().manual_seed(0)
+    tol = 0.002
+    n_checked = 0
+    for obj, axis in ((slim, torch.tensor([0.0, 0.0, 1.0])), (slim, torch.tensor([0.0, 0.2, 1.0])),
+                      (sphere, torch.tensor([0.3, 0.5, 0.8]))):
+        B = 24
+        lat = (torch.rand(B, 2, generator=g) - 0.5) * 0.02
+        pose = torch.stack([_facing(axis, 0.004 + 0.03 * float(torch.rand(1, generator=g)), tuple(l.tolist()))
+                            for l in lat])
+        q0 = torch.zeros(B, 7)
+        q0[:, 0] = torch.rand(B, generator=g) * 1.2
+        start = obj.sdf.query(hand.surface_points(pose, q0)[0])[0]
+        qc = close_fingers(hand, obj, pose, q0)
+        d = obj.sdf.query(hand.surface_points(pose, qc)[0])[0]
+        contacts = find_contacts(hand, obj, pose, qc)
+        for f in hand.fingers:
+            mk = f.surface_mask_proximal
+            links = [hand.link_names.index(f.proximal_link), hand.link_names.index(f.distal_link)]
+            has_contact = (contacts.mask & torch.isin(contacts.link, torch.tensor(links))).any(-1)
+            free = start[:, mk].min(-1).values > 0
+            dmin = d[:, mk].min(-1).values
+            assert (dmin[free] >= -tol).all(), f"{f.name} closed {-dmin[free].min():.4f} m into the object"
+            stopped = (qc[:, f.proximal_q] < hand.joint_upper[f.proximal_q] - 1e-4) & \
+                      (qc[:, f.distal_q] < hand.joint_upper[f.distal_q] - 1e-4)
+            # a finger stopped short of its limits stopped on the object: it has a contact
+            assert has_contact[free & stopped].all()
+            n_checked += int((free & stopped).sum())
+    assert n_checked >= 20  # enough fingers really closed onto the objects
+
+
+def test_closing_does_not_move_a_finger_that_starts_touching(hand, box):
+    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.004)[None]
+    q_touch = close_fingers(hand, box, pose, torch.zeros(1, 7))
+    again = close_fingers(hand, box, pose, q_touch)
+    assert torch.allclose(again, q_touch, atol=2e-3)
+
+
+def test_sweep_samples_cover_the_links(hand):
+    geo = finger_geometry(hand)
+    assert geo.sample_spacing < 0.006
+    assert geo.sparse_spacing > geo.sample_spacing  # the coarse bound is looser
+
+
+def test_contacts_on_a_wrapped_box(hand, box):
+    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.0005)[None]
+    q0 = torch.zeros(1, 7)
+    qc = close_fingers(hand, box, pose, q0)
+    c = find_contacts(hand, box, pose, qc)
+    assert c.count[0] >= 3
+    palm = hand.link_names.index("bh_palm")
+    links = c.link[0][c.mask[0]].tolist()
+    assert palm in links
+    # contact points lie on the surface, normals are the box's face normals (unit, axis-aligned)
+    p, n = c.points[0][c.mask[0]], c.normals[0][c.mask[0]]
+    d = box.sdf.query(p)[0]
+    assert d.abs().max() < 1e-3
+    assert torch.allclose(n.norm(dim=-1), torch.ones(len(n)), atol=1e-4)
+    assert (n.abs().max(-1).values > 0.95).all()
+    # the palm contact's normal faces the palm: -x face of the box
+    pn = n[torch.tensor(links) == palm][0]
+    assert pn[0] < -0.95
+
+
+def test_contacts_cluster_one_patch_per_link(hand, box):
+    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.0005)[None]
+    one = find_contacts(hand, box, pose, torch.zeros(1, 7), cluster_radius=1.0)
+    many = find_contacts(hand, box, pose, torch.zeros(1, 7), cluster_radius=0.001, max_per_link=4)
+    palm = hand.link_names.index("bh_palm")
+    assert int((one.link[0][one.mask[0]] == palm).sum()) == 1
+    assert int((many.link[0][many.mask[0]] == palm).sum()) == 4
+
+
+def test_interpenetration_matches_exact_boolean(hand, box, sphere):
+    g = torch.Generator().manual_seed(1)
+    cases = []
+    # deep random overlaps
+    for _ in range(12):
+        R = random_rotations(1, generator=g)[0]
+        a = R[:, 2]
+        T = torch.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = -a * (0.03 + 0.0795 + float(torch.rand(1, generator=g)) * 0.03 - 0.02)
+        q = torch.rand(7, generator=g) * torch.tensor([3.1, 1.5, 1.5, 1.5, 0.8, 0.8, 0.8])
+        cases.append((box, T, q))
+    # shallow palm overlaps and separated hands, on both objects
+    for obj, axis in ((box, torch.tensor([1.0, 0.0, 0.0])), (sphere, torch.tensor([0.0, 0.6, 0.8]))):
+        for depth in (-0.005, -0.001, 0.0005, 0.002, 0.006):
+            cases.append((obj, _facing(axis, -depth), torch.zeros(7)))
+    assert len(cases) >= 20
+    n_zero = 0
+    for obj, T, q in cases:
+        est = float(interpenetration_volume(hand, obj, T[None], q[None])[0]) * 1e6
+        ref = _exact_overlap_cm3(hand, obj.mesh, T, q)
+        assert abs(est - ref) <= max(0.1 * ref, 0.05), (est, ref)
+        n_zero += ref == 0.0
+    assert n_zero >= 4  # the separated hands really give 0
+
+
+def test_evaluate_record(hand, box):
+    B = 6
+    pose = torch.stack([_facing(torch.tensor([1.0, 0.0, 0.0]), 0.001 + 0.002 * i) for i in range(B)])
+    rec = evaluate_grasps(hand, box, pose, torch.zeros(B, 7), {"friction": 0.5})
+    assert rec.q_closed.shape == (B, 7) and rec.epsilon.shape == (B,)
+    assert (rec.epsilon >= 0).all() and (rec.legacy_epsilon >= 0).all() and (rec.legacy_epsilon <= 1).all()
+    assert torch.equal(rec.n_contacts, rec.contacts.count)
+    assert (rec.interpenetration_cm3 >= 0).all()
+    rows = rec.rows()
+    assert len(rows["epsilon"]) == B and np.asarray(rows["q"]).shape == (B, 7)
+    # a far hand touches nothing: no contacts, epsilon 0, no interpenetration
+    far = evaluate_grasps(hand, box, _facing(torch.tensor([1.0, 0.0, 0.0]), 0.3)[None], torch.zeros(1, 7))
+    assert far.n_contacts[0] == 0 and far.epsilon[0] == 0 and far.interpenetration_cm3[0] == 0
