@@ -29,13 +29,21 @@ def box():
 
 
 @pytest.fixture(scope="module")
+def slim():
+    """4 x 4 x 10 cm: a hand facing its end (+z) with straight fingers straddles it."""
+    m = trimesh.creation.box((0.04, 0.04, 0.10))
+    return build_object(m.vertices, m.faces, name="slim", cache=False)
+
+
+@pytest.fixture(scope="module")
 def sphere():
     m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
     return build_object(m.vertices, m.faces, name="sphere", cache=False)
 
 
 def _facing(axis_world: torch.Tensor, offset: float, lateral=(0.0, 0.0)) -> torch.Tensor:
-    """A palm pose whose approach (+z) points along -axis_world, palm surface `offset` from the origin."""
+    """A palm pose whose approach (+z) points along -axis_world, with the palm surface `offset`
+    from the object's centre along axis_world (add the object's half size for a gap)."""
     z = -axis_world / axis_world.norm()
     x = torch.linalg.cross(z, torch.tensor([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else torch.tensor([1.0, 0.0, 0.0]))
     x = x / x.norm()
@@ -68,19 +76,17 @@ def test_finger_meeting_nothing_ends_at_its_limits(hand, box):
     assert torch.allclose(qc[0, 1:], hand.joint_upper[1:])
 
 
-def test_closing_never_ends_inside_and_touches(hand, sphere):
+def test_closing_never_ends_inside_and_touches(hand, slim, sphere):
     """Fingers that start clear of the object end no deeper than the tolerance, and a finger that
     stopped short of its limits touches the object."""
-    m = trimesh.creation.box((0.04, 0.04, 0.10))
-    slim = build_object(m.vertices, m.faces, name="slim", cache=False)
     g = torch.Generator().manual_seed(0)
     tol = 0.002
     n_checked = 0
-    for obj, axis in ((slim, torch.tensor([0.0, 0.0, 1.0])), (slim, torch.tensor([0.0, 0.2, 1.0])),
-                      (sphere, torch.tensor([0.3, 0.5, 0.8]))):
+    for obj, axis, half in ((slim, torch.tensor([0.0, 0.0, 1.0]), 0.05), (slim, torch.tensor([0.0, 0.2, 1.0]), 0.05),
+                            (sphere, torch.tensor([0.3, 0.5, 0.8]), 0.04)):
         B = 24
         lat = (torch.rand(B, 2, generator=g) - 0.5) * 0.02
-        pose = torch.stack([_facing(axis, 0.004 + 0.03 * float(torch.rand(1, generator=g)), tuple(l.tolist()))
+        pose = torch.stack([_facing(axis, half + 0.03 * float(torch.rand(1, generator=g)), tuple(l.tolist()))
                             for l in lat])
         q0 = torch.zeros(B, 7)
         q0[:, 0] = torch.rand(B, generator=g) * 1.2
@@ -103,10 +109,11 @@ def test_closing_never_ends_inside_and_touches(hand, sphere):
     assert n_checked >= 20  # enough fingers really closed onto the objects
 
 
-def test_closing_does_not_move_a_finger_that_starts_touching(hand, box):
-    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.004)[None]
-    q_touch = close_fingers(hand, box, pose, torch.zeros(1, 7))
-    again = close_fingers(hand, box, pose, q_touch)
+def test_closing_does_not_move_a_finger_that_starts_touching(hand, slim):
+    pose = _facing(torch.tensor([0.0, 0.0, 1.0]), 0.054)[None]
+    q_touch = close_fingers(hand, slim, pose, torch.zeros(1, 7))
+    assert (q_touch[0, 1:4] < 2.4).all()  # the fingers did close onto the box
+    again = close_fingers(hand, slim, pose, q_touch)
     assert torch.allclose(again, q_touch, atol=2e-3)
 
 
@@ -116,8 +123,9 @@ def test_sweep_samples_cover_the_links(hand):
     assert geo.sparse_spacing > geo.sample_spacing  # the coarse bound is looser
 
 
-def test_contacts_on_a_wrapped_box(hand, box):
-    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.0005)[None]
+def test_contacts_on_a_wrapped_box(hand, slim):
+    box = slim
+    pose = _facing(torch.tensor([0.0, 0.0, 1.0]), 0.0505)[None]
     q0 = torch.zeros(1, 7)
     qc = close_fingers(hand, box, pose, q0)
     c = find_contacts(hand, box, pose, qc)
@@ -125,21 +133,22 @@ def test_contacts_on_a_wrapped_box(hand, box):
     palm = hand.link_names.index("bh_palm")
     links = c.link[0][c.mask[0]].tolist()
     assert palm in links
-    # contact points lie on the surface, normals are the box's face normals (unit, axis-aligned)
+    # touching (not penetrating) contacts lie on the surface; normals are unit box face normals
     p, n = c.points[0][c.mask[0]], c.normals[0][c.mask[0]]
-    d = box.sdf.query(p)[0]
-    assert d.abs().max() < 1e-3
+    shallow = c.depth[0][c.mask[0]] > -0.002
+    assert shallow.sum() >= 3
+    assert box.sdf.query(p[shallow])[0].abs().max() < 1e-3
     assert torch.allclose(n.norm(dim=-1), torch.ones(len(n)), atol=1e-4)
     assert (n.abs().max(-1).values > 0.95).all()
-    # the palm contact's normal faces the palm: -x face of the box
+    # the palm rests 0.5 mm from the +z face: its contact's normal is +z
     pn = n[torch.tensor(links) == palm][0]
-    assert pn[0] < -0.95
+    assert pn[2] > 0.95
 
 
-def test_contacts_cluster_one_patch_per_link(hand, box):
-    pose = _facing(torch.tensor([1.0, 0.0, 0.0]), 0.0005)[None]
-    one = find_contacts(hand, box, pose, torch.zeros(1, 7), cluster_radius=1.0)
-    many = find_contacts(hand, box, pose, torch.zeros(1, 7), cluster_radius=0.001, max_per_link=4)
+def test_contacts_cluster_one_patch_per_link(hand, slim):
+    pose = _facing(torch.tensor([0.0, 0.0, 1.0]), 0.0505)[None]
+    one = find_contacts(hand, slim, pose, torch.zeros(1, 7), cluster_radius=1.0)
+    many = find_contacts(hand, slim, pose, torch.zeros(1, 7), cluster_radius=0.001, max_per_link=4)
     palm = hand.link_names.index("bh_palm")
     assert int((one.link[0][one.mask[0]] == palm).sum()) == 1
     assert int((many.link[0][many.mask[0]] == palm).sum()) == 4
@@ -158,9 +167,9 @@ def test_interpenetration_matches_exact_boolean(hand, box, sphere):
         q = torch.rand(7, generator=g) * torch.tensor([3.1, 1.5, 1.5, 1.5, 0.8, 0.8, 0.8])
         cases.append((box, T, q))
     # shallow palm overlaps and separated hands, on both objects
-    for obj, axis in ((box, torch.tensor([1.0, 0.0, 0.0])), (sphere, torch.tensor([0.0, 0.6, 0.8]))):
-        for depth in (-0.005, -0.001, 0.0005, 0.002, 0.006):
-            cases.append((obj, _facing(axis, -depth), torch.zeros(7)))
+    for obj, axis, half in ((box, torch.tensor([1.0, 0.0, 0.0]), 0.03), (sphere, torch.tensor([0.0, 0.6, 0.8]), 0.04)):
+        for depth in (-0.04, -0.02, -0.001, 0.0005, 0.002, 0.006):
+            cases.append((obj, _facing(axis, half - depth), torch.zeros(7)))
     assert len(cases) >= 20
     n_zero = 0
     for obj, T, q in cases:
@@ -168,13 +177,15 @@ def test_interpenetration_matches_exact_boolean(hand, box, sphere):
         ref = _exact_overlap_cm3(hand, obj.mesh, T, q)
         assert abs(est - ref) <= max(0.1 * ref, 0.05), (est, ref)
         n_zero += ref == 0.0
-    assert n_zero >= 4  # the separated hands really give 0
+    assert n_zero >= 4  # the separated hands (2 and 4 cm away) give exactly 0
 
 
-def test_evaluate_record(hand, box):
+def test_evaluate_record(hand, slim):
+    box = slim
     B = 6
-    pose = torch.stack([_facing(torch.tensor([1.0, 0.0, 0.0]), 0.001 + 0.002 * i) for i in range(B)])
+    pose = torch.stack([_facing(torch.tensor([0.0, 0.0, 1.0]), 0.051 + 0.002 * i) for i in range(B)])
     rec = evaluate_grasps(hand, box, pose, torch.zeros(B, 7), {"friction": 0.5})
+    assert (rec.n_contacts >= 3).all()
     assert rec.q_closed.shape == (B, 7) and rec.epsilon.shape == (B,)
     assert (rec.epsilon >= 0).all() and (rec.legacy_epsilon >= 0).all() and (rec.legacy_epsilon <= 1).all()
     assert torch.equal(rec.n_contacts, rec.contacts.count)
@@ -182,5 +193,5 @@ def test_evaluate_record(hand, box):
     rows = rec.rows()
     assert len(rows["epsilon"]) == B and np.asarray(rows["q"]).shape == (B, 7)
     # a far hand touches nothing: no contacts, epsilon 0, no interpenetration
-    far = evaluate_grasps(hand, box, _facing(torch.tensor([1.0, 0.0, 0.0]), 0.3)[None], torch.zeros(1, 7))
+    far = evaluate_grasps(hand, box, _facing(torch.tensor([0.0, 0.0, 1.0]), 0.4)[None], torch.zeros(1, 7))
     assert far.n_contacts[0] == 0 and far.epsilon[0] == 0 and far.interpenetration_cm3[0] == 0

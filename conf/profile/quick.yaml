@@ -1,3 +1,35 @@
 # @package _global_
 # Minutes on a laptop CPU: each command shrinks its own budgets here.
 profile_name: quick
+
+# --- planner / plan / generate (fingan.planner, fingan.plan, fingan.generate) -----------------
+baseline:
+  steps: 30160          # k0 + 160 evaluations: 16 chains x 10 steps (paper: 75000)
+  n_chains: 16
+  keep_best: 16
+  collision:
+    max_points: 512     # 4x cheaper collision test; closing + interpenetration check the survivors exactly
+render:
+  n_views: 12           # paper: 100
+  width: 128            # paper: 256
+  height: 128
+generate:
+  max_objects: {train: 12, unseen: 4}
+  max_grasps_per_class: 20
+  val_views: 2
+  n_jobs: 2
+
+# --- train (fingan.train; fingan.model.training): <= 15 min on a 2-core CPU ----------------
+train:
+  epochs: 24
+  lr_decay_epochs: 12
+  lr: 5.0e-4
+  batch_size: 32
+  n_critic: 2
+  max_steps_per_epoch: 12
+  checkpoint_every: 4
+val:
+  every: 8
+  n_views: 4
+  grasps_per_view: 16
+  top_k: 5

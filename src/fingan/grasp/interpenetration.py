@@ -1,20 +1,22 @@
 """Interpenetration volume: how much of the hand's solid links lies inside the object.
 
 Each link's solid (`hand.link_meshes`, watertight) is covered at start-up by a regular grid of
-cubic cells of side h (default 5 mm); every cell stores the fraction of it inside the link,
-from s^3 sub-cell centres (default s = 4) tested against the link mesh.  For a posed hand:
-- a cell whose centre is deeper inside the object than its half-diagonal counts its whole
-  link part, h^3 * link_fraction;
-- a cell the object's surface may cross (|d| <= half-diagonal) is resolved on its sub-cells:
-  (h/s)^3 for every sub-cell centre inside both the link and the object;
+cubic cells of side h (default 5 mm), each split into s^3 sub-cells of side a = h/s (s = 4),
+with the link's signed distance dl at every sub-cell centre (from a fine SDF grid of the link).
+For a posed hand, with the object's signed distance d:
+- a cell whose centre is deeper in the object than its half-diagonal counts its whole link part;
+- a cell the object's surface may cross (|d| <= half-diagonal) is resolved on its sub-cells;
 - a cell farther outside counts nothing, and links whose bounding sphere is clear of the object
   are skipped before any cell is looked at.
-The error is that of a grid of side h/s at the object's surface (~1-3 % of typical overlaps),
-and touching without overlap gives 0.  Link solids overlap each other near the joints (knuckle
-and palm, proximal link and knuckle, ...), so the hand's volume is the UNION of its links: a
-counted cell or sub-cell of link j is dropped when it lies inside an earlier link that can
-overlap j (pairs found at start-up over random configurations; tested with small signed-distance
-grids of the link solids).
+A sub-cell's share of link AND object is measured along one line through its centre: the link
+extends to -dl, the object from d (their surfaces facing each other, as where a link presses
+on the object), so the share is clamp(min(-dl, a/2) - max(d, -a/2), 0, a) / a.  This is exact
+when only one surface crosses the sub-cell, and for a flat link face pressed into a flat object
+face, so shallow overlaps are measured well below the sub-cell size, and touching gives 0.
+Link solids overlap each other near the joints (knuckle and palm, proximal link and knuckle,
+...), so the hand's volume is the UNION of its links: a sub-cell (or full cell) of link j is
+dropped when its centre lies inside an earlier link that can overlap j (pairs found at start-up
+over random configurations).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ Tensor = torch.Tensor
 class _CellTable:
     centre: Tensor      # (L, Cmax, 3) cell centres, link frame
     link_frac: Tensor   # (L, Cmax) fraction of the cell inside the link (0 for padding)
-    sub_inside: Tensor  # (L, Cmax, s^3) bool: sub-cell centre inside the link
+    sub_dl: Tensor      # (L, Cmax, s^3) link signed distance at the sub-cell centres (m)
     sub_offset: Tensor  # (s^3, 3) sub-cell centre offsets from the cell centre
     sphere_c: Tensor    # (L, 3) bounding-sphere centre, link frame
     sphere_r: Tensor    # (L,)
@@ -51,45 +53,46 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     key = (id(hand), cell, sub, hand.dtype)
     if key in _TABLES:
         return _TABLES[key]
+    from ..objects.sdf import SDFSettings, get_sdf
+
     h, s = float(cell), int(sub)
+    a = h / s
     g = (np.arange(s) + 0.5) / s - 0.5
     off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * h
-    centres, fracs, insides, sc, sr = [], [], [], [], []
+    t = lambda x: torch.as_tensor(np.asarray(x), dtype=hand.dtype)  # noqa: E731
+    grids, centres, dls, sc, sr = [], [], [], [], []
     for name in hand.link_names:
         mesh = hand.link_meshes[name]
+        grid = get_sdf(np.asarray(mesh.vertices), np.asarray(mesh.faces), SDFSettings(pitch=0.001, margin=0.01),
+                       label=f"hand link {name}")
+        grids.append(grid)
         lo, hi = mesh.bounds
         axes = [np.arange(lo[i] - h / 2, hi[i] + h, h) for i in range(3)]
         c = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        subpts = (c[:, None] + off[None]).reshape(-1, 3)
-        inside = mesh.contains(subpts).reshape(len(c), -1)
-        keep = inside.any(1)
-        centres.append(c[keep]), insides.append(inside[keep]), fracs.append(inside[keep].mean(1))
+        dl = grid.query(t((c[:, None] + off[None]).reshape(-1, 3)))[0].reshape(len(c), -1)
+        keep = (dl < a / 2).any(1).numpy()
+        centres.append(c[keep]), dls.append(dl[torch.as_tensor(keep)])
         bc = (lo + hi) / 2
-        sc.append(bc), sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max())
+        sc.append(bc), sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max() + h)
     cmax = max(len(c) for c in centres)
     L = len(centres)
-    C = np.zeros((L, cmax, 3))
-    F = np.zeros((L, cmax))
-    I = np.zeros((L, cmax, s**3), dtype=bool)
+    C = torch.zeros(L, cmax, 3, dtype=hand.dtype)
+    D = torch.full((L, cmax, s**3), 1.0, dtype=hand.dtype)  # padding: far outside the link
     for i in range(L):
         n = len(centres[i])
-        C[i, :n], F[i, :n], I[i, :n] = centres[i], fracs[i], insides[i]
-    t = lambda a: torch.as_tensor(a, dtype=hand.dtype)  # noqa: E731
-    from ..objects.sdf import SDFSettings, get_sdf
-
-    grids = [get_sdf(np.asarray(hand.link_meshes[n].vertices), np.asarray(hand.link_meshes[n].faces),
-                     SDFSettings(pitch=0.0015, margin=0.01), label=f"hand link {n}") for n in hand.link_names]
+        C[i, :n], D[i, :n] = t(centres[i]), dls[i]
+    link_frac = (0.5 - D / a).clamp(0.0, 1.0).mean(-1)
     # Links that can overlap: bounding spheres intersect in some of 256 random configurations.
     gen = torch.Generator().manual_seed(0)
     qs = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(256, hand.dof, generator=gen,
                                                                                   dtype=hand.dtype)
     Tq = hand.link_transforms(torch.eye(4, dtype=hand.dtype).expand(256, 4, 4), qs)
-    cw = (Tq[..., :3, :3] @ t(np.array(sc))[None, :, :, None]).squeeze(-1) + Tq[..., :3, 3]
-    gap = (cw[:, :, None] - cw[:, None]).norm(dim=-1) - (t(np.array(sr))[:, None] + t(np.array(sr))[None])
+    scw, srw = t(np.array(sc)), t(np.array(sr))
+    cw = (Tq[..., :3, :3] @ scw[None, :, :, None]).squeeze(-1) + Tq[..., :3, 3]
+    gap = (cw[:, :, None] - cw[:, None]).norm(dim=-1) - (srw[:, None] + srw[None])
     can = (gap < 0).any(0)
     owners = [[p for p in range(j) if bool(can[j, p])] for j in range(L)]
-    table = _CellTable(t(C), t(F), torch.as_tensor(I), t(off), t(np.array(sc)), t(np.array(sr)), h, s,
-                       owners, grids)
+    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids)
     _TABLES[key] = table
     return table
 
@@ -124,8 +127,10 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
         bb, ll = b[r], li[r]
         sp = (tab.centre[ll, k][:, None] + tab.sub_offset[None]) @ Rn[r].transpose(-1, -2) + tn[r][:, None]
         ds = field.query(sp, bb[:, None].expand(sp.shape[:-1]))[0]
-        inside = (ds < 0) & tab.sub_inside[ll, k] & ~_owned_elsewhere(tab, T, bb, ll, sp)
-        out.index_add_(0, bb, inside.sum(-1).to(hand.dtype) * (tab.h / tab.s) ** 3)
+        a = tab.h / tab.s
+        share = (torch.minimum(-tab.sub_dl[ll, k], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+        share = share * ~_owned_elsewhere(tab, T, bb, ll, sp)
+        out.index_add_(0, bb, share.sum(-1) * a**3)
     return out
 
 

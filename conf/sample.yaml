@@ -1,0 +1,25 @@
+# python -m fingan.sample checkpoint=outputs/<train run> object=<name> [views=val|train|all|[0,3]] [n=110]
+# python -m fingan.sample checkpoint=... image=view.npz mesh=object.obj   (npz: rgb, depth, mask, K, T_world_camera)
+# Samples n grasps per view with a trained Multi-FinGAN (fingan.model.sampling): encode, classify,
+# generate, refine, close and score (fingan.grasp.evaluate_grasps), ranked by epsilon per view.
+# Writes grasps.parquet (docs/conventions.md columns, method=multifingan), best_grasps.png, run.json.
+defaults:
+  - grasp: default
+  - _self_
+  - profile: default
+
+seed: 0
+checkpoint: null     # training run folder or .pt file (required); the hand and refinement come from it
+object: null         # an object of the checkpoint's dataset ...
+views: val           # ... its views: val (held out) | train | all | a list of view indices
+max_views: 5         # the paper: 5 viewpoints per object
+data:
+  root: null         # null = the dataset folder the checkpoint was trained on
+image: null          # ... or an RGB-D view .npz (rgb, depth, mask, K, T_world_camera; world = mesh frame)
+mesh: null           #     with the object's mesh file
+mesh_units: auto
+n: 110               # grasps per view (the paper: 110)
+class_choice: null   # null = the model's (random among valid classes) | random | most_likely
+refine: {}           # overrides of the checkpoint's refinement settings (e.g. refine.steps=32)
+picture_top_k: 4     # grasps drawn in best_grasps.png
+output_dir: null     # run folder when called in process (fingan.runtime.output_dir)

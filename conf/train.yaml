@@ -1,0 +1,54 @@
+# python -m fingan.train [profile=quick] [loss=no_int] [encoder=resnet50 encoder.weights=...] [data.root=...]
+# Trains Multi-FinGAN (fingan.model.training) on a generated dataset (python -m fingan.generate):
+# WGAN-GP with the refinement layer and the geometric losses; checkpoints in <run>/checkpoints/last.pt,
+# per-epoch losses and validation metrics to MLflow (tracking=none: off) and run.json.
+# Ablation sweep: python -m fingan.train -m 'loss=glob(*)' hydra.sweep.dir=outputs/ablation
+defaults:
+  - hand: bh280
+  - dataset: random_urdfs
+  - grasp: default
+  - model: multifingan
+  - encoder: small
+  - loss: default
+  - tracking: mlflow
+  - _self_
+  - profile: default
+
+seed: 0
+resume: null         # null | true (<output dir>/checkpoints/last.pt) | path to a checkpoint or run folder
+progress: true       # tqdm bar over epochs
+output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
+
+data:
+  root: null         # generated dataset folder; null = newest data/cache/datasets/<dataset.name>-*
+  config_hash: null  # with root null: pick the cache folder with this hash
+  split: train       # the manifest split trained on (held-out views of it validate)
+  val_views: null    # held-out views per object; null = the manifest's generation config (val_views)
+  max_objects: null  # cap on the objects (smoke runs)
+
+train:               # the paper's optimisation (Lundell et al. 2021; betas from the released code)
+  epochs: 800
+  lr_decay_epochs: 400   # linear decay to 0 over the last 400 epochs
+  lr: 1.0e-4
+  lr_critic: null        # null = lr
+  betas: [0.5, 0.999]
+  batch_size: 100
+  n_critic: 5            # the generator is updated once every 5 critic steps
+  max_steps_per_epoch: null  # cap on iterations per epoch (an epoch = one pass over the training grasps)
+  epochs_per_run: null   # stop after this many epochs in this invocation (time-boxed jobs; resume=true goes on)
+  checkpoint_every: 10   # epochs between checkpoints (always at the end)
+  device: cpu
+  threads: null          # torch threads; null = torch's default
+
+refine:              # the finger refinement layer (fingan.model.refinement)
+  offset: 0.005      # m: epsilon, a closing finger stops this far short of the surface
+  t_d: 0.010         # m: contact threshold: a finger that touches ends with clearance in (offset, t_d]
+  steps: 16          # candidate angles per joint sweep (fingan.grasp.close_fingers)
+  bisect: 5          # bisection steps at the first touching candidate
+  sample_spacing: 0.005
+
+val:                 # held-out views of the training objects
+  every: 10          # epochs between validations (and at the end); 0 = never
+  n_views: 8         # views that sample grasps (classification uses every held-out view)
+  grasps_per_view: 20
+  top_k: 10          # mean epsilon of the k best closed grasps per view

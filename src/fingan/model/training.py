@@ -1,0 +1,554 @@
+"""Training Multi-FinGAN: data, the WGAN-GP loop, checkpoints (exact resume), validation.
+
+`run_train(cfg)` (conf/train.yaml, `python -m fingan.train`) is the command; `train(cfg, out_dir)`
+the loop; `load_checkpoint(path)` rebuilds a trained model for sampling and evaluation.
+
+Data: a generated dataset folder (docs/conventions.md, "Generated dataset"), `data.root` or,
+when null, the newest `data/cache/datasets/<dataset.name>-*` (`data.config_hash` picks one).
+An item is one training grasp with one random training view of its object; an epoch is one
+pass over the training grasps (in `train.batch_size` batches, capped by `max_steps_per_epoch`).
+
+Frames: the image fixes a grasp only relative to the camera, so the networks work in the camera
+frame of the item's view: T_camera_palm = inv(T_world_camera) @ T_object_palm (world = object
+frame), t0 = the object centre in the camera frame, r0 = the camera-frame ground truth plus
+Gaussian noise (`model.r0.train_sigma`). The generated (t, r) map back to the object frame
+(T_world_camera @ T_camera_palm) for the refinement layer, the SDF losses and the scores; the
+critic compares camera-frame grasps (q, t - t0, r).
+
+Iteration (the released code's schedule): every iteration draws a batch, runs the generator and
+the refinement layer once, updates the critic (L_critic + w_gp L_gp) on the detached refined
+grasps, and every `n_critic`-th iteration also updates encoder + classifier + generator on the
+generator losses (`fingan.model.losses.generator_losses`).
+
+Resume: checkpoints hold the model, both optimisers and schedulers, epoch and step, every RNG
+state (Python, NumPy, torch and the loop's own generator), V_cont and the metric history, so a
+resumed run continues bit for bit (`resume=true` reads <out_dir>/checkpoints/last.pt).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ..geometry import matrix_to_axis_angle
+from ..grasp import MultiObjectField
+from ..paths import REPO_ROOT, cache_dir
+from ..runtime import atomic_torch_save, seed_everything, write_run_record
+from .classes import GRASP_CLASSES
+from .classifier import multilabel_metrics
+from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
+from .network import MultiFinGAN, build_model
+from .refinement import refine_fingers
+from .sampling import center_in_camera, grasp_to_camera, grasp_to_object, rank_by_epsilon, sample_core
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_VERSION = 1
+
+
+# ----------------------------------------------------------------------------------------------
+# Dataset
+# ----------------------------------------------------------------------------------------------
+
+def _resolve_path(p: str | Path) -> Path:
+    p = Path(str(p)).expanduser()
+    if p.is_absolute() or p.exists():
+        return p.resolve()
+    return (REPO_ROOT / p).resolve()
+
+
+def resolve_dataset_root(cfg: DictConfig) -> Path:
+    """The dataset folder: `cfg.data.root`, else the newest cache folder of `cfg.dataset.name`
+    (restricted to `cfg.data.config_hash` when given) under <cache>/datasets/."""
+    data = cfg.get("data") or {}
+    if data.get("root"):
+        root = _resolve_path(data["root"])
+        if not (root / "manifest.json").is_file():
+            raise FileNotFoundError(f"data.root={root} holds no manifest.json: point it at a folder written by "
+                                    "`python -m fingan.generate`")
+        return root
+    base = cache_dir() / "datasets"
+    name = str(cfg.dataset.name)
+    want = data.get("config_hash")
+    cands = [p for p in base.glob(f"{name}-*") if (p / "manifest.json").is_file()]
+    if want:
+        cands = [p for p in cands if p.name.endswith(str(want))]
+    if not cands:
+        raise FileNotFoundError(
+            f"no generated dataset for dataset={name} under {base}"
+            + (f" with hash {want}" if want else "")
+            + f": run `python -m fingan.generate dataset={name} ...` first, or set data.root=<dataset folder>")
+    return max(cands, key=lambda p: (p / "manifest.json").stat().st_mtime)
+
+
+def _find_key(d: Any, key: str) -> Any:
+    """First value of `key` anywhere in a nested dict (None when absent)."""
+    if isinstance(d, dict):
+        if key in d:
+            return d[key]
+        for v in d.values():
+            r = _find_key(v, key)
+            if r is not None:
+                return r
+    return None
+
+
+@dataclass
+class GraspData:
+    """Everything the loop needs from a generated dataset, in memory (O objects, V views, G grasps).
+
+    object_names (O,), objects (O GraspObjects: mesh, SDF), rgb (V, H, W, 3) uint8, depth (V, H, W),
+    mask (V, H, W), T_world_camera (V, 4, 4), view_object (V,) long, view_local (V,) index within its
+    object, view_val (V,) bool held-out view, grasp_pose (G, 4, 4) T_object_palm, grasp_q (G, 7),
+    grasp_class (G,), grasp_object (G,), feasible (O, 7) float multi-hot, center (O, 3) object frame,
+    class_joint_means (7, 7), root, manifest.
+    """
+
+    root: Path
+    manifest: dict
+    object_names: list[str]
+    objects: list
+    rgb: np.ndarray
+    depth: np.ndarray
+    mask: np.ndarray
+    T_world_camera: torch.Tensor
+    view_object: torch.Tensor
+    view_local: torch.Tensor
+    view_val: torch.Tensor
+    grasp_pose: torch.Tensor
+    grasp_q: torch.Tensor
+    grasp_class: torch.Tensor
+    grasp_object: torch.Tensor
+    feasible: torch.Tensor
+    center: torch.Tensor
+    class_joint_means: torch.Tensor
+
+    @property
+    def grids(self) -> list:
+        return [o.sdf for o in self.objects]
+
+    def views_of(self, obj: int, val: bool) -> torch.Tensor:
+        return ((self.view_object == obj) & (self.view_val == val)).nonzero().squeeze(-1)
+
+
+def load_grasp_data(root: Path, dataset_cfg: Any, *, split: str = "train", val_views: int | None = None,
+                    max_objects: int | None = None) -> GraspData:
+    """Read the objects of `split` (status done) from a generated dataset folder.
+
+    dataset_cfg: the dataset config the objects are loaded with (mesh + SDF); the manifest's own
+    `config.dataset` is preferred when present, so the SDFs match what was generated.
+    val_views: held-out views per object (None: the manifest config's `val_views`, else 1).
+    """
+    from ..objects import load_dataset
+
+    manifest = json.loads((root / "manifest.json").read_text())
+    if int(manifest.get("format_version", 1)) != 1:
+        raise ValueError(f"{root}/manifest.json has format_version {manifest.get('format_version')}; this "
+                         "trainer reads version 1 (regenerate the dataset)")
+    if list(manifest.get("classes", GRASP_CLASSES)) != list(GRASP_CLASSES):
+        raise ValueError(f"{root}: manifest classes {manifest.get('classes')} differ from {GRASP_CLASSES}")
+    entries = manifest.get("objects", {})
+    names = sorted(n for n, e in entries.items()
+                   if e.get("status") == "done" and (split is None or e.get("split") == split) and e.get("n_grasps", 1))
+    if max_objects:
+        names = names[: int(max_objects)]
+    if not names:
+        raise ValueError(f"{root}: no finished objects in split {split!r} (manifest statuses: "
+                         f"{sorted({e.get('status') for e in entries.values()})})")
+    if val_views is None:  # fingan.generate stores it at the top and in config.generate
+        val_views = manifest.get("val_views", _find_key(manifest.get("config", {}), "val_views"))
+    val_views = 1 if val_views is None else int(val_views)
+    ds_cfg = (manifest.get("config") or {}).get("dataset") or dataset_cfg
+    objset = load_dataset(ds_cfg, names=names)
+    objects = [objset.get(n) for n in names]
+    rgb, depth, mask, T, vo, vl, vv = [], [], [], [], [], [], []
+    gp, gq, gc, go, feas, cen = [], [], [], [], [], []
+    for i, n in enumerate(names):
+        path = root / entries[n].get("file", f"objects/{n}.npz")
+        with np.load(path) as z:
+            V = z["rgb"].shape[0]
+            if V <= val_views:
+                raise ValueError(f"{path}: {V} views but {val_views} held out for validation; need more views")
+            rgb.append(z["rgb"]), depth.append(z["depth"]), mask.append(z["mask"].astype(bool))
+            T.append(z["T_world_camera"].astype(np.float32))
+            vo.append(np.full(V, i)), vl.append(np.arange(V)), vv.append(np.arange(V) >= V - val_views)
+            G = z["grasp_pose"].shape[0]
+            gp.append(z["grasp_pose"].astype(np.float32)), gq.append(z["grasp_q"].astype(np.float32))
+            gc.append(z["grasp_class"].astype(np.int64)), go.append(np.full(G, i))
+            feas.append(z["feasible"].astype(np.float32))
+            cen.append(z["center_of_mass"].astype(np.float32))
+    if sum(len(x) for x in gp) == 0:
+        raise ValueError(f"{root}: the selected objects have no grasps")
+    cjm = torch.as_tensor(np.asarray(manifest["class_joint_means"], dtype=np.float32))
+    t = torch.as_tensor
+    return GraspData(
+        root=root, manifest=manifest, object_names=names, objects=objects,
+        rgb=np.concatenate(rgb), depth=np.concatenate(depth), mask=np.concatenate(mask),
+        T_world_camera=t(np.concatenate(T)), view_object=t(np.concatenate(vo)).long(),
+        view_local=t(np.concatenate(vl)).long(), view_val=t(np.concatenate(vv)).bool(),
+        grasp_pose=t(np.concatenate(gp)), grasp_q=t(np.concatenate(gq)), grasp_class=t(np.concatenate(gc)),
+        grasp_object=t(np.concatenate(go)).long(), feasible=t(np.stack(feas)), center=t(np.stack(cen)),
+        class_joint_means=cjm)
+
+
+# ----------------------------------------------------------------------------------------------
+# Trainer
+# ----------------------------------------------------------------------------------------------
+
+_HANDS: dict[str, Any] = {}
+
+
+def cached_hand(cfg_hand: Any):
+    """`fingan.hand.load_hand(cfg_hand)`, one instance per distinct config in this process: the
+    grasp analysis caches its per-hand geometry (finger sweep samples, contact samples, cell
+    tables) by hand instance, so reusing it saves seconds per run in sweeps and tests."""
+    from ..hand import load_hand
+
+    plain = OmegaConf.to_container(cfg_hand, resolve=True) if isinstance(cfg_hand, DictConfig) else cfg_hand
+    key = json.dumps(plain, sort_keys=True, default=str)
+    if key not in _HANDS:
+        _HANDS[key] = load_hand(cfg_hand)
+    return _HANDS[key]
+
+
+def _lr_factor(epoch: int, epochs: int, decay_epochs: int) -> float:
+    """Constant, then linear decay to 0 over the last `decay_epochs` (factor for epoch index `epoch`)."""
+    start = epochs - decay_epochs
+    if decay_epochs <= 0 or epoch < start:
+        return 1.0
+    return max(0.0, 1.0 - (epoch - start) / decay_epochs)
+
+
+class Trainer:
+    """State of one training run; `fit()` runs the remaining epochs."""
+
+    def __init__(self, cfg: DictConfig, out_dir: Path, *, data: GraspData | None = None, hand=None):
+        self.cfg, self.out_dir = cfg, Path(out_dir)
+        self.tc = cfg.train
+        self.device = torch.device(str(self.tc.get("device", "cpu")))
+        seed_everything(int(cfg.seed))
+        self.gen = torch.Generator().manual_seed(int(cfg.seed) + 1)
+        self.root = resolve_dataset_root(cfg) if data is None else data.root
+        self.data = data or load_grasp_data(self.root, cfg.dataset, split=str(cfg.data.get("split", "train")),
+                                            val_views=cfg.data.get("val_views"),
+                                            max_objects=cfg.data.get("max_objects"))
+        self.hand = hand or cached_hand(cfg.hand)
+        self.weights = LossWeights.from_cfg(cfg.loss)
+        self.refine_cfg = OmegaConf.to_container(cfg.refine, resolve=True)
+        self.model: MultiFinGAN = build_model(cfg.model, cfg.encoder).to(self.device)
+        self.model.set_class_joints(self.data.class_joint_means)
+        g_params = [p for m in (self.model.encoder, self.model.classifier, self.model.generator)
+                    for p in m.parameters() if p.requires_grad]
+        betas = tuple(float(b) for b in self.tc.betas)
+        self.opt_g = torch.optim.Adam(g_params, lr=float(self.tc.lr), betas=betas)
+        self.opt_d = torch.optim.Adam(self.model.critic.parameters(), lr=float(self.tc.lr_critic or self.tc.lr),
+                                      betas=betas)
+        E, D = int(self.tc.epochs), int(self.tc.lr_decay_epochs)
+        self.sched_g = torch.optim.lr_scheduler.LambdaLR(self.opt_g, lambda e: _lr_factor(e, E, D))
+        self.sched_d = torch.optim.lr_scheduler.LambdaLR(self.opt_d, lambda e: _lr_factor(e, E, D))
+        self.epoch, self.step = 0, 0
+        self.history: list[dict[str, float]] = []
+        self.v_cont: torch.Tensor | None = None
+        self.v_cont_rate: torch.Tensor | None = None
+        self._images: torch.Tensor | None = None
+        self._train_views = [self.data.views_of(i, False) for i in range(len(self.data.object_names))]
+
+    # -- setup --------------------------------------------------------------------------------
+    def images(self) -> torch.Tensor:
+        """Preprocessed images of every view (V, C, S, S), computed once (preprocess is deterministic)."""
+        if self._images is None:
+            chunks, enc, n = [], self.model.encoder, 64
+            for s in range(0, len(self.data.rgb), n):
+                chunks.append(enc.preprocess(self.data.rgb[s:s + n], self.data.depth[s:s + n],
+                                             self.data.mask[s:s + n]).cpu())
+            self._images = torch.cat(chunks)
+        return self._images
+
+    def compute_v_cont(self) -> None:
+        d = self.data
+        field = MultiObjectField(d.grids, d.grasp_object)
+        self.v_cont, self.v_cont_rate = contact_prone_mask(
+            self.hand, field, d.grasp_pose, d.grasp_q, threshold=self.weights.contact_threshold,
+            fraction=self.weights.contact_fraction)
+        log.info("V_cont: %d of %d hand surface samples are contact-prone", int(self.v_cont.sum()),
+                 self.v_cont.numel())
+
+    # -- checkpoints --------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "version": CHECKPOINT_VERSION,
+            "config": OmegaConf.to_container(self.cfg, resolve=True),
+            "data_root": str(self.root), "object_names": self.data.object_names,
+            "dataset_config": (self.data.manifest.get("config") or {}).get("dataset"),
+            "model": self.model.state_dict(),
+            "opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
+            "sched_g": self.sched_g.state_dict(), "sched_d": self.sched_d.state_dict(),
+            "epoch": self.epoch, "step": self.step, "history": self.history,
+            "v_cont": self.v_cont, "v_cont_rate": self.v_cont_rate,
+            "rng": {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state(),
+                    "loop": self.gen.get_state()},
+        }
+
+    def save(self, path: Path) -> Path:
+        atomic_torch_save(self.state_dict(), path)
+        return path
+
+    def load(self, path: Path) -> None:
+        ck = torch.load(path, map_location=self.device, weights_only=False)
+        if ck.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"{path}: checkpoint version {ck.get('version')}, expected {CHECKPOINT_VERSION}")
+        old = ck["config"]
+        for key in ("model", "encoder", "loss", "refine", "hand"):
+            if old.get(key) != OmegaConf.to_container(self.cfg[key], resolve=True):
+                log.warning("resuming %s with a different `%s` config than it was trained with", path, key)
+        self.model.load_state_dict(ck["model"])
+        self.opt_g.load_state_dict(ck["opt_g"]), self.opt_d.load_state_dict(ck["opt_d"])
+        self.sched_g.load_state_dict(ck["sched_g"]), self.sched_d.load_state_dict(ck["sched_d"])
+        self.epoch, self.step, self.history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
+        self.v_cont, self.v_cont_rate = ck["v_cont"], ck["v_cont_rate"]
+        rng = ck["rng"]
+        random.setstate(rng["python"]), np.random.set_state(rng["numpy"])
+        torch.set_rng_state(rng["torch"]), self.gen.set_state(rng["loop"])
+
+    # -- one iteration ------------------------------------------------------------------------
+    def _batch(self, g: torch.Tensor) -> dict[str, torch.Tensor]:
+        d = self.data
+        obj = d.grasp_object[g]
+        # one random training view of each grasp's object
+        counts = torch.tensor([len(self._train_views[o]) for o in obj.tolist()])
+        pick = (torch.rand(len(g), generator=self.gen) * counts).long().clamp_max(counts - 1)
+        v = torch.stack([self._train_views[o][k] for o, k in zip(obj.tolist(), pick.tolist())])
+        T_wc = d.T_world_camera[v]
+        t_gt, r_gt = grasp_to_camera(T_wc, d.grasp_pose[g])
+        return {"g": g, "v": v, "obj": obj, "T_wc": T_wc, "t_gt": t_gt, "r_gt": r_gt, "q_gt": d.grasp_q[g],
+                "t0": center_in_camera(T_wc, d.center[obj]), "center": d.center[obj],
+                "cls": d.grasp_class[g], "labels": d.feasible[obj], "img": self.images()[v]}
+
+    def train_step(self, g: torch.Tensor) -> dict[str, float]:
+        m, dev = self.model, self.device
+        b = {k: v.to(dev) for k, v in self._batch(g).items()}
+        g_step = (self.step + 1) % int(self.tc.n_critic) == 0
+        r0 = m.training_r0(b["r_gt"], generator=self.gen)
+        cond = m.critic.context_fc is not None
+        with torch.set_grad_enabled(g_step):
+            feature = m.encode(b["img"])
+            logits = m.classifier(feature)
+            out = m.generate(feature, b["cls"], b["t0"], r0)
+            pose = grasp_to_object(b["T_wc"], out.t, out.r)
+            field = MultiObjectField(self.data.grids, b["obj"])
+            ref = refine_fingers(self.hand, field, pose, out.q, self.refine_cfg)
+            fake = m.critic.grasp_features(ref.q, out.t, out.r, b["t0"])
+        real = m.critic.grasp_features(b["q_gt"], b["t_gt"], b["r_gt"], b["t0"])
+        ctx = feature.detach() if cond else None
+        cl = critic_losses(self.weights, m.critic, real, fake.detach(), generator=self.gen, context=ctx)
+        self.opt_d.zero_grad(set_to_none=True)
+        cl["total"].backward()
+        self.opt_d.step()
+        logs = {"critic/" + k: float(v.detach()) for k, v in cl.items()}
+        if g_step:
+            d_fake = m.critic(fake, ctx) if cond else m.critic(fake)
+            gl = generator_losses(self.weights, hand=self.hand, field=field, pose=pose, q=ref.q,
+                                  center=b["center"], v_cont=self.v_cont, d_fake=d_fake, logits=logits,
+                                  labels=b["labels"])
+            self.opt_g.zero_grad(set_to_none=True)
+            gl["total"].backward()
+            self.opt_g.step()
+            logs.update({"gen/" + k: float(v.detach()) for k, v in gl.items()})
+        self.step += 1
+        return logs
+
+    def run_epoch(self) -> dict[str, float]:
+        G = len(self.data.grasp_pose)
+        bs = int(self.tc.batch_size)
+        perm = torch.randperm(G, generator=self.gen)
+        n_steps = math.ceil(G / bs)
+        if self.tc.get("max_steps_per_epoch"):
+            n_steps = min(n_steps, int(self.tc.max_steps_per_epoch))
+        sums: dict[str, list[float]] = {}
+        for i in range(n_steps):
+            idx = perm[i * bs:(i + 1) * bs]
+            if len(idx) == 0:
+                break
+            for k, v in self.train_step(idx).items():
+                sums.setdefault(k, []).append(v)
+        self.sched_g.step(), self.sched_d.step()
+        self.epoch += 1
+        out = {k: float(np.mean(v)) for k, v in sums.items()}
+        out["lr"] = float(self.opt_g.param_groups[0]["lr"])
+        return out
+
+    # -- validation ---------------------------------------------------------------------------
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        """Held-out views of the training objects: classification accuracy/F1 on every val view;
+        on `val.n_views` of them `val.grasps_per_view` sampled grasps each (uniform r0), refined:
+        contact distance (L_cont's, mm) and, closed by the real primitive (`evaluate_grasps`),
+        interpenetration (cm^3), contacts and the mean top-k epsilon per view."""
+        vc, d, m = self.cfg.val, self.data, self.model
+        val_idx = d.view_val.nonzero().squeeze(-1)
+        if len(val_idx) == 0:
+            return {}
+        m.eval()
+        try:
+            feats = m.encode(self.images()[val_idx].to(self.device))
+            logits = m.classifier(feats).cpu()
+        finally:
+            m.train()
+        met = multilabel_metrics(logits, d.feasible[d.view_object[val_idx]])
+        out = {"val/accuracy": met["accuracy"], "val/f1": met["f1"], "val/exact_match": met["exact_match"]}
+        n_views = min(int(vc.n_views), len(val_idx))
+        if n_views <= 0 or int(vc.grasps_per_view) <= 0:
+            return out
+        # views spread over the objects: round-robin over objects, deterministic
+        by_obj = [val_idx[d.view_object[val_idx] == o] for o in range(len(d.object_names))]
+        chosen = [by_obj[o][j] for j in range(max(len(x) for x in by_obj)) for o in range(len(by_obj))
+                  if j < len(by_obj[o])][:n_views]
+        k = int(vc.top_k)
+        eps_top, eps_all, inter, ncon, cdist, fc = [], [], [], [], [], []
+        for j, v in enumerate(chosen):
+            v = int(v)
+            o = int(d.view_object[v])
+            obj = d.objects[o]
+            views = {"rgb": d.rgb[v], "depth": d.depth[v], "mask": d.mask[v], "T_world_camera": d.T_world_camera[v]}
+            res = sample_core(m, self.hand, obj, views, int(vc.grasps_per_view), seed=int(self.cfg.seed) + 1000 * j + v,
+                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg)
+            rec = res["record"]
+            pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
+            dist = obj.sdf.query(pts)[0]
+            cdist.append(float(contact_loss(dist, self.v_cont)) * 1000)
+            rank = rank_by_epsilon(rec, torch.zeros(len(rec), dtype=torch.long))
+            eps_top.append(float(rec.epsilon[rank <= k].mean()))
+            eps_all.append(float(rec.epsilon.mean()))
+            fc.append(float((rec.epsilon > 0).float().mean()))
+            inter.append(float(rec.interpenetration_cm3.mean()))
+            ncon.append(float(rec.n_contacts.float().mean()))
+        out.update({f"val/epsilon_top{k}": float(np.mean(eps_top)), "val/epsilon_mean": float(np.mean(eps_all)),
+                    "val/force_closure": float(np.mean(fc)), "val/interpenetration_cm3": float(np.mean(inter)),
+                    "val/n_contacts": float(np.mean(ncon)), "val/contact_distance_mm": float(np.mean(cdist))})
+        return out
+
+    # -- the loop -----------------------------------------------------------------------------
+    def fit(self, tracker=None) -> dict[str, float]:
+        from tqdm import tqdm
+
+        if self.v_cont is None:
+            self.compute_v_cont()
+        ck_dir = self.out_dir / "checkpoints"
+        E = int(self.tc.epochs)
+        budget = self.tc.get("epochs_per_run")
+        stop = E if not budget else min(E, self.epoch + int(budget))
+        every = int(self.tc.checkpoint_every)
+        val_every = int(self.cfg.val.every)
+        last: dict[str, float] = {}
+        bar = tqdm(total=E, initial=self.epoch, desc="train", unit="epoch", disable=not self.cfg.get("progress", True),
+                   dynamic_ncols=True)
+        t_start = time.perf_counter()
+        try:
+            while self.epoch < stop:
+                t0 = time.perf_counter()
+                metrics = self.run_epoch()
+                metrics["epoch_s"] = time.perf_counter() - t0
+                final = self.epoch == E
+                if val_every > 0 and (self.epoch % val_every == 0 or final):
+                    t1 = time.perf_counter()
+                    metrics.update(self.validate())
+                    metrics["val_s"] = time.perf_counter() - t1
+                metrics["epoch"] = self.epoch
+                self.history.append(metrics)
+                last = metrics
+                if tracker is not None:
+                    tracker.log_metrics({k.replace("/", "_"): v for k, v in metrics.items()}, step=self.epoch)
+                if self.epoch % every == 0 or self.epoch == stop:
+                    self.save(ck_dir / "last.pt")
+                bar.update(1)
+                bar.set_postfix({k.split("/")[-1]: f"{v:.3g}" for k, v in metrics.items()
+                                 if k in ("gen/total", "critic/wasserstein", "val/f1", f"val/epsilon_top{self.cfg.val.top_k}")})
+        finally:
+            bar.close()
+        last = dict(last)
+        last["train_s"] = time.perf_counter() - t_start
+        return last
+
+
+# ----------------------------------------------------------------------------------------------
+# Checkpoints for sampling / evaluation
+# ----------------------------------------------------------------------------------------------
+
+def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> tuple[MultiFinGAN, dict]:
+    """A trained model from a checkpoint (`checkpoints/last.pt` of a training run), in eval mode,
+    and the checkpoint dict (config, data_root, object_names, dataset_config, v_cont, history...)."""
+    path = _resolve_path(path)
+    if path.is_dir():
+        path = path / "checkpoints" / "last.pt" if (path / "checkpoints" / "last.pt").exists() else path / "last.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} not found: pass checkpoint=<run folder or .pt file> of "
+                                "`python -m fingan.train`")
+    ck = torch.load(path, map_location=device, weights_only=False)
+    cfg = ck["config"]
+    model = build_model(cfg["model"], cfg["encoder"]).to(device)
+    model.load_state_dict(ck["model"])
+    model.eval()
+    ck["path"] = str(path)
+    return model, ck
+
+
+# ----------------------------------------------------------------------------------------------
+# Command
+# ----------------------------------------------------------------------------------------------
+
+def _resume_path(cfg: DictConfig, out_dir: Path) -> Path | None:
+    r = cfg.get("resume")
+    if r is None or r is False or str(r).lower() in ("false", "none", "null", ""):
+        return None
+    if r is True or str(r).lower() == "true":
+        p = out_dir / "checkpoints" / "last.pt"
+    else:
+        p = _resolve_path(str(r))
+        if p.is_dir():
+            p = p / "checkpoints" / "last.pt"
+    if not p.is_file():
+        raise FileNotFoundError(f"resume={r}: no checkpoint at {p} (resume=true reads <output dir>/checkpoints/"
+                                "last.pt: fix hydra.run.dir / output_dir, or pass resume=<path to last.pt>)")
+    return p
+
+
+def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
+    """Train (or resume) in `out_dir`; returns the last epoch's metrics (also in run.json)."""
+    from ..tracking import Tracker, run_name_from_overrides
+
+    torch.set_num_threads(int(cfg.train.get("threads") or torch.get_num_threads()))
+    trainer = Trainer(cfg, out_dir)
+    rp = _resume_path(cfg, out_dir)
+    if rp is not None:
+        trainer.load(rp)
+        log.info("resumed %s at epoch %d (step %d)", rp, trainer.epoch, trainer.step)
+    with Tracker(cfg.tracking, cfg, run_name=run_name_from_overrides(), tags={"command": "train"}) as tr:
+        metrics = trainer.fit(tr)
+        last = out_dir / "checkpoints" / "last.pt"
+        if not last.exists():
+            trainer.save(last)
+        tr.log_artifact(last, "checkpoints")
+        metrics.update({"epoch": trainer.epoch, "step": trainer.step, "checkpoint": str(last),
+                        "data_root": str(trainer.root), "v_cont": int(trainer.v_cont.sum())})
+        rec = write_run_record(cfg, out_dir, metrics)
+        tr.log_artifact(rec)
+    return metrics
+
+
+def run_train(cfg: DictConfig) -> dict[str, Any]:
+    """`python -m fingan.train`: `train` wrapped in `fingan.jobs.run_job` (skip-if-done, failure isolation)."""
+    from ..jobs import run_job
+    from ..runtime import output_dir
+
+    out = output_dir(cfg)
+    return run_job(cfg, out, lambda: train(cfg, out), name="train")

@@ -1,0 +1,147 @@
+"""Multi-FinGAN's losses: analytic cases on a sphere field, weights, and the ablation configs."""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+
+import pytest
+import torch
+
+from fingan.geometry import pose_matrix
+from fingan.model.losses import (LossWeights, contact_loss, contact_prone_mask, critic_losses,
+                                 generator_losses, hand_surface_distance, interpenetration_loss,
+                                 orientation_loss)
+
+R = 0.04  # sphere radius (m), centred at the origin
+
+
+class SphereField:
+    """Exact signed distance of a sphere (the `query(points, batch_index)` protocol)."""
+
+    def query(self, points, batch_index=None):
+        n = points.norm(dim=-1)
+        return n - R, points / n.clamp_min(1e-9)[..., None]
+
+
+@pytest.fixture(scope="module")
+def hand():
+    from fingan.hand import load_hand
+
+    torch.set_num_threads(1)
+    return load_hand("bh280")
+
+
+def _facing(standoff: float, B: int = 1) -> torch.Tensor:
+    """Palm normal along -x towards the origin, palm surface `standoff` m from the centre on +x."""
+    r = torch.tensor([[0.0, -math.pi / 2, 0.0]]).expand(B, 3)  # about y: palm +z -> -x
+    t = torch.tensor([[standoff + 0.0795, 0.0, 0.0]]).expand(B, 3)
+    return pose_matrix(t, r)
+
+
+def test_orientation_loss_analytic(hand):
+    c = torch.zeros(1, 3)
+    pose = _facing(0.1)
+    assert hand.approach_direction(pose)[0].tolist() == pytest.approx([-1, 0, 0], abs=1e-6)
+    assert float(orientation_loss(hand, pose, c)) == pytest.approx(0.0, abs=1e-6)
+    # palm facing away from the centre: 1 - (-1) = 2
+    away = pose.clone()
+    away[:, :3, :3] = pose_matrix(torch.zeros(1, 3), torch.tensor([[0.0, math.pi / 2, 0]]))[:, :3, :3]
+    assert float(orientation_loss(hand, away, c)) == pytest.approx(2.0, abs=1e-5)
+    # centre displaced sideways by the palm distance: 45 degrees
+    d = float((hand.palm_center(pose) - c).norm())
+    side = torch.tensor([[0.0, d, 0.0]])
+    assert float(orientation_loss(hand, pose, c + side)) == pytest.approx(1 - math.cos(math.pi / 4), abs=1e-5)
+
+
+def test_interpenetration_zero_when_clear_positive_and_exact_when_inside(hand):
+    field = SphereField()
+    q = torch.zeros(1, 7)
+    clear = _facing(0.05)
+    d = hand_surface_distance(hand, field, clear, q)
+    assert float(d.min()) > 0
+    assert float(interpenetration_loss(d, hand.surface_area)) == 0.0
+    # push the palm 1.5 cm into the sphere: samples inside count with their area
+    inside = _facing(R - 0.015)
+    d = hand_surface_distance(hand, field, inside, q)
+    ref = sum(float(hand.surface_area[i]) * max(0.0, -float(d[0, i])) for i in range(d.shape[1]))
+    ref /= float(hand.surface_area.sum())
+    got = float(interpenetration_loss(d, hand.surface_area))
+    assert got > 0 and got == pytest.approx(ref, rel=1e-5)
+    # deeper is worse
+    deeper = hand_surface_distance(hand, field, _facing(R - 0.025), q)
+    assert float(interpenetration_loss(deeper, hand.surface_area)) > got
+
+
+def test_contact_loss_is_mean_abs_distance_of_v_cont(hand):
+    field = SphereField()
+    d = hand_surface_distance(hand, field, _facing(0.05, B=2), torch.zeros(2, 7))
+    v = torch.zeros(d.shape[1], dtype=torch.bool)
+    v[::7] = True
+    assert float(contact_loss(d, v)) == pytest.approx(float(d[:, v].abs().mean()), rel=1e-6)
+    assert float(contact_loss(d, torch.zeros_like(v))) == 0.0
+
+
+def test_contact_prone_mask_matches_brute_force(hand):
+    field = SphereField()
+    # grasps at several standoffs: samples close to the sphere in some of them
+    poses = torch.cat([_facing(R + s) for s in (0.001, 0.003, 0.02, 0.04, 0.002)])
+    q = torch.zeros(5, 7)
+    mask, rate = contact_prone_mask(hand, field, poses, q, threshold=0.005, fraction=0.4, chunk=2)
+    d = hand_surface_distance(hand, field, poses, q)
+    ref_rate = (d.abs() <= 0.005).float().mean(0)
+    assert torch.allclose(rate, ref_rate)
+    assert torch.equal(mask, ref_rate >= 0.4) and 0 < int(mask.sum()) < mask.numel()
+
+
+def test_generator_total_is_the_weighted_sum_and_zero_weights_drop_out(hand):
+    field = SphereField()
+    B = 3
+    t = torch.tensor([[-0.13, 0.01, 0.0]]).repeat(B, 1).requires_grad_(True)
+    r = torch.tensor([[0.0, -math.pi / 2, 0.0]]).repeat(B, 1)
+    q = torch.full((B, 7), 0.3)
+    logits = torch.randn(B, 7)
+    labels = (torch.rand(B, 7) > 0.5).float()
+    d_fake = torch.randn(B)
+    v = torch.zeros(hand.surface_area.shape[0], dtype=torch.bool)
+    v[:50] = True
+    kw = dict(hand=hand, field=field, pose=pose_matrix(t, r), q=q, center=torch.zeros(B, 3), v_cont=v,
+              d_fake=d_fake, logits=logits, labels=labels)
+    w = LossWeights()
+    out = generator_losses(w, **kw)
+    ref = sum(getattr(w, f"w_{k}") * out[f"L_{k}"] for k in ("class", "disc", "cont", "int", "orient"))
+    assert float(out["total"].detach()) == pytest.approx(float(ref.detach()), rel=1e-6)
+    no_cont = generator_losses(LossWeights(w_cont=0.0), **kw)
+    assert float(no_cont["L_cont"]) == pytest.approx(float(out["L_cont"]))  # still logged
+    assert float(no_cont["total"]) == pytest.approx(float(out["total"] - 100 * out["L_cont"]), rel=1e-5)
+
+
+def test_critic_losses_gp_and_sign():
+    torch.manual_seed(0)
+    critic = torch.nn.Linear(13, 1)
+    f = lambda x: critic(x).squeeze(-1)  # noqa: E731
+    real, fake = torch.randn(8, 13), torch.randn(8, 13)
+    out = critic_losses(LossWeights(), f, real, fake, generator=torch.Generator().manual_seed(0))
+    assert float(out["L_critic"]) == pytest.approx(float(f(fake).mean() - f(real).mean()), rel=1e-5)
+    # a linear critic has the same gradient everywhere: gp = (|w| - 1)^2
+    assert float(out["L_gp"]) == pytest.approx((float(critic.weight.norm()) - 1) ** 2, rel=1e-4)
+    assert float(out["total"]) == pytest.approx(float(out["L_critic"] + 10 * out["L_gp"]), rel=1e-5)
+    assert float(critic_losses(LossWeights(w_gp=0.0), f, real, fake)["L_gp"]) == 0.0
+
+
+WEIGHTS = ("w_class", "w_disc", "w_gp", "w_cont", "w_int", "w_orient")
+
+
+def test_paper_weights_and_each_ablation_zeroes_exactly_its_loss():
+    from fingan.runtime import compose
+
+    base = compose("train", ["loss=default"]).loss
+    assert [base[k] for k in WEIGHTS] == [1, 1, 10, 100, 100, 1] and base.variant == "none"
+    assert LossWeights.from_cfg(base) == LossWeights()
+    for term in ("int", "cont", "orient", "disc"):
+        c = compose("train", [f"loss=no_{term}"]).loss
+        assert c.variant == f"no_{term}"
+        diff = [k for k in WEIGHTS if c[k] != base[k]]
+        assert diff == [f"w_{term}"] and c[f"w_{term}"] == 0.0
