@@ -37,6 +37,8 @@ train:               # the paper's optimisation (Lundell et al. 2021; betas from
   max_steps_per_epoch: null  # cap on iterations per epoch (an epoch = one pass over the training grasps)
   epochs_per_run: null   # stop after this many epochs in this invocation (time-boxed jobs; resume=true goes on)
   checkpoint_every: 10   # epochs between checkpoints (always at the end)
+  t0: approach           # generator's t0: approach (palm centre at the object's max radius along r0's
+                         # approach, facing the centre) | center (the paper: the object centre) | metres
   device: cpu
   threads: null          # torch threads; null = torch's default
 

@@ -48,6 +48,35 @@ def center_in_camera(T_world_camera: Tensor, center: Tensor) -> Tensor:
     return transform_points(invert_pose(T_world_camera), center[:, None])[:, 0]
 
 
+def initial_translation(hand, t_center: Tensor, r0: Tensor, standoff: Tensor | float | None) -> Tensor:
+    """The generator's t0 (B, 3): the object centre (`standoff=None`, the paper), or the hand
+    position that puts the palm centre `standoff` m (B,) from the centre on the approach ray of r0,
+    palm facing it: t0 = c - R(r0) (palm_center_local + standoff * approach_local).
+
+    Why: with the palm frame's origin at the object centre the palm faces away from it (L_orient
+    at its maximum 2, a stationary point) and the hand sits inside the object; backing off along
+    the approach direction starts the residuals from a facing, touching-free grasp.
+    """
+    if standoff is None:
+        return t_center
+    from ..geometry import axis_angle_to_matrix
+
+    R = axis_angle_to_matrix(r0)
+    s = torch.as_tensor(standoff, dtype=t_center.dtype, device=t_center.device).expand(t_center.shape[0])
+    local = hand.palm_center_local.to(t_center) + s[:, None] * hand.approach_local.to(t_center)
+    return t_center - (R @ local[..., None]).squeeze(-1)
+
+
+def t0_standoff(mode: Any, max_radius: Tensor) -> Tensor | None:
+    """`train.t0` setting -> the per-grasp standoff (B,) m or None: "center" (the paper's t0),
+    "approach" (palm centre at the object's max radius), or a number of metres."""
+    if mode is None or str(mode) == "center":
+        return None
+    if str(mode) == "approach":
+        return max_radius
+    return torch.full_like(max_radius, float(mode))
+
+
 def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
     """rgb (V, H, W, 3), depth (V, H, W), mask (V, H, W), T_world_camera (V, 4, 4); one view may drop V."""
     need = ("rgb", "T_world_camera")
@@ -67,7 +96,7 @@ def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
 @torch.no_grad()
 def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                 grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                class_choice: str | None = None, score: bool = True) -> dict[str, Any]:
+                class_choice: str | None = None, score: bool = True, t0_mode: Any = "approach") -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
     `q_coarse` (V*n, 7) q_r, `q_refined` (V*n, 7) q*, `view` (V*n,) long, `timings` (s per stage)."""
@@ -90,10 +119,11 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
         t = time.perf_counter()
         T_wc = v["T_world_camera"].to(dev).repeat_interleave(n, 0)
         center = obj.center_of_mass.to(dev, torch.float32)[None].expand(V * n, 3)
-        t0 = center_in_camera(T_wc, center)
         from .generator import sample_r0_test
 
         r0 = sample_r0_test(V * n, generator=gen, dtype=feature.dtype).to(dev)
+        standoff = t0_standoff(t0_mode, torch.full((V * n,), float(obj.max_radius), device=dev))
+        t0 = initial_translation(hand, center_in_camera(T_wc, center), r0, standoff)
         out = model.generate(feature.repeat_interleave(n, 0), classes, t0, r0)
         pose = grasp_to_object(T_wc, out.t, out.r)
         tm["generate_s"] = time.perf_counter() - t
@@ -117,7 +147,8 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
 
 def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                   grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                  class_choice: str | None = None) -> tuple[GraspRecord, Tensor, dict[str, float]]:
+                  class_choice: str | None = None, t0_mode: Any = "approach"
+                  ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
     model: MultiFinGAN (class joints set); hand: HandModel; obj: GraspObject (its SDF, centre of
@@ -128,10 +159,11 @@ def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed
     (the checkpoint's `refine`); class_choice: None (the classifier's), random or most_likely.
     Returns (record over V*n grasps, rows grouped per view: view i owns rows i*n .. i*n+n-1;
     classes (V*n,) long; timings (s) per stage: encode, classify, generate, refine, score
-    (with the score's own split) and total).
+    (with the score's own split) and total). t0_mode: how the generator's t0 was built in
+    training (the checkpoint's `train.t0`: "approach", "center" or a standoff in metres).
     """
     out = sample_core(model, hand, obj, views, n, seed, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg,
-                      class_choice=class_choice)
+                      class_choice=class_choice, t0_mode=t0_mode)
     return out["record"], out["classes"], out["timings"]
 
 
@@ -257,7 +289,8 @@ def run_sample(cfg) -> dict[str, Any]:
     obj, views, view_ids, dataset = _load_views(cfg, ck)
     n = int(cfg.n)
     rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
-                                     refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"))
+                                     refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"),
+                                     t0_mode=tcfg["train"].get("t0", "center"))
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)
     rank = rank_by_epsilon(rec, view_local)

@@ -8,6 +8,12 @@ when null, the newest `data/cache/datasets/<dataset.name>-*` (`data.config_hash`
 An item is one training grasp with one random training view of its object; an epoch is one
 pass over the training grasps (in `train.batch_size` batches, capped by `max_steps_per_epoch`).
 
+Initial translation (`train.t0`): "center" is the paper's t0 = the object centre; the default
+"approach" backs the hand off along r0's approach direction until the palm centre is the
+object's max radius from the centre (`fingan.model.sampling.initial_translation`): with the
+palm frame at the centre the palm faces away from it (L_orient = 2, a stationary point) and the
+hand starts inside the object.
+
 Frames: the image fixes a grasp only relative to the camera, so the networks work in the camera
 frame of the item's view: T_camera_palm = inv(T_world_camera) @ T_object_palm (world = object
 frame), t0 = the object centre in the camera frame, r0 = the camera-frame ground truth plus
@@ -49,7 +55,8 @@ from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
 from .network import MultiFinGAN, build_model
 from .refinement import refine_fingers
-from .sampling import center_in_camera, grasp_to_camera, grasp_to_object, rank_by_epsilon, sample_core
+from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initial_translation, rank_by_epsilon,
+                       sample_core, t0_standoff)
 
 log = logging.getLogger(__name__)
 
@@ -261,6 +268,7 @@ class Trainer:
         self.v_cont: torch.Tensor | None = None
         self.v_cont_rate: torch.Tensor | None = None
         self._images: torch.Tensor | None = None
+        self._radius = torch.tensor([float(o.max_radius) for o in self.data.objects])
         self._train_views = [self.data.views_of(i, False) for i in range(len(self.data.object_names))]
 
     # -- setup --------------------------------------------------------------------------------
@@ -331,7 +339,8 @@ class Trainer:
         T_wc = d.T_world_camera[v]
         t_gt, r_gt = grasp_to_camera(T_wc, d.grasp_pose[g])
         return {"g": g, "v": v, "obj": obj, "T_wc": T_wc, "t_gt": t_gt, "r_gt": r_gt, "q_gt": d.grasp_q[g],
-                "t0": center_in_camera(T_wc, d.center[obj]), "center": d.center[obj],
+                "t_center": center_in_camera(T_wc, d.center[obj]), "center": d.center[obj],
+                "radius": self._radius[obj],
                 "cls": d.grasp_class[g], "labels": d.feasible[obj], "img": self.images()[v]}
 
     def train_step(self, g: torch.Tensor) -> dict[str, float]:
@@ -339,6 +348,8 @@ class Trainer:
         b = {k: v.to(dev) for k, v in self._batch(g).items()}
         g_step = (self.step + 1) % int(self.tc.n_critic) == 0
         r0 = m.training_r0(b["r_gt"], generator=self.gen)
+        t0 = initial_translation(self.hand, b["t_center"], r0, t0_standoff(self.tc.get("t0"), b["radius"]))
+        b["t0"] = t0
         cond = m.critic.context_fc is not None
         with torch.set_grad_enabled(g_step):
             feature = m.encode(b["img"])
@@ -421,7 +432,7 @@ class Trainer:
             obj = d.objects[o]
             views = {"rgb": d.rgb[v], "depth": d.depth[v], "mask": d.mask[v], "T_world_camera": d.T_world_camera[v]}
             res = sample_core(m, self.hand, obj, views, int(vc.grasps_per_view), seed=int(self.cfg.seed) + 1000 * j + v,
-                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg)
+                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg, t0_mode=self.tc.get("t0"))
             rec = res["record"]
             pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
             dist = obj.sdf.query(pts)[0]
