@@ -1,6 +1,12 @@
-import pytest
+import os
 
-from fingan.paths import shared_dir
+# The SDF grid's torch.compile'd kernel costs 5-30 s to compile per process; tests use eager
+# queries (tests/test_objects_compiled.py checks the compiled kernel explicitly).
+os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+
+import pytest  # noqa: E402
+
+from fingan.paths import shared_dir  # noqa: E402
 
 
 @pytest.fixture(scope="session")

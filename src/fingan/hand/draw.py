@@ -129,6 +129,70 @@ def save_hand_picture(hand: HandModel, path: str | Path, configs: Sequence[tuple
     return path
 
 
+def draw_mesh(ax, mesh, *, color=(0.55, 0.7, 0.9), alpha: float = 0.6, light: Sequence[float] = (0.4, -0.5, 0.8),
+              max_faces: int = 6000) -> object:
+    """Draw a trimesh (e.g. the object) flat-shaded on a 3-D axis; big meshes are decimated by
+    face subsampling for speed. Returns the artist."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    tri = np.asarray(mesh.triangles)
+    if len(tri) > max_faces:
+        tri = tri[np.linspace(0, len(tri) - 1, max_faces).astype(int)]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    L = np.asarray(light, float) / np.linalg.norm(light)
+    shade = 0.45 + 0.55 * np.clip(n @ L, 0, 1)
+    fc = np.clip(shade[:, None] * np.asarray(color)[None], 0, 1)
+    coll = Poly3DCollection(tri, facecolors=np.c_[fc, np.full(len(fc), alpha)], edgecolors="none")
+    ax.add_collection3d(coll)
+    return coll
+
+
+def draw_grasp(ax, hand: HandModel, mesh, pose, q, *, contacts=None, index: int = 0, normal_length: float = 0.02,
+               title: str | None = None) -> None:
+    """Hand (pose (B,4,4), q (B,7), batch element `index`) beside an object mesh, with optional
+    contacts (`fingan.grasp.Contacts`): points in red and the object's outward normals as arrows."""
+    draw_mesh(ax, mesh)
+    draw_hand(ax, hand, pose, q, index=index, alpha=0.9)
+    pts = [np.asarray(mesh.vertices)] + [v for _, v, _ in hand_triangles(hand, pose, q, index)]
+    if contacts is not None:
+        m = contacts.mask[index]
+        if bool(m.any()):
+            p = contacts.points[index][m].double().numpy()
+            nn = contacts.normals[index][m].double().numpy()
+            ax.scatter(*p.T, color="crimson", s=12, depthshade=False)
+            ax.quiver(*p.T, *(normal_length * nn).T, color="crimson", linewidth=1.0)
+    set_equal_axes(ax, np.concatenate(pts))
+    ax.tick_params(labelsize=6)
+    if title:
+        ax.set_title(title, fontsize=8)
+
+
+def save_grasps_picture(hand: HandModel, mesh, pose, q, path: str | Path, *, contacts=None,
+                        titles: Sequence[str] | None = None, views: Sequence[tuple[float, float]] = ((25, -60),),
+                        dpi: int = 120) -> Path:
+    """PNG of B grasps on one object (one column per grasp, one row per view); returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    B = int(q.shape[0])
+    fig = plt.figure(figsize=(4.0 * B, 3.8 * len(views)))
+    for r, (elev, azim) in enumerate(views):
+        for b in range(B):
+            ax = fig.add_subplot(len(views), B, r * B + b + 1, projection="3d")
+            draw_grasp(ax, hand, mesh, pose, q, contacts=contacts, index=b,
+                       title=titles[b] if titles and r == 0 else None)
+            ax.view_init(elev=elev, azim=azim)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi, metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
 if __name__ == "__main__":  # pragma: no cover - `python -m fingan.hand.draw [hand] [out.png]`
     import sys
 
