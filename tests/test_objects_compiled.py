@@ -14,8 +14,10 @@ from fingan.objects import SDFSettings, build_sdf
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.skipif(os.environ.get("FINGAN_SDF_COMPILE", "1") == "0", reason="FINGAN_SDF_COMPILE=0")
-def test_compiled_kernel_matches_eager():
+@pytest.mark.skipif(os.environ.get("FINGAN_TEST_COMPILE", "1") == "0", reason="FINGAN_TEST_COMPILE=0")
+def test_compiled_kernel_matches_eager(monkeypatch):
+    # the suite turns the compiled kernel off (tests/conftest.py); this test turns it back on
+    monkeypatch.setenv("FINGAN_SDF_COMPILE", "1")
     mesh = trimesh.creation.box(extents=[0.05, 0.07, 0.09])
     grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.004, margin=0.03), mesh=mesh)
     rng = np.random.default_rng(0)

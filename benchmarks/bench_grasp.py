@@ -1,0 +1,92 @@
+"""Benchmark: score 1000 grasps on one YCB object: close + contacts + epsilon + interpenetration.
+
+Target (issue 3): <= 3 s on this 2-core CPU. The grasps are palm-facing poses around the object
+(random approach directions, 0-15 mm standoff from the surface, random spread, open fingers),
+the kind the planner and the sampler produce. Prints the split per stage and writes
+benchmarks/results/grasp.json. Run: `python benchmarks/bench_grasp.py [--n 1000] [--object NAME]`.
+Uses ../shared's YCB mustard bottle when present, else a generated cylinder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import torch
+import trimesh
+
+from fingan.geometry import random_rotations
+from fingan.grasp import evaluate_grasps
+from fingan.hand import load_hand
+from fingan.objects import build_object, load_object
+from fingan.paths import shared_dir
+
+
+def palm_facing_poses(obj, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """n poses whose palm faces the centre of mass from random directions, just off the surface."""
+    g = torch.Generator().manual_seed(seed)
+    R = random_rotations(n, generator=g)
+    approach = R[:, :, 2]
+    com = obj.center_of_mass.float()
+    radii = torch.linspace(0, 2 * obj.max_radius, 200)
+    ray = com - approach[:, None] * radii[None, :, None]             # (n, 200, 3) outward rays
+    d = obj.sdf.query(ray)[0]
+    first_out = (d > 0).float().argmax(-1)
+    reach = radii[first_out] + torch.rand(n, generator=g) * 0.015
+    T = torch.eye(4).repeat(n, 1, 1)
+    T[:, :3, :3] = R
+    T[:, :3, 3] = com - approach * (reach + 0.0795)[:, None]
+    q = torch.zeros(n, 7)
+    q[:, 0] = torch.rand(n, generator=g) * 3.14
+    return T, q
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--object", default="006_mustard_bottle")
+    ap.add_argument("--threads", type=int, default=None)
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    ycb = shared_dir() / "datasets" / "ycb" / args.object / "google_16k" / "textured.obj"
+    if ycb.exists():
+        obj = load_object(ycb, name=args.object, dataset="ycb")
+    else:
+        m = trimesh.creation.cylinder(radius=0.035, height=0.15, sections=64)
+        obj = build_object(m.vertices, m.faces, name="cylinder")
+    hand = load_hand("bh280")
+    pose, q = palm_facing_poses(obj, args.n)
+    evaluate_grasps(hand, obj, pose[:8], q[:8])  # warm caches (sample tables, compiled kernels)
+    runs = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        rec = evaluate_grasps(hand, obj, pose, q)
+        total = time.perf_counter() - t0
+        runs.append({"total_s": total, **rec.timings})
+    best = min(runs, key=lambda r: r["total_s"])
+    stats = {
+        "force_closure_fraction": float((rec.epsilon > 0).float().mean()),
+        "mean_contacts": float(rec.n_contacts.float().mean()),
+        "mean_interpenetration_cm3": float(rec.interpenetration_cm3.mean()),
+    }
+    print(f"{args.n} grasps on {obj.name} ({len(obj.mesh.faces)} faces), torch threads {torch.get_num_threads()}")
+    print(f"{'stage':<22}{'seconds':>10}")
+    for k, v in best.items():
+        print(f"{k:<22}{v:>10.3f}")
+    for k, v in stats.items():
+        print(f"{k:<28}{v:.3f}")
+    out = {"n": args.n, "object": obj.name, "faces": len(obj.mesh.faces), "threads": torch.get_num_threads(),
+           "best": best, "runs": runs, "stats": stats, "machine": platform.processor() or platform.machine(),
+           "target_s": 3.0}
+    path = Path(__file__).parent / "results" / "grasp.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
