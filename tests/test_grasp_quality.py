@@ -281,10 +281,13 @@ def test_batch_matches_single_calls_list_padded_torch_and_volume_flag():
     e2, v2 = epsilon_quality_batch(P, N, M, friction=torch.as_tensor(mu), torque_radius=rho, center=ctr, n_jobs=1)
     np.testing.assert_allclose(e2, ref[:, 0], atol=1e-9)
     np.testing.assert_allclose(v2, ref[:, 1], rtol=1e-7, atol=1e-15)
-    # epsilon-only mode: same epsilons, NaN volumes, non-force-closure skipped
+    # epsilon-only mode: same epsilons; force-closure grasps keep their (free) hull volume, and
+    # only grasps skipped as not force-closure get NaN volumes
     e3, v3 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, compute_volume=False)
     np.testing.assert_allclose(e3, ref[:, 0], atol=1e-9)
-    assert np.isnan(v3).all()
+    fc = ref[:, 0] > 0
+    np.testing.assert_allclose(v3[fc], ref[fc, 1], rtol=1e-7, atol=1e-15)
+    assert np.isnan(v3[~fc]).any() and not np.isnan(v3[fc]).any()
 
 
 def test_batch_dedupes_repeated_contacts_and_parallel_equals_serial():

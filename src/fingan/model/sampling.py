@@ -196,7 +196,7 @@ def _load_views(cfg, ck: dict) -> tuple[Any, dict[str, Any], list[int], str]:
     `image=` + `mesh=`."""
     from pathlib import Path
 
-    from ..objects import load_dataset, load_object
+    from ..objects import load_object
     from .training import _resolve_path, load_grasp_data
 
     if cfg.get("image"):

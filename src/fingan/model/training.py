@@ -46,7 +46,6 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from ..geometry import matrix_to_axis_angle
 from ..grasp import MultiObjectField
 from ..paths import REPO_ROOT, cache_dir
 from ..runtime import atomic_torch_save, seed_everything, write_run_record

@@ -1,0 +1,461 @@
+"""The paper's evaluation protocol for Multi-FinGAN and the annealing baseline (Lundell et al. 2021).
+
+Per object of the chosen dataset split(s):
+
+- ``method=multifingan`` (a checkpoint of `python -m fingan.train`): render the object from
+  `eval.n_views` (paper: 5) viewpoints (`fingan.data.generation.render_object` with the render
+  settings the checkpoint's training data used, a Fibonacci lattice turned by the seed
+  `object_seed(eval.view_seed, name)`, so never the stored training or validation views), and per
+  view sample `eval.grasps_per_view` (paper: 110) grasps: encode, classify, generate, refine,
+  close and score (`fingan.model.sampling.sample_grasps`).
+- ``method=annealing``: one planner run (`baseline` config, paper budget 75000 steps), every
+  candidate closed and scored (`fingan.data.candidates.plan_and_score`); view = -1.
+
+Sampling time ``time_s`` is measured the same way for both methods: the wall time (perf_counter)
+of the one call that turns a ready object (mesh + SDF loaded) and, for Multi-FinGAN, one ready
+rendered view into closed, scored grasps. Multi-FinGAN: encode + classify + generate + refine +
+close + contacts + epsilon/volume/legacy + interpenetration of one view's grasps. Planner:
+annealing + close + contacts + the same scores of all its candidates. Not timed: loading the
+object and its SDF, rendering the views, loading the model. Every row of a view carries that
+view's time; the per-object time is the mean over its views.
+
+Ranking: within each (object, view), epsilon descending, ties by interpenetration ascending,
+then the producer's order (the planner's energy); ``rank`` 0 = best. All evaluated grasps are
+kept in ``grasps.parquet``; ``summary.csv`` holds per object the means over its `eval.top_k`
+(paper: 10) best grasps by epsilon across all its views (the report's `per_object_means`
+computes the same numbers from the rows), the per-object time and the force-closure rate
+(fraction of those top-k grasps with epsilon > 0).
+
+A failing object is recorded (``run.json`` metrics ``failed``) and skipped. Finished objects are
+kept in ``<run>/objects/`` and reused when the run is repeated with the same config
+(`eval.resume`), so an interrupted evaluation resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+import time
+import traceback
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pandas as pd
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+
+# The exact schema of grasps.parquet (docs/conventions.md, "Results").
+GRASP_COLUMNS: tuple[str, ...] = (
+    "method", "variant", "dataset", "split", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
+    "interpenetration_cm3", "n_contacts", "class", "pose_t", "pose_r", "q", "time_s", "friction",
+)
+SUMMARY_KEY: tuple[str, ...] = ("method", "variant", "dataset", "split", "object")
+SUMMARY_COLUMNS: tuple[str, ...] = SUMMARY_KEY + (
+    "n_views", "n_grasps", "n_topk", "epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "time_s",
+    "force_closure_rate",
+)
+TOPK_MEANS = ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts")
+
+
+def object_seed(seed: int, name: str) -> int:
+    """A per-object seed in [0, 2^31) from a run seed and the object's name (stable across runs)."""
+    return (int(seed) * 1_000_003 + zlib.crc32(str(name).encode())) % (2**31)
+
+
+# ----------------------------------------------------------------------------------------------
+# Methods
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class ViewResult:
+    """The grasps one method produced for one (object, view): record (GraspRecord, producer order),
+    classes (B,) class names ("" when the method has none), time_s the timed call (module doc),
+    timings the method's own split of it (s)."""
+
+    view: int
+    record: Any
+    classes: list[str]
+    time_s: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+class AnnealingMethod:
+    """The GraspIt!-style planner: one run per object, every candidate closed and scored."""
+
+    name = "annealing"
+
+    def __init__(self, cfg: DictConfig):
+        from ..model.training import cached_hand
+
+        self.cfg = cfg
+        self.hand = cached_hand(cfg.hand)
+        self.variant = ""
+
+    def run(self, obj, seed: int) -> list[ViewResult]:
+        from ..data.candidates import plan_and_score
+
+        t = time.perf_counter()
+        sc = plan_and_score(self.hand, obj, self.cfg.baseline, self.cfg.grasp, seed=int(seed),
+                            eval_batch=self.cfg.eval.get("eval_batch", 128))
+        dt = time.perf_counter() - t
+        return [ViewResult(view=-1, record=sc.record, classes=[""] * len(sc), time_s=dt,
+                           timings={"plan_s": sc.plan_s, "score_s": sc.score_s,
+                                    "n_evaluations": float(sc.plan.n_evaluations)})]
+
+    def describe(self) -> dict[str, Any]:
+        b = self.cfg.baseline
+        return {"method": self.name, "steps": int(b.steps), "k0": int(b.get("k0", 0)),
+                "n_chains": int(b.n_chains), "keep_best": int(b.keep_best)}
+
+
+class MultiFinGANMethod:
+    """A trained Multi-FinGAN (`python -m fingan.train` checkpoint) on freshly rendered views."""
+
+    name = "multifingan"
+
+    def __init__(self, cfg: DictConfig):
+        from ..model.training import cached_hand, load_checkpoint
+
+        if not cfg.get("checkpoint"):
+            raise ValueError("method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "
+                             "(train one with `python -m fingan.train`), or use method=annealing")
+        self.cfg = cfg
+        self.model, self.ck = load_checkpoint(cfg.checkpoint)
+        tcfg = self.ck["config"]
+        self.hand = cached_hand(tcfg["hand"])
+        self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
+        extra = OmegaConf.to_container(cfg.method.refine, resolve=True) if cfg.method.get("refine") else {}
+        self.refine_cfg = {**(tcfg.get("refine") or {}), **extra}
+        self.t0_mode = (tcfg.get("train") or {}).get("t0", "center")
+        self.render_cfg, self.train_seed, self.render_source = self._render_settings()
+        self.n_views = int(cfg.eval.n_views)
+        self.n = int(cfg.eval.grasps_per_view)
+        if self.n_views < 1 or self.n < 1:
+            raise ValueError(f"eval.n_views={self.n_views} and eval.grasps_per_view={self.n} must be >= 1")
+
+    def _render_settings(self) -> tuple[DictConfig, int | None, str]:
+        """The render config of the checkpoint's training data (so images match what the encoder
+        saw), else this config's `render`; `method.render` entries override single keys."""
+        manifest = Path(str(self.ck.get("data_root", ""))) / "manifest.json"
+        base, seed, source = None, None, "config"
+        if self.cfg.method.get("render_from", "checkpoint") == "checkpoint" and manifest.is_file():
+            try:
+                mcfg = json.loads(manifest.read_text()).get("config") or {}
+                base, seed, source = mcfg.get("render"), mcfg.get("seed"), str(manifest)
+            except (OSError, json.JSONDecodeError):
+                base = None
+        if base is None:
+            base = OmegaConf.to_container(self.cfg.render, resolve=True)
+        over = OmegaConf.to_container(self.cfg.method.render, resolve=True) if self.cfg.method.get("render") else {}
+        return OmegaConf.create({**base, **over}), seed, source
+
+    def view_seed(self, name: str) -> int:
+        s = object_seed(int(self.cfg.eval.view_seed), name)
+        if self.train_seed is not None and s == object_seed(int(self.train_seed), name):
+            s = (s + 1) % (2**31)  # the dataset's own lattice: never evaluate on the training views
+        return s
+
+    def run(self, obj, seed: int) -> list[ViewResult]:
+        from ..data.generation import render_object
+        from ..model.classes import GRASP_CLASSES
+        from ..model.sampling import sample_grasps
+
+        rcfg = self.render_cfg.copy()
+        rcfg.n_views = self.n_views
+        views = render_object(obj, rcfg, self.view_seed(obj.name))
+        out = []
+        for v in range(len(views)):
+            one = {"rgb": views.rgb[v], "depth": views.depth[v], "mask": views.mask[v],
+                   "T_world_camera": views.T_world_camera[v]}
+            t = time.perf_counter()
+            rec, classes, tm = sample_grasps(self.model, self.hand, obj, one, self.n, int(seed) + v,
+                                             grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
+                                             class_choice=self.cfg.method.get("class_choice"), t0_mode=self.t0_mode)
+            dt = time.perf_counter() - t
+            out.append(ViewResult(view=v, record=rec, classes=[GRASP_CLASSES[int(c)] for c in classes], time_s=dt,
+                                  timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        return {"method": self.name, "checkpoint": self.ck.get("path"), "variant": self.variant,
+                "epoch": int(self.ck.get("epoch", -1)), "n_views": self.n_views, "grasps_per_view": self.n,
+                "render_from": self.render_source,
+                "render": OmegaConf.to_container(self.render_cfg, resolve=True)}
+
+
+METHODS = {"annealing": AnnealingMethod, "multifingan": MultiFinGANMethod}
+
+
+def make_method(cfg: DictConfig):
+    name = str(cfg.method.name)
+    if name not in METHODS:
+        raise ValueError(f"method={name} is unknown; choose one of {sorted(METHODS)} (conf/method/)")
+    return METHODS[name](cfg)
+
+
+# ----------------------------------------------------------------------------------------------
+# Objects
+# ----------------------------------------------------------------------------------------------
+
+def _split_cap(max_objects: Any, split: str) -> int | None:
+    if max_objects is None:
+        return None
+    if hasattr(max_objects, "get"):
+        v = max_objects.get(split, None)
+        return None if v is None else int(v)
+    return int(max_objects)
+
+
+def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects: Any = None,
+                       names: Any = None) -> Iterator[tuple[str, Any]]:
+    """(split name, ObjectSet) for every split evaluated: `split` is a key of `dataset.splits` or
+    "all" (each split in turn; an object is listed under the first split that holds it).
+    max_objects: None (the dataset's own cap), an int, or {split: int}; names: explicit object
+    names or patterns (then the caps do not apply)."""
+    from ..objects import load_dataset, select_names
+
+    splits_cfg = cfg_dataset.get("splits") or {}
+    keys = [str(k) for k in splits_cfg.keys()]
+    if split in (None, "all"):
+        wanted = keys
+    elif str(split) in keys:
+        wanted = [str(split)]
+    else:
+        raise ValueError(f"eval.split={split} is not a split of dataset {cfg_dataset.name} (have {keys}, or all)")
+    pool = None
+    if names:
+        pats = [str(names)] if isinstance(names, str) else [str(n) for n in names]
+        pool = load_dataset(cfg_dataset, names=pats).names
+    seen: set[str] = set()
+    for s in wanted:
+        dcfg = cfg_dataset.copy()
+        if pool is not None:
+            chosen = [n for n in select_names(pool, splits_cfg, s) if n not in seen]
+            if not chosen:
+                continue
+            objs = load_dataset(dcfg, names=chosen)
+        else:
+            cap = _split_cap(max_objects, s)
+            if cap is not None:
+                OmegaConf.update(dcfg, "max_objects", cap, force_add=True)
+            objs = load_dataset(dcfg, split=s)
+            objs.entries = [e for e in objs.entries if e.name not in seen]
+        seen.update(objs.names)
+        if objs.entries or objs.skipped:
+            yield s, objs
+
+
+# ----------------------------------------------------------------------------------------------
+# Rows, ranks and the summary
+# ----------------------------------------------------------------------------------------------
+
+def _empty_frame() -> pd.DataFrame:
+    dtypes = {"view": np.int64, "rank": np.int64, "n_contacts": np.int64}
+    return pd.DataFrame({c: pd.Series([], dtype=dtypes.get(c, object if c in (
+        "method", "variant", "dataset", "split", "object", "class", "pose_t", "pose_r", "q") else np.float64))
+        for c in GRASP_COLUMNS})
+
+
+def view_frame(vr: ViewResult, *, method: str, variant: str, dataset: str, split: str, obj: str) -> pd.DataFrame:
+    """One (object, view)'s grasps as rows of the grasps.parquet schema (rank still -1)."""
+    K = len(vr.record)
+    if K == 0:
+        return _empty_frame()
+    rows = vr.record.rows()
+    return pd.DataFrame({
+        "method": [method] * K, "variant": [variant] * K, "dataset": [dataset] * K, "split": [split] * K,
+        "object": [obj] * K, "view": np.full(K, int(vr.view), dtype=np.int64), "rank": np.full(K, -1, np.int64),
+        "epsilon": rows["epsilon"], "volume": rows["volume"], "legacy_epsilon": rows["legacy_epsilon"],
+        "interpenetration_cm3": rows["interpenetration_cm3"], "n_contacts": rows["n_contacts"].astype(np.int64),
+        "class": [str(c) for c in vr.classes], "pose_t": rows["pose_t"], "pose_r": rows["pose_r"], "q": rows["q"],
+        "time_s": np.full(K, float(vr.time_s)), "friction": np.asarray(rows["friction"], dtype=np.float64),
+    })[list(GRASP_COLUMNS)]
+
+
+def rank_per_view(df: pd.DataFrame) -> pd.Series:
+    """(N,) int64 rank of every row within its (method, variant, dataset, split, object, view), 0 = best:
+    epsilon descending (NaN last), ties by interpenetration ascending, then row order."""
+    if len(df) == 0:
+        return pd.Series([], dtype=np.int64, index=df.index)
+    key = [*SUMMARY_KEY, "view"]
+    work = df[key].copy()
+    work["_neg"] = -df["epsilon"].astype(float)
+    work["_int"] = df["interpenetration_cm3"].astype(float)
+    work["_row"] = np.arange(len(df))
+    work = work.sort_values([*key, "_neg", "_int", "_row"], na_position="last", kind="stable")
+    rank = work.groupby(key, sort=False).cumcount().astype(np.int64)
+    return rank.reindex(df.index)
+
+
+def summarize(df: pd.DataFrame, top_k: int = 10) -> pd.DataFrame:
+    """Per object (SUMMARY_KEY): means over its `top_k` best grasps by epsilon across all views
+    (ties: rank, view, row order, as the report) of epsilon, legacy_epsilon,
+    interpenetration_cm3, n_contacts; force_closure_rate = fraction of those with epsilon > 0;
+    time_s = mean over its views of the view's sampling time; n_views, n_grasps, n_topk."""
+    if top_k < 1:
+        raise ValueError(f"eval.top_k must be >= 1, got {top_k}")
+    key = list(SUMMARY_KEY)
+    if len(df) == 0:
+        return pd.DataFrame({c: [] for c in SUMMARY_COLUMNS})
+    work = df.assign(_neg=-df["epsilon"].astype(float), _row=np.arange(len(df)))
+    work = work.sort_values([*key, "_neg", "rank", "view", "_row"], na_position="last", kind="stable")
+    top = work.groupby(key, sort=False).head(int(top_k))
+    top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float), n_contacts=top["n_contacts"].astype(float))
+    out = top.groupby(key, sort=True).agg(**{m: (m, "mean") for m in (*TOPK_MEANS, "force_closure_rate")},
+                                          n_topk=("epsilon", "size"))
+    out["time_s"] = df.groupby([*key, "view"], sort=True)["time_s"].mean().groupby(key, sort=True).mean()
+    out["n_views"] = df.groupby(key, sort=True)["view"].nunique()
+    out["n_grasps"] = df.groupby(key, sort=True).size()
+    return out.reset_index()[list(SUMMARY_COLUMNS)]
+
+
+# ----------------------------------------------------------------------------------------------
+# The command
+# ----------------------------------------------------------------------------------------------
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+=-]", "_", name)
+
+
+def _finite(x: Any) -> float | None:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _split_means(summary: pd.DataFrame) -> dict[str, float]:
+    """Mean over objects of the per-object summary, per split (`<split>/<column>`) and overall."""
+    cols = ["epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "time_s", "force_closure_rate"]
+    out: dict[str, float] = {}
+    if len(summary) == 0:
+        return out
+    for c in cols:
+        v = _finite(summary[c].mean())
+        if v is not None:
+            out[f"all/{c}"] = v
+    for s, g in summary.groupby("split", sort=True):
+        for c in cols:
+            v = _finite(g[c].mean())
+            if v is not None:
+                out[f"{s or 'none'}/{c}"] = v
+        out[f"{s or 'none'}/n_objects"] = float(len(g))
+    return out
+
+
+def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str, Any]:
+    """`python -m fingan.evaluate`: evaluate `cfg.method` on `cfg.dataset` (split `cfg.eval.split`)
+    and write grasps.parquet, summary.csv and run.json to `out_dir` (default: the run folder,
+    `fingan.runtime.output_dir`); log them to MLflow (`tracking`). Returns the run.json metrics."""
+    from ..jobs import config_hash
+    from ..objects import ObjectLoadError
+    from ..runtime import atomic_path, atomic_write_text, output_dir, seed_everything, write_run_record
+    from ..tracking import Tracker, run_name_from_overrides
+
+    seed_everything(int(cfg.seed))
+    if cfg.eval.get("threads"):
+        torch.set_num_threads(int(cfg.eval.threads))
+    out = Path(out_dir) if out_dir is not None else output_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    method = make_method(cfg)
+    dataset = str(cfg.dataset.name)
+    top_k = int(cfg.eval.top_k)
+
+    # finished objects of an interrupted run with the same config are reused
+    part = out / "objects"
+    part.mkdir(exist_ok=True)
+    h = config_hash(cfg)
+    stamp = part / "config_hash.txt"
+    if not cfg.eval.get("resume", True) or not stamp.is_file() or stamp.read_text().strip() != h:
+        for p in part.glob("*"):
+            p.unlink()
+        atomic_write_text(stamp, h)
+
+    frames: list[pd.DataFrame] = []
+    objects: dict[str, dict[str, Any]] = {}
+    failed: dict[str, str] = {}
+    skipped: dict[str, str] = {}
+    tags = {"command": "evaluate", "method": method.name, "dataset": dataset, "variant": method.variant}
+    with Tracker(cfg.get("tracking"), cfg, run_name=f"evaluate-{method.name}-{dataset}:{run_name_from_overrides()}",
+                 tags=tags) as tracker:
+        for split, objs in evaluation_objects(cfg.dataset, str(cfg.eval.split), cfg.eval.get("max_objects"),
+                                              cfg.eval.get("objects")):
+            for n, _p, why in objs.skipped:
+                skipped[f"{split}/{n}"] = str(why)
+            for i, entry in enumerate(objs.entries):
+                key = f"{split}/{entry.name}"
+                base = part / _safe(f"{split}__{entry.name}")
+                pq, js = base.with_suffix(".parquet"), base.with_suffix(".json")
+                if pq.is_file() and js.is_file():
+                    frames.append(pd.read_parquet(pq))
+                    objects[key] = json.loads(js.read_text())
+                    continue
+                t_obj = time.perf_counter()
+                try:
+                    obj = objs.load(i)
+                    seed = object_seed(int(cfg.seed), entry.name)
+                    results = method.run(obj, seed)
+                    df = pd.concat([view_frame(vr, method=method.name, variant=method.variant, dataset=dataset,
+                                               split=split, obj=entry.name) for vr in results], ignore_index=True)
+                    df["rank"] = rank_per_view(df).to_numpy()
+                    info = {"status": "done", "seed": seed, "n_grasps": int(len(df)), "seconds": 0.0,
+                            "views": [{"view": vr.view, "n": len(vr.record), "time_s": vr.time_s, **vr.timings}
+                                      for vr in results]}
+                except ObjectLoadError as exc:
+                    skipped[key] = str(exc)
+                    continue
+                except Exception as exc:  # noqa: BLE001 - one bad object never sinks the run
+                    failed[key] = f"{type(exc).__name__}: {exc}"
+                    objects[key] = {"status": "failed", "error": failed[key], "traceback": traceback.format_exc()}
+                    log.error("evaluate %s %s failed: %s", method.name, key, failed[key])
+                    continue
+                info["seconds"] = time.perf_counter() - t_obj
+                with atomic_path(pq) as tmp:
+                    df.to_parquet(tmp, index=False)
+                atomic_write_text(js, json.dumps(info, default=float))
+                frames.append(df)
+                objects[key] = info
+                eps = df.loc[df["rank"] < top_k, "epsilon"]
+                log.info("evaluate %s %s: %d grasps, %.1f s, best eps %.4f", method.name, key, len(df),
+                         info["seconds"], float(eps.max()) if len(eps) else float("nan"))
+
+        frames = [f for f in frames if len(f)]
+        grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else _empty_frame()
+        grasps = grasps.sort_values(["split", "object", "view", "rank"], kind="stable").reset_index(drop=True)
+        summary = summarize(grasps, top_k)
+        gpath, spath = out / "grasps.parquet", out / "summary.csv"
+        with atomic_path(gpath) as tmp:
+            grasps.to_parquet(tmp, index=False)
+        with atomic_path(spath) as tmp:
+            summary.to_csv(tmp, index=False)
+        means = _split_means(summary)
+        metrics: dict[str, Any] = {
+            **method.describe(), "dataset": dataset, "split": str(cfg.eval.split), "top_k": top_k,
+            "n_objects": int(len(summary)), "n_grasps": int(len(grasps)), "n_failed": len(failed),
+            "n_skipped": len(skipped), "failed": failed, "skipped": skipped, "means": means,
+            "seconds": time.perf_counter() - t_start, "torch_threads": torch.get_num_threads(),
+            "grasps": str(gpath), "summary": str(spath),
+            "objects": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"} for k, v in objects.items()},
+        }
+        if failed:
+            metrics["tracebacks"] = {k: v.get("traceback", "") for k, v in objects.items() if v.get("status") == "failed"}
+        record = write_run_record(cfg, out, metrics)
+        tracker.log_metrics({k.replace("/", "_"): v for k, v in means.items()}
+                            | {"n_objects": len(summary), "n_failed": len(failed), "n_grasps": len(grasps)})
+        for p in (gpath, spath, record):
+            tracker.log_artifact(p)
+    print(f"evaluate {method.name}{'/' + method.variant if method.variant else ''} on {dataset} "
+          f"(split {cfg.eval.split}): {len(summary)} objects, {len(grasps)} grasps, {len(failed)} failed, "
+          f"{len(skipped)} skipped; top-{top_k} mean eps {means.get('all/epsilon', float('nan')):.4f}, "
+          f"interpenetration {means.get('all/interpenetration_cm3', float('nan')):.3f} cm3, "
+          f"time {means.get('all/time_s', float('nan')):.2f} s per view -> {out}")
+    return {k: v for k, v in metrics.items() if k not in ("objects", "tracebacks")}
