@@ -33,3 +33,10 @@ val:
   n_views: 4
   grasps_per_view: 16
   top_k: 5
+
+# --- evaluate (fingan.evaluate, fingan.pipeline): the objects trained on + the unseen ones -----
+eval:
+  max_objects: {train: 12, unseen: 4}   # = generate.max_objects: the seen objects are the trained ones
+  n_views: 3            # paper: 5
+  grasps_per_view: 40   # paper: 110
+  threads: 1

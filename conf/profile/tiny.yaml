@@ -39,3 +39,11 @@ val:
   n_views: 1
   grasps_per_view: 3
   top_k: 2
+
+# --- evaluate (fingan.evaluate, fingan.pipeline) -------------------------------------------
+eval:
+  max_objects: {train: 1, unseen: 1}
+  n_views: 1
+  grasps_per_view: 4
+  top_k: 2
+  threads: 1

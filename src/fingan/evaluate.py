@@ -1,0 +1,26 @@
+"""`python -m fingan.evaluate method=multifingan checkpoint=<train run> | method=annealing [dataset=...]`
+
+Thin Hydra entry around `fingan.evaluation.run_evaluate` (the protocol, what is timed and the
+outputs are documented there and in conf/evaluate.yaml), run through `fingan.jobs.run_job` so a
+multirun sweep skips finished jobs and records failing ones."""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from .paths import CONF_DIR
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")
+def main(cfg: DictConfig) -> None:
+    from .evaluation import run_evaluate
+    from .jobs import run_job
+    from .runtime import output_dir
+
+    out = output_dir(cfg)
+    run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate")
+
+
+if __name__ == "__main__":
+    main()
