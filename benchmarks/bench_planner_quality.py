@@ -127,6 +127,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--top-k", type=int, default=10)
     ap.add_argument("--summary", action="store_true", help="only rewrite the summary JSON")
+    ap.add_argument("--variant", default=None, help="summarize/resume this variant id instead of the configs' hash")
     args = ap.parse_args(argv)
 
     os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
@@ -138,7 +139,7 @@ def main(argv=None) -> dict:
     from fingan.paths import shared_dir
 
     base, grasp = load_cfgs(args.set, args.budget)
-    variant = variant_of(base, grasp)
+    variant = args.variant or variant_of(base, grasp)
     meta = {"steps": int(base.steps), "k0": int(base.k0), "n_chains": int(base.n_chains), "energy": str(base.energy),
             "overrides": args.set, "seed": args.seed, "top_k": args.top_k, "machine": platform.node(),
             "python": sys.version.split()[0], "torch_threads": 1}

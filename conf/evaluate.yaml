@@ -27,3 +27,9 @@ defaults:
 seed: 0
 checkpoint: null     # method=multifingan: a training run folder or a .pt file (python -m fingan.train)
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
+
+hydra:
+  sweep:
+    # one folder per override set, so re-running a sweep with a fixed hydra.sweep.dir skips the
+    # jobs that finished with the same config (fingan.jobs.run_job)
+    subdir: ${hydra.job.override_dirname}

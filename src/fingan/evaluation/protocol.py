@@ -16,7 +16,10 @@ of the one call that turns a ready object (mesh + SDF loaded) and, for Multi-Fin
 rendered view into closed, scored grasps. Multi-FinGAN: encode + classify + generate + refine +
 close + contacts + epsilon/volume/legacy + interpenetration of one view's grasps. Planner:
 annealing + close + contacts + the same scores of all its candidates. Not timed: loading the
-object and its SDF, rendering the views, loading the model. Every row of a view carries that
+object and its SDF, rendering the views, loading the model, and one untimed warm-up call on the
+first object (two grasps closed and scored, or sampled) that pays the process's one-off set-up
+(the hand's cached sample tables, first-call kernels: ~10 s on a busy CPU) for both methods alike.
+Every row of a view carries that
 view's time; the per-object time is the mean over its views.
 
 Ranking: within each (object, view), epsilon descending, ties by interpenetration ascending,
@@ -109,6 +112,11 @@ class AnnealingMethod:
                            timings={"plan_s": sc.plan_s, "score_s": sc.score_s,
                                     "n_evaluations": float(sc.plan.n_evaluations)})]
 
+    def warmup(self, obj) -> None:
+        """Untimed: close and score two grasps, so one-off per-process set-up (the hand's cached
+        sample tables, first-call kernels) is not charged to the first object's time."""
+        _warm_scores(self.hand, obj, self.cfg.grasp)
+
     def describe(self) -> dict[str, Any]:
         b = self.cfg.baseline
         return {"method": self.name, "steps": int(b.steps), "k0": int(b.get("k0", 0)),
@@ -183,11 +191,35 @@ class MultiFinGANMethod:
                                   timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
         return out
 
+    def warmup(self, obj) -> None:
+        """Untimed: sample two grasps from a canonical view (see AnnealingMethod.warmup)."""
+        from ..data.generation import render_object
+        from ..model.sampling import sample_grasps
+
+        rcfg = self.render_cfg.copy()
+        rcfg.n_views = 1
+        views = render_object(obj, rcfg, None)
+        one = {"rgb": views.rgb[0], "depth": views.depth[0], "mask": views.mask[0],
+               "T_world_camera": views.T_world_camera[0]}
+        sample_grasps(self.model, self.hand, obj, one, 2, 0, grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
+                      t0_mode=self.t0_mode)
+
     def describe(self) -> dict[str, Any]:
         return {"method": self.name, "checkpoint": self.ck.get("path"), "variant": self.variant,
                 "epoch": int(self.ck.get("epoch", -1)), "n_views": self.n_views, "grasps_per_view": self.n,
                 "render_from": self.render_source,
                 "render": OmegaConf.to_container(self.render_cfg, resolve=True)}
+
+
+def _warm_scores(hand, obj, cfg_grasp) -> None:
+    from ..geometry import pose_matrix
+    from ..grasp import evaluate_grasps
+
+    c = obj.center_of_mass.detach().cpu().float()
+    t = torch.stack([c + torch.tensor([0.0, 0.0, -(float(obj.max_radius) + 0.09)]),
+                     c + torch.tensor([0.0, 0.0, float(obj.max_radius) + 0.09])])
+    r = torch.tensor([[0.0, 0.0, 0.0], [math.pi, 0.0, 0.0]])  # palm normal (+z) towards the centre
+    evaluate_grasps(hand, obj, pose_matrix(t, r), torch.zeros(2, 7), cfg_grasp)
 
 
 METHODS = {"annealing": AnnealingMethod, "multifingan": MultiFinGANMethod}
@@ -384,6 +416,7 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     objects: dict[str, dict[str, Any]] = {}
     failed: dict[str, str] = {}
     skipped: dict[str, str] = {}
+    warmed = False
     tags = {"command": "evaluate", "method": method.name, "dataset": dataset, "variant": method.variant}
     with Tracker(cfg.get("tracking"), cfg, run_name=f"evaluate-{method.name}-{dataset}:{run_name_from_overrides()}",
                  tags=tags) as tracker:
@@ -402,6 +435,9 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                 t_obj = time.perf_counter()
                 try:
                     obj = objs.load(i)
+                    if not warmed:
+                        method.warmup(obj)
+                        warmed = True
                     seed = object_seed(int(cfg.seed), entry.name)
                     results = method.run(obj, seed)
                     df = pd.concat([view_frame(vr, method=method.name, variant=method.variant, dataset=dataset,

@@ -1,0 +1,45 @@
+# make run [ARGS="..."]  ==  python -m fingan.pipeline [overrides]
+# The whole pipeline, each stage a subprocess with consistent overrides, resumable (a re-run skips
+# finished stages; generation, training and evaluation also resume inside a stage):
+#   generate  python -m fingan.generate   -> data/cache/datasets/<dataset>-<hash>/
+#   train     python -m fingan.train      -> <out_dir>/train/checkpoints/last.pt
+#   evaluate  python -m fingan.evaluate   method=multifingan (checkpoint) and method=annealing, on the
+#             dataset's seen-train objects (fresh views) and unseen objects (eval.split=all), and on
+#             every pipeline.extra_datasets entry -> <out_dir>/evaluate/<dataset>/<method>/
+#   report    python -m fingan.report     -> pipeline.report_dir (Tables I-III, Figure 3, README.md)
+# Overrides of dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed and tracking
+# go to every stage that has them; profile= to all. Per-stage extras: pipeline.overrides.train=[train.epochs=4].
+# The shared data (Table I needs YCB and EGAD):
+#   make run ARGS="dataset=ycb dataset.root=../shared/datasets/ycb pipeline.extra_datasets={egad:../shared/datasets/egad}"
+#   make run ARGS="dataset=egad dataset.root=../shared/datasets/egad"   (EGAD only: all unseen, so it cannot train;
+#                                                                     use it as an extra dataset)
+defaults:
+  - hand: bh280
+  - dataset: random_urdfs
+  - grasp: default
+  - baseline: annealing
+  - tracking: mlflow
+  - _self_
+  - profile: quick
+
+seed: 0
+output_dir: null
+pipeline:
+  out_dir: outputs/pipeline/${dataset.name}-${profile_name}   # fixed, so a re-run resumes (relative: working dir)
+  stages: [generate, train, evaluate, report]
+  methods: [multifingan, annealing]
+  eval_split: all          # train | unseen | all
+  extra_datasets: {}       # {name: root}: also evaluate both methods there, e.g. {egad: ../shared/datasets/egad}
+  report_dir: reports      # relative to the working directory
+  force: []                # stages to re-run even when finished, e.g. [report] or [evaluate]
+  keep_going: true         # a failed stage is recorded; the stages that do not need it still run
+  python: null             # interpreter of the stages (null: this one)
+  overrides:               # extra overrides per stage
+    generate: []
+    train: []
+    evaluate: []
+    report: []
+
+hydra:
+  run:
+    dir: ${pipeline.out_dir}

@@ -1,0 +1,258 @@
+"""`make run` == `python -m fingan.pipeline [overrides]`: generate, train, evaluate both methods, report.
+
+Each stage is a subprocess (`python -m fingan.<stage> ...`, its own Hydra run folder under
+`pipeline.out_dir`) with consistent overrides: the pipeline's own overrides of the shared groups
+(dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed, tracking) go to every
+stage whose config has that group, `profile=<profile_name>` to all, plus `pipeline.overrides.<stage>`.
+
+Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command)
+is skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
+``train/checkpoints/last.pt`` and evaluation reuses its finished objects. The report always runs
+(cheap, deterministic). With `pipeline.keep_going` a failed stage is recorded and the stages that do
+not depend on it still run (the annealing evaluations do not need training); the command exits
+non-zero at the end when anything failed.
+
+`run_pipeline(cfg, overrides=None)` is the plain function (`overrides`: the command-line overrides;
+None = this Hydra job's).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig
+
+from .paths import CONF_DIR
+
+log = logging.getLogger(__name__)
+
+# Which top-level keys (config groups) each stage's config has: an override goes where it applies.
+STAGE_KEYS: dict[str, set[str]] = {
+    "generate": {"dataset", "hand", "grasp", "baseline", "labels", "render", "seed", "tracking"},
+    "train": {"dataset", "hand", "grasp", "loss", "model", "encoder", "seed", "tracking"},
+    "evaluate": {"dataset", "hand", "grasp", "baseline", "render", "seed", "tracking"},
+    "report": {"seed"},
+}
+STAGE_FILE = "pipeline_stage.json"
+
+
+def _key(override: str) -> str:
+    """Top-level key of an override: 'dataset.root=x' -> 'dataset', '+loss=a' -> 'loss'."""
+    k = override.split("=", 1)[0].lstrip("+~")
+    return k.split("/", 1)[0].split(".", 1)[0]
+
+
+def forwarded(overrides: list[str], stage: str) -> list[str]:
+    """The pipeline overrides that apply to `stage` (see STAGE_KEYS), order kept."""
+    keys = STAGE_KEYS[stage]
+    return [o for o in overrides if _key(o) in keys]
+
+
+def _quote(value: Any) -> str:
+    """A Hydra override value, single-quoted (paths with any characters)."""
+    s = str(value).replace("\\", "\\\\").replace("'", "\\'")
+    return f"'{s}'"
+
+
+def _without_dataset(overrides: list[str]) -> list[str]:
+    return [o for o in overrides if _key(o) != "dataset"]
+
+
+class Stages:
+    """Runs the stage subprocesses, records them, skips finished ones."""
+
+    def __init__(self, cfg: DictConfig, out: Path):
+        self.cfg, self.out = cfg, out
+        self.python = str(cfg.pipeline.get("python") or sys.executable)
+        self.force = {str(s) for s in (cfg.pipeline.get("force") or [])}
+        self.records: list[dict[str, Any]] = []
+
+    def run(self, stage: str, name: str, args: list[str], run_dir: Path, *, always: bool = False) -> dict[str, Any]:
+        """Run `python -m fingan.<stage> args hydra.run.dir=run_dir` unless done with the same args."""
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cmd = [self.python, "-m", f"fingan.{stage}", *args, f"hydra.run.dir={_quote(run_dir)}"]
+        rec_path = run_dir / STAGE_FILE
+        prev = None
+        if rec_path.is_file():
+            try:
+                prev = json.loads(rec_path.read_text())
+            except json.JSONDecodeError:
+                prev = None
+        if (not always and stage not in self.force and prev and prev.get("status") == "done"
+                and prev.get("args") == args):
+            log.info("stage %s: finished before with the same arguments, skipping (%s)", name, run_dir)
+            rec = {**prev, "skipped": True}
+            self.records.append(rec)
+            return rec
+        print(f"\n=== pipeline stage {name}: {' '.join(cmd[1:])}", flush=True)
+        env = {**os.environ, "HYDRA_FULL_ERROR": "1"}
+        t0 = time.perf_counter()
+        log_path = run_dir / "stage.log"
+        with open(log_path, "w") as fh:
+            proc = subprocess.Popen(cmd, cwd=os.getcwd(), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, bufsize=1)
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                fh.write(line)
+                sys.stdout.write(line)
+            rc = proc.wait()
+        seconds = time.perf_counter() - t0
+        status = "done" if rc == 0 else "failed"
+        # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
+        rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
+               "command": " ".join(cmd), "run_dir": str(run_dir), "log": str(log_path), "skipped": False}
+        from .runtime import atomic_write_text
+
+        atomic_write_text(rec_path, json.dumps(rec, indent=2))
+        self.records.append(rec)
+        print(f"=== stage {name}: {status} in {seconds:.0f} s", flush=True)
+        if rc != 0 and not self.cfg.pipeline.get("keep_going", True):
+            raise RuntimeError(f"pipeline stage {name} failed (exit {rc}); see {log_path}")
+        return rec
+
+
+def _run_json(run_dir: Path) -> dict[str, Any]:
+    p = run_dir / "run.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
+
+
+def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Run the stages of `cfg.pipeline.stages` (module doc); returns the stage records, the report
+    folder and the total wall time (also in `<out_dir>/run.json`)."""
+    from .runtime import write_run_record
+
+    t_start = time.perf_counter()
+    if overrides is None:
+        overrides = []
+        try:
+            from hydra.core.hydra_config import HydraConfig
+
+            if HydraConfig.initialized():
+                overrides = list(HydraConfig.get().overrides.task)
+        except Exception:
+            pass
+    overrides = [o for o in overrides if _key(o) not in ("pipeline", "profile", "output_dir")]
+    p = cfg.pipeline
+    out = Path(str(cfg.get("output_dir") or p.out_dir)).expanduser()
+    out = (out if out.is_absolute() else Path.cwd() / out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    report_dir = Path(str(p.report_dir)).expanduser()
+    report_dir = (report_dir if report_dir.is_absolute() else Path.cwd() / report_dir).resolve()
+    stages = [str(s) for s in p.stages]
+    unknown = [s for s in stages if s not in STAGE_KEYS]
+    if unknown:
+        raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGE_KEYS)}")
+    profile = [f"profile={cfg.profile_name}"]
+    tracking = [f"tracking={cfg.tracking.backend}"] if not any(_key(o) == "tracking" for o in overrides) else []
+    extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGE_KEYS}
+    runner = Stages(cfg, out)
+    failed: list[str] = []
+
+    def ok(rec: dict[str, Any] | None) -> bool:
+        if rec is None:
+            return False
+        if rec["status"] != "done":
+            failed.append(rec["stage"])
+        return rec["status"] == "done"
+
+    # 1. generate ------------------------------------------------------------------------------
+    data_root = None
+    if "generate" in stages or "train" in stages:
+        args = [*forwarded(overrides, "generate"), *profile, *extra["generate"]]
+        rec = runner.run("generate", "generate", args, out / "generate") if "generate" in stages else None
+        if rec is None or ok(rec):
+            data_root = (_run_json(out / "generate").get("metrics") or {}).get("folder")
+    # 2. train ---------------------------------------------------------------------------------
+    checkpoint = out / "train"
+    trained = (checkpoint / "checkpoints" / "last.pt").is_file() and "train" not in stages
+    if "train" in stages:
+        if data_root is None and "generate" in stages:
+            print("=== stage train: not run (generation failed)", flush=True)
+            failed.append("train")
+        else:
+            args = [*forwarded(overrides, "train"), *profile, *tracking, "progress=false",
+                    *([f"data.root={_quote(data_root)}"] if data_root else []), *extra["train"]]
+            from .jobs import read_job
+
+            job = read_job(checkpoint) or {}
+            if (checkpoint / "checkpoints" / "last.pt").is_file() and job.get("status") != "done":
+                prev = checkpoint / STAGE_FILE
+                if prev.is_file() and json.loads(prev.read_text()).get("args") == args:
+                    args = [*args, "resume=true"]  # an interrupted training of the same run goes on
+            trained = ok(runner.run("train", "train", args, checkpoint))
+            if trained and "resume=true" in args:  # record the plain arguments, so the next run skips
+                rec = json.loads((checkpoint / STAGE_FILE).read_text())
+                rec["args"] = [a for a in args if a != "resume=true"]
+                (checkpoint / STAGE_FILE).write_text(json.dumps(rec, indent=2))
+    # 3. evaluate ------------------------------------------------------------------------------
+    eval_dirs: list[Path] = []
+    if "evaluate" in stages:
+        base = forwarded(overrides, "evaluate")
+        targets = [(str(cfg.dataset.name), base)]
+        for name, root in (p.get("extra_datasets") or {}).items():
+            targets.append((str(name), [*_without_dataset(base), f"dataset={name}", f"dataset.root={_quote(root)}"]))
+        for ds, ds_args in targets:
+            for method in [str(m) for m in p.methods]:
+                run_dir = out / "evaluate" / ds / method
+                args = [*ds_args, *profile, *tracking, f"method={method}", f"eval.split={p.eval_split}"]
+                if method == "multifingan":
+                    if not trained:
+                        print(f"=== stage evaluate {ds}/{method}: not run (no trained checkpoint in {checkpoint})",
+                              flush=True)
+                        failed.append(f"evaluate:{ds}/{method}")
+                        continue
+                    args.append(f"checkpoint={_quote(checkpoint)}")
+                args += extra["evaluate"]
+                if ok(runner.run("evaluate", f"evaluate:{ds}/{method}", args, run_dir)):
+                    eval_dirs.append(run_dir)
+    else:
+        eval_dirs = sorted(d.parent for d in (out / "evaluate").glob("*/*/grasps.parquet"))
+    # 4. report --------------------------------------------------------------------------------
+    have = [d for d in sorted(set(eval_dirs) | {q.parent for q in (out / "evaluate").glob("*/*/grasps.parquet")})
+            if (d / "grasps.parquet").is_file()]
+    if "report" in stages:
+        if not have:
+            print("=== stage report: not run (no evaluation results)", flush=True)
+            failed.append("report")
+        else:
+            inputs = "[" + ",".join(_quote(d) for d in have) + "]"
+            args = [*forwarded(overrides, "report"), *profile, f"report.inputs={inputs}",
+                    f"report.out_dir={_quote(report_dir)}", *extra["report"]]
+            ok(runner.run("report", "report", args, out / "report", always=True))
+    seconds = time.perf_counter() - t_start
+    result = {"out_dir": str(out), "report_dir": str(report_dir), "seconds": seconds, "failed": failed,
+              "stages": runner.records, "evaluations": [str(d) for d in have]}
+    write_run_record(cfg, out, result)
+    print("\n=== pipeline summary")
+    for r in runner.records:
+        print(f"  {r['stage']:36s} {r['status']:7s} {'(skipped: done before)' if r.get('skipped') else ''}"
+              f"{r['seconds']:8.0f} s")
+    print(f"  total {seconds:.0f} s ({seconds / 60:.1f} min); results in {out}")
+    if "report" in stages and (report_dir / "README.md").is_file():
+        try:
+            shown = report_dir.relative_to(Path.cwd())
+        except ValueError:
+            shown = report_dir
+        print(f"  tables and figures: {shown}/ (README.md, table1.md, table2.md, table3.md, statistics.md)")
+    if failed:
+        print(f"  FAILED: {failed} (see the stage.log files under {out})")
+    return result
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="pipeline")
+def main(cfg: DictConfig) -> None:
+    result = run_pipeline(cfg)
+    if result["failed"]:
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,192 @@
+"""The evaluation protocol in process (tiny profile): the grasps.parquet schema, ranks per view,
+summary.csv against an independent recomputation and the report's own aggregation, failure
+isolation and per-object resume; Multi-FinGAN from a tiny checkpoint of the trainer."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from fingan.evaluation import GRASP_COLUMNS, SUMMARY_COLUMNS, rank_per_view, run_evaluate, summarize
+from fingan.runtime import compose
+
+torch.set_num_threads(1)
+
+
+def _cfg(*extra):
+    return compose("evaluate", ["profile=tiny", "dataset=primitives", "tracking=none", *extra])
+
+
+def _reference_summary(df: pd.DataFrame, k: int) -> dict[str, dict[str, float]]:
+    """Slow reference: per object, plain Python sort of its rows by epsilon (desc), keep k."""
+    out = {}
+    for name in sorted(set(df["object"])):
+        rows = [r for _, r in df[df["object"] == name].iterrows()]
+        rows.sort(key=lambda r: (-r["epsilon"], r["rank"], r["view"]))
+        top = rows[:k]
+        views = sorted({r["view"] for r in rows})
+        out[name] = {
+            "epsilon": sum(r["epsilon"] for r in top) / len(top),
+            "legacy_epsilon": sum(r["legacy_epsilon"] for r in top) / len(top),
+            "interpenetration_cm3": sum(r["interpenetration_cm3"] for r in top) / len(top),
+            "n_contacts": sum(r["n_contacts"] for r in top) / len(top),
+            "force_closure_rate": sum(r["epsilon"] > 0 for r in top) / len(top),
+            "time_s": float(np.mean([np.mean([r["time_s"] for r in rows if r["view"] == v]) for v in views])),
+            "n_grasps": len(rows), "n_views": len(views),
+        }
+    return out
+
+
+def _check_outputs(out, *, method: str, top_k: int):
+    df = pd.read_parquet(out / "grasps.parquet")
+    assert tuple(df.columns) == GRASP_COLUMNS
+    assert len(df) > 0 and set(df["method"]) == {method}
+    for (obj, view), g in df.groupby(["object", "view"]):
+        assert sorted(g["rank"]) == list(range(len(g)))           # 0 = best, one rank per grasp
+        eps = g.sort_values("rank")["epsilon"].to_numpy()
+        assert np.all(np.diff(eps) <= 0), (obj, view)               # ranked by epsilon
+        assert g["time_s"].nunique() == 1 and g["time_s"].iloc[0] > 0  # one timed call per view
+    for col in ("pose_t", "pose_r"):
+        assert all(len(v) == 3 for v in df[col])
+    assert all(len(v) == 7 for v in df["q"])
+    assert set(df["friction"]) == {0.5}
+    s = pd.read_csv(out / "summary.csv", keep_default_na=False)
+    assert tuple(s.columns) == SUMMARY_COLUMNS
+    ref = _reference_summary(df, top_k)
+    assert sorted(s["object"]) == sorted(ref)
+    for _, row in s.iterrows():
+        r = ref[row["object"]]
+        for c in ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "force_closure_rate", "time_s"):
+            assert row[c] == pytest.approx(r[c], rel=1e-9, abs=1e-12), (row["object"], c)
+        assert row["n_grasps"] == r["n_grasps"] and row["n_views"] == r["n_views"]
+        assert row["n_topk"] == min(top_k, r["n_grasps"])
+    # the report stage computes the same per-object numbers from the rows
+    from fingan.report.aggregate import per_object_means
+
+    po = per_object_means(df, top_k=top_k).set_index("object")
+    for _, row in s.iterrows():
+        for c in ("epsilon", "interpenetration_cm3", "force_closure_rate", "time_s"):
+            assert po.loc[row["object"], c] == pytest.approx(row[c], rel=1e-9, abs=1e-12)
+    run = json.loads((out / "run.json").read_text())
+    assert run["metrics"]["n_objects"] == len(s) and run["metrics"]["n_grasps"] == len(df)
+    return df, s, run
+
+
+def test_rank_and_summary_on_hand_made_rows():
+    df = pd.DataFrame({
+        "method": "m", "variant": "", "dataset": "d", "split": "train", "object": ["a"] * 5 + ["b"] * 2,
+        "view": [0, 0, 0, 1, 1, 0, 0],
+        "epsilon": [0.1, 0.3, 0.0, 0.3, 0.2, 0.0, 0.0],
+        "interpenetration_cm3": [0.0, 1.0, 0.0, 0.5, 0.0, 2.0, 1.0],
+        "legacy_epsilon": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0], "n_contacts": [1, 2, 3, 4, 5, 6, 7],
+        "time_s": [1.0, 1.0, 1.0, 3.0, 3.0, 2.0, 2.0]})
+    df["rank"] = rank_per_view(df).to_numpy()
+    assert df["rank"].tolist() == [1, 0, 2, 0, 1, 1, 0]   # ties (b: eps 0) by interpenetration
+    s = summarize(df, top_k=2).set_index("object")
+    # a: best two across views are the two eps=0.3 grasps (view 0 rank 0 first, then view 1)
+    assert s.loc["a", "epsilon"] == pytest.approx(0.3)
+    assert s.loc["a", "legacy_epsilon"] == pytest.approx(3.0)
+    assert s.loc["a", "time_s"] == pytest.approx(2.0)          # mean over views of the view time
+    assert s.loc["a", "force_closure_rate"] == 1.0 and s.loc["b", "force_closure_rate"] == 0.0
+    assert s.loc["a", "n_views"] == 2 and s.loc["a", "n_grasps"] == 5 and s.loc["b", "n_topk"] == 2
+
+
+def test_annealing_evaluation_schema_summary_and_resume(tmp_path, monkeypatch):
+    cfg = _cfg("method=annealing")
+    out = tmp_path / "ann"
+    m = run_evaluate(cfg, out)
+    df, s, run = _check_outputs(out, method="annealing", top_k=int(cfg.eval.top_k))
+    assert set(df["view"]) == {-1} and set(df["variant"]) == {""} and set(df["class"]) == {""}
+    assert set(df["split"]) == {"train", "unseen"}             # eval.split=all, one object each (tiny)
+    assert m["n_failed"] == 0 and m["steps"] == int(cfg.baseline.steps)
+    per_object = len(df) // 2
+    assert per_object <= int(cfg.baseline.keep_best)
+
+    # a second run with the same config reuses the finished objects (nothing is planned again)
+    from fingan.evaluation import protocol
+
+    def boom(*a, **k):
+        raise AssertionError("planner called on a finished object")
+
+    monkeypatch.setattr(protocol.AnnealingMethod, "run", boom)
+    run_evaluate(cfg, out)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "grasps.parquet"), df)
+
+
+def test_a_failing_object_is_recorded_and_skipped(tmp_path, monkeypatch):
+    from fingan.evaluation import protocol
+
+    real = protocol.AnnealingMethod.run
+
+    def flaky(self, obj, seed):
+        if obj.name.endswith("_03"):
+            raise RuntimeError("synthetic failure")
+        return real(self, obj, seed)
+
+    monkeypatch.setattr(protocol.AnnealingMethod, "run", flaky)
+    m = run_evaluate(_cfg("method=annealing"), tmp_path / "x")
+    assert list(m["failed"]) == ["unseen/box_03"] and "synthetic failure" in m["failed"]["unseen/box_03"]
+    df = pd.read_parquet(tmp_path / "x" / "grasps.parquet")
+    assert set(df["object"]) == {"box_00"}
+    assert m["n_objects"] == 1
+
+
+def test_split_selection_and_bad_split():
+    from fingan.evaluation import evaluation_objects
+
+    ds = _cfg().dataset
+    got = [(s, objs.names) for s, objs in evaluation_objects(ds, "unseen", {"unseen": 2})]
+    assert got == [("unseen", ["box_03", "capsule_03"])]
+    got = [(s, objs.names) for s, objs in evaluation_objects(ds, "all", None, ["box_00", "box_03"])]
+    assert got == [("train", ["box_00"]), ("unseen", ["box_03"])]
+    with pytest.raises(ValueError, match="not a split"):
+        list(evaluation_objects(ds, "bogus"))
+
+
+def test_multifingan_needs_a_checkpoint(tmp_path):
+    with pytest.raises(ValueError, match="checkpoint"):
+        run_evaluate(_cfg("method=multifingan"), tmp_path)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    """A two-step training run of the trainer's tiny profile on the trainer tests' synthetic dataset."""
+    try:
+        from test_train import write_synthetic_dataset
+    except ImportError as exc:  # pragma: no cover - the trainer's tests define the tiny dataset
+        pytest.skip(f"tests/test_train.py's synthetic dataset writer is unavailable: {exc}")
+    from fingan.model.training import cached_hand, run_train
+
+    base = tmp_path_factory.mktemp("mf")
+    root = base / "ds"
+    write_synthetic_dataset(root, cached_hand(compose("train", ["profile=tiny"]).hand))
+    run_train(compose("train", ["profile=tiny", "tracking=none", "dataset=primitives", f"data.root={root}",
+                                f"output_dir={base / 'train'}", "progress=false", "val.every=0", "loss=no_int"]))
+    return base / "train"
+
+
+def test_multifingan_evaluation_schema_views_and_variant(tiny_checkpoint, tmp_path):
+    cfg = _cfg("method=multifingan", f"checkpoint={tiny_checkpoint}", "eval.n_views=2", "eval.grasps_per_view=3",
+               "eval.top_k=4")
+    m = run_evaluate(cfg, tmp_path / "mf")
+    df, s, run = _check_outputs(tmp_path / "mf", method="multifingan", top_k=4)
+    assert set(df["variant"]) == {"no_int"}                     # from the checkpoint's loss config
+    assert df.groupby("object").size().tolist() == [2 * 3, 2 * 3]
+    assert set(df["view"]) == {0, 1}
+    from fingan.model.classes import GRASP_CLASSES
+
+    assert set(df["class"]) <= set(GRASP_CLASSES)
+    # the evaluation views are fresh renders, not the dataset's stored views
+    assert m["render_from"] in ("config",) or m["render_from"].endswith("manifest.json")
+    from fingan.evaluation import MultiFinGANMethod, object_seed
+
+    meth = MultiFinGANMethod(cfg)
+    assert meth.view_seed("box_00") == object_seed(int(cfg.eval.view_seed), "box_00")
+    assert meth.view_seed("box_00") != object_seed(0, "box_00")  # the generator's lattice (seed 0)
