@@ -98,44 +98,46 @@ def test_rank_and_summary_on_hand_made_rows():
     assert s.loc["a", "n_views"] == 2 and s.loc["a", "n_grasps"] == 5 and s.loc["b", "n_topk"] == 2
 
 
-def test_annealing_evaluation_schema_summary_and_resume(tmp_path, monkeypatch):
+def test_annealing_evaluation_failure_isolation_resume_and_schema(tmp_path, monkeypatch):
+    from fingan.evaluation import protocol
+
     cfg = _cfg("method=annealing")
     out = tmp_path / "ann"
-    m = run_evaluate(cfg, out)
-    df, s, run = _check_outputs(out, method="annealing", top_k=int(cfg.eval.top_k))
-    assert set(df["view"]) == {-1} and set(df["variant"]) == {""} and set(df["class"]) == {""}
-    assert set(df["split"]) == {"train", "unseen"}             # eval.split=all, one object each (tiny)
-    assert m["n_failed"] == 0 and m["steps"] == int(cfg.baseline.steps)
-    per_object = len(df) // 2
-    assert per_object <= int(cfg.baseline.keep_best)
-
-    # a second run with the same config reuses the finished objects (nothing is planned again)
-    from fingan.evaluation import protocol
-
-    def boom(*a, **k):
-        raise AssertionError("planner called on a finished object")
-
-    monkeypatch.setattr(protocol.AnnealingMethod, "run", boom)
-    run_evaluate(cfg, out)
-    pd.testing.assert_frame_equal(pd.read_parquet(out / "grasps.parquet"), df)
-
-
-def test_a_failing_object_is_recorded_and_skipped(tmp_path, monkeypatch):
-    from fingan.evaluation import protocol
-
     real = protocol.AnnealingMethod.run
+    calls: list[str] = []
 
     def flaky(self, obj, seed):
+        calls.append(obj.name)
         if obj.name.endswith("_03"):
             raise RuntimeError("synthetic failure")
         return real(self, obj, seed)
 
+    # 1. one object fails: recorded, skipped, the other one is evaluated
     monkeypatch.setattr(protocol.AnnealingMethod, "run", flaky)
-    m = run_evaluate(_cfg("method=annealing"), tmp_path / "x")
+    m = run_evaluate(cfg, out)
     assert list(m["failed"]) == ["unseen/box_03"] and "synthetic failure" in m["failed"]["unseen/box_03"]
-    df = pd.read_parquet(tmp_path / "x" / "grasps.parquet")
-    assert set(df["object"]) == {"box_00"}
-    assert m["n_objects"] == 1
+    assert m["n_objects"] == 1 and set(pd.read_parquet(out / "grasps.parquet")["object"]) == {"box_00"}
+
+    # 2. the same config again: the finished object is reused, only the failed one runs
+    calls.clear()
+
+    def counted(self, obj, seed):
+        calls.append(obj.name)
+        return real(self, obj, seed)
+
+    monkeypatch.setattr(protocol.AnnealingMethod, "run", counted)
+    m = run_evaluate(cfg, out)
+    assert calls == ["box_03"] and m["n_failed"] == 0
+    df, s, run = _check_outputs(out, method="annealing", top_k=int(cfg.eval.top_k))
+    assert set(df["view"]) == {-1} and set(df["variant"]) == {""} and set(df["class"]) == {""}
+    assert set(zip(df["split"], df["object"])) == {("train", "box_00"), ("unseen", "box_03")}
+    assert m["steps"] == int(cfg.baseline.steps)
+    assert df.groupby("object").size().max() <= int(cfg.baseline.keep_best)
+
+    # 3. a changed config starts afresh (the finished objects belong to another config)
+    calls.clear()
+    run_evaluate(_cfg("method=annealing", "eval.objects=[box_00]"), out)
+    assert calls == ["box_00"]
 
 
 def test_split_selection_and_bad_split():

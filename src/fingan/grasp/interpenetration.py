@@ -43,6 +43,7 @@ class _CellTable:
     s: int
     owners: list        # owners[j]: earlier links that can overlap link j
     link_sdf: list      # SDFGrid of each link solid, link frame
+    prone: Tensor       # (L, Cmax) bool: the cell came within h of an owner in some configuration
 
 
 _TABLES: dict[tuple, _CellTable] = {}
@@ -53,7 +54,24 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     key = (id(hand), cell, sub, hand.dtype)
     if key in _TABLES:
         return _TABLES[key]
+    import hashlib
+
     from ..objects.sdf import SDFSettings, get_sdf
+    from ..paths import cache_dir
+    from ..runtime import atomic_torch_save
+
+    digest = hashlib.sha256(f"cells-v1 {cell} {sub}".encode())
+    for n in hand.link_names:
+        digest.update(n.encode())
+        digest.update(np.ascontiguousarray(hand.link_meshes[n].vertices, dtype=np.float64).tobytes())
+        digest.update(np.ascontiguousarray(hand.link_meshes[n].faces, dtype=np.int64).tobytes())
+    disk = cache_dir() / "hand" / f"cells-{digest.hexdigest()[:20]}.pt"
+    cached = None
+    if disk.exists():
+        try:
+            cached = torch.load(disk, weights_only=False)
+        except Exception:  # corrupt cache: rebuild below
+            cached = None
 
     h, s = float(cell), int(sub)
     a = h / s
@@ -61,19 +79,25 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * h
     t = lambda x: torch.as_tensor(np.asarray(x), dtype=hand.dtype)  # noqa: E731
     grids, centres, dls, sc, sr = [], [], [], [], []
-    for name in hand.link_names:
+    for li, name in enumerate(hand.link_names):
         mesh = hand.link_meshes[name]
-        grid = get_sdf(np.asarray(mesh.vertices), np.asarray(mesh.faces), SDFSettings(pitch=0.001, margin=0.01),
+        grid = get_sdf(np.asarray(mesh.vertices), np.asarray(mesh.faces), SDFSettings(pitch=0.0015, margin=0.006),
                        label=f"hand link {name}")
         grids.append(grid)
         lo, hi = mesh.bounds
-        axes = [np.arange(lo[i] - h / 2, hi[i] + h, h) for i in range(3)]
-        c = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        dl = grid.query(t((c[:, None] + off[None]).reshape(-1, 3)))[0].reshape(len(c), -1)
-        keep = (dl < a / 2).any(1).numpy()
-        centres.append(c[keep]), dls.append(dl[torch.as_tensor(keep)])
+        if cached is not None:
+            c, dl = cached["centres"][li], cached["dls"][li]
+        else:
+            axes = [np.arange(lo[i] - h / 2, hi[i] + h, h) for i in range(3)]
+            c = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            dl = grid.query(t((c[:, None] + off[None]).reshape(-1, 3)), backend="eager")[0].reshape(len(c), -1)
+            keep = (dl < a / 2).any(1).numpy()
+            c, dl = c[keep], dl[torch.as_tensor(keep)]
+        centres.append(c), dls.append(dl)
         bc = (lo + hi) / 2
         sc.append(bc), sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max() + h)
+    if cached is None:
+        atomic_torch_save({"centres": centres, "dls": dls}, disk)
     cmax = max(len(c) for c in centres)
     L = len(centres)
     C = torch.zeros(L, cmax, 3, dtype=hand.dtype)
@@ -92,7 +116,14 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     gap = (cw[:, :, None] - cw[:, None]).norm(dim=-1) - (srw[:, None] + srw[None])
     can = (gap < 0).any(0)
     owners = [[p for p in range(j) if bool(can[j, p])] for j in range(L)]
-    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids)
+    # Only cells near an owner in some configuration need the ownership test at query time.
+    prone = torch.zeros(L, cmax, dtype=torch.bool)
+    for j in range(L):
+        for p in owners[j]:
+            Tr = torch.linalg.inv(Tq[:, p]) @ Tq[:, j]                      # (256, 4, 4) link j -> p
+            local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
+            prone[j] |= (grids[p].query(local.reshape(-1, 3), backend="eager")[0].reshape(256, -1) < h).any(0)
+    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone)
     _TABLES[key] = table
     return table
 
@@ -119,7 +150,7 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     d = field.query(p, b[:, None].expand(p.shape[:-1]))[0]
     half_diag = 0.5 * 3**0.5 * tab.h
     full = valid & (d < -half_diag)
-    full &= ~_owned_elsewhere(tab, T, b, li, p)
+    full &= ~_owned_elsewhere(tab, T, b, li, p, tab.prone[li] & full)
     out.index_add_(0, b, (tab.link_frac[li] * full).sum(-1) * tab.h**3)
     cross = (valid & (d.abs() <= half_diag)).nonzero(as_tuple=True)
     if cross[0].numel():
@@ -129,19 +160,27 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
         ds = field.query(sp, bb[:, None].expand(sp.shape[:-1]))[0]
         a = tab.h / tab.s
         share = (torch.minimum(-tab.sub_dl[ll, k], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
-        share = share * ~_owned_elsewhere(tab, T, bb, ll, sp)
+        share = share * ~_owned_elsewhere(tab, T, bb, ll, sp, tab.prone[ll, k][:, None].expand(sp.shape[:-1]))
         out.index_add_(0, bb, share.sum(-1) * a**3)
     return out
 
 
-def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Tensor) -> Tensor:
+def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Tensor, check: Tensor) -> Tensor:
     """(S, P) bool: points pts (S, P, 3) of link li[s] (grasp b[s]) inside an earlier link that
-    can overlap it, so the union of the links is counted once."""
+    can overlap it, so the union of the links is counted once; only points with `check` (S, P)
+    are tested (the others are known to be clear of every owner)."""
     out = torch.zeros(pts.shape[:-1], dtype=torch.bool)
-    for j in torch.unique(li).tolist():
-        rows = (li == j).nonzero().squeeze(-1)
+    rows, cols = check.nonzero(as_tuple=True)
+    if not rows.numel():
+        return out
+    x = pts[rows, cols]
+    lr = li[rows]
+    for j in torch.unique(lr).tolist():
+        sel = (lr == j).nonzero().squeeze(-1)
+        hit = torch.zeros(len(sel), dtype=torch.bool)
         for p in tab.owners[j]:
-            Tp = T[b[rows], p]
-            local = (pts[rows] - Tp[:, None, :3, 3]) @ Tp[:, :3, :3]      # world -> link p frame
-            out[rows] |= tab.link_sdf[p].query(local)[0] < 0
+            Tp = T[b[rows[sel]], p]
+            local = ((x[sel] - Tp[:, :3, 3])[:, None] @ Tp[:, :3, :3]).squeeze(1)   # world -> link p
+            hit |= tab.link_sdf[p].query(local)[0] < 0
+        out[rows[sel], cols[sel]] = hit
     return out

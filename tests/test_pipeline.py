@@ -1,0 +1,65 @@
+"""The main job (`python -m fingan.pipeline`).
+
+Fast: override routing to the stages. Slow and opt-in (FINGAN_TEST_PIPELINE=1, ~3 min on a busy
+2-core CPU): the whole pipeline with the tiny profile on primitives (generate, train, evaluate
+both methods, report) in temporary folders, then a re-run that skips every finished stage."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pandas as pd
+import pytest
+
+from fingan.pipeline import STAGE_FILE, forwarded
+
+
+def test_overrides_go_to_the_stages_that_have_them():
+    ov = ["dataset=ycb", "dataset.root=../shared/datasets/ycb", "loss=no_int", "baseline.steps=40000",
+          "seed=3", "+grasp.extra=1", "tracking=none"]
+    assert forwarded(ov, "generate") == ["dataset=ycb", "dataset.root=../shared/datasets/ycb",
+                                         "baseline.steps=40000", "seed=3", "+grasp.extra=1", "tracking=none"]
+    assert forwarded(ov, "train") == ["dataset=ycb", "dataset.root=../shared/datasets/ycb", "loss=no_int", "seed=3",
+                                      "+grasp.extra=1", "tracking=none"]
+    assert "loss=no_int" not in forwarded(ov, "evaluate") and "baseline.steps=40000" in forwarded(ov, "evaluate")
+    assert forwarded(ov, "report") == ["seed=3"]
+
+
+def test_pipeline_config_defaults_to_the_quick_profile():
+    from fingan.runtime import compose
+
+    cfg = compose("pipeline")
+    assert cfg.profile_name == "quick"
+    assert list(cfg.pipeline.stages) == ["generate", "train", "evaluate", "report"]
+    assert list(cfg.pipeline.methods) == ["multifingan", "annealing"]
+    assert cfg.pipeline.out_dir == "outputs/pipeline/random_urdfs-quick"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("FINGAN_TEST_PIPELINE") != "1",
+                    reason="the tiny end-to-end pipeline takes ~3 min: set FINGAN_TEST_PIPELINE=1 to run it")
+def test_tiny_pipeline_end_to_end_and_resume(tmp_path, monkeypatch):
+    from fingan.pipeline import run_pipeline
+    from fingan.runtime import compose
+
+    monkeypatch.setenv("FINGAN_SDF_COMPILE", "0")
+    out, rep = tmp_path / "out", tmp_path / "reports"
+    ov = ["profile=tiny", "dataset=primitives", "tracking=none", f"pipeline.out_dir={out}",
+          f"pipeline.report_dir={rep}", f"pipeline.overrides.generate=['generate.cache_dir={tmp_path / 'cache'}']"]
+    res = run_pipeline(compose("pipeline", ov), overrides=["dataset=primitives", "tracking=none"])
+    assert res["failed"] == [], res
+    assert [r["stage"] for r in res["stages"]] == ["generate", "train", "evaluate:primitives/multifingan",
+                                                   "evaluate:primitives/annealing", "report"]
+    for m in ("multifingan", "annealing"):
+        df = pd.read_parquet(out / "evaluate" / "primitives" / m / "grasps.parquet")
+        assert set(df["method"]) == {m} and set(df["split"]) == {"train", "unseen"}
+    assert (rep / "README.md").is_file() and (rep / "table1.md").is_file()
+    table1 = (rep / "table1.md").read_text()
+    assert "Multi-FinGAN" in table1 and "Annealing" in table1
+
+    again = run_pipeline(compose("pipeline", ov), overrides=["dataset=primitives", "tracking=none"])
+    skipped = {r["stage"]: r.get("skipped") for r in again["stages"]}
+    assert skipped == {"generate": True, "train": True, "evaluate:primitives/multifingan": True,
+                       "evaluate:primitives/annealing": True, "report": False}
+    assert json.loads((out / "train" / STAGE_FILE).read_text())["status"] == "done"
