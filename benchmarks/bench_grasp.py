@@ -1,8 +1,7 @@
 """Benchmark: score 1000 grasps on one YCB object: close + contacts + epsilon + interpenetration.
 
-Target (issue 3): <= 3 s on this 2-core CPU. The grasps are palm-facing poses around the object
-(random approach directions, 0-15 mm standoff from the surface, random spread, open fingers),
-the kind the planner and the sampler produce. Prints the split per stage and writes
+Target (issue 3): <= 3 s on this 2-core CPU. The grasps are pre-grasps like the planner's (see
+`palm_facing_poses`): palm facing the object from random directions, just clear of it. Prints the split per stage and writes
 benchmarks/results/grasp.json. Run: `python benchmarks/bench_grasp.py [--n 1000] [--object NAME]`.
 Uses ../shared's YCB mustard bottle when present, else a generated cylinder.
 """
@@ -25,22 +24,29 @@ from fingan.objects import build_object, load_object
 from fingan.paths import shared_dir
 
 
-def palm_facing_poses(obj, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """n poses whose palm faces the centre of mass from random directions, just off the surface."""
+def palm_facing_poses(hand, obj, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """n pre-grasps like the planner's: palm facing the centre of mass from a random direction,
+    random spread, fingers at GraspIt's eigengrasp origin (0.79 rad), backed off along the
+    approach to the first of 40 standoffs (0-20 cm) at which no hand sample is inside the object."""
     g = torch.Generator().manual_seed(seed)
     R = random_rotations(n, generator=g)
     approach = R[:, :, 2]
     com = obj.center_of_mass.float()
-    radii = torch.linspace(0, 2 * obj.max_radius, 200)
-    ray = com - approach[:, None] * radii[None, :, None]             # (n, 200, 3) outward rays
-    d = obj.sdf.query(ray)[0]
-    first_out = (d > 0).float().argmax(-1)
-    reach = radii[first_out] + torch.rand(n, generator=g) * 0.015
-    T = torch.eye(4).repeat(n, 1, 1)
-    T[:, :3, :3] = R
-    T[:, :3, 3] = com - approach * (reach + 0.0795)[:, None]
     q = torch.zeros(n, 7)
     q[:, 0] = torch.rand(n, generator=g) * 3.14
+    q[:, 1:4] = 0.79
+    q[:, 4:] = 0.79 * 0.344
+    standoffs = torch.linspace(0.0, 0.2, 40)
+    free_at = torch.full((n,), len(standoffs) - 1)
+    for i in reversed(range(len(standoffs))):
+        T = torch.eye(4).repeat(n, 1, 1)
+        T[:, :3, :3] = R
+        T[:, :3, 3] = com - approach * (obj.max_radius * 0.5 + standoffs[i] + 0.0795)
+        free = obj.sdf.query(hand.surface_points(T, q)[0])[0].min(-1).values > 0.001
+        free_at = torch.where(free, torch.full_like(free_at, i), free_at)
+    T = torch.eye(4).repeat(n, 1, 1)
+    T[:, :3, :3] = R
+    T[:, :3, 3] = com - approach * (obj.max_radius * 0.5 + standoffs[free_at] + 0.0795)[:, None]
     return T, q
 
 
@@ -59,7 +65,7 @@ def main() -> None:
         m = trimesh.creation.cylinder(radius=0.035, height=0.15, sections=64)
         obj = build_object(m.vertices, m.faces, name="cylinder")
     hand = load_hand("bh280")
-    pose, q = palm_facing_poses(obj, args.n)
+    pose, q = palm_facing_poses(hand, obj, args.n)
     evaluate_grasps(hand, obj, pose[:8], q[:8])  # warm caches (sample tables, compiled kernels)
     runs = []
     for _ in range(3):

@@ -33,3 +33,7 @@ hydra:
     # one folder per override set, so re-running a sweep with a fixed hydra.sweep.dir skips the
     # jobs that finished with the same config (fingan.jobs.run_job)
     subdir: ${hydra.job.override_dirname}
+  job:
+    config:
+      override_dirname:   # paths and switches that do not name a job are left out of its folder name
+        exclude_keys: [data.root, dataset.root, checkpoint, progress, tracking, output_dir]

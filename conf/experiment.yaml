@@ -20,3 +20,7 @@ experiment:
 hydra:
   sweep:
     subdir: ${hydra.job.override_dirname}
+  job:
+    config:
+      override_dirname:   # paths and switches that do not name a job are left out of its folder name
+        exclude_keys: [data.root, dataset.root, checkpoint, progress, tracking, output_dir]

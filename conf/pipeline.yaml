@@ -7,12 +7,12 @@
 #             dataset's seen-train objects (fresh views) and unseen objects (eval.split=all), and on
 #             every pipeline.extra_datasets entry -> <out_dir>/evaluate/<dataset>/<method>/
 #   report    python -m fingan.report     -> pipeline.report_dir (Tables I-III, Figure 3, README.md)
+# pipeline.extra_datasets: evaluate on more datasets, each with its pipeline.dataset_roots entry.
 # Overrides of dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed and tracking
 # go to every stage that has them; profile= to all. Per-stage extras: pipeline.overrides.train=[train.epochs=4].
 # The shared data (Table I needs YCB and EGAD):
-#   make run ARGS="dataset=ycb dataset.root=../shared/datasets/ycb pipeline.extra_datasets={egad:../shared/datasets/egad}"
-#   make run ARGS="dataset=egad dataset.root=../shared/datasets/egad"   (EGAD only: all unseen, so it cannot train;
-#                                                                     use it as an extra dataset)
+#   make run ARGS="dataset=ycb dataset.root=../shared/datasets/ycb pipeline.extra_datasets=[egad]"
+# EGAD has no train split (all its objects are unseen): use it as an extra dataset, as above.
 defaults:
   - hand: bh280
   - dataset: random_urdfs
@@ -29,7 +29,10 @@ pipeline:
   stages: [generate, train, evaluate, report]
   methods: [multifingan, annealing]
   eval_split: all          # train | unseen | all
-  extra_datasets: {}       # {name: root}: also evaluate both methods there, e.g. {egad: ../shared/datasets/egad}
+  extra_datasets: []       # conf/dataset/ names also evaluated with both methods (the trained model), e.g. [egad]
+  dataset_roots:           # their data folders (relative: the repository root); FINGAN_SHARED moves them all
+    ycb: ${oc.env:FINGAN_SHARED,../shared}/datasets/ycb
+    egad: ${oc.env:FINGAN_SHARED,../shared}/datasets/egad
   report_dir: reports      # relative to the working directory
   force: []                # stages to re-run even when finished, e.g. [report] or [evaluate]
   keep_going: true         # a failed stage is recorded; the stages that do not need it still run

@@ -197,8 +197,11 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     if "evaluate" in stages:
         base = forwarded(overrides, "evaluate")
         targets = [(str(cfg.dataset.name), base)]
-        for name, root in (p.get("extra_datasets") or {}).items():
-            targets.append((str(name), [*_without_dataset(base), f"dataset={name}", f"dataset.root={_quote(root)}"]))
+        roots = p.get("dataset_roots") or {}
+        for name in [str(n) for n in (p.get("extra_datasets") or [])]:
+            root = roots.get(name)
+            targets.append((name, [*_without_dataset(base), f"dataset={name}",
+                                   *([f"dataset.root={_quote(root)}"] if root else [])]))
         for ds, ds_args in targets:
             for method in [str(m) for m in p.methods]:
                 run_dir = out / "evaluate" / ds / method

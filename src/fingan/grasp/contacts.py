@@ -44,34 +44,49 @@ class Contacts:
         return Contacts(self.points[idx], self.normals[idx], self.link[idx], self.depth[idx], self.mask[idx])
 
 
-_SAMPLES: dict[tuple, tuple[Tensor, Tensor, Tensor, Tensor]] = {}
+_SAMPLES: dict[tuple, tuple] = {}
 
 
-def contact_samples(hand, *, spacing: float = 0.004, seed: int = 0):
-    """Per link, surface samples about `spacing` apart plus the mesh vertices, in the link frame:
-    points (L, Nmax, 3), valid (L, Nmax), bounding-sphere centres (L, 3) and radii (L,).
-    The same density as the close primitive's sweep, so a finger it stopped on the surface is
-    found touching."""
-    key = (id(hand), spacing, seed, hand.dtype)
+def _group(points: "np.ndarray", size: float):
+    """Split points (N, 3) into cubic groups of side `size`: list of index arrays."""
+    import numpy as np
+
+    keys = np.floor(points / size).astype(np.int64)
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    return [np.flatnonzero(inv.reshape(-1) == g) for g in range(inv.max() + 1)]
+
+
+def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: int = 0):
+    """Per link, surface samples about `spacing` apart plus the mesh vertices, in the link frame,
+    in spatial groups of side `group` so a query can skip whole groups far from the object:
+    points (L, G, M, 3), valid (L, G, M), group centres (L, G, 3) and radii (L, G) (padded groups
+    have radius -inf).  The same density as the close primitive's sweep, so a finger it stopped
+    on the surface is found touching."""
+    key = (id(hand), spacing, group, seed, hand.dtype)
     if key in _SAMPLES:
         return _SAMPLES[key]
     import numpy as np
 
     from .close import _even_samples
 
-    sets, cs, rs = [], [], []
+    per_link = []
     for name in hand.link_names:
-        mesh = hand.link_meshes[name]
-        sets.append(_even_samples(mesh, spacing, seed))
-        c = mesh.bounding_box.centroid
-        cs.append(c), rs.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
-    nmax = max(len(s) for s in sets)
-    pts = np.zeros((len(sets), nmax, 3))
-    valid = np.zeros((len(sets), nmax), dtype=bool)
-    for i, s in enumerate(sets):
-        pts[i, : len(s)], valid[i, : len(s)] = s, True
-    out = (torch.as_tensor(pts, dtype=hand.dtype), torch.as_tensor(valid),
-           torch.as_tensor(np.array(cs), dtype=hand.dtype), torch.as_tensor(np.array(rs), dtype=hand.dtype))
+        pts = _even_samples(hand.link_meshes[name], spacing, seed)
+        per_link.append([pts[i] for i in _group(pts, group)])
+    L = len(per_link)
+    G = max(len(gs) for gs in per_link)
+    M = max(len(g) for gs in per_link for g in gs)
+    P = np.zeros((L, G, M, 3))
+    V = np.zeros((L, G, M), dtype=bool)
+    Cc = np.zeros((L, G, 3))
+    R = np.full((L, G), -np.inf)
+    for li, gs in enumerate(per_link):
+        for gi, g in enumerate(gs):
+            P[li, gi, : len(g)], V[li, gi, : len(g)] = g, True
+            c = (g.min(0) + g.max(0)) / 2
+            Cc[li, gi], R[li, gi] = c, np.linalg.norm(g - c, axis=1).max()
+    t = lambda a: torch.as_tensor(a, dtype=hand.dtype)  # noqa: E731
+    out = (t(P), torch.as_tensor(V), t(Cc), t(R))
     _SAMPLES[key] = out
     return out
 
@@ -81,40 +96,48 @@ def find_contacts(hand, obj_or_field, pose: Tensor, q: Tensor, *, tolerance: flo
                   cluster_radius: float = 0.01, max_per_link: int = 2, spacing: float = 0.004) -> Contacts:
     """Contacts of the hand at (pose (B, 4, 4), q (B, 7)) with the object (see module docstring).
 
-    Only links whose bounding sphere comes within `tolerance` of the object are sampled."""
+    Only sample groups whose bounding sphere comes within `tolerance` of the object are queried."""
     field: DistanceField = as_field(obj_or_field)
     local, valid, centre, radius = contact_samples(hand, spacing=spacing)
     T = hand.link_transforms(pose, q)                                    # (B, L, 4, 4)
     B, L = T.shape[:2]
-    Nl = local.shape[1]
+    G, M = local.shape[1:3]
     R, t = T[..., :3, :3], T[..., :3, 3]
-    cw = (R @ centre[None, :, :, None]).squeeze(-1) + t
-    bidx = torch.arange(B)[:, None].expand(B, L)
-    near = field.query(cw, bidx)[0] - radius[None] <= tolerance          # (B, L)
-    P = torch.zeros(B, L, Nl, 3, dtype=hand.dtype)
-    d = torch.full((B, L, Nl), float("inf"), dtype=hand.dtype)
-    g = torch.zeros(B, L, Nl, 3, dtype=hand.dtype)
-    b, li = near.nonzero(as_tuple=True)
+    cw = (centre[None] @ R.transpose(-1, -2)) + t[:, :, None]           # (B, L, G, 3)
+    bidx = torch.arange(B)[:, None, None].expand(B, L, G)
+    near = field.query(cw, bidx)[0] - radius[None] <= tolerance         # (B, L, G)
+    K = max_per_link
+    out_p = torch.zeros(B, L, K, 3, dtype=hand.dtype)
+    out_n = torch.zeros(B, L, K, 3, dtype=hand.dtype)
+    out_d = torch.zeros(B, L, K, dtype=hand.dtype)
+    out_m = torch.zeros(B, L, K, dtype=torch.bool)
+    b, li, gi = near.nonzero(as_tuple=True)
     if b.numel():
-        p = local[li] @ R[b, li].transpose(-1, -2) + t[b, li][:, None]
+        p = local[li, gi] @ R[b, li].transpose(-1, -2) + t[b, li][:, None]     # (S, M, 3)
         dd, gg = field.query(p, b[:, None].expand(p.shape[:-1]))
-        P[b, li], d[b, li], g[b, li] = p, torch.where(valid[li], dd, torch.full_like(dd, float("inf"))), gg
-    touch = d <= tolerance
-    out_p, out_n, out_l, out_d, out_m = [], [], [], [], []
-    inf = torch.full_like(d, float("inf"))
-    for _ in range(max_per_link):
-        dd = torch.where(touch, d, inf)
-        seed = dd.argmin(-1)                                   # (B, L)
-        has = touch.any(-1)
-        sp = P.gather(2, seed[..., None, None].expand(B, L, 1, 3)).squeeze(2)
-        sd = torch.where(has, d.gather(2, seed[..., None]).squeeze(-1), torch.zeros(B, L, dtype=hand.dtype))
-        sg = g.gather(2, seed[..., None, None].expand(B, L, 1, 3)).squeeze(2)
-        n = sg / sg.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-        out_p.append(sp - sd[..., None] * n)
-        out_n.append(n)
-        out_l.append(torch.arange(L).expand(B, L))
-        out_d.append(sd)
-        out_m.append(has)
-        touch = touch & ((P - sp[:, :, None]).norm(dim=-1) > cluster_radius)
-    cat = lambda xs: torch.stack(xs, 2).flatten(1, 2)  # noqa: E731  (B, L, K, ...) -> (B, L*K, ...)
-    return Contacts(cat(out_p), cat(out_n), cat(out_l), cat(out_d), cat(out_m))
+        hit = valid[li, gi] & (dd <= tolerance)
+        rows, cols = hit.nonzero(as_tuple=True)
+        key = b[rows] * L + li[rows]                       # (grasp, link) of each touching sample
+        pts, dist, grad = p[rows, cols], dd[rows, cols], gg[rows, cols]
+        for k in range(K):
+            if not key.numel():
+                break
+            # deepest remaining sample of every (grasp, link): sort by depth, then (stably) by key
+            order = torch.argsort(dist)
+            order = order[torch.argsort(key[order], stable=True)]
+            ks = key[order]
+            first = torch.ones_like(ks, dtype=torch.bool)
+            first[1:] = ks[1:] != ks[:-1]
+            seed = order[first]
+            sb, sl = key[seed] // L, key[seed] % L
+            n = grad[seed] / grad[seed].norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            out_p[sb, sl, k] = pts[seed] - dist[seed][:, None] * n
+            out_n[sb, sl, k], out_d[sb, sl, k], out_m[sb, sl, k] = n, dist[seed], True
+            # drop the seed's patch: samples of the same (grasp, link) within cluster_radius of it
+            seed_of = torch.empty(int(key.max()) + 1, dtype=torch.long)
+            seed_of[key[seed]] = seed
+            keep = (pts - pts[seed_of[key]]).norm(dim=-1) > cluster_radius
+            key, pts, dist, grad = key[keep], pts[keep], dist[keep], grad[keep]
+    links = torch.arange(L)[None, :, None].expand(B, L, K)
+    flat = lambda x: x.flatten(1, 2)  # noqa: E731  (B, L, K, ...) -> (B, L*K, ...)
+    return Contacts(flat(out_p), flat(out_n), flat(links), flat(out_d), flat(out_m))

@@ -44,6 +44,9 @@ class _CellTable:
     owners: list        # owners[j]: earlier links that can overlap link j
     link_sdf: list      # SDFGrid of each link solid, link frame
     prone: Tensor       # (L, Cmax) bool: the cell came within h of an owner in some configuration
+    cell_group: Tensor  # (L, Cmax) long: the cell's group (cubes of 4 x 4 x 4 cells)
+    group_c: Tensor     # (L, G, 3) group bounding-sphere centres, link frame
+    group_r: Tensor     # (L, G) radii, reaching the cells' corners (-inf for padding)
 
 
 _TABLES: dict[tuple, _CellTable] = {}
@@ -60,7 +63,7 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     from ..paths import cache_dir
     from ..runtime import atomic_torch_save
 
-    digest = hashlib.sha256(f"cells-v1 {cell} {sub}".encode())
+    digest = hashlib.sha256(f"cells-v2 {cell} {sub}".encode())
     for n in hand.link_names:
         digest.update(n.encode())
         digest.update(np.ascontiguousarray(hand.link_meshes[n].vertices, dtype=np.float64).tobytes())
@@ -96,8 +99,6 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
         centres.append(c), dls.append(dl)
         bc = (lo + hi) / 2
         sc.append(bc), sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max() + h)
-    if cached is None:
-        atomic_torch_save({"centres": centres, "dls": dls}, disk)
     cmax = max(len(c) for c in centres)
     L = len(centres)
     C = torch.zeros(L, cmax, 3, dtype=hand.dtype)
@@ -116,14 +117,38 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     gap = (cw[:, :, None] - cw[:, None]).norm(dim=-1) - (srw[:, None] + srw[None])
     can = (gap < 0).any(0)
     owners = [[p for p in range(j) if bool(can[j, p])] for j in range(L)]
-    # Only cells near an owner in some configuration need the ownership test at query time.
-    prone = torch.zeros(L, cmax, dtype=torch.bool)
-    for j in range(L):
-        for p in owners[j]:
-            Tr = torch.linalg.inv(Tq[:, p]) @ Tq[:, j]                      # (256, 4, 4) link j -> p
-            local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
-            prone[j] |= (grids[p].query(local.reshape(-1, 3), backend="eager")[0].reshape(256, -1) < h).any(0)
-    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone)
+    # Only cells within h of an owner in one of 64 configurations get the ownership test at
+    # query time (the overlaps are near the joints, where 64 configurations cover the sweep).
+    if cached is not None:
+        prone = cached["prone"]
+    else:
+        prone = torch.zeros(L, cmax, dtype=torch.bool)
+        for j in range(L):
+            for p in owners[j]:
+                Tr = torch.linalg.inv(Tq[:64, p]) @ Tq[:64, j]              # (64, 4, 4) link j -> p
+                local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
+                d = grids[p].query(local.reshape(-1, 3), backend="eager")[0].reshape(64, -1)
+                prone[j] |= (d < h).any(0)
+        atomic_torch_save({"centres": centres, "dls": dls, "prone": prone}, disk)
+    # Groups of cells, so a query skips whole groups far from the object.
+    groups = []
+    for i in range(L):
+        n = len(centres[i])
+        _, inv = np.unique(np.floor(C[i, :n].numpy() / (4 * h)).astype(np.int64), axis=0, return_inverse=True)
+        groups.append(inv.reshape(-1))
+    G = max(int(g.max()) + 1 for g in groups)
+    cell_group = torch.zeros(L, cmax, dtype=torch.long)
+    gc = torch.zeros(L, G, 3, dtype=hand.dtype)
+    gr = torch.full((L, G), -float("inf"), dtype=hand.dtype)
+    for i, g in enumerate(groups):
+        n = len(g)
+        cell_group[i, :n] = torch.as_tensor(g)
+        for k in range(int(g.max()) + 1):
+            pts = C[i, :n][torch.as_tensor(g == k)]
+            lo, hi = pts.min(0).values, pts.max(0).values
+            gc[i, k] = (lo + hi) / 2
+            gr[i, k] = (pts - gc[i, k]).norm(dim=-1).max() + 0.5 * 3**0.5 * h
+    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, cell_group, gc, gr)
     _TABLES[key] = table
     return table
 
@@ -145,23 +170,31 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
         return out
     b, li = near
     Rn, tn = R[b, li], t[b, li]
-    p = tab.centre[li] @ Rn.transpose(-1, -2) + tn[:, None]            # (S, Cmax, 3)
-    valid = tab.link_frac[li] > 0
-    d = field.query(p, b[:, None].expand(p.shape[:-1]))[0]
+    # groups of cells whose bounding sphere reaches into the object
+    gw = tab.group_c[li] @ Rn.transpose(-1, -2) + tn[:, None]             # (S, G, 3)
+    g_near = field.query(gw, b[:, None].expand(gw.shape[:-1]))[0] < tab.group_r[li]
+    cand = g_near.gather(1, tab.cell_group[li]) & (tab.link_frac[li] > 0)   # (S, Cmax)
+    r, k = cand.nonzero(as_tuple=True)
+    if not r.numel():
+        return out
+    bb, ll = b[r], li[r]
+    p = (Rn[r] @ tab.centre[ll, k][..., None]).squeeze(-1) + tn[r]          # (Q, 3) cell centres
+    d = field.query(p, bb)[0]
     half_diag = 0.5 * 3**0.5 * tab.h
-    full = valid & (d < -half_diag)
-    full &= ~_owned_elsewhere(tab, T, b, li, p, tab.prone[li] & full)
-    out.index_add_(0, b, (tab.link_frac[li] * full).sum(-1) * tab.h**3)
-    cross = (valid & (d.abs() <= half_diag)).nonzero(as_tuple=True)
-    if cross[0].numel():
-        r, k = cross
-        bb, ll = b[r], li[r]
-        sp = (tab.centre[ll, k][:, None] + tab.sub_offset[None]) @ Rn[r].transpose(-1, -2) + tn[r][:, None]
-        ds = field.query(sp, bb[:, None].expand(sp.shape[:-1]))[0]
+    full = d < -half_diag
+    if full.any():
+        f = full.nonzero().squeeze(-1)
+        owned = _owned_elsewhere(tab, T, bb[f], ll[f], p[f][:, None], tab.prone[ll[f], k[f]][:, None])[:, 0]
+        out.index_add_(0, bb[f], tab.link_frac[ll[f], k[f]] * ~owned * tab.h**3)
+    cross = (d.abs() <= half_diag).nonzero().squeeze(-1)
+    if cross.numel():
+        rr, cb, cl, ck = r[cross], bb[cross], ll[cross], k[cross]
+        sp = (tab.centre[cl, ck][:, None] + tab.sub_offset[None]) @ Rn[rr].transpose(-1, -2) + tn[rr][:, None]
+        ds = field.query(sp, cb[:, None].expand(sp.shape[:-1]))[0]
         a = tab.h / tab.s
-        share = (torch.minimum(-tab.sub_dl[ll, k], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
-        share = share * ~_owned_elsewhere(tab, T, bb, ll, sp, tab.prone[ll, k][:, None].expand(sp.shape[:-1]))
-        out.index_add_(0, bb, share.sum(-1) * a**3)
+        share = (torch.minimum(-tab.sub_dl[cl, ck], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+        share = share * ~_owned_elsewhere(tab, T, cb, cl, sp, tab.prone[cl, ck][:, None].expand(sp.shape[:-1]))
+        out.index_add_(0, cb, share.sum(-1) * a**3)
     return out
 
 
