@@ -37,6 +37,6 @@ val:
 # --- evaluate (fingan.evaluate, fingan.pipeline): the objects trained on + the unseen ones -----
 eval:
   max_objects: {train: 12, unseen: 4}   # = generate.max_objects: the seen objects are the trained ones
-  n_views: 5            # paper: 5 (the quick pipeline: ~5 min for 16 objects)
+  n_views: 5            # paper: 5 (3 views: 5.3 min for the 16 objects, 5: ~9 min)
   grasps_per_view: 40   # paper: 110
   threads: 1
