@@ -78,11 +78,11 @@ def _joint_axis(hand, link: int, qi: int, dtype) -> Tensor:
 def _even_samples(mesh: trimesh.Trimesh, spacing: float, seed: int) -> np.ndarray:
     """Surface samples about `spacing` apart plus the mesh's vertices, since corners and edges
     are what touch first: dense random samples thinned to one per cubic cell of side
-    spacing / sqrt(3) (so every surface point has a sample within about `spacing`)."""
+    `spacing` (every surface point has a sample within about spacing * sqrt(3) / 2)."""
     n = max(64, int(30 * mesh.area / spacing**2))
     cand, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
     cand = np.asarray(cand)
-    cell = spacing / np.sqrt(3.0)
+    cell = spacing
     _, first = np.unique(np.floor(cand / cell).astype(np.int64), axis=0, return_index=True)
     return np.unique(np.concatenate([cand[np.sort(first)], np.asarray(mesh.vertices)]).round(7), axis=0)
 

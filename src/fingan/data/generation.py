@@ -1,0 +1,388 @@
+"""Dataset generation (`python -m fingan.generate`): objects -> renders -> class-seeded planner
+grasps -> labels -> one cached dataset in the format of docs/conventions.md ("Generated dataset").
+
+Cache folder ``<generate.cache_dir or fingan.paths.cache_dir()/datasets>/<dataset>-<hash>/`` where
+the hash (`generation_hash`) covers every config that changes the content (dataset selection,
+hand, grasp analysis, baseline budget, labels, render settings, seed and the content keys of
+`generate`), never the parallelism or progress settings; a changed config gives a new folder.
+
+Resuming: an object whose manifest entry is ``done`` and whose npz still has the recorded
+sha256 is skipped; a missing or corrupt npz, or a ``failed`` entry, is rebuilt.  ``skipped``
+objects (unusable meshes) stay skipped.  The manifest is rewritten atomically after every
+object, the npz files are written atomically (tmp file + rename).  Objects run in parallel with
+joblib (``generate.n_jobs``); a failing object is recorded (status failed + reason) and the
+others go on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+import time
+import traceback
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from .classes import GRASP_CLASSES, NUM_CLASSES
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+# `generate` keys that do not change the content (parallelism, progress, where the cache lives).
+NON_CONTENT_GENERATE_KEYS = ("n_jobs", "progress", "cache_dir", "verbose")
+NON_CONTENT_DATASET_KEYS = ("n_jobs", "cache", "cache_dir")
+HASHED_GROUPS = ("dataset", "hand", "grasp", "baseline", "labels", "render", "generate")
+
+
+# --------------------------------------------------------------------------- config and paths
+
+def content_config(cfg: DictConfig) -> dict[str, Any]:
+    """The part of the composed config that determines the dataset's content (see module doc)."""
+    data = OmegaConf.to_container(cfg, resolve=True)
+    out = {k: data.get(k) for k in HASHED_GROUPS}
+    out["seed"] = data.get("seed")
+    out["generate"] = {k: v for k, v in (out["generate"] or {}).items() if k not in NON_CONTENT_GENERATE_KEYS}
+    out["dataset"] = {k: v for k, v in (out["dataset"] or {}).items() if k not in NON_CONTENT_DATASET_KEYS}
+    out["format_version"] = FORMAT_VERSION
+    return out
+
+
+def generation_hash(cfg: DictConfig) -> str:
+    """16 hex digits of sha256 over `content_config(cfg)` (sorted-key JSON)."""
+    blob = json.dumps(content_config(cfg), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def cache_root(cfg: DictConfig) -> Path:
+    from ..paths import REPO_ROOT, cache_dir
+
+    d = cfg.generate.get("cache_dir", None)
+    if d is None:
+        return cache_dir() / "datasets"
+    p = Path(os.path.expanduser(str(d)))
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
+def dataset_folder(cfg: DictConfig) -> Path:
+    """The cache folder of this generation config: ``<cache root>/<dataset name>-<hash>``."""
+    return cache_root(cfg) / f"{cfg.dataset.name}-{generation_hash(cfg)}"
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def entry_is_valid(folder: Path, entry: dict | None) -> bool:
+    """True when a manifest entry is ``done`` and its npz exists with the recorded checksum."""
+    if not entry or entry.get("status") != "done" or not entry.get("file") or not entry.get("sha256"):
+        return False
+    path = Path(folder) / entry["file"]
+    return path.is_file() and file_sha256(path) == entry["sha256"]
+
+
+def read_manifest(folder: Path) -> dict | None:
+    path = Path(folder) / "manifest.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, OSError):
+        log.warning("unreadable manifest %s: starting a new one", path)
+        return None
+
+
+def write_manifest(folder: Path, manifest: dict) -> None:
+    from ..runtime import atomic_write_text
+
+    atomic_write_text(Path(folder) / "manifest.json", json.dumps(manifest, indent=1, sort_keys=False, default=str))
+
+
+# --------------------------------------------------------------------------- one object
+
+_WORKER: dict[str, Any] = {}
+
+
+def _hand(cfg: DictConfig):
+    from ..hand import load_hand
+
+    key = json.dumps(OmegaConf.to_container(cfg.hand, resolve=True), sort_keys=True)
+    if _WORKER.get("hand_key") != key:
+        _WORKER["hand"], _WORKER["hand_key"] = load_hand(cfg.hand), key
+    return _WORKER["hand"]
+
+
+def _view_seed(seed: int, name: str) -> int:
+    return (int(seed) * 1_000_003 + zlib.crc32(name.encode())) % (2**31)
+
+
+def render_object(obj, cfg_render: DictConfig, seed: int):
+    """`RenderSet` of `obj` (render.n_views views): the source OBJ with its texture when there is
+    one (scaled to metres), else the watertight mesh; world frame = object frame."""
+    from ..render import Renderer
+
+    path = Path(str(obj.path)) if obj.path else None
+    source, scale = obj.mesh, 1.0
+    if path is not None and path.suffix.lower() == ".obj" and path.is_file():
+        source, scale = str(path), float(obj.info.get("unit_factor", 1.0))
+    with Renderer.from_config(cfg_render) as r:
+        return r.render_views(source, int(cfg_render.n_views), seed=seed, scale=scale)
+
+
+def _label(hand, obj, cfg: DictConfig):
+    """Class-seeded planner grasps of `obj` (`fingan.data.labelling.label_object` with cfg.generate)."""
+    from .labelling import label_object
+
+    g = cfg.generate
+    return label_object(hand, obj, cfg.baseline, cfg.grasp, cfg.labels, seed=int(cfg.seed),
+                        classes=g.get("classes", None), spread=str(g.get("spread", "band")),
+                        max_interpenetration_cm3=float(g.get("max_interpenetration_cm3", 1.0)),
+                        min_epsilon=float(g.get("min_epsilon", 0.0)),
+                        max_grasps_per_class=g.get("max_grasps_per_class", 50),
+                        jitter=float(g.get("jitter", 0.01)), eval_batch=g.get("eval_batch", 128))
+
+
+def object_arrays(obj, views, grasps) -> dict[str, np.ndarray]:
+    """The npz arrays of one object (docs/conventions.md), from its RenderSet and LabelledGrasps."""
+    return {
+        "rgb": np.asarray(views.rgb, dtype=np.uint8),
+        "depth": np.asarray(views.depth, dtype=np.float32),
+        "mask": np.asarray(views.mask, dtype=bool),
+        "K": np.asarray(views.K, dtype=np.float32),
+        "T_world_camera": np.asarray(views.T_world_camera, dtype=np.float32),
+        "grasp_pose": grasps.pose.numpy().astype(np.float32),
+        "grasp_q": grasps.q.numpy().astype(np.float32),
+        "grasp_q_open": grasps.q_open.numpy().astype(np.float32),
+        "grasp_class": grasps.grasp_class.numpy().astype(np.int64),
+        "grasp_epsilon": grasps.epsilon.numpy().astype(np.float32),
+        "grasp_interpenetration_cm3": grasps.interpenetration_cm3.numpy().astype(np.float32),
+        "grasp_n_contacts": grasps.n_contacts.numpy().astype(np.int64),
+        "feasible": grasps.feasible.numpy().astype(bool),
+        "center_of_mass": obj.center_of_mass.detach().cpu().numpy().astype(np.float32),
+        "max_radius": np.asarray(obj.max_radius, dtype=np.float32),
+        "extents": np.asarray(obj.extents, dtype=np.float32),
+    }
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> str:
+    """Write `arrays` compressed to `path` atomically; returns the file's sha256."""
+    from ..runtime import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:  # a file object: numpy would append ".npz" to a tmp name
+            np.savez_compressed(f, **arrays)
+    return file_sha256(path)
+
+
+def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[str, Any]:
+    """Build one object's npz (worker entry point; `cfg_data` is the plain composed config).
+
+    Returns its manifest entry (status done / skipped (unusable object) / failed + reason)."""
+    import torch
+
+    torch.set_num_threads(1)  # small tensor ops: extra threads on a busy CPU cost ~1000x
+    os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+    from ..objects import ObjectLoadError, load_dataset
+
+    cfg = OmegaConf.create(cfg_data)
+    t0 = time.perf_counter()
+    entry: dict[str, Any] = {"status": "failed", "reason": None, "split": split, "file": None, "sha256": None,
+                             "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
+                             "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
+    timing: dict[str, float] = {}
+    try:
+        try:
+            t = time.perf_counter()
+            objs = load_dataset(cfg.dataset, names=[name])
+            obj = objs.load(0)
+            timing["load_s"] = time.perf_counter() - t
+        except (ObjectLoadError, IndexError, KeyError) as exc:
+            entry.update(status="skipped", reason=f"unusable object: {exc}")
+            return entry
+        hand = _hand(cfg)
+        t = time.perf_counter()
+        views = render_object(obj, cfg.render, _view_seed(int(cfg.seed), name))
+        timing["render_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        grasps = _label(hand, obj, cfg)
+        timing["label_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        rel = f"objects/{name}.npz"
+        sha = write_npz(Path(folder) / rel, object_arrays(obj, views, grasps))
+        timing["write_s"] = time.perf_counter() - t
+        entry.update(status="done", file=rel, sha256=sha, n_views=int(len(views)), n_grasps=int(len(grasps)),
+                     class_counts=grasps.class_counts(), feasible=[bool(x) for x in grasps.feasible.tolist()],
+                     planner=grasps.stats)
+    except Exception as exc:  # noqa: BLE001 - one bad object must not sink the others
+        entry.update(status="failed", reason=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+    finally:
+        entry["seconds"] = time.perf_counter() - t0
+        entry["timing"] = timing
+    return entry
+
+
+# --------------------------------------------------------------------------- the whole dataset
+
+def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str]], list[tuple[str, str, str]]]:
+    """[(name, split)] to build and [(name, split, reason)] skipped at discovery, per
+    `generate.splits` and the per-split caps `generate.max_objects` (null: the dataset's)."""
+    from ..objects import load_dataset
+
+    todo, skipped, seen = [], [], set()
+    caps = cfg.generate.get("max_objects", None) or {}
+    for split in cfg.generate.splits:
+        dcfg = cfg.dataset.copy()
+        cap = caps.get(split, None) if hasattr(caps, "get") else caps
+        if cap is not None:
+            OmegaConf.update(dcfg, "max_objects", int(cap), force_add=True)
+        objs = load_dataset(dcfg, split=str(split))
+        for e in objs.entries:
+            if e.name not in seen:
+                seen.add(e.name)
+                todo.append((e.name, str(split)))
+        for n, _p, why in objs.skipped:
+            if n not in seen:
+                seen.add(n)
+                skipped.append((n, str(split), str(why)))
+    return todo, skipped
+
+
+def compute_class_means(folder: Path, manifest: dict, cfg_labels) -> np.ndarray:
+    """(7, 7) class mean closed q over the TRAIN split's stored grasps (preshape if none)."""
+    from .labelling import class_joint_means
+
+    qs, cs = [], []
+    for e in manifest["objects"].values():
+        if e.get("split") == "train" and e.get("n_grasps", 0) > 0 and entry_is_valid(folder, e):
+            with np.load(Path(folder) / e["file"]) as z:
+                qs.append(z["grasp_q"])
+                cs.append(z["grasp_class"])
+    return class_joint_means(qs, cs, cfg_labels)
+
+
+def _bar(iterable, total: int, enabled: bool, desc: str):
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="obj")
+
+
+def run_generate(cfg: DictConfig) -> dict[str, Any]:
+    """Generate (or resume) the dataset of `cfg`; returns a summary with `folder` and counts."""
+    from ..runtime import git_revision, output_dir, seed_everything, write_run_record
+
+    seed_everything(int(cfg.seed))
+    t_start = time.perf_counter()
+    folder = dataset_folder(cfg)
+    (folder / "objects").mkdir(parents=True, exist_ok=True)
+    h = generation_hash(cfg)
+    manifest = read_manifest(folder)
+    if manifest is not None and manifest.get("config_hash") != h:
+        raise RuntimeError(f"{folder}/manifest.json has config hash {manifest.get('config_hash')} but this "
+                           f"config hashes to {h}; remove the folder (it does not belong to this config)")
+    val_views = int(cfg.generate.val_views)
+    if val_views >= int(cfg.render.n_views):
+        raise ValueError(f"generate.val_views={val_views} must be below render.n_views={cfg.render.n_views} "
+                         f"(the last val_views views of every object are held out)")
+    cfg_data = OmegaConf.to_container(cfg, resolve=True)
+    manifest = manifest or {"format_version": FORMAT_VERSION, "config_hash": h}
+    manifest.update(format_version=FORMAT_VERSION, config_hash=h, config=cfg_data, classes=list(GRASP_CLASSES),
+                    val_views=val_views, dataset=str(cfg.dataset.name), git_revision=git_revision())
+    manifest.setdefault("objects", {})
+    todo, skipped = planned_objects(cfg)
+    for name, split, why in skipped:
+        manifest["objects"][name] = {"status": "skipped", "reason": why, "split": split, "file": None, "sha256": None,
+                                     "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
+                                     "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
+    build, reused = [], 0
+    for name, split in todo:
+        e = manifest["objects"].get(name)
+        if e and e.get("status") == "skipped":
+            continue
+        if entry_is_valid(folder, e):
+            reused += 1
+            continue
+        if e and e.get("status") == "done":
+            log.warning("object %s: npz missing or checksum mismatch, rebuilding", name)
+        build.append((name, split))
+    if "class_joint_means" not in manifest:
+        manifest["class_joint_means"] = compute_class_means(folder, manifest, cfg.labels).tolist()
+    write_manifest(folder, manifest)
+    n_jobs = int(cfg.generate.get("n_jobs", 1) or 1)
+    progress = bool(cfg.generate.get("progress", True))
+    log.info("generate %s: %d objects to build, %d reused, %d skipped -> %s", cfg.dataset.name, len(build),
+             reused, len(skipped), folder)
+    if n_jobs == 1 or len(build) <= 1:
+        results = (generate_object(cfg_data, n, s, str(folder)) for n, s in build)
+    else:
+        from joblib import Parallel, delayed
+
+        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+            delayed(_named)(cfg_data, n, s, str(folder)) for n, s in build)
+    built = []
+    for res in _bar(results, len(build), progress, f"generate[{cfg.dataset.name}]"):
+        name, entry = res if isinstance(res, tuple) else (build[len(built)][0], res)
+        manifest["objects"][name] = entry
+        built.append(name)
+        if entry["status"] != "done":
+            log.warning("object %s: %s (%s)", name, entry["status"], entry.get("reason"))
+        write_manifest(folder, manifest)
+    manifest["class_joint_means"] = compute_class_means(folder, manifest, cfg.labels).tolist()
+    write_manifest(folder, manifest)
+    summary = summarize_manifest(manifest)
+    summary.update(folder=str(folder), built=built, reused=reused, seconds=time.perf_counter() - t_start)
+    out = output_dir(cfg)
+    write_run_record(cfg, out, {k: v for k, v in summary.items() if k != "built"})
+    print(format_summary(summary))
+    return summary
+
+
+def _named(cfg_data, name, split, folder):
+    return name, generate_object(cfg_data, name, split, folder)
+
+
+def summarize_manifest(manifest: dict) -> dict[str, Any]:
+    """Counts over a manifest: objects per status and split, grasps, per-class grasp and
+    feasible-object counts, mean seconds per built object."""
+    objs = manifest["objects"]
+    status = {s: sum(e["status"] == s for e in objs.values()) for s in ("done", "skipped", "failed")}
+    done = [e for e in objs.values() if e["status"] == "done"]
+    per_split = {}
+    for e in done:
+        per_split[e["split"]] = per_split.get(e["split"], 0) + 1
+    return {
+        "objects": status, "done_per_split": per_split,
+        "n_grasps": int(sum(e["n_grasps"] for e in done)),
+        "n_views": int(sum(e["n_views"] for e in done)),
+        "class_grasps": {c: int(sum(e["class_counts"].get(c, 0) for e in done)) for c in GRASP_CLASSES},
+        "class_objects": {c: int(sum(bool(e["feasible"][i]) for e in done)) for i, c in enumerate(GRASP_CLASSES)},
+        "objects_without_grasps": sorted(n for n, e in objs.items() if e["status"] == "done" and e["n_grasps"] == 0),
+        "failed": {n: e.get("reason") for n, e in objs.items() if e["status"] == "failed"},
+        "skipped": {n: e.get("reason") for n, e in objs.items() if e["status"] == "skipped"},
+        "mean_object_seconds": float(np.mean([e["seconds"] for e in done])) if done else float("nan"),
+    }
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    lines = [f"dataset {s['folder']}: {s['objects']} per split {s['done_per_split']}, "
+             f"{s['n_grasps']} grasps, {s['n_views']} views; built {len(s['built'])}, reused {s['reused']}, "
+             f"{s['seconds']:.1f} s ({s['mean_object_seconds']:.1f} s per object)",
+             f"{'class':18s} {'grasps':>7s} {'objects':>8s}"]
+    for c in GRASP_CLASSES:
+        lines.append(f"{c:18s} {s['class_grasps'][c]:7d} {s['class_objects'][c]:8d}")
+    if s["failed"]:
+        lines.append(f"failed: {s['failed']}")
+    if s["skipped"]:
+        lines.append(f"skipped: {s['skipped']}")
+    return "\n".join(lines)
