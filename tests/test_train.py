@@ -195,7 +195,7 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path):
         assert col in df.columns, col
     assert set(df["method"]) == {"multifingan"} and set(df["object"]) == {"box_00"}
     for _, g in df.groupby("view"):
-        assert sorted(g["rank"]) == list(range(1, 6))
+        assert sorted(g["rank"]) == list(range(5))  # 0 = best
         best = g.sort_values("rank")["epsilon"].to_numpy()
         assert np.all(np.diff(best) <= 1e-12)  # ranked by epsilon, best first
     assert set(df["class"]) <= set(GRASP_CLASSES)

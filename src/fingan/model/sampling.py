@@ -168,7 +168,7 @@ def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed
 
 
 def rank_by_epsilon(record: GraspRecord, view: Tensor) -> Tensor:
-    """(B,) long rank within each view (1 = best): epsilon descending, then interpenetration ascending."""
+    """(B,) long rank within each view (0 = best, as everywhere in fingan): epsilon descending, then interpenetration ascending."""
     eps = record.epsilon.double().numpy()
     inter = record.interpenetration_cm3.double().numpy()
     vv = view.numpy()
@@ -177,13 +177,13 @@ def rank_by_epsilon(record: GraspRecord, view: Tensor) -> Tensor:
     sorted_views = vv[order]
     starts = np.r_[0, np.flatnonzero(np.diff(sorted_views)) + 1]
     pos = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
-    rank[order] = pos + 1
+    rank[order] = pos
     return torch.as_tensor(rank)
 
 
 def topk_mean(values: Tensor, view: Tensor, rank: Tensor, k: int = 10) -> float:
     """Mean of `values` over the rows ranked <= k in each view (the paper's top-10 statistic)."""
-    sel = rank <= k
+    sel = rank < k
     return float(values[sel].double().mean()) if bool(sel.any()) else float("nan")
 
 
@@ -247,7 +247,7 @@ def save_best_picture(hand, obj, record: GraspRecord, rank: Tensor, view: Tensor
 
     from ..hand.draw import draw_hand, hand_triangles, set_equal_axes
 
-    rows = [int(i) for i in torch.nonzero((view == view.min()) & (rank <= k)).squeeze(-1)]
+    rows = [int(i) for i in torch.nonzero((view == view.min()) & (rank < k)).squeeze(-1)]
     rows.sort(key=lambda i: int(rank[i]))
     fig = plt.figure(figsize=(3.6 * max(1, len(rows)), 3.8))
     verts, faces = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
@@ -307,7 +307,7 @@ def run_sample(cfg) -> dict[str, Any]:
     out = output_dir(cfg)
     df.to_parquet(out / "grasps.parquet", index=False)
     save_best_picture(hand, obj, rec, rank, view_local, out / "best_grasps.png", k=int(cfg.get("picture_top_k", 4)))
-    top = df[df["rank"] <= 10]
+    top = df[df["rank"] < 10]
     summary = {"n_grasps": int(len(df)), "n_views": V, "object": obj.name, "checkpoint": ck["path"],
                "epsilon_top10": float(top["epsilon"].mean()),
                "interpenetration_top10_cm3": float(top["interpenetration_cm3"].mean()),

@@ -437,7 +437,7 @@ class Trainer:
             dist = obj.sdf.query(pts)[0]
             cdist.append(float(contact_loss(dist, self.v_cont)) * 1000)
             rank = rank_by_epsilon(rec, torch.zeros(len(rec), dtype=torch.long))
-            eps_top.append(float(rec.epsilon[rank <= k].mean()))
+            eps_top.append(float(rec.epsilon[rank < k].mean()))
             eps_all.append(float(rec.epsilon.mean()))
             fc.append(float((rec.epsilon > 0).float().mean()))
             inter.append(float(rec.interpenetration_cm3.mean()))
