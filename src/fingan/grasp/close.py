@@ -52,6 +52,8 @@ class _FingerGeometry:
     dist_center: Tensor    # (F, 3)
     dist_radius: Tensor    # (F,)
     one: Tensor            # (F, 1) True, the validity mask of a single point
+    prox_groups: tuple     # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
+    dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding)
     sparse_spacing: float  # largest distance from a dense sample to its nearest coarse one (m)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
@@ -122,7 +124,7 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
         return torch.as_tensor(pts, dtype=dtype), torch.as_tensor(valid)
 
     dense_gap = sparse_gap = 0.0
-    dense, sparse, spheres = {}, {}, {}
+    dense, sparse, spheres, raw = {}, {}, {}, {}
     for role, links in (("prox", prox_link), ("dist", dist_link)):
         ds, ss, cs, rs = [], [], [], []
         for li in links:
@@ -136,7 +138,30 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
             sparse_gap = max(sparse_gap, float(cKDTree(sub).query(pts)[0].max()))
             ds.append(pts), ss.append(sub)
         dense[role], sparse[role] = pad(ds), pad(ss)
+        raw[role] = ds
         spheres[role] = (torch.as_tensor(np.array(cs), dtype=dtype), torch.as_tensor(np.array(rs), dtype=dtype))
+    def grouped(sets, size=0.015):
+        """Per finger, split its dense samples into cubes of side `size` (padded tensors)."""
+        per = []
+        for pts in sets:
+            keys = np.floor(pts / size).astype(np.int64)
+            _, inv = np.unique(keys, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
+            per.append([pts[inv == g] for g in range(inv.max() + 1)])
+        G = max(len(gs) for gs in per)
+        M = max(len(g) for gs in per for g in gs)
+        P = np.zeros((len(per), G, M, 3))
+        V = np.zeros((len(per), G, M), dtype=bool)
+        C = np.zeros((len(per), G, 3))
+        R = np.full((len(per), G), -np.inf)
+        for i, gs in enumerate(per):
+            for j, g in enumerate(gs):
+                P[i, j, : len(g)], V[i, j, : len(g)] = g, True
+                C[i, j] = (g.min(0) + g.max(0)) / 2
+                R[i, j] = np.linalg.norm(g - C[i, j], axis=1).max()
+        t = lambda a: torch.as_tensor(a, dtype=dtype)  # noqa: E731
+        return t(P), torch.as_tensor(V), t(C), t(R)
+
     geo = _FingerGeometry(
         prox_link=torch.tensor(prox_link), dist_link=torch.tensor(dist_link),
         prox_q=torch.tensor([f.proximal_q for f in hand.fingers]),
@@ -149,6 +174,7 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
         dist_sparse=sparse["dist"][0], dist_sparse_valid=sparse["dist"][1],
         prox_center=spheres["prox"][0], prox_radius=spheres["prox"][1],
         dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1], one=torch.ones(F, 1, dtype=torch.bool),
+        prox_groups=grouped(raw["prox"]), dist_groups=grouped(raw["dist"]),
         sparse_spacing=sparse_gap, sample_spacing=dense_gap,
     )
     _GEOMETRY_CACHE[key] = geo
@@ -225,15 +251,41 @@ class _Sweep:
         A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
         return A, A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
 
+    def _grouped_min(self, b, f, frames, groups, stop: float) -> Tensor:
+        """(S,) min distance of the dense samples, exact wherever it is <= `stop`: only groups
+        whose bounding sphere comes within `stop` are queried; the others contribute their
+        lower bound (which is > stop)."""
+        gpts, gvalid, gc, gr = groups
+        R, t = frames[:, :3, :3], frames[:, :3, 3]
+        S, G = b.shape[0], gc.shape[1]
+        c = gc[f] @ R.transpose(-1, -2) + t[:, None]                             # (S, G, 3)
+        bound = self.field.query(c, b[:, None].expand(S, G))[0] - gr[f]
+        out = bound.min(-1).values
+        s, gi = (bound <= stop).nonzero(as_tuple=True)
+        if s.numel():
+            p = gpts[f[s], gi] @ R[s].transpose(-1, -2) + t[s][:, None]         # (N, M, 3)
+            d = self.field.query(p, b[s][:, None].expand(p.shape[:-1]))[0]
+            d = torch.where(gvalid[f[s], gi], d, torch.full_like(d, float("inf"))).min(-1).values
+            far = torch.where(bound <= stop, torch.full_like(bound, float("inf")), bound).min(-1).values
+            exact = torch.full((S,), float("inf"), dtype=d.dtype).scatter_reduce(0, s, d, "amin")
+            out = torch.minimum(exact, far)
+        return out
+
     def clearance(self, b: Tensor, f: Tensor, d_prox: Tensor, d_dist: Tensor, *, with_proximal: bool,
-                  level: str = "dense") -> Tensor:
+                  level: str = "dense", stop: float = 0.0) -> Tensor:
         """(S,) clearance for S rows (grasp b, finger f, absolute swept angles d_prox, d_dist).
 
-        level "dense": the minimum over the dense samples.  "sparse": a lower bound from the
+        level "dense": the minimum over the dense samples (exact where it is <= `stop`; above it
+        only known to be > stop, which is all the sweep asks).  "sparse": a lower bound from the
         coarse samples (their minimum minus the coarse spacing).  "sphere": a lower bound from each
         link's bounding sphere (centre distance minus radius; a signed distance is 1-Lipschitz)."""
         g = self.geo
         A, D = self._frames(b, f, d_prox, d_dist)
+        if level == "dense":
+            m = self._grouped_min(b, f, D, g.dist_groups, stop)
+            if with_proximal:
+                m = torch.minimum(m, self._grouped_min(b, f, A, g.prox_groups, stop))
+            return m
         if level == "sphere":
             pd, vd, pp, vp = g.dist_center[f][:, None], g.one[f], g.prox_center[f][:, None], g.one[f]
             sub_d, sub_p = g.dist_radius[f], g.prox_radius[f]
@@ -273,7 +325,7 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
 
     def clear(b, f, dlt, level):
         dp, dd = angles_of(b, f, dlt)
-        return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level)
+        return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level, stop=stop)
 
     # Only the FIRST touching candidate matters, so candidates are examined in windows from the
     # first one the cheap sphere bound cannot rule out, coarse bound before dense samples.
