@@ -125,10 +125,10 @@ def quat_xyzw_to_wxyz(q: Tensor) -> Tensor:
 
 
 def pose_matrix(translation: Tensor, rotation: Tensor) -> Tensor:
-    """Homogeneous transform from t (..., 3) and R (..., 3, 3) or axis-angle r (..., 3)."""
-    R = axis_angle_to_matrix(rotation) if rotation.shape[-1] == 3 and rotation.dim() == translation.dim() else rotation
+    """Homogeneous transform (..., 4, 4) from t (..., 3) and either R (..., 3, 3) or axis-angle
+    r (..., 3) (told apart by rank: r has the same number of dimensions as t)."""
+    R = axis_angle_to_matrix(rotation) if rotation.dim() == translation.dim() else rotation
     T = torch.zeros(translation.shape[:-1] + (4, 4), dtype=translation.dtype, device=translation.device)
-    T = T.clone()
     T[..., :3, :3] = R
     T[..., :3, 3] = translation
     T[..., 3, 3] = 1.0
