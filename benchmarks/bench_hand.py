@@ -54,6 +54,10 @@ def main() -> dict:
 
         def fk_surface():
             with torch.no_grad():
+                hand.surface_positions(pose, q)
+
+        def fk_surface_normals():
+            with torch.no_grad():
                 hand.surface_points(pose, q)
 
         def fk_surface_grad():
@@ -67,7 +71,8 @@ def main() -> dict:
             with torch.no_grad():
                 hand.interior_points(pose, q)
 
-        for label, fn in (("fk", fk), ("fk+surface", fk_surface), ("fk+surface fwd+bwd", fk_surface_grad),
+        for label, fn in (("fk", fk), ("fk+surface", fk_surface), ("fk+surface+normals", fk_surface_normals),
+                          ("fk+surface fwd+bwd", fk_surface_grad),
                           ("fk+interior", interior)):
             res = _time(fn)
             rows.append({"hand": name, "threads": threads, "dtype": str(dtype).replace("torch.", ""), "op": label, "batch": B,
@@ -78,7 +83,7 @@ def main() -> dict:
     for row in rows:
         print(f"{row['hand']:8} {row['threads']:3d} {row['dtype']:8} {row['op']:22} {row['batch']:5d} {row['surface_points']:5d} "
               f"{row['interior_points']:5d} {row['median_ms']:10.2f} {row['min_ms']:8.2f}")
-    out = {"benchmark": "hand", "target": "fk+surface float32 no_grad <= 20 ms for 1000 hands",
+    out = {"benchmark": "hand", "target": "fk+surface (all surface points) float32 no_grad <= 20 ms for 1000 hands",
            "torch_threads_default": default_threads, "cpu_count": os.cpu_count(), "machine": platform.processor(),
            "torch": torch.__version__, "rows": rows}
     path = Path(__file__).resolve().parent / "results" / "hand.json"

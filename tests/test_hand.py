@@ -295,3 +295,11 @@ def test_hand_picture_is_written(hand, tmp_path):
 
     img = np.asarray(Image.open(out).convert("L"))
     assert img.shape[0] > 50 and img.std() > 5  # an actual drawing, not a blank canvas
+
+
+def test_surface_positions_equal_surface_points():
+    hand = load_hand("bh280")
+    g = torch.Generator().manual_seed(3)
+    q = hand.joint_lower + torch.rand(4, 7, generator=g) * (hand.joint_upper - hand.joint_lower)
+    pose = (torch.randn(4, 3, generator=g) * 0.1, torch.randn(4, 3, generator=g))
+    assert torch.equal(hand.surface_positions(pose, q), hand.surface_points(pose, q)[0])

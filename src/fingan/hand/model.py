@@ -402,6 +402,10 @@ class HandModel:
         return (_transform_grouped(T, self._surf_local, self._surf_slices),
                 _transform_grouped(T, self._surf_normal_local, self._surf_slices, rotate_only=True))
 
+    def surface_positions(self, pose: Pose, q: Tensor) -> Tensor:
+        """Surface sample positions only, (B, N, 3) m (half the work of `surface_points`)."""
+        return _transform_grouped(self.link_transforms(pose, q), self._surf_local, self._surf_slices)
+
     def interior_points(self, pose: Pose, q: Tensor) -> Tensor:
         """Interior samples (B, M, 3) m; `interior_volume` (M,) m^3 each (sums to each link's volume)."""
         return _transform_grouped(self.link_transforms(pose, q), self._int_local, self._int_slices)
