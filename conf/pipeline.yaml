@@ -40,7 +40,7 @@ pipeline:
   overrides:               # extra overrides per stage
     generate: []
     train: []
-    evaluate: []
+    evaluate: [baseline.steps=33000, baseline.n_chains=32]   # the baseline gets 3000 evaluations (generation: 800)
     report: []
 
 hydra:

@@ -48,6 +48,7 @@ refine:              # the finger refinement layer (fingan.model.refinement)
   steps: 16          # candidate angles per joint sweep (fingan.grasp.close_fingers)
   bisect: 5          # bisection steps at the first touching candidate
   sample_spacing: 0.005
+  start: open        # open: open the fingers, then close (real hand / autoGrasp); coarse: sweep from q_r (paper text)
 
 val:                 # held-out views of the training objects
   every: 10          # epochs between validations (and at the end); 0 = never

@@ -4,7 +4,7 @@ profile_name: quick
 
 # --- planner / plan / generate (fingan.planner, fingan.plan, fingan.generate) -----------------
 baseline:
-  steps: 30160          # k0 + 160 evaluations: 16 chains x 10 steps (paper: 75000)
+  steps: 30800          # k0 + 800 evaluations: 16 chains x 50 steps (paper: 75000 = 45000 evaluations)
   n_chains: 16
   keep_best: 16
   collision:
@@ -21,15 +21,15 @@ generate:
 
 # --- train (fingan.train; fingan.model.training): <= 15 min on a 2-core CPU ----------------
 train:
-  epochs: 24
-  lr_decay_epochs: 12
+  epochs: 150
+  lr_decay_epochs: 75
   lr: 5.0e-4
   batch_size: 32
   n_critic: 2
   max_steps_per_epoch: 12
-  checkpoint_every: 4
+  checkpoint_every: 25
 val:
-  every: 8
+  every: 50
   n_views: 4
   grasps_per_view: 16
   top_k: 5

@@ -166,7 +166,7 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     # 1. generate ------------------------------------------------------------------------------
     data_root = None
     if "generate" in stages or "train" in stages:
-        args = [*forwarded(overrides, "generate"), *profile, *extra["generate"]]
+        args = [*extra["generate"], *forwarded(overrides, "generate"), *profile]
         rec = runner.run("generate", "generate", args, out / "generate") if "generate" in stages else None
         if rec is None or ok(rec):
             data_root = (_run_json(out / "generate").get("metrics") or {}).get("folder")
@@ -178,8 +178,8 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
             print("=== stage train: not run (generation failed)", flush=True)
             failed.append("train")
         else:
-            args = [*forwarded(overrides, "train"), *profile, *tracking, "progress=false",
-                    *([f"data.root={_quote(data_root)}"] if data_root else []), *extra["train"]]
+            args = [*extra["train"], *forwarded(overrides, "train"), *profile, *tracking, "progress=false",
+                    *([f"data.root={_quote(data_root)}"] if data_root else [])]
             from .jobs import read_job
 
             job = read_job(checkpoint) or {}
@@ -205,7 +205,9 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
         for ds, ds_args in targets:
             for method in [str(m) for m in p.methods]:
                 run_dir = out / "evaluate" / ds / method
-                args = [*ds_args, *profile, *tracking, f"method={method}", f"eval.split={p.eval_split}"]
+                # per-stage extras first, so the user's own overrides of the same keys win
+                args = [*extra["evaluate"], *ds_args, *profile, *tracking, f"method={method}",
+                        f"eval.split={p.eval_split}"]
                 if method == "multifingan":
                     if not trained:
                         print(f"=== stage evaluate {ds}/{method}: not run (no trained checkpoint in {checkpoint})",
@@ -213,7 +215,6 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
                         failed.append(f"evaluate:{ds}/{method}")
                         continue
                     args.append(f"checkpoint={_quote(checkpoint)}")
-                args += extra["evaluate"]
                 if ok(runner.run("evaluate", f"evaluate:{ds}/{method}", args, run_dir)):
                     eval_dirs.append(run_dir)
     else:

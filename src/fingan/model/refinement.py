@@ -7,6 +7,12 @@ paper treats the 7 joints as independent).  A finger that touches therefore ends
 clearance in (offset, t_d], t_d the contact threshold (`refine.t_d`); a finger that never gets
 near the object ends at its joint limit.  The spread is not moved.
 
+Where the sweep starts (`refine.start`): "open" (default) opens the fingers to their lower limits
+first and closes from there, as the real hand and GraspIt's autoGrasp do, so a finger that the
+generator put inside the object is pulled out and closed onto the surface instead of being left
+inside (a sweep that starts in contact cannot move); "coarse" starts from q_r as the paper's text
+reads.
+
 Gradient: the sweep itself has no useful derivative, so it runs without gradient and is added
 as a constant,  q* = q_r + (q_closed - q_r).detach().  The value of q* is the closed joint vector;
 d q* / d q_r = I, and the losses evaluated at (t, r, q*) reach t and r through the hand's forward
@@ -23,7 +29,8 @@ from torch import Tensor
 
 from ..grasp import close_fingers
 
-DEFAULT_REFINE: dict[str, Any] = {"offset": 0.005, "t_d": 0.010, "steps": 16, "bisect": 5, "sample_spacing": 0.005}
+DEFAULT_REFINE: dict[str, Any] = {"offset": 0.005, "t_d": 0.010, "steps": 16, "bisect": 5, "sample_spacing": 0.005,
+                                  "start": "open"}
 
 
 class Refined(NamedTuple):
@@ -56,7 +63,13 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
     """
     s = refine_settings(cfg)
     with torch.no_grad():
-        q_closed = close_fingers(hand, field, pose.detach().to(hand.dtype), q_r.detach().to(hand.dtype),
+        q_start = q_r.detach().to(hand.dtype).clone()
+        if s["start"] == "open":
+            fingers = [i for f in hand.fingers for i in (f.proximal_q, f.distal_q)]
+            q_start[:, fingers] = hand.joint_lower[fingers]
+        elif s["start"] != "coarse":
+            raise ValueError(f"refine.start must be 'open' or 'coarse', got {s['start']!r}")
+        q_closed = close_fingers(hand, field, pose.detach().to(hand.dtype), q_start,
                                  stop_distance=float(s["offset"]), distal_coupling=0.0, steps=int(s["steps"]),
                                  bisect=int(s["bisect"]), sample_spacing=float(s["sample_spacing"]))
         q_closed = q_closed.to(q_r.dtype)

@@ -125,7 +125,7 @@ def _write(path: Path, text: str, written: list[Path]) -> None:
 
 def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os.PathLike,
                  options: ReportOptions | None = None, *, summary_files: list[Path] | None = None,
-                 drawer: figures.GraspDrawer | None = None) -> ReportResult:
+                 drawer: figures.GraspDrawer | None = None, run_dirs: dict | None = None) -> ReportResult:
     """Build every table, figure and the README from a results frame (one row per grasp).
 
     `runs`: provenance for the README (None: one anonymous run). `drawer`: the best-grasp picture
@@ -195,7 +195,7 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
                                 full_variant=opts.full_variant, bins=opts.hist_bins)
         pics, note = figures.best_grasp_pictures(top, out, baseline=opts.baseline, treatment=opts.treatment,
                                                  draw=drawer, n_objects=opts.n_picture_objects,
-                                                 full_variant=opts.full_variant)
+                                                 full_variant=opts.full_variant, run_dirs=run_dirs)
         figs += pics
         if note:
             notes.append(note)
@@ -237,7 +237,9 @@ def run_report(cfg: DictConfig) -> ReportResult:
     root = Path(opts.sweep_dir).expanduser().resolve() if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)
     summaries = [f.parent / "summary.csv" for f in files if (f.parent / "summary.csv").is_file()]
-    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries)
+    from .inputs import run_folders
+
+    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries, run_dirs=run_folders(files, root))
     metrics: dict[str, Any] = {
         "n_runs": len(runs), "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
         "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),

@@ -80,28 +80,56 @@ def figure3(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str, 
     return files
 
 
-def find_drawer() -> GraspDrawer | None:
-    """`fingan.hand.draw.draw_grasp` when that module exists, else None."""
+def find_drawer(run_dirs: dict | None = None) -> GraspDrawer | None:
+    """A `draw(ax, row)` for result rows: the hand (from the row's run config) at the row's pose and
+    q beside the object (loaded through the run's dataset config), or None when the run folders
+    are unknown or the drawing module is missing."""
     try:
-        mod = importlib.import_module("fingan.hand.draw")
+        draw = importlib.import_module("fingan.hand.draw")
     except ImportError:
         return None
-    return getattr(mod, "draw_grasp", None)
+    if not run_dirs:
+        return None
+    import json
+
+    import torch
+
+    cache: dict = {}
+
+    def drawer(ax, row) -> None:
+        from ..geometry import pose_matrix
+        from ..hand import load_hand
+        from ..objects import load_dataset
+
+        run = str(row["run"])
+        if run not in cache:
+            cfg = json.loads((Path(run_dirs[run]) / "run.json").read_text())["config"]
+            cache[run] = (load_hand(cfg["hand"]), cfg)
+        hand, cfg = cache[run]
+        key = (run, str(row["object"]))
+        if key not in cache:
+            objs = load_dataset(cfg["dataset"], names=[str(row["object"])])
+            cache[key] = objs.load(0).mesh
+        pose = pose_matrix(torch.tensor([list(row["pose_t"])], dtype=torch.float32),
+                           torch.tensor([list(row["pose_r"])], dtype=torch.float32))
+        draw.draw_grasp(ax, hand, cache[key], pose, torch.tensor([list(row["q"])], dtype=torch.float32))
+
+    return drawer
 
 
 def best_grasp_pictures(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str,
                         draw: GraspDrawer | None = None, n_objects: int = 3,
-                        full_variant: str = "none") -> tuple[list[Path], str]:
+                        full_variant: str = "none", run_dirs: dict | None = None) -> tuple[list[Path], str]:
     """Per dataset label, `best_grasps_<label>.png`: the best grasp of each method on the first
     `n_objects` objects (by name) that every method has. `draw(ax, row)` renders one grasp on a 3-D
     Axes; default `fingan.hand.draw.draw_grasp`. Returns (files, note); without a drawer, or when it
     fails, no file is written and the note says why (the report goes on)."""
     from .tables import order_labels
 
-    draw = draw or find_drawer()
+    draw = draw or find_drawer(run_dirs)
     if draw is None:
-        return [], ("Pictures of the best grasps skipped: fingan.hand.draw.draw_grasp(ax, grasp_row) is not "
-                    "available in this checkout.")
+        return [], ("Pictures of the best grasps skipped: no drawer (the evaluation run folders with their "
+                    "run.json are needed to load the hand and objects).")
     if n_objects < 1:
         return [], "Pictures of the best grasps skipped: report.n_picture_objects < 1."
     full = top[(top["variant"] == full_variant) & (top["topk_rank"] == 0)]

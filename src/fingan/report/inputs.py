@@ -106,6 +106,22 @@ def normalize_variant(v) -> str:
     return "none" if s in FULL_VARIANT_ALIASES else s
 
 
+def run_folders(files: list[Path], root: Path | None = None) -> dict[str, Path]:
+    """The `run` name (folder relative to `root`, default the files' common parent) of each
+    grasps.parquet's folder -> that folder."""
+    files = sorted(Path(f) for f in files)
+    root = Path(root) if root is not None else _common_root(files)
+    out = {}
+    for f in files:
+        run_dir = f.parent
+        try:
+            name = run_dir.relative_to(root).as_posix() or run_dir.name
+        except ValueError:
+            name = run_dir.name
+        out[run_dir.name if name == "." else name] = run_dir
+    return out
+
+
 def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFrame, list[RunInfo]]:
     """Concatenate `grasps.parquet` files into one DataFrame (one row per grasp) plus run provenance.
 
@@ -113,22 +129,15 @@ def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFr
     columns, fills optional columns (`split` "", `variant` "none", ...) and normalises the full
     model's variant name to "none". Raises ValueError naming the file and the missing columns.
     """
-    files = sorted(Path(f) for f in files)
-    root = Path(root) if root is not None else _common_root(files)
     frames, runs = [], []
-    for f in files:
+    for run_name, run_dir in run_folders(files, root).items():
+        f = run_dir / "grasps.parquet" if (run_dir / "grasps.parquet").exists() else next(
+            x for x in sorted(Path(y) for y in files) if Path(x).parent == run_dir)
         df = pd.read_parquet(f)
         missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
         if missing:
             raise ValueError(f"{f} lacks columns {missing}; it must follow the evaluation schema "
                              f"(docs/conventions.md, 'Results')")
-        run_dir = f.parent
-        try:
-            run_name = run_dir.relative_to(root).as_posix() or run_dir.name
-        except ValueError:
-            run_name = run_dir.name
-        if run_name == ".":
-            run_name = run_dir.name
         rev, overrides, command = _read_provenance(run_dir)
         df = load_frame(df)
         df["run"] = run_name
