@@ -21,15 +21,15 @@ generate:
 
 # --- train (fingan.train; fingan.model.training): <= 15 min on a 2-core CPU ----------------
 train:
-  epochs: 150
-  lr_decay_epochs: 75
+  epochs: 24
+  lr_decay_epochs: 12
   lr: 5.0e-4
   batch_size: 32
   n_critic: 2
   max_steps_per_epoch: 12
-  checkpoint_every: 25
+  checkpoint_every: 4
 val:
-  every: 50
+  every: 8
   n_views: 4
   grasps_per_view: 16
   top_k: 5
