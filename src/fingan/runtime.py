@@ -18,6 +18,15 @@ from omegaconf import DictConfig, OmegaConf
 from .paths import CONF_DIR, REPO_ROOT
 
 
+def to_plain(cfg: Any) -> Any:
+    """A DictConfig / ListConfig as plain (resolved) Python containers; anything else unchanged."""
+    from omegaconf import DictConfig, ListConfig
+
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
 def seed_everything(seed: int) -> torch.Generator:
     """Seed Python, NumPy and torch from the one top-level `seed`; return a torch Generator too."""
     random.seed(seed)

@@ -23,6 +23,7 @@ import torch
 import trimesh
 
 from ..geometry import pose_matrix
+from ..runtime import to_plain as _to_plain
 from ..paths import shared_dir
 from .urdf import build_chain, link_geometry, union_meshes
 
@@ -58,17 +59,6 @@ class Finger:
 def _cfg_get(cfg: Mapping, key: str, default: Any = None) -> Any:
     v = cfg.get(key, default) if hasattr(cfg, "get") else getattr(cfg, key, default)
     return default if v is None else v
-
-
-def _to_plain(x: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(x, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(x, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return x
 
 
 def resolve_urdf(urdf: str | None) -> Path:

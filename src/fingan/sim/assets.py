@@ -23,19 +23,9 @@ import trimesh
 
 from ..paths import cache_dir
 from ..runtime import atomic_path
+from ..runtime import to_plain as _plain
 
 VHACD_VERSION = 1  # bump when the way decompositions are made changes (invalidates the cache)
-
-
-def _plain(cfg: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(cfg, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return cfg
 
 
 @dataclass(frozen=True)
