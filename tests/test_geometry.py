@@ -84,11 +84,3 @@ def test_random_rotations_are_uniform():
     assert R.mean(0).abs().max() < 0.02
     a = g.rotation_angle(R).numpy()
     assert np.mean(a) == pytest.approx(math.pi / 2 + 2 / math.pi, abs=0.02)
-
-
-def test_look_at_points_z_to_target():
-    eye = torch.tensor([[0.3, -0.2, 0.5], [0.0, 0.0, 1.0]], dtype=D)
-    R = g.look_at(eye, torch.zeros_like(eye))
-    z = R[..., :, 2]
-    assert torch.allclose(z, -eye / eye.norm(dim=-1, keepdim=True), atol=1e-12)
-    assert torch.allclose(torch.linalg.det(R), torch.ones(2, dtype=D), atol=1e-12)

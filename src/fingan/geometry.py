@@ -175,19 +175,4 @@ def rotation_angle(R: Tensor) -> Tensor:
     return torch.acos(cos.clamp(-1.0, 1.0))
 
 
-def look_at(eye: Tensor, target: Tensor, up: Tensor | None = None) -> Tensor:
-    """Camera-style rotation whose +z axis points from eye to target. (..., 3) -> (..., 3, 3)."""
-    z = target - eye
-    z = z / z.norm(dim=-1, keepdim=True)
-    if up is None:
-        up = torch.tensor([0.0, 0.0, 1.0], dtype=eye.dtype, device=eye.device).expand_as(z)
-    x = torch.cross(up, z, dim=-1)
-    bad = x.norm(dim=-1, keepdim=True) < 1e-6
-    alt = torch.tensor([0.0, 1.0, 0.0], dtype=eye.dtype, device=eye.device).expand_as(z)
-    x = torch.where(bad, torch.cross(alt, z, dim=-1), x)
-    x = x / x.norm(dim=-1, keepdim=True)
-    y = torch.cross(z, x, dim=-1)
-    return torch.stack([x, y, z], dim=-1)
-
-
 DEG = math.pi / 180.0

@@ -191,6 +191,20 @@ def hull_quality(wrenches: Any, *, check_rank: bool = True) -> tuple[float, floa
     return (eps if eps > EPSILON_TOL else 0.0), float(hull.volume)
 
 
+def _one_grasp_wrenches(points, normals, *, friction, torque_radius, center, cone_edges, tangents):
+    """Wrenches (C*E, 6) of one grasp's contacts, or None when it has fewer than 3 contacts
+    (two point contacts cannot resist torque about the line joining them)."""
+    p = _as_numpy(points, "points")
+    if p.ndim != 2 or p.shape[-1] != 3:
+        raise ValueError(f"points must be (C, 3) for one grasp (use epsilon_quality_batch for many); got {p.shape}")
+    if p.shape[0] < 3:
+        _as_numpy(normals, "normals")
+        return None
+    w = contact_wrenches(p, normals, friction=friction, torque_radius=torque_radius, center=center,
+                         cone_edges=cone_edges, tangents=tangents)
+    return w.reshape(-1, 6)
+
+
 def wrench_space_quality(
     points: Any,
     normals: Any,
@@ -207,15 +221,9 @@ def wrench_space_quality(
     docstring for the definitions and units.  C < 3 gives (0, 0) without building a hull: two
     point contacts cannot resist torque about the line joining them.
     """
-    p = _as_numpy(points, "points")
-    if p.ndim != 2 or p.shape[-1] != 3:
-        raise ValueError(f"points must be (C, 3) for one grasp (use epsilon_quality_batch for many); got {p.shape}")
-    if p.shape[0] < 3:
-        _as_numpy(normals, "normals")
-        return 0.0, 0.0
-    w = contact_wrenches(p, normals, friction=friction, torque_radius=torque_radius, center=center,
-                         cone_edges=cone_edges, tangents=tangents)
-    return hull_quality(w.reshape(-1, 6))
+    w = _one_grasp_wrenches(points, normals, friction=friction, torque_radius=torque_radius, center=center,
+                            cone_edges=cone_edges, tangents=tangents)
+    return (0.0, 0.0) if w is None else hull_quality(w)
 
 
 def epsilon_quality(
@@ -236,17 +244,12 @@ def epsilon_quality(
     Returns the distance from the origin to the nearest facet of the hull of the contact
     wrenches (unit total normal force), 0.0 when not force-closure or degenerate.
     """
-    p = _as_numpy(points, "points")
-    if p.ndim != 2 or p.shape[-1] != 3:
-        raise ValueError(f"points must be (C, 3) for one grasp (use epsilon_quality_batch for many); got {p.shape}")
-    if p.shape[0] < 3:
-        return 0.0
-    w = contact_wrenches(p, normals, friction=friction, torque_radius=torque_radius, center=center,
-                         cone_edges=cone_edges, tangents=tangents).reshape(1, -1, 6)
+    w = _one_grasp_wrenches(points, normals, friction=friction, torque_radius=torque_radius, center=center,
+                            cone_edges=cone_edges, tangents=tangents)
     # a cheap separation certificate saves the hull for most non-force-closure grasps
-    if _separated(w, np.ones(w.shape[:2], bool))[0]:
+    if w is None or _separated(w[None], np.ones((1, len(w)), bool))[0]:
         return 0.0
-    return hull_quality(w[0])[0]
+    return hull_quality(w)[0]
 
 
 def volume_quality(
