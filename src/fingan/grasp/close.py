@@ -24,7 +24,7 @@ import torch
 import trimesh
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle
-from .fields import DistanceField, as_field
+from .fields import DistanceField, as_field, hand_cache
 
 Tensor = torch.Tensor
 
@@ -57,8 +57,6 @@ class _FingerGeometry:
     sparse_spacing: float  # largest distance from a dense sample to its nearest coarse one (m)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
-
-_GEOMETRY_CACHE: dict[tuple, _FingerGeometry] = {}
 
 
 def _joint_axis(hand, link: int, qi: int, dtype) -> Tensor:
@@ -103,9 +101,10 @@ def _farthest_points(pts: np.ndarray, k: int) -> np.ndarray:
 def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: int = 0) -> _FingerGeometry:
     """Build (and cache per hand) the sweep geometry: dense samples about `spacing` apart and
     `n_sparse` coarse samples per link."""
-    key = (id(hand), spacing, n_sparse, seed, hand.dtype)
-    if key in _GEOMETRY_CACHE:
-        return _GEOMETRY_CACHE[key]
+    key = ("finger_geometry", spacing, n_sparse, seed)
+    cache = hand_cache(hand)
+    if key in cache:
+        return cache[key]
     from scipy.spatial import cKDTree
 
     dtype = hand.dtype
@@ -177,7 +176,7 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
         prox_groups=grouped(raw["prox"]), dist_groups=grouped(raw["dist"]),
         sparse_spacing=sparse_gap, sample_spacing=dense_gap,
     )
-    _GEOMETRY_CACHE[key] = geo
+    cache[key] = geo
     return geo
 
 

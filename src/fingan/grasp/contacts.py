@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .fields import DistanceField, as_field
+from .fields import DistanceField, as_field, hand_cache
 
 Tensor = torch.Tensor
 
@@ -44,8 +44,6 @@ class Contacts:
         return Contacts(self.points[idx], self.normals[idx], self.link[idx], self.depth[idx], self.mask[idx])
 
 
-_SAMPLES: dict[tuple, tuple] = {}
-
 
 def _group(points: "np.ndarray", size: float):
     """Split points (N, 3) into cubic groups of side `size`: list of index arrays."""
@@ -62,9 +60,10 @@ def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: 
     points (L, G, M, 3), valid (L, G, M), group centres (L, G, 3) and radii (L, G) (padded groups
     have radius -inf).  The same density as the close primitive's sweep, so a finger it stopped
     on the surface is found touching."""
-    key = (id(hand), spacing, group, seed, hand.dtype)
-    if key in _SAMPLES:
-        return _SAMPLES[key]
+    key = ("contact_samples", spacing, group, seed)
+    cache = hand_cache(hand)
+    if key in cache:
+        return cache[key]
     import numpy as np
 
     from .close import _even_samples
@@ -87,7 +86,7 @@ def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: 
             Cc[li, gi], R[li, gi] = c, np.linalg.norm(g - c, axis=1).max()
     t = lambda a: torch.as_tensor(a, dtype=hand.dtype)  # noqa: E731
     out = (t(P), torch.as_tensor(V), t(Cc), t(R))
-    _SAMPLES[key] = out
+    cache[key] = out
     return out
 
 

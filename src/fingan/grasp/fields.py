@@ -66,6 +66,13 @@ class MultiObjectField:
         return self.query(points, batch_index)[0]
 
 
+def hand_cache(hand) -> dict:
+    """Per-hand store for the analysis' precomputed sample tables.  Kept on the hand object, so a
+    table lives exactly as long as its hand (a module-level dict keyed by id(hand) could hand a
+    new hand the tables of a collected one)."""
+    return hand.__dict__.setdefault("_grasp_tables", {})
+
+
 def as_field(obj_or_field) -> DistanceField:
     """A GraspObject, an SDFGrid or a field -> a field."""
     if hasattr(obj_or_field, "query") and hasattr(obj_or_field, "distance") and not hasattr(obj_or_field, "packed"):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .fields import DistanceField, as_field
+from .fields import DistanceField, as_field, hand_cache
 
 Tensor = torch.Tensor
 
@@ -49,14 +49,13 @@ class _CellTable:
     group_r: Tensor     # (L, G) radii, reaching the cells' corners (-inf for padding)
 
 
-_TABLES: dict[tuple, _CellTable] = {}
-
 
 def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     """Build (once per hand and setting) the link cell grids described in the module docstring."""
-    key = (id(hand), cell, sub, hand.dtype)
-    if key in _TABLES:
-        return _TABLES[key]
+    key = ("cell_table", cell, sub)
+    cache = hand_cache(hand)
+    if key in cache:
+        return cache[key]
     import hashlib
 
     from ..objects.sdf import SDFSettings, get_sdf
@@ -149,7 +148,7 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
             gc[i, k] = (lo + hi) / 2
             gr[i, k] = (pts - gc[i, k]).norm(dim=-1).max() + 0.5 * 3**0.5 * h
     table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, cell_group, gc, gr)
-    _TABLES[key] = table
+    cache[key] = table
     return table
 
 
