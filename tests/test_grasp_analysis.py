@@ -120,7 +120,41 @@ def test_closing_does_not_move_a_finger_that_starts_touching(hand, slim):
 def test_sweep_samples_cover_the_links(hand):
     geo = finger_geometry(hand)
     assert geo.sample_spacing < 0.006
-    assert geo.sparse_spacing > geo.sample_spacing  # the coarse bound is looser
+
+
+def test_grouped_and_sphere_clearance_agree_with_all_samples(hand, sphere):
+    """The sweep's fast clearances against the plain minimum over every dense sample: the
+    grouped one is exact wherever it is <= stop (and > stop exactly when the reference is), the
+    bounding-sphere one is never above the reference."""
+    from fingan.grasp.close import _Sweep
+    from fingan.grasp.fields import as_field
+    from fingan.geometry import invert_pose
+
+    g = torch.Generator().manual_seed(3)
+    n = 64
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (0.04 + 0.0795 + 0.03 * torch.rand(n, generator=g)[:, None])
+    q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
+    geo = finger_geometry(hand)
+    T = hand.link_transforms(pose, q)
+    T_prox = T[:, geo.prox_link]
+    sweep = _Sweep(geo, as_field(sphere), T_prox, invert_pose(T_prox) @ T[:, geo.dist_link])
+    b = torch.arange(n).repeat_interleave(3 * 8)
+    f = torch.arange(3).repeat_interleave(8).repeat(n)
+    dp = torch.linspace(0.0, 1.2, 8).repeat(3 * n)
+    dd = 0.344 * dp
+    stop = 0.003
+    for with_prox in (True, False):
+        ref = sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level="all")
+        fast = sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level="dense", stop=stop)
+        bound = sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level="sphere")
+        near = ref <= stop
+        assert 0.1 < near.float().mean() < 0.9  # both regimes are exercised
+        assert torch.equal(fast <= stop, near)
+        assert torch.allclose(fast[near], ref[near], atol=1e-7)
+        assert (bound <= ref + 1e-6).all()
 
 
 def test_contacts_on_a_wrapped_box(hand, slim):
@@ -152,6 +186,52 @@ def test_contacts_cluster_one_patch_per_link(hand, slim):
     palm = hand.link_names.index("bh_palm")
     assert int((one.link[0][one.mask[0]] == palm).sum()) == 1
     assert int((many.link[0][many.mask[0]] == palm).sum()) == 4
+
+
+def _interpenetration_all_cells(hand, obj, pose, q) -> torch.Tensor:
+    """Reference without any skipping: every cell of every link, every sub-cell of a cell the
+    surface may cross, the union rule tested wherever the table marks a cell overlap-prone."""
+    from fingan.grasp.interpenetration import _owned_elsewhere, cell_table
+
+    tab = cell_table(hand)
+    T = hand.link_transforms(pose, q)
+    B, L = T.shape[:2]
+    a, half = tab.h / tab.s, 0.5 * 3**0.5 * tab.h
+    out = torch.zeros(B, dtype=torch.float64)
+    for b in range(B):
+        for li in range(L):
+            real = tab.link_frac[li] > 0
+            c, dl, prone = tab.centre[li][real], tab.sub_dl[li][real], tab.prone[li][real]
+            R, t = T[b, li, :3, :3], T[b, li, :3, 3]
+            p = c @ R.T + t
+            d = obj.sdf.query(p)[0]
+            bi, lv = torch.full((len(c),), b), torch.full((len(c),), li)
+            own = _owned_elsewhere(tab, T, bi, lv, p[:, None], prone[:, None])[:, 0]
+            full = (d < -half) & ~own
+            out[b] += float((tab.link_frac[li][real][full]).sum()) * tab.h**3
+            cross = d.abs() <= half
+            sp = (c[cross][:, None] + tab.sub_offset[None]) @ R.T + t
+            ds = obj.sdf.query(sp)[0]
+            share = (torch.minimum(-dl[cross], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+            own = _owned_elsewhere(tab, T, bi[cross], lv[cross], sp, prone[cross][:, None].expand(ds.shape))
+            out[b] += float((share * ~own).sum()) * a**3
+    return out
+
+
+def test_interpenetration_skipping_matches_the_all_cells_reference(hand, box):
+    """Bounding spheres, cell groups and the Lipschitz sub-cell pruning change nothing."""
+    g = torch.Generator().manual_seed(5)
+    n = 12
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (0.03 + 0.0795 + 0.06 * torch.rand(n, generator=g)[:, None])
+    pose[-2:, :3, 3] *= 3.0  # far away
+    q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g)
+    fast = interpenetration_volume(hand, box, pose, q).double()
+    ref = _interpenetration_all_cells(hand, box, pose, q)
+    assert (ref > 1e-7).sum() >= 4 and (ref == 0).sum() >= 2  # overlapping and separated poses
+    assert torch.allclose(fast, ref, rtol=1e-5, atol=1e-11)
 
 
 def test_interpenetration_matches_exact_boolean(hand, box, sphere):

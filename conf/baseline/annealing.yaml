@@ -46,7 +46,7 @@ potential_quality:
 collision:
   points: surface       # surface (hand.surface_points) | virtual | none
   max_points: null      # surface samples tested per state, evenly spread (null = all, exact; 512 ~4x cheaper, misses ~mm)
-  sdf_backend: null     # null = obj.sdf.query(points); "compiled" = SDFGrid's compiled kernel (~5x faster, ~30 s compile)
+  sdf_backend: null     # null = obj.sdf.distance(points) (distance-only eager kernel); "compiled" = SDFGrid's compiled kernel (~30 s compile)
   tolerance: 0.002      # m below the surface before a state is illegal
   energy: 1000.0        # added to an illegal state's energy
   depth_weight: 10.0    # per mm of penetration

@@ -43,10 +43,6 @@ class _FingerGeometry:
     prox_valid: Tensor     # (F, P) bool
     dist_pts: Tensor       # (F, D, 3) samples on the distal link, link frame
     dist_valid: Tensor     # (F, D) bool
-    prox_sparse: Tensor    # (F, Ps, 3) coarse samples (farthest-point subset of the dense ones)
-    prox_sparse_valid: Tensor
-    dist_sparse: Tensor    # (F, Ds, 3)
-    dist_sparse_valid: Tensor
     prox_center: Tensor    # (F, 3) bounding-sphere centre of each proximal link, link frame
     prox_radius: Tensor    # (F,)
     dist_center: Tensor    # (F, 3)
@@ -54,7 +50,6 @@ class _FingerGeometry:
     one: Tensor            # (F, 1) True, the validity mask of a single point
     prox_groups: tuple     # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
     dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding)
-    sparse_spacing: float  # largest distance from a dense sample to its nearest coarse one (m)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
 
@@ -87,21 +82,10 @@ def _even_samples(mesh: trimesh.Trimesh, spacing: float, seed: int) -> np.ndarra
     return np.unique(np.concatenate([cand[np.sort(first)], np.asarray(mesh.vertices)]).round(7), axis=0)
 
 
-def _farthest_points(pts: np.ndarray, k: int) -> np.ndarray:
-    """Indices of k farthest-point samples of pts (N, 3), deterministic (starts at index 0)."""
-    k = min(k, len(pts))
-    idx = np.zeros(k, dtype=np.int64)
-    d = np.linalg.norm(pts - pts[0], axis=1)
-    for j in range(1, k):
-        idx[j] = int(d.argmax())
-        d = np.minimum(d, np.linalg.norm(pts - pts[idx[j]], axis=1))
-    return idx
-
-
-def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: int = 0) -> _FingerGeometry:
-    """Build (and cache per hand) the sweep geometry: dense samples about `spacing` apart and
-    `n_sparse` coarse samples per link."""
-    key = ("finger_geometry", spacing, n_sparse, seed)
+def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGeometry:
+    """Build (and cache per hand) the sweep geometry: dense samples about `spacing` apart per
+    link, also split into spatial groups with bounding spheres."""
+    key = ("finger_geometry", spacing, seed)
     cache = hand_cache(hand)
     if key in cache:
         return cache[key]
@@ -122,21 +106,19 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
             valid[i, : len(s)] = True
         return torch.as_tensor(pts, dtype=dtype), torch.as_tensor(valid)
 
-    dense_gap = sparse_gap = 0.0
-    dense, sparse, spheres, raw = {}, {}, {}, {}
+    dense_gap = 0.0
+    dense, spheres, raw = {}, {}, {}
     for role, links in (("prox", prox_link), ("dist", dist_link)):
-        ds, ss, cs, rs = [], [], [], []
+        ds, cs, rs = [], [], []
         for li in links:
             mesh = hand.link_meshes[names[li]]
             c = mesh.bounding_box.centroid
             cs.append(c), rs.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
             pts = _even_samples(mesh, spacing, seed)
-            sub = pts[_farthest_points(pts, n_sparse)]
             check, _ = trimesh.sample.sample_surface(mesh, 4000, seed=seed + 1)
             dense_gap = max(dense_gap, float(cKDTree(pts).query(check)[0].max()))
-            sparse_gap = max(sparse_gap, float(cKDTree(sub).query(pts)[0].max()))
-            ds.append(pts), ss.append(sub)
-        dense[role], sparse[role] = pad(ds), pad(ss)
+            ds.append(pts)
+        dense[role] = pad(ds)
         raw[role] = ds
         spheres[role] = (torch.as_tensor(np.array(cs), dtype=dtype), torch.as_tensor(np.array(rs), dtype=dtype))
     def grouped(sets, size=0.015):
@@ -169,12 +151,10 @@ def finger_geometry(hand, *, spacing: float = 0.005, n_sparse: int = 48, seed: i
         axis_dist=torch.stack([_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]),
         prox_pts=dense["prox"][0], prox_valid=dense["prox"][1],
         dist_pts=dense["dist"][0], dist_valid=dense["dist"][1],
-        prox_sparse=sparse["prox"][0], prox_sparse_valid=sparse["prox"][1],
-        dist_sparse=sparse["dist"][0], dist_sparse_valid=sparse["dist"][1],
         prox_center=spheres["prox"][0], prox_radius=spheres["prox"][1],
         dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1], one=torch.ones(F, 1, dtype=torch.bool),
         prox_groups=grouped(raw["prox"]), dist_groups=grouped(raw["dist"]),
-        sparse_spacing=sparse_gap, sample_spacing=dense_gap,
+        sample_spacing=dense_gap,
     )
     cache[key] = geo
     return geo
@@ -207,7 +187,7 @@ class _Sweep:
 
     def _min_dist(self, b, frames, pts, valid):
         p = _apply(frames, pts)
-        d = self.field.query(p, b[:, None].expand(p.shape[:-1]))[0]
+        d = self.field.distance(p, b[:, None].expand(p.shape[:-1]))
         return torch.where(valid, d, torch.full_like(d, float("inf"))).min(-1).values
 
     def _all_dense(self, b, f, d_prox, d_dist, with_proximal):
@@ -226,7 +206,7 @@ class _Sweep:
         samples nearest the object at the given angles."""
         g = self.geo
         pts, valid = self._all_dense(b, f, d_prox, d_dist, with_proximal)
-        d = self.field.query(pts, b[:, None].expand(pts.shape[:-1]))[0]
+        d = self.field.distance(pts, b[:, None].expand(pts.shape[:-1]))
         d = torch.where(valid, d, torch.full_like(d, float("inf")))
         idx = d.topk(min(k, d.shape[1]), dim=1, largest=False).indices
         local = g.dist_pts[f]
@@ -243,7 +223,7 @@ class _Sweep:
         A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
         D = A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
         pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
-        return self.field.query(pts, b[:, None].expand(pts.shape[:-1]))[0].min(-1).values
+        return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
 
     def _frames(self, b, f, d_prox, d_dist):
         g = self.geo
@@ -258,12 +238,12 @@ class _Sweep:
         R, t = frames[:, :3, :3], frames[:, :3, 3]
         S, G = b.shape[0], gc.shape[1]
         c = gc[f] @ R.transpose(-1, -2) + t[:, None]                             # (S, G, 3)
-        bound = self.field.query(c, b[:, None].expand(S, G))[0] - gr[f]
+        bound = self.field.distance(c, b[:, None].expand(S, G)) - gr[f]
         out = bound.min(-1).values
         s, gi = (bound <= stop).nonzero(as_tuple=True)
         if s.numel():
             p = gpts[f[s], gi] @ R[s].transpose(-1, -2) + t[s][:, None]         # (N, M, 3)
-            d = self.field.query(p, b[s][:, None].expand(p.shape[:-1]))[0]
+            d = self.field.distance(p, b[s][:, None].expand(p.shape[:-1]))
             d = torch.where(gvalid[f[s], gi], d, torch.full_like(d, float("inf"))).min(-1).values
             far = torch.where(bound <= stop, torch.full_like(bound, float("inf")), bound).min(-1).values
             exact = torch.full((S,), float("inf"), dtype=d.dtype).scatter_reduce(0, s, d, "amin")
@@ -275,9 +255,10 @@ class _Sweep:
         """(S,) clearance for S rows (grasp b, finger f, absolute swept angles d_prox, d_dist).
 
         level "dense": the minimum over the dense samples (exact where it is <= `stop`; above it
-        only known to be > stop, which is all the sweep asks).  "sparse": a lower bound from the
-        coarse samples (their minimum minus the coarse spacing).  "sphere": a lower bound from each
-        link's bounding sphere (centre distance minus radius; a signed distance is 1-Lipschitz)."""
+        only known to be > stop, which is all the sweep asks; sample groups whose bounding sphere
+        stays clear are not queried).  "sphere": a lower bound from each link's bounding sphere
+        (centre distance minus radius; a signed distance is 1-Lipschitz).  "all": the plain
+        minimum over every dense sample (the reference the others are tested against)."""
         g = self.geo
         A, D = self._frames(b, f, d_prox, d_dist)
         if level == "dense":
@@ -288,12 +269,11 @@ class _Sweep:
         if level == "sphere":
             pd, vd, pp, vp = g.dist_center[f][:, None], g.one[f], g.prox_center[f][:, None], g.one[f]
             sub_d, sub_p = g.dist_radius[f], g.prox_radius[f]
-        elif level == "sparse":
-            pd, vd, pp, vp = g.dist_sparse[f], g.dist_sparse_valid[f], g.prox_sparse[f], g.prox_sparse_valid[f]
-            sub_d = sub_p = g.sparse_spacing
-        else:
+        elif level == "all":
             pd, vd, pp, vp = g.dist_pts[f], g.dist_valid[f], g.prox_pts[f], g.prox_valid[f]
             sub_d = sub_p = 0.0
+        else:
+            raise ValueError(f"clearance level must be 'dense', 'sphere' or 'all', got {level!r}")
         m = self._min_dist(b, D, pd, vd) - sub_d
         if with_proximal:
             m = torch.minimum(m, self._min_dist(b, A, pp, vp) - sub_p)
@@ -307,9 +287,10 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
 
     moving = "proximal": the proximal angle sweeps (distal follows by `coupling`, capped at
     `dist_room`), both links count; "distal": the distal angle sweeps, only the distal link counts.
-    Coarse-to-fine: a lower bound from the sparse samples at every candidate angle finds where a
-    contact may start; dense samples check a window of candidates from there (moving on while none
-    touches); bisection refines between the last free and the first touching candidate.
+    Coarse-to-fine: a lower bound from the links' bounding spheres at every candidate angle finds
+    where a contact may start; the dense samples (by groups) check a window of candidates from
+    there (moving on while none touches); bisection refines between the last free and the first
+    touching candidate.
     """
     B, F = span.shape
     K1 = steps + 1
@@ -327,7 +308,7 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level, stop=stop)
 
     # Only the FIRST touching candidate matters, so candidates are examined in windows from the
-    # first one the cheap sphere bound cannot rule out, coarse bound before dense samples.
+    # first one the cheap sphere bound cannot rule out.
     bb, ff = torch.meshgrid(torch.arange(B), torch.arange(F), indexing="ij")
     bb = bb[..., None].expand(B, F, K1).reshape(-1)
     ff = ff[..., None].expand(B, F, K1).reshape(-1)
@@ -343,11 +324,8 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         sb, sf, sk = b[:, None].expand_as(ks)[ok], f[:, None].expand_as(ks)[ok], ks[ok]
         hit_rows = torch.zeros(sb.shape[0], dtype=torch.bool)
         if sb.numel():
-            coarse = clear(sb, sf, delta[sb, sf, sk], "sparse") <= stop
-            maybe[sb[~coarse], sf[~coarse], sk[~coarse]] = False
-            if coarse.any():
-                c = coarse.nonzero().squeeze(-1)
-                hit_rows[c] = clear(sb[c], sf[c], delta[sb[c], sf[c], sk[c]], "dense") <= stop
+            hit_rows = clear(sb, sf, delta[sb, sf, sk], "dense") <= stop
+            maybe[sb[~hit_rows], sf[~hit_rows], sk[~hit_rows]] = False
         hit = torch.zeros_like(ok)
         hit[ok] = hit_rows
         found = hit.any(-1)
@@ -364,7 +342,7 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
     need = touched & (first > 0)                                 # first == 0: already touching, stay
     if need.any():
         b, f = need.nonzero(as_tuple=True)
-        lo = delta[b, f, first[b, f] - 1]   # verified free (dense check, or sparse bound > stop)
+        lo = delta[b, f, first[b, f] - 1]   # verified free (dense check, or sphere bound > stop)
         hi = delta[b, f, first[b, f]]       # verified touching
         # Bisect with the `active` samples nearest the object at `hi` only: a sample farther than
         # the others can still be the first to touch, so the result is checked with all of them.

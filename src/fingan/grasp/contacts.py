@@ -104,7 +104,7 @@ def find_contacts(hand, obj_or_field, pose: Tensor, q: Tensor, *, tolerance: flo
     R, t = T[..., :3, :3], T[..., :3, 3]
     cw = (centre[None] @ R.transpose(-1, -2)) + t[:, :, None]           # (B, L, G, 3)
     bidx = torch.arange(B)[:, None, None].expand(B, L, G)
-    near = field.query(cw, bidx)[0] - radius[None] <= tolerance         # (B, L, G)
+    near = field.distance(cw, bidx) - radius[None] <= tolerance         # (B, L, G)
     K = max_per_link
     out_p = torch.zeros(B, L, K, 3, dtype=hand.dtype)
     out_n = torch.zeros(B, L, K, 3, dtype=hand.dtype)

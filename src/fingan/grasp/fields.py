@@ -2,8 +2,10 @@
 
 Both expose `query(points, batch_index)`: points (..., 3) metres in the object frame and the
 index (...,) long of the grasp each point belongs to; they return the signed distance (...)
-(negative inside) and its gradient (..., 3).  `batch_index` lets one call serve a training
-batch whose grasps are on different objects.
+(negative inside) and its gradient (..., 3).  `distance(points, batch_index)` returns the
+distance alone, several times cheaper where no gradient is needed (closing, interpenetration,
+collision tests).  `batch_index` lets one call serve a training batch whose grasps are on
+different objects.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ Tensor = torch.Tensor
 class DistanceField(Protocol):
     def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]: ...
 
+    def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor: ...
+
 
 class SingleObjectField:
     """Every grasp of the batch is on the same object (an `SDFGrid`)."""
@@ -29,7 +33,7 @@ class SingleObjectField:
         return self.sdf.query(points)
 
     def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
-        return self.sdf.query(points)[0]
+        return self.sdf.distance(points)
 
 
 class MultiObjectField:
@@ -63,7 +67,31 @@ class MultiObjectField:
         return dist.reshape(points.shape[:-1]), grad.reshape(points.shape)
 
     def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
-        return self.query(points, batch_index)[0]
+        if points.requires_grad and torch.is_grad_enabled():
+            return self.query(points, batch_index)[0]
+        if batch_index is None:
+            raise ValueError("MultiObjectField.distance needs batch_index (which grasp each point belongs to)")
+        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])].reshape(-1)
+        flat = points.reshape(-1, 3)
+        dist = flat.new_empty(flat.shape[0])
+        for o in torch.unique(obj).tolist():
+            idx = (obj == o).nonzero().squeeze(-1)
+            dist[idx] = self.grids[o].distance(flat[idx])
+        return dist.reshape(points.shape[:-1])
+
+
+class _QueryOnlyField:
+    """A field that only implements `query(points, batch_index)` (e.g. an analytic one in a
+    test), given the `distance` method too."""
+
+    def __init__(self, field):
+        self.field = field
+
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        return self.field.query(points, batch_index)
+
+    def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
+        return self.field.query(points, batch_index)[0]
 
 
 def hand_cache(hand) -> dict:
@@ -75,7 +103,7 @@ def hand_cache(hand) -> dict:
 
 def as_field(obj_or_field) -> DistanceField:
     """A GraspObject, an SDFGrid or a field -> a field."""
-    if hasattr(obj_or_field, "query") and hasattr(obj_or_field, "distance") and not hasattr(obj_or_field, "packed"):
-        return obj_or_field
+    if hasattr(obj_or_field, "query") and not hasattr(obj_or_field, "packed"):
+        return obj_or_field if hasattr(obj_or_field, "distance") else _QueryOnlyField(obj_or_field)
     sdf = getattr(obj_or_field, "sdf", obj_or_field)
     return SingleObjectField(sdf)

@@ -92,7 +92,7 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
         else:
             axes = [np.arange(lo[i] - h / 2, hi[i] + h, h) for i in range(3)]
             c = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-            dl = grid.query(t((c[:, None] + off[None]).reshape(-1, 3)), backend="eager")[0].reshape(len(c), -1)
+            dl = grid.distance(t((c[:, None] + off[None]).reshape(-1, 3))).reshape(len(c), -1)
             keep = (dl < a / 2).any(1).numpy()
             c, dl = c[keep], dl[torch.as_tensor(keep)]
         centres.append(c), dls.append(dl)
@@ -126,7 +126,7 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
             for p in owners[j]:
                 Tr = torch.linalg.inv(Tq[:64, p]) @ Tq[:64, j]              # (64, 4, 4) link j -> p
                 local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
-                d = grids[p].query(local.reshape(-1, 3), backend="eager")[0].reshape(64, -1)
+                d = grids[p].distance(local.reshape(-1, 3)).reshape(64, -1)
                 prone[j] |= (d < h).any(0)
         atomic_torch_save({"centres": centres, "dls": dls, "prone": prone}, disk)
     # Groups of cells, so a query skips whole groups far from the object.
@@ -163,38 +163,54 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     R, t = T[..., :3, :3], T[..., :3, 3]
     c = (R @ tab.sphere_c[None, :, :, None]).squeeze(-1) + t
     bidx = torch.arange(B)[:, None].expand(B, L)
-    out = torch.zeros(B, dtype=hand.dtype)
-    near = (field.query(c, bidx)[0] < tab.sphere_r[None]).nonzero(as_tuple=True)
+    # summed in float64: a deep overlap adds ~1e5 sub-cell shares
+    out = torch.zeros(B, dtype=torch.float64)
+    near = (field.distance(c, bidx) < tab.sphere_r[None]).nonzero(as_tuple=True)
     if not near[0].numel():
-        return out
+        return out.to(hand.dtype)
     b, li = near
     Rn, tn = R[b, li], t[b, li]
     # groups of cells whose bounding sphere reaches into the object
     gw = tab.group_c[li] @ Rn.transpose(-1, -2) + tn[:, None]             # (S, G, 3)
-    g_near = field.query(gw, b[:, None].expand(gw.shape[:-1]))[0] < tab.group_r[li]
+    g_near = field.distance(gw, b[:, None].expand(gw.shape[:-1])) < tab.group_r[li]
     cand = g_near.gather(1, tab.cell_group[li]) & (tab.link_frac[li] > 0)   # (S, Cmax)
     r, k = cand.nonzero(as_tuple=True)
     if not r.numel():
-        return out
+        return out.to(hand.dtype)
     bb, ll = b[r], li[r]
     p = (Rn[r] @ tab.centre[ll, k][..., None]).squeeze(-1) + tn[r]          # (Q, 3) cell centres
-    d = field.query(p, bb)[0]
+    d = field.distance(p, bb)
     half_diag = 0.5 * 3**0.5 * tab.h
     full = d < -half_diag
     if full.any():
         f = full.nonzero().squeeze(-1)
         owned = _owned_elsewhere(tab, T, bb[f], ll[f], p[f][:, None], tab.prone[ll[f], k[f]][:, None])[:, 0]
-        out.index_add_(0, bb[f], tab.link_frac[ll[f], k[f]] * ~owned * tab.h**3)
+        out.index_add_(0, bb[f], (tab.link_frac[ll[f], k[f]] * ~owned).double() * tab.h**3)
     cross = (d.abs() <= half_diag).nonzero().squeeze(-1)
     if cross.numel():
-        rr, cb, cl, ck = r[cross], bb[cross], ll[cross], k[cross]
-        sp = (tab.centre[cl, ck][:, None] + tab.sub_offset[None]) @ Rn[rr].transpose(-1, -2) + tn[rr][:, None]
-        ds = field.query(sp, cb[:, None].expand(sp.shape[:-1]))[0]
+        # Sub-cells that can hold link AND object: inside (or within a/2 of) the link, and, since
+        # a signed distance is 1-Lipschitz, no farther outside the object than the cell centre's
+        # distance minus the sub-cell's offset allows.  Only those are queried.
         a = tab.h / tab.s
-        share = (torch.minimum(-tab.sub_dl[cl, ck], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
-        share = share * ~_owned_elsewhere(tab, T, cb, cl, sp, tab.prone[cl, ck][:, None].expand(sp.shape[:-1]))
-        out.index_add_(0, cb, share.sum(-1) * a**3)
-    return out
+        rr, cb, cl, ck = r[cross], bb[cross], ll[cross], k[cross]
+        dl = tab.sub_dl[cl, ck]                                                   # (N, s^3)
+        reach = tab.sub_offset.norm(dim=-1)                                       # (s^3,)
+        maybe = (dl < a / 2) & (d[cross][:, None] - reach[None] < a / 2)
+        n, j = maybe.nonzero(as_tuple=True)
+        if n.numel():
+            local = tab.centre[cl[n], ck[n]] + tab.sub_offset[j]                  # (M, 3) link frame
+            sp = (Rn[rr[n]] @ local[..., None]).squeeze(-1) + tn[rr[n]]
+            ds = field.distance(sp, cb[n])
+            share = (torch.minimum(-dl[n, j], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+            # the union rule only matters where a share is counted
+            hit = (share > 0) & tab.prone[cl[n], ck[n]]
+            if hit.any():
+                h_ = hit.nonzero().squeeze(-1)
+                owned = _owned_elsewhere(tab, T, cb[n][h_], cl[n][h_], sp[h_][:, None],
+                                         torch.ones(h_.numel(), 1, dtype=torch.bool))[:, 0]
+                share[h_] = share[h_] * ~owned
+            out.index_add_(0, cb[n], share.double() * a**3)
+    return out.to(hand.dtype)
 
 
 def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Tensor, check: Tensor) -> Tensor:
@@ -213,6 +229,6 @@ def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Ten
         for p in tab.owners[j]:
             Tp = T[b[rows[sel]], p]
             local = ((x[sel] - Tp[:, :3, 3])[:, None] @ Tp[:, :3, :3]).squeeze(1)   # world -> link p
-            hit |= tab.link_sdf[p].query(local)[0] < 0
+            hit |= tab.link_sdf[p].distance(local) < 0
         out[rows[sel], cols[sel]] = hit
     return out

@@ -86,7 +86,7 @@ def finger_clearance(hand, field, pose: Tensor, q: Tensor) -> Tensor:
     fld = as_field(field)
     pts, _ = hand.surface_points(pose, q)
     B = pts.shape[0]
-    d = fld.query(pts, torch.arange(B, device=pts.device)[:, None].expand(pts.shape[:-1]))[0]
+    d = fld.distance(pts, torch.arange(B, device=pts.device)[:, None].expand(pts.shape[:-1]))
     out = []
     for f in hand.fingers:
         m = f.surface_mask_proximal.to(d.device)

@@ -145,6 +145,29 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
     return out[:, 0] + d_out, grad, exact_grad
 
 
+def _trilinear_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor,
+                        strides: torch.Tensor) -> torch.Tensor:
+    """Distance only (P,) at points (P, 3): `_trilinear_kernel`'s first output from the distance
+    channel `values` (N,) alone, ~4x cheaper in eager torch (8 scalar gathers, no gradient)."""
+    origin, inv_pitch, nmax = meta[0:3], meta[3], meta[4:7]
+    u = (points - origin) * inv_pitch
+    uc = torch.minimum(torch.clamp(u, min=0.0), nmax)
+    i0 = torch.minimum(uc.floor(), (nmax - 1.0).clamp(min=0.0))
+    f = uc - i0
+    fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+    base = (i0.long() * strides).sum(-1)
+    sx, sy, sz = strides.tolist()
+    v = values
+    # the same operations in the same order as `_trilinear_kernel`: bitwise the same distance
+    c00 = v[base] * gz + v[base + sz] * fz
+    c01 = v[base + sy] * gz + v[base + sy + sz] * fz
+    c10 = v[base + sx] * gz + v[base + sx + sz] * fz
+    c11 = v[base + sx + sy] * gz + v[base + sx + sy + sz] * fz
+    inside = (c00 * gy + c01 * fy) * gx + (c10 * gy + c11 * fy) * fx
+    return inside + ((u - uc) / inv_pitch).norm(dim=-1)
+
+
 _COMPILED: dict[str, Any] = {"fn": None, "failed": False}
 
 
@@ -286,9 +309,31 @@ class SDFGrid:
                 dist, grad, _ = _run_kernel(flat.detach(), packed, meta, strides, backend, False)
         return dist.reshape(lead), grad.reshape(lead + (3,))
 
-    def distance(self, points: torch.Tensor) -> torch.Tensor:
-        """Signed distance only, (...) metres."""
-        return self.query(points)[0]
+    def distance(self, points: torch.Tensor, backend: str = "auto") -> torch.Tensor:
+        """Signed distance only, (...) metres: `query(points)[0]`, cheaper where no gradient is
+        needed (the distance-channel kernel below `compile_threshold` points).  Differentiable
+        like `query` when points require grad."""
+        points = torch.as_tensor(points)
+        if not points.is_floating_point():
+            points = points.to(torch.float32)
+        if (points.requires_grad and torch.is_grad_enabled()) or backend == "compiled" or (
+                backend == "auto" and points.numel() >= 3 * self.compile_threshold and _compiled_kernel() is not None):
+            return self.query(points, backend=backend)[0]
+        if points.shape[-1] != 3:
+            raise ValueError(f"SDFGrid.distance: points must be (..., 3), got {tuple(points.shape)}")
+        if backend not in ("auto", "eager"):
+            raise ValueError(f"SDFGrid.distance: backend must be 'auto', 'eager' or 'compiled', got {backend!r}")
+        flat = points.reshape(-1, 3).detach()
+        packed, meta, strides = self._tensors(flat.dtype, flat.device)
+        values = self._values(flat.dtype, flat.device, packed)
+        with torch.no_grad():
+            return _trilinear_distance(flat, values, meta, strides).reshape(points.shape[:-1])
+
+    def _values(self, dtype, device, packed) -> torch.Tensor:
+        k = ("values", dtype, device)
+        if k not in self._cache:
+            self._cache[k] = packed[:, 0].contiguous()
+        return self._cache[k]
 
     def to(self, device: str | torch.device) -> "SDFGrid":
         """Warm the tensors for `device` (queries move them lazily anyway); returns self."""

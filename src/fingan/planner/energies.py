@@ -109,7 +109,12 @@ def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surfac
         pts = contact_points if contact_points is not None else hand.virtual_contacts(pose, q)[0]
     else:
         raise ValueError(f"unknown collision points {points!r}: use 'surface', 'virtual' or 'none'")
-    d, _ = obj.sdf.query(pts) if sdf_backend is None else obj.sdf.query(pts, backend=sdf_backend)
+    if sdf_backend is not None:
+        d = obj.sdf.query(pts, backend=sdf_backend)[0]
+    elif hasattr(obj.sdf, "distance"):  # distance only: several times cheaper than query
+        d = obj.sdf.distance(pts)
+    else:
+        d = obj.sdf.query(pts)[0]
     depth = (-d.to(pose.dtype) - tolerance).clamp_min(0.0).amax(-1)
     colliding = depth > 0
     pen_mm = depth * 1000.0
