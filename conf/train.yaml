@@ -52,6 +52,7 @@ refine:              # the finger refinement layer (fingan.model.refinement)
 
 val:                 # held-out views of the training objects
   every: 10          # epochs between validations (and at the end); 0 = never
+  at_start: true     # also validate the untrained model (epoch 0 in the history)
   n_views: 8         # views that sample grasps (classification uses every held-out view)
   grasps_per_view: 20
   top_k: 10          # mean epsilon of the k best closed grasps per view

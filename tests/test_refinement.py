@@ -71,8 +71,28 @@ def test_gradients_reach_q_t_r_through_refinement(setup):
     for name, x in (("q_r", q), ("t", t), ("r", r)):
         assert x.grad is not None and torch.isfinite(x.grad).all(), name
         assert float(x.grad.abs().sum()) > 0, name
+    # start=open (default): the swept fingers do not depend on q_r, so only the spread gets
+    # gradient (an identity there would push q_r's fingers without bound)
+    assert float(q.grad[:, 0].abs().sum()) > 0
+    assert float(q.grad[:, 1:].abs().sum()) == 0
+
+
+def test_coarse_start_gives_the_fingers_gradient_within_limits(setup):
+    hand, objs = setup
+    B = 6
+    t, r, q = _side_grasps(B)
+    q[0, 1] = float(hand.joint_upper[1]) + 0.3  # beyond its limit: the sweep starts from the limit
+    q.requires_grad_(True)
+    field = MultiObjectField([o.sdf for o in objs], torch.tensor([0, 1] * (B // 2)))
+    pose = pose_matrix(t, r)
+    ref = refine_fingers(hand, field, pose, q, {**CFG, "start": "coarse"})
+    v = torch.zeros(hand.surface_area.shape[0], dtype=torch.bool)
+    v[::5] = True
+    generator_losses(LossWeights(), hand=hand, field=field, pose=pose, q=ref.q, center=torch.zeros(B, 3),
+                     v_cont=v)["total"].backward()
     # the finger joints (not only the spread) get gradient: the released code's bug
-    assert float(q.grad[:, 1:].abs().sum()) > 0
+    assert float(q.grad[1:, 1:].abs().sum()) > 0
+    assert float(q.grad[0, 1]) == 0.0
 
 
 def test_straight_through_value_and_identity_jacobian(setup):
@@ -83,7 +103,10 @@ def test_straight_through_value_and_identity_jacobian(setup):
     assert torch.allclose(ref.q, ref.q_closed) and not ref.q_closed.requires_grad
     w = torch.randn(4, 7)
     (g,) = torch.autograd.grad((ref.q * w).sum(), q)
-    assert torch.allclose(g, w)
+    assert torch.allclose(g[:, 0], w[:, 0]) and bool((g[:, 1:] == 0).all())  # start=open: spread only
+    coarse = refine_fingers(hand, objs[0].sdf, pose_matrix(t, r), q, {**CFG, "start": "coarse"})
+    (g,) = torch.autograd.grad((coarse.q * w).sum(), q)
+    assert torch.allclose(g, w)  # q_r within the limits: identity
     # the spread is never moved, the fingers never opened
     assert torch.equal(ref.q_closed[:, 0], q.detach()[:, 0])
     assert bool((ref.q_closed[:, 1:] >= q.detach()[:, 1:] - 1e-6).all())

@@ -21,18 +21,18 @@ generate:
 
 # --- train (fingan.train; fingan.model.training): <= 15 min on a 2-core CPU ----------------
 train:
-  epochs: 24
-  lr_decay_epochs: 12
+  epochs: 150           # ~4 iterations per epoch on the quick dataset (~120 grasps): ~600 in all
+  lr_decay_epochs: 75
   lr: 5.0e-4
   batch_size: 32
   n_critic: 2
   max_steps_per_epoch: 12
-  checkpoint_every: 4
+  checkpoint_every: 25
 val:
-  every: 8
-  n_views: 4
-  grasps_per_view: 16
-  top_k: 5
+  every: 50
+  n_views: 8
+  grasps_per_view: 40
+  top_k: 10
 
 # --- evaluate (fingan.evaluate, fingan.pipeline): the objects trained on + the unseen ones -----
 eval:

@@ -15,9 +15,11 @@ reads.
 
 Gradient: the sweep itself has no useful derivative, so it runs without gradient and is added
 as a constant,  q* = q_r + (q_closed - q_r).detach().  The value of q* is the closed joint vector;
-d q* / d q_r = I, and the losses evaluated at (t, r, q*) reach t and r through the hand's forward
-kinematics.  (The released code's refinement gave zero gradient to the finger joints and never
-swept the distal joint at test time; this one does both.)
+d q* / d q_r = I wherever q* depends on q_r: every joint within its limits with start="coarse"
+(the paper; the released code gave the finger joints zero gradient and never swept the distal
+joint at test time, this one does both), only the spread with start="open" (the swept fingers
+then do not depend on q_r; an identity gradient there would push q_r's fingers without bound).
+The losses evaluated at (t, r, q*) reach t and r through the hand's forward kinematics.
 """
 
 from __future__ import annotations
@@ -74,7 +76,16 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
                                  bisect=int(s["bisect"]), sample_spacing=float(s["sample_spacing"]))
         q_closed = q_closed.to(q_r.dtype)
         dq = q_closed - q_r.detach()
-    return Refined(q=q_r + dq, q_closed=q_closed, dq=dq)
+    # Straight-through only where q* depends on q_r: within the joint limits (a sweep starts from
+    # the clamped q_r), and, with start=open, on the spread alone (the swept finger joints are
+    # then independent of q_r).  An identity gradient elsewhere has nothing to act on: it drives
+    # q_r without bound, and the shared hidden layers with it (training diverges).
+    lower, upper = hand.joint_lower.to(q_r), hand.joint_upper.to(q_r)
+    live = (q_r.detach() >= lower) & (q_r.detach() <= upper)
+    if s["start"] == "open":
+        live[:, fingers] = False
+    q_star = q_closed + torch.where(live, q_r - q_r.detach(), torch.zeros_like(q_r))
+    return Refined(q=q_star, q_closed=q_closed, dq=dq)
 
 
 @torch.no_grad()

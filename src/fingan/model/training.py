@@ -463,6 +463,14 @@ class Trainer:
         bar = tqdm(total=E, initial=self.epoch, desc="train", unit="epoch", disable=not self.cfg.get("progress", True),
                    dynamic_ncols=True)
         t_start = time.perf_counter()
+        if val_every > 0 and self.epoch == 0 and self.cfg.val.get("at_start", True) and not self.history:
+            # the untrained model's numbers, the baseline every later validation is read against
+            t1 = time.perf_counter()
+            m0 = {**self.validate(), "epoch": 0}
+            m0["val_s"] = time.perf_counter() - t1
+            self.history.append(m0)
+            if tracker is not None:
+                tracker.log_metrics({k.replace("/", "_"): v for k, v in m0.items()}, step=0)
         try:
             while self.epoch < stop:
                 t0 = time.perf_counter()
