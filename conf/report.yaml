@@ -11,6 +11,7 @@ output_dir: null        # run.json folder when called in process (fingan.runtime
 report:
   inputs: []            # evaluation run folders (or grasps.parquet files, or folders searched recursively)
   sweep_dir: null       # a sweep folder, searched recursively for grasps.parquet
+  sim_inputs: []        # Table III: grasps_sim.parquet files of `python -m fingan.simulate` (or folders holding them)
   out_dir: reports      # relative to the working directory
   top_k: 10             # per object: mean of its top_k grasps by rank_by over all views (the paper: 10)
   rank_by: epsilon      # epsilon (Ferrari-Canny) or legacy_epsilon (the released code's ranking)

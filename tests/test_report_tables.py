@@ -211,6 +211,26 @@ def test_table3_absent_and_present(tmp_path, report):
     assert t.rows[1][6].bold and not t.rows[0][6].bold
 
 
+def test_table3_from_separate_simulation_files(tmp_path):
+    """report.sim_inputs: Table III from grasps_sim.parquet files (the simulated subset), Tables I-II
+    from the full evaluation rows, which are not double counted."""
+    from fingan.report.build import find_sim_files
+
+    sim = results(sim=True)
+    sim = sim[sim["dataset"] == "ycb"]
+    path = tmp_path / "simrun" / "grasps_sim.parquet"
+    path.parent.mkdir()
+    sim.to_parquet(path)
+    assert find_sim_files([tmp_path]) == [path.resolve()]
+    with pytest.raises(FileNotFoundError, match="grasps_sim.parquet"):
+        find_sim_files([tmp_path / "nothing"])
+    both = build_report(results(), None, tmp_path / "out", OPTS, sim_df=pd.read_parquet(path))
+    ref = build_report(results(sim=True), None, tmp_path / "ref", OPTS)
+    assert [[c.text for c in r] for r in both.tables["table3"].rows] == \
+        [[c.text for c in r] for r in ref.tables["table3"].rows]
+    assert to_markdown(both.tables["table1"]) == to_markdown(ref.tables["table1"])
+
+
 def _snapshot(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 

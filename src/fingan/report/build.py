@@ -25,6 +25,8 @@ from .inputs import RunInfo, find_grasp_files, load_frame, load_results
 from .readme import render_readme
 from .stats import ZERO_METHODS
 
+SIM_FILE = "grasps_sim.parquet"
+
 log = logging.getLogger(__name__)
 
 # Files this stage owns in out_dir: stale ones from an earlier build are removed.
@@ -38,6 +40,7 @@ class ReportOptions:
 
     inputs: list[str] = field(default_factory=list)
     sweep_dir: str | None = None
+    sim_inputs: list[str] = field(default_factory=list)
     out_dir: str = "reports"
     top_k: int = 10
     rank_by: str = "epsilon"
@@ -68,6 +71,7 @@ class ReportOptions:
             raise ValueError(f"unknown report.* keys {unknown}; known keys: {sorted(known)}")
         opts = cls(**data)
         opts.inputs = [str(i) for i in (opts.inputs or [])]
+        opts.sim_inputs = [str(i) for i in (opts.sim_inputs or [])]
         opts.validate()
         return opts
 
@@ -88,6 +92,8 @@ class ReportOptions:
             parts.append("report.inputs=[" + ",".join(_display_path(i) for i in self.inputs) + "]")
         if self.sweep_dir:
             parts.append(f"report.sweep_dir={_display_path(self.sweep_dir)}")
+        if self.sim_inputs:
+            parts.append("report.sim_inputs=[" + ",".join(_display_path(i) for i in self.sim_inputs) + "]")
         parts += [f"report.out_dir={_display_path(self.out_dir)}", f"report.top_k={self.top_k}",
                   f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
         return " ".join(parts)
@@ -125,11 +131,14 @@ def _write(path: Path, text: str, written: list[Path]) -> None:
 
 def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os.PathLike,
                  options: ReportOptions | None = None, *, summary_files: list[Path] | None = None,
-                 drawer: figures.GraspDrawer | None = None, run_dirs: dict | None = None) -> ReportResult:
+                 drawer: figures.GraspDrawer | None = None, run_dirs: dict | None = None,
+                 sim_df: pd.DataFrame | None = None) -> ReportResult:
     """Build every table, figure and the README from a results frame (one row per grasp).
 
     `runs`: provenance for the README (None: one anonymous run). `drawer`: the best-grasp picture
-    callable (default: fingan.hand.draw.draw_grasp when present)."""
+    callable (default: fingan.hand.draw.draw_grasp when present). `sim_df`: simulated grasps
+    (`python -m fingan.simulate`'s grasps_sim.parquet rows) for Table III; None: the rows of `df`
+    that carry `sim_success`."""
     # The README's command must name the folder actually written.
     opts = dataclasses.replace(options or ReportOptions(), out_dir=str(out_dir))
     opts.validate()
@@ -175,7 +184,8 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
         "table2": tables.table2(per_obj, tests, ablation_method=opts.ablation_method,
                                 metrics=list(opts.ablation_metrics), test_metrics=list(opts.ablation_test_metrics),
                                 top_k=opts.top_k, full_variant=opts.full_variant),
-        "table3": tables.table3(df, baseline=opts.baseline, treatment=opts.treatment),
+        "table3": tables.table3(_sim_frame(sim_df, labels_map) if sim_df is not None else df,
+                                baseline=opts.baseline, treatment=opts.treatment),
         "statistics": tables.stats_table(tests, alpha=opts.alpha, zero_method=opts.zero_method,
                                          full_variant=opts.full_variant),
     }
@@ -206,6 +216,27 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     _write(out / "README.md", readme, written)
     _remove_stale(out, written)
     return ReportResult(out, sorted(written), tabs, tests, per_obj, notes)
+
+
+def _sim_frame(sim_df: pd.DataFrame, labels_map: dict) -> pd.DataFrame:
+    """Simulated rows with the results frame's normalised columns and dataset labels."""
+    sim = load_frame(sim_df)
+    extra = dataset_labels(sim)
+    sim["label"] = [labels_map.get((d, s), extra[(d, s)]) for d, s in zip(sim["dataset"], sim["split"])]
+    return sim
+
+
+def find_sim_files(inputs) -> list[Path]:
+    """`grasps_sim.parquet` files: each input is the file or a folder searched recursively."""
+    found: set[Path] = set()
+    for item in inputs or ():
+        path = Path(str(item)).expanduser()
+        hits = [path] if path.is_file() else sorted(path.rglob(SIM_FILE)) if path.is_dir() else []
+        if not hits:
+            raise FileNotFoundError(f"report.sim_inputs: {path} is not a {SIM_FILE} or a folder holding one "
+                                    "(run `python -m fingan.simulate input=<evaluation run>` first)")
+        found.update(h.resolve() for h in hits)
+    return sorted(found)
 
 
 def _stats_csv(tests: list[PairedTest], alpha: float) -> str:
@@ -239,7 +270,10 @@ def run_report(cfg: DictConfig) -> ReportResult:
     summaries = [f.parent / "summary.csv" for f in files if (f.parent / "summary.csv").is_file()]
     from .inputs import run_folders
 
-    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries, run_dirs=run_folders(files, root))
+    sim_files = find_sim_files(opts.sim_inputs)
+    sim_df = pd.concat([pd.read_parquet(f) for f in sim_files], ignore_index=True) if sim_files else None
+    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries, run_dirs=run_folders(files, root),
+                          sim_df=sim_df)
     metrics: dict[str, Any] = {
         "n_runs": len(runs), "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
         "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
