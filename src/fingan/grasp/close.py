@@ -282,7 +282,7 @@ class _Sweep:
 
 def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tensor, *, moving: str,
                  coupling: float, dist_room: Tensor, stop: float, steps: int, bisect: int,
-                 window: int = 1, active_k: int = 24) -> Tensor:
+                 window: int = 2, active_k: int = 24) -> Tensor:
     """Sweep one joint per finger from 0 to `span` (B, F); returns the swept angle (B, F).
 
     moving = "proximal": the proximal angle sweeps (distal follows by `coupling`, capped at
