@@ -37,6 +37,8 @@ train:               # the paper's optimisation (Lundell et al. 2021; betas from
   max_steps_per_epoch: null  # cap on iterations per epoch (an epoch = one pass over the training grasps)
   epochs_per_run: null   # stop after this many epochs in this invocation (time-boxed jobs; resume=true goes on)
   checkpoint_every: 10   # epochs between checkpoints (always at the end)
+  critic_real_q: refined # the critic's real joints: refined (re-closed by the refinement layer like the
+                         # generated ones) | raw (the dataset's closed joints)
   t0: approach           # generator's t0: approach (palm centre at the object's max radius along r0's
                          # approach, facing the centre) | center (the paper: the object centre) | metres
   device: cpu

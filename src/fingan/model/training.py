@@ -266,6 +266,7 @@ class Trainer:
         self.history: list[dict[str, float]] = []
         self.v_cont: torch.Tensor | None = None
         self.v_cont_rate: torch.Tensor | None = None
+        self.q_real: torch.Tensor | None = None  # (G, 7) the training grasps' joints as the critic sees them
         self._images: torch.Tensor | None = None
         self._radius = torch.tensor([float(o.max_radius) for o in self.data.objects])
         self._train_views = [self.data.views_of(i, False) for i in range(len(self.data.object_names))]
@@ -289,6 +290,22 @@ class Trainer:
             fraction=self.weights.contact_fraction)
         log.info("V_cont: %d of %d hand surface samples are contact-prone", int(self.v_cont.sum()),
                  self.v_cont.numel())
+
+    def compute_q_real(self) -> None:
+        """The critic's real joints: with `train.critic_real_q: refined` (default) each training
+        grasp's fingers re-closed by the refinement layer, exactly as the generated grasps' are
+        (from open to `refine.offset`), so the critic compares poses and spreads, not the planner's
+        closing against the refinement's (a difference the generator could only chase by pushing
+        the hand into the object); `raw`: the dataset's closed joints as they are."""
+        d = self.data
+        mode = str(self.tc.get("critic_real_q", "refined"))
+        if mode == "raw":
+            self.q_real = d.grasp_q.clone()
+            return
+        if mode != "refined":
+            raise ValueError(f"train.critic_real_q must be 'refined' or 'raw', got {mode!r}")
+        field = MultiObjectField(d.grids, d.grasp_object)
+        self.q_real = refine_fingers(self.hand, field, d.grasp_pose, d.grasp_q, self.refine_cfg).q_closed.detach()
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -344,6 +361,8 @@ class Trainer:
 
     def train_step(self, g: torch.Tensor) -> dict[str, float]:
         m, dev = self.model, self.device
+        if self.q_real is None:
+            self.compute_q_real()
         b = {k: v.to(dev) for k, v in self._batch(g).items()}
         g_step = (self.step + 1) % int(self.tc.n_critic) == 0
         r0 = m.training_r0(b["r_gt"], generator=self.gen)
@@ -358,7 +377,7 @@ class Trainer:
             field = MultiObjectField(self.data.grids, b["obj"])
             ref = refine_fingers(self.hand, field, pose, out.q, self.refine_cfg)
             fake = m.critic.grasp_features(ref.q, out.t, out.r, b["t0"])
-        real = m.critic.grasp_features(b["q_gt"], b["t_gt"], b["r_gt"], b["t0"])
+        real = m.critic.grasp_features(self.q_real[g].to(dev), b["t_gt"], b["r_gt"], b["t0"])
         ctx = feature.detach() if cond else None
         cl = critic_losses(self.weights, m.critic, real, fake.detach(), generator=self.gen, context=ctx)
         self.opt_d.zero_grad(set_to_none=True)
