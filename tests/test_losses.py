@@ -73,6 +73,13 @@ def test_interpenetration_zero_when_clear_positive_and_exact_when_inside(hand):
     # deeper is worse
     deeper = hand_surface_distance(hand, field, _facing(R - 0.025), q)
     assert float(interpenetration_loss(deeper, hand.surface_area)) > got
+    # generator_losses normalises by the contact-prone area instead of the whole hand's
+    v = torch.zeros(d.shape[1], dtype=torch.bool)
+    v[::7] = True
+    terms = generator_losses(LossWeights(), hand=hand, field=field, pose=inside, q=q,
+                             center=torch.zeros(1, 3), v_cont=v)
+    scale = float(hand.surface_area.sum() / hand.surface_area[v].sum())
+    assert float(terms["L_int"]) == pytest.approx(got * scale, rel=1e-5)
 
 
 def test_contact_loss_is_mean_abs_distance_of_v_cont(hand):

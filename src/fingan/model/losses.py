@@ -74,10 +74,13 @@ def contact_loss(dist: Tensor, v_cont: Tensor) -> Tensor:
     return dist[:, v_cont.to(dist.device)].abs().mean()
 
 
-def interpenetration_loss(dist: Tensor, area: Tensor) -> Tensor:
-    """L_int: dist (B, N) signed distances, area (N,) m^2 per sample -> scalar area-weighted mean depth (m)."""
+def interpenetration_loss(dist: Tensor, area: Tensor, norm_area: Tensor | float | None = None) -> Tensor:
+    """L_int: dist (B, N) signed distances, area (N,) m^2 per sample -> scalar m: the area-weighted
+    depth of the samples inside, sum_i a_i relu(-d_i) / norm_area, averaged over the batch.
+    norm_area (m^2): None = the whole hand surface (the area-weighted mean depth over the hand)."""
     a = area.to(dist)
-    return (F.relu(-dist) * a).sum(-1).div(a.sum()).mean()
+    norm = a.sum() if norm_area is None else torch.as_tensor(norm_area, dtype=dist.dtype, device=dist.device)
+    return (F.relu(-dist) * a).sum(-1).div(norm).mean()
 
 
 def orientation_loss(hand, pose: Tensor, center: Tensor) -> Tensor:
@@ -88,6 +91,13 @@ def orientation_loss(hand, pose: Tensor, center: Tensor) -> Tensor:
     a = hand.approach_direction(pose)
     o = F.normalize(center.to(a) - hand.palm_center(pose), dim=-1, eps=1e-9)
     return (1.0 - (a * o).sum(-1)).mean()
+
+
+def _cont_area(hand, v_cont: Tensor):
+    """The contact-prone area (m^2), the whole hand's when V_cont is empty."""
+    a = hand.surface_area
+    v = v_cont.to(a.device)
+    return a[v].sum() if bool(v.any()) else a.sum()
 
 
 def generator_losses(weights: LossWeights, *, hand, field, pose: Tensor, q: Tensor, center: Tensor,
@@ -107,7 +117,10 @@ def generator_losses(weights: LossWeights, *, hand, field, pose: Tensor, q: Tens
         "class": classification_loss(logits, labels) if logits is not None else zero,
         "disc": generator_adversarial_loss(d_fake) if d_fake is not None else zero,
         "cont": contact_loss(dist, v_cont),
-        "int": interpenetration_loss(dist, hand.surface_area),
+        # normalised by the contact-prone area: a millimetre of penetration of the hand costs what a
+        # millimetre of gap of V_cont costs in L_cont (over the whole hand area it would be ~10x cheaper,
+        # and the L1 contact term would settle with half of V_cont inside the object)
+        "int": interpenetration_loss(dist, hand.surface_area, _cont_area(hand, v_cont)),
         "orient": orientation_loss(hand, pose, center),
     }
     total = zero
