@@ -352,6 +352,30 @@ def _hull_chunk(wrench_sets: list[np.ndarray]) -> list[tuple[float, float]]:
     return [hull_quality(w, check_rank=False) for w in wrench_sets]
 
 
+def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int) -> list[tuple[float, float]]:
+    """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers, each given
+    an equal share of the estimated cost (greedy, largest first).  The caller computing its own
+    share, rather than sleeping on a pool of `jobs` workers, is what makes two processes pay on two
+    cores (1.6x against 1.3x measured)."""
+    from joblib.externals.loky import get_reusable_executor
+
+    loads = np.zeros(jobs)
+    shares: list[list[int]] = [[] for _ in range(jobs)]
+    for i in np.argsort(-cost):
+        j = int(loads.argmin())
+        shares[j].append(int(i))
+        loads[j] += cost[i]
+    executor = get_reusable_executor(max_workers=jobs - 1)
+    futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c])) for c in shares[1:] if c]
+    res: list = [None] * len(sets)
+    for i, v in zip(shares[0], _hull_chunk([sets[i] for i in shares[0]])):
+        res[i] = v
+    for c, f in futures:
+        for i, v in zip(c, f.result()):
+            res[i] = v
+    return res
+
+
 def _resolve_jobs(n_jobs: int | None, est_serial_s: float, n_hulls: int) -> int:
     cpus = os.cpu_count() or 1
     if n_jobs is None:  # auto: processes only when the hull work dwarfs their start-up
@@ -387,8 +411,8 @@ def epsilon_quality_batch(
 
     Pipeline: wrenches for the whole batch in numpy; grasps with < 3 distinct contacts or an
     affinely rank-deficient wrench set score (0, 0) without qhull; the rest get one qhull call
-    each (qhull holds the GIL, so parallelism uses joblib worker processes, in cost-balanced
-    chunks).  Results equal :func:`wrench_space_quality` per grasp.
+    each (qhull holds the GIL, so parallelism uses worker processes, this one included, with
+    cost-balanced shares).  Results equal :func:`wrench_space_quality` per grasp.
     """
     P, N, valid = _pad(points, normals, mask)
     B = P.shape[0]
@@ -422,23 +446,7 @@ def epsilon_quality_batch(
     if jobs == 1:
         res = _hull_chunk(sets)
     else:
-        from joblib import Parallel, delayed
-
-        # greedy cost balancing into ~4 chunks per worker keeps stragglers short
-        n_chunks = min(len(sets), 4 * jobs)
-        order = np.argsort(-cost)
-        loads = np.zeros(n_chunks)
-        chunks: list[list[int]] = [[] for _ in range(n_chunks)]
-        for i in order:
-            j = int(loads.argmin())
-            chunks[j].append(int(i))
-            loads[j] += cost[i]
-        chunks = [c for c in chunks if c]
-        out = Parallel(n_jobs=jobs, backend="loky")(delayed(_hull_chunk)([sets[i] for i in c]) for c in chunks)
-        res = [None] * len(sets)
-        for c, r in zip(chunks, out):
-            for i, v in zip(c, r):
-                res[i] = v
+        res = _parallel_hulls(sets, cost, jobs)
     e, v = np.array(res, float).reshape(-1, 2).T
     eps[idx] = e
     vol[idx] = v  # free wherever the hull was computed, also with compute_volume=False
