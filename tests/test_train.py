@@ -177,6 +177,24 @@ def test_tiny_training_checkpoints_and_resumes_exactly(dataset_root, tmp_path):
     assert ck["epoch"] == 2 and not model.training
 
 
+def test_critic_real_joints_are_refined_like_the_generated_ones(dataset_root, tmp_path):
+    from fingan.grasp import MultiObjectField
+    from fingan.model.refinement import refine_fingers
+    from fingan.model.training import Trainer
+
+    tr = Trainer(_cfg(dataset_root, tmp_path / "q"), tmp_path / "q")
+    tr.compute_q_real()
+    d = tr.data
+    ref = refine_fingers(tr.hand, MultiObjectField(d.grids, d.grasp_object), d.grasp_pose, d.grasp_q,
+                         tr.refine_cfg).q_closed
+    assert torch.equal(tr.q_real, ref)
+    assert torch.equal(tr.q_real[:, 0], d.grasp_q[:, 0])   # the spread is kept
+    assert not torch.equal(tr.q_real, d.grasp_q)           # the fingers are re-closed to the offset
+    raw = Trainer(_cfg(dataset_root, tmp_path / "raw", "train.critic_real_q=raw"), tmp_path / "raw")
+    raw.compute_q_real()
+    assert torch.equal(raw.q_real, raw.data.grasp_q)
+
+
 def test_sample_app_writes_table_and_picture(dataset_root, tmp_path):
     import pandas as pd
 
