@@ -5,6 +5,11 @@ import os
 os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
 
 import pytest  # noqa: E402
+import torch  # noqa: E402
+
+# One intra-op thread for the whole suite: the tests run small batched ops, where threads only add
+# synchronisation on the shared 2-core machine (the benchmarks choose their own thread count).
+torch.set_num_threads(1)
 
 from fingan.paths import shared_dir  # noqa: E402
 

@@ -16,7 +16,6 @@ from fingan.runtime import compose  # noqa: E402
 
 @pytest.fixture(scope="module")
 def root(tmp_path_factory):
-    torch.set_num_threads(1)
     cache = tmp_path_factory.getbasetemp() / "fingan-generated"  # shared with test_generate.py
     cfg = compose("generate", ["profile=tiny", f"generate.cache_dir={cache}", f"output_dir={cache}/run"])
     generation.run_generate(cfg)

@@ -12,12 +12,9 @@ os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 
 from fingan.evaluation import GRASP_COLUMNS, SUMMARY_COLUMNS, rank_per_view, run_evaluate, summarize
 from fingan.runtime import compose
-
-torch.set_num_threads(1)
 
 
 def _cfg(*extra):

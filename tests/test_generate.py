@@ -23,7 +23,6 @@ def _cfg(cache, *extra):
 @pytest.fixture(scope="module")
 def counted(tmp_path_factory):
     """A counter of generate_object calls per object name (wraps the real function)."""
-    torch.set_num_threads(1)
     calls: dict[str, int] = {}
     real = generation.generate_object
 

@@ -18,7 +18,6 @@ from fingan.objects import build_object
 
 @pytest.fixture(scope="module")
 def hand():
-    torch.set_num_threads(1)
     return load_hand("bh280")
 
 

@@ -30,7 +30,6 @@ class SphereField:
 def hand():
     from fingan.hand import load_hand
 
-    torch.set_num_threads(1)
     return load_hand("bh280")
 
 

@@ -19,8 +19,6 @@ from fingan.model import (GRASP_CLASSES, NUM_CLASSES, GraspCritic, GraspGenerato
                           multilabel_metrics, sample_r0_test, sample_r0_train, wrap_axis_angle)
 from fingan.paths import CONF_DIR
 
-torch.set_num_threads(min(2, torch.get_num_threads()))
-
 
 # ------------------------------------------------------------------------------------------------
 # torchvision's resnet50 state dict, written down independently of our module

@@ -19,13 +19,6 @@ R = 0.05  # sphere radius (m)
 COARSE = SDFSettings(pitch=0.004, margin=0.03)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)  # the suite shares 2 cores
-    yield
-    torch.set_num_threads(n)
-
 
 @pytest.fixture(scope="module")
 def sphere():

@@ -23,7 +23,6 @@ def test_rank_by_epsilon_orders_epsilon_then_energy():
 
 @pytest.fixture(scope="module")
 def plan_run(tmp_path_factory):
-    torch.set_num_threads(1)
     from fingan.plan import run_plan
 
     out = tmp_path_factory.mktemp("plan")

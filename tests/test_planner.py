@@ -20,14 +20,6 @@ from fingan.planner.eigengrasps import (DISTAL_RATIO, ORIGIN_DOF, EigengraspPost
 from fingan.planner.planning import initial_states, plan_grasps
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched ops: intra-op threads only add synchronisation on a busy 2-core machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 # --------------------------------------------------------------------------- stand-ins
 

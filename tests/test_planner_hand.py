@@ -2,50 +2,29 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
+import trimesh
 from omegaconf import OmegaConf
 
+from fingan.hand import load_hand
+from fingan.objects import build_object
+from fingan.objects.sdf import SDFSettings
 from fingan.paths import CONF_DIR
 from fingan.planner.planning import plan_grasps
 
-hand_mod = pytest.importorskip("fingan.hand")
-sdf_mod = pytest.importorskip("fingan.objects.sdf")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 @pytest.fixture(scope="module")
 def hand():
-    try:
-        return hand_mod.load_hand("bh280")
-    except Exception as exc:  # the hand assets are another engineer's work in progress
-        pytest.skip(f"fingan.hand.load_hand('bh280') unavailable: {exc}")
-
-
-class BoxObject:
-    """A 6 x 6 x 10 cm box with a real `SDFGrid`, exposing the GraspObject contract the planner uses."""
-
-    def __init__(self):
-        import trimesh
-
-        mesh = trimesh.creation.box(extents=(0.06, 0.06, 0.10))
-        self.mesh = mesh
-        self.sdf = sdf_mod.build_sdf(mesh.vertices, mesh.faces, sdf_mod.SDFSettings(pitch=0.003), mesh=mesh)
-        self.center_of_mass = np.asarray(mesh.center_mass, dtype=np.float64)
-        self.max_radius = float(np.linalg.norm(mesh.vertices - self.center_of_mass, axis=1).max())
+    return load_hand("bh280")
 
 
 @pytest.fixture(scope="module")
 def box():
-    return BoxObject()
+    """A 6 x 6 x 10 cm box with a 3 mm SDF grid."""
+    mesh = trimesh.creation.box(extents=(0.06, 0.06, 0.10))
+    return build_object(mesh.vertices, mesh.faces, name="box", sdf=SDFSettings(pitch=0.003), cache=False)
 
 
 def _cfg(**over):

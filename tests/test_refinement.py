@@ -23,7 +23,6 @@ def setup():
     from fingan.hand import load_hand
     from fingan.objects import PrimitiveSpec, build_object, primitive_mesh
 
-    torch.set_num_threads(1)
     hand = load_hand("bh280")
     objs = []
     for spec in (PrimitiveSpec("box", "box", (0.05, 0.06, 0.09)), PrimitiveSpec("cyl", "cylinder", (0.05, 0.10))):

@@ -105,7 +105,6 @@ def hand():
 
 @pytest.fixture(scope="module")
 def dataset_root(tmp_path_factory, hand):
-    torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("ds") / "primitives-test"
     write_synthetic_dataset(root, hand)
     return root
