@@ -22,6 +22,7 @@ from fingan.grasp import evaluate_grasps
 from fingan.hand import load_hand
 from fingan.objects import build_object, load_object
 from fingan.paths import shared_dir
+from fingan.runtime import atomic_write_text
 
 
 def palm_facing_poses(hand, obj, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
@@ -89,8 +90,7 @@ def main() -> None:
            "best": best, "runs": runs, "stats": stats, "machine": platform.processor() or platform.machine(),
            "target_s": 3.0}
     path = Path(__file__).parent / "results" / "grasp.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    atomic_write_text(path, json.dumps(out, indent=2))
     print(f"wrote {path}")
 
 

@@ -16,6 +16,7 @@ import torch
 
 from fingan.geometry import random_rotations
 from fingan.hand import load_hand
+from fingan.runtime import atomic_write_text
 
 B = 1000
 REPEATS = 30
@@ -87,8 +88,7 @@ def main() -> dict:
            "torch_threads_default": default_threads, "cpu_count": os.cpu_count(), "machine": platform.processor(),
            "torch": torch.__version__, "rows": rows}
     path = Path(__file__).resolve().parent / "results" / "hand.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    atomic_write_text(path, json.dumps(out, indent=2))
     print(f"wrote {path}")
     return out
 

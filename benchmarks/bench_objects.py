@@ -27,6 +27,7 @@ import trimesh
 from fingan.objects import SDFSettings, build_sdf, make_watertight
 from fingan.objects.mesh import read_mesh_arrays
 from fingan.paths import shared_dir
+from fingan.runtime import atomic_write_text
 
 
 def best_of(fn, repeats: int) -> tuple[float, object]:
@@ -136,8 +137,7 @@ def main() -> dict:
         "targets": {"build_s": 5.0, "median_abs_err_m": 1e-3, "query_s": 0.1},
     }
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(record, indent=2, default=str))
+    atomic_write_text(out, json.dumps(record, indent=2, default=str))
     print(f"\nwrote {out}")
     return record
 

@@ -22,6 +22,7 @@ from omegaconf import OmegaConf
 from fingan.hand import load_hand
 from fingan.paths import CONF_DIR, shared_dir
 from fingan.planner.planning import plan_grasps
+from fingan.runtime import atomic_write_text
 
 YCB = ("005_tomato_soup_can", "006_mustard_bottle")
 
@@ -76,8 +77,7 @@ def main(quick: bool = False) -> dict:
                                         "torch": torch.__version__},
               "note": "open-hand candidates (before the close-hand primitive); timings inflated by CPU contention"}
     out = Path(__file__).resolve().parent / "results" / "planner.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    atomic_write_text(out, json.dumps(result, indent=2))
     return result
 
 

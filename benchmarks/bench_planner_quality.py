@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fingan.runtime import atomic_write_text
+
 RESULTS = Path(__file__).resolve().parent / "results"
 JSONL = RESULTS / "planner_quality.jsonl"
 SUMMARY = RESULTS / "planner_quality.json"
@@ -175,7 +177,7 @@ def main(argv=None) -> dict:
                       f"{row['seconds']:.0f}s"), flush=True)
                 objs._loaded.pop(i, None)  # free the SDF grid
     out = summarize(read_rows(), variant, meta)
-    SUMMARY.write_text(json.dumps(out, indent=2))
+    atomic_write_text(SUMMARY, json.dumps(out, indent=2))
     print(f"\nvariant {variant} (steps={meta['steps']}, energy={meta['energy']}, {meta['overrides']})")
     print(f"{'dataset':8s} {'objects':>7s} {'top10 FC':>9s} {'target':>7s} {'mean eps':>9s} {'pen cm3':>8s} {'s/obj':>7s}")
     for ds, d in out["datasets"].items():

@@ -20,6 +20,7 @@ import torch
 
 from fingan.grasp.legacy import legacy_epsilon_batch
 from fingan.grasp.quality import epsilon_quality_batch, wrench_space_quality
+from fingan.runtime import atomic_write_text
 
 
 def random_grasps(n: int, rng: np.random.Generator, cmin: int = 3, cmax: int = 12):
@@ -110,8 +111,7 @@ def main() -> dict:
         "note": "timings on a shared 2-core CPU are inflated by contention",
     }
     out = Path(__file__).resolve().parent / "results" / "quality.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    atomic_write_text(out, json.dumps(result, indent=2))
     print(f"wrote {out}")
     return result
 

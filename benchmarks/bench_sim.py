@@ -27,7 +27,7 @@ import trimesh
 from omegaconf import OmegaConf
 
 from fingan.paths import CONF_DIR, shared_dir
-from fingan.runtime import compose
+from fingan.runtime import atomic_write_text, compose
 from fingan.sim import HandSpec, SimObject, SimSettings, simulate_grasp, simulate_table, success_table
 from fingan.sim.assets import vhacd_file
 from fingan.sim.scene import pybullet_module
@@ -139,8 +139,7 @@ def main() -> dict:
     if not args.quick and (shared_dir() / "datasets").is_dir():
         result["planner_top"] = part_b(hand, args.ycb, args.top, args.plan_steps, args.n_jobs)
     out = Path(__file__).resolve().parent / "results" / "sim.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2, default=str))
+    atomic_write_text(out, json.dumps(result, indent=2, default=str))
     print(f"wrote {out}")
     return result
 

@@ -125,7 +125,6 @@ class ReportResult:
 
 def _write(path: Path, text: str, written: list[Path]) -> None:
     atomic_write_text(path, text)
-    os.chmod(path, 0o644)  # mkstemp's 0600 would make committed reports unreadable to others
     written.append(path)
 
 
@@ -196,7 +195,6 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     _write(out / "statistics.csv", _stats_csv(tests, opts.alpha), written)
     with atomic_path(out / "per_object.csv") as tmp:
         per_obj.to_csv(tmp, index=False, float_format="%.10g", lineterminator="\n")
-    os.chmod(out / "per_object.csv", 0o644)
     written.append(out / "per_object.csv")
 
     figs: list[Path] = []
