@@ -46,37 +46,33 @@ class MultiObjectField:
         self.grids = list(grids)
         self.object_index = object_index.long()
 
-    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    def _groups(self, points: Tensor, batch_index: Tensor | None, what: str):
+        """(flat points (P, 3), [(grid, flat indices of its points)] per distinct object)."""
         if batch_index is None:
-            raise ValueError("MultiObjectField.query needs batch_index (which grasp each point belongs to)")
-        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])]
-        flat_p = points.reshape(-1, 3)
-        flat_o = obj.reshape(-1)
-        dist = flat_p.new_empty(flat_p.shape[0])
-        grad = flat_p.new_empty(flat_p.shape)
-        parts_d, parts_g, parts_i = [], [], []
-        for o in torch.unique(flat_o).tolist():
-            idx = (flat_o == o).nonzero().squeeze(-1)
-            d, g = self.grids[o].query(flat_p[idx])
-            parts_d.append(d), parts_g.append(g), parts_i.append(idx)
-        if parts_i:
-            idx = torch.cat(parts_i)
+            raise ValueError(f"MultiObjectField.{what} needs batch_index (which grasp each point belongs to)")
+        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])].reshape(-1)
+        return points.reshape(-1, 3), [(self.grids[o], (obj == o).nonzero().squeeze(-1))
+                                       for o in torch.unique(obj).tolist()]
+
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        flat, groups = self._groups(points, batch_index, "query")
+        dist = flat.new_empty(flat.shape[0])
+        grad = flat.new_empty(flat.shape)
+        if groups:
+            parts = [grid.query(flat[idx]) for grid, idx in groups]
+            idx = torch.cat([i for _, i in groups])
             # index_put keeps autograd through the per-object queries (training losses need it).
-            dist = dist.index_put((idx,), torch.cat(parts_d))
-            grad = grad.index_put((idx,), torch.cat(parts_g))
+            dist = dist.index_put((idx,), torch.cat([d for d, _ in parts]))
+            grad = grad.index_put((idx,), torch.cat([g for _, g in parts]))
         return dist.reshape(points.shape[:-1]), grad.reshape(points.shape)
 
     def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
         if points.requires_grad and torch.is_grad_enabled():
             return self.query(points, batch_index)[0]
-        if batch_index is None:
-            raise ValueError("MultiObjectField.distance needs batch_index (which grasp each point belongs to)")
-        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])].reshape(-1)
-        flat = points.reshape(-1, 3)
+        flat, groups = self._groups(points, batch_index, "distance")
         dist = flat.new_empty(flat.shape[0])
-        for o in torch.unique(obj).tolist():
-            idx = (obj == o).nonzero().squeeze(-1)
-            dist[idx] = self.grids[o].distance(flat[idx])
+        for grid, idx in groups:
+            dist[idx] = grid.distance(flat[idx])
         return dist.reshape(points.shape[:-1])
 
 

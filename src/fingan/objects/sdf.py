@@ -218,6 +218,16 @@ class _SDFQueryFn(torch.autograd.Function):
         return g_dist[:, None] * dd, None, None, None, None, None
 
 
+def _as_points(points, what: str) -> torch.Tensor:
+    """points (..., 3) as a floating tensor (integers become float32), or a clear error."""
+    points = torch.as_tensor(points)
+    if not points.is_floating_point():
+        points = points.to(torch.float32)
+    if points.shape[-1] != 3:
+        raise ValueError(f"SDFGrid.{what}: points must be (..., 3), got {tuple(points.shape)}")
+    return points
+
+
 class SDFGrid:
     """A dense signed-distance grid (metres, negative inside) with trilinear queries.
 
@@ -294,11 +304,7 @@ class SDFGrid:
         """
         if autograd not in ("exact", "field"):
             raise ValueError(f"SDFGrid.query: autograd must be 'exact' or 'field', got {autograd!r}")
-        points = torch.as_tensor(points)
-        if not points.is_floating_point():
-            points = points.to(torch.float32)
-        if points.shape[-1] != 3:
-            raise ValueError(f"SDFGrid.query: points must be (..., 3), got {tuple(points.shape)}")
+        points = _as_points(points, "query")
         lead = points.shape[:-1]
         flat = points.reshape(-1, 3)
         packed, meta, strides = self._tensors(flat.dtype, flat.device)
@@ -313,14 +319,10 @@ class SDFGrid:
         """Signed distance only, (...) metres: `query(points)[0]`, cheaper where no gradient is
         needed (the distance-channel kernel below `compile_threshold` points).  Differentiable
         like `query` when points require grad."""
-        points = torch.as_tensor(points)
-        if not points.is_floating_point():
-            points = points.to(torch.float32)
+        points = _as_points(points, "distance")
         if (points.requires_grad and torch.is_grad_enabled()) or backend == "compiled" or (
                 backend == "auto" and points.numel() >= 3 * self.compile_threshold and _compiled_kernel() is not None):
             return self.query(points, backend=backend)[0]
-        if points.shape[-1] != 3:
-            raise ValueError(f"SDFGrid.distance: points must be (..., 3), got {tuple(points.shape)}")
         if backend not in ("auto", "eager"):
             raise ValueError(f"SDFGrid.distance: backend must be 'auto', 'eager' or 'compiled', got {backend!r}")
         flat = points.reshape(-1, 3).detach()
