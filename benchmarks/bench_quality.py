@@ -61,11 +61,14 @@ def main() -> dict:
     rows["2 processes, eps+volume (cold pool)"], (e_p, v_p) = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw))
     rows["2 processes, eps+volume (warm pool)"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw))
     rows["auto (n_jobs=None), eps+volume"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, **kw))
-    rows["serial, eps only"], (e_o, _) = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, compute_volume=False, **kw))
-    rows["2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, compute_volume=False, **kw))
+    rows["serial, eps + force-closure volumes"], (e_f, _) = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="force_closure", **kw))
+    rows["serial, eps only (nearest-facet search)"], (e_o, _) = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="none", **kw))
+    rows["2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, volume="none", **kw))
     kw4 = dict(kw, cone_edges=4)
     rows["serial, eps+volume, 4-edge cones (not GraspIt)"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, **kw4))
-    assert np.allclose(e_s, e_p, atol=1e-9) and np.allclose(v_s, v_p, rtol=1e-7) and np.allclose(e_s, e_o, atol=1e-9)
+    assert np.allclose(e_s, e_p, atol=1e-9) and np.allclose(v_s, v_p, rtol=1e-7) and np.allclose(e_s, e_o, atol=1e-9) and np.allclose(e_s, e_f, atol=1e-9)
 
     # half the grasps one-sided (contacts within 30 deg of one pole: never force-closure),
     # closer to what a sampler produces; eps-only skips their hulls
@@ -77,8 +80,8 @@ def main() -> dict:
         d = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], 1)
         pts2[i], nrm2[i] = 0.05 * d, d
     rows["half one-sided: serial, eps+volume"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, **kw))
-    rows["half one-sided: serial, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, compute_volume=False, **kw))
-    rows["half one-sided: 2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=2, compute_volume=False, **kw))
+    rows["half one-sided: serial, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, volume="none", **kw))
+    rows["half one-sided: 2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=2, volume="none", **kw))
 
     # one qhull per contact count (the cost driver)
     per_c = {}

@@ -23,6 +23,7 @@ from fingan.grasp.quality import (
     epsilon_quality_batch,
     friction_cone_tangents,
     hull_quality,
+    nearest_facet_epsilon,
     volume_quality,
     wrench_space_quality,
 )
@@ -281,13 +282,40 @@ def test_batch_matches_single_calls_list_padded_torch_and_volume_flag():
     e2, v2 = epsilon_quality_batch(P, N, M, friction=torch.as_tensor(mu), torque_radius=rho, center=ctr, n_jobs=1)
     np.testing.assert_allclose(e2, ref[:, 0], atol=1e-9)
     np.testing.assert_allclose(v2, ref[:, 1], rtol=1e-7, atol=1e-15)
-    # epsilon-only mode: same epsilons; force-closure grasps keep their (free) hull volume, and
+    # force-closure volumes: same epsilons; every force-closure grasp keeps its hull volume, and
     # only grasps skipped as not force-closure get NaN volumes
-    e3, v3 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, compute_volume=False)
+    e3, v3 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="force_closure")
     np.testing.assert_allclose(e3, ref[:, 0], atol=1e-9)
     fc = ref[:, 0] > 0
     np.testing.assert_allclose(v3[fc], ref[fc, 1], rtol=1e-7, atol=1e-15)
     assert np.isnan(v3[~fc]).any() and not np.isnan(v3[fc]).any()
+    # epsilon only (nearest-facet search): same epsilons, no volumes
+    e4, v4 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="none", n_jobs=1)
+    np.testing.assert_allclose(e4, ref[:, 0], atol=1e-9)
+    assert np.isnan(v4).all()
+    with pytest.raises(ValueError, match="volume must be one of"):
+        epsilon_quality_batch(pts, nrm, torque_radius=0.1, volume="some")
+
+
+def test_nearest_facet_search_equals_the_whole_hull():
+    # planner-sized sets (up to 12 contacts x 8 edges), a third of them one-sided, every round size
+    rng = np.random.default_rng(10)
+    n_fc = n_zero = 0
+    for i in range(150):
+        C = int(rng.integers(3, 13))
+        p, n, c, rho = random_contacts(rng, C, cap_deg=40 if i % 3 == 0 else None)
+        W = contact_wrenches(p, n, friction=rng.uniform(0.2, 1.0), torque_radius=rho, center=c).reshape(-1, 6)
+        whole = hull_quality(W)[0]
+        for per_round in (1, 4, 32):
+            assert abs(nearest_facet_epsilon(W, 8, per_round=per_round) - whole) < 1e-9, (i, C, per_round)
+        n_fc += whole > 0
+        n_zero += whole == 0
+    assert n_fc >= 40 and n_zero >= 40, (n_fc, n_zero)
+    # a starting subset (edges 0 and 4 of every cone) that is flat falls back to the whole hull
+    for _ in range(5):
+        W = rng.normal(size=(32, 6))
+        W[np.arange(32) % 8 % 4 == 0, 5] = 0.0
+        assert abs(nearest_facet_epsilon(W, 8) - hull_quality(W)[0]) < 1e-12
 
 
 def test_batch_dedupes_repeated_contacts_and_parallel_equals_serial():

@@ -6,7 +6,7 @@ contact_tolerance: 0.002   # m: a hand sample within this of the surface (or ins
 cluster_radius: 0.01       # m: touching samples of one link within this of a seed form one contact
 max_contacts_per_link: 2
 quality_n_jobs: null       # processes for the qhull epsilon (null = automatic)
-volume_for: force_closure  # hull volume for: force_closure (others NaN, skips their hulls) | all (as GraspIt)
+volume_for: none  # wrench-hull volume for: none (NaN; epsilon alone skips most of each hull) | force_closure | all (as GraspIt)
 close:
   stop_distance: 0.0       # m from the surface at which a closing finger stops
   distal_coupling: 0.344   # distal/proximal speed while the proximal joint turns (the real hand's)

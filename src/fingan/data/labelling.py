@@ -114,7 +114,7 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
         r = rule.nonzero().squeeze(-1)
         e, _ = epsilon_quality_batch(contacts.points[r].double().numpy(), contacts.normals[r].double().numpy(),
                                      contacts.mask[r].numpy(), friction=float(s["friction"]), torque_radius=radius,
-                                     center=centre, cone_edges=int(s["cone_edges"]), n_jobs=1, compute_volume=False)
+                                     center=centre, cone_edges=int(s["cone_edges"]), n_jobs=1, volume="none")
         eps[r] = torch.as_tensor(np.asarray(e), dtype=torch.float32)
     fc = eps > float(min_epsilon)
     pen = torch.full((B,), float("nan"))

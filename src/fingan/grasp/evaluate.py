@@ -25,7 +25,7 @@ Tensor = torch.Tensor
 
 DEFAULTS: dict[str, Any] = {
     "friction": 0.5, "cone_edges": 8, "torque_radius": None, "contact_tolerance": 0.002,
-    "cluster_radius": 0.01, "max_contacts_per_link": 2, "quality_n_jobs": None, "volume_for": "force_closure",
+    "cluster_radius": 0.01, "max_contacts_per_link": 2, "quality_n_jobs": None, "volume_for": "none",
     "close": {"stop_distance": 0.0, "distal_coupling": 0.344, "steps": 32, "bisect": 7, "sample_spacing": 0.005},
 }
 
@@ -46,8 +46,9 @@ class GraspRecord:
     """Scores of B grasps on one object (all tensors on the CPU).
 
     pose (B, 4, 4) T_object_palm; q (B, 7) as given; q_closed (B, 7) after closing; contacts;
-    epsilon (B,) Ferrari–Canny L1 (0 = not force-closure); volume (B,) wrench-hull volume (NaN for
-    grasps proven not force-closure unless `volume_for: all`, which computes every hull as GraspIt);
+    epsilon (B,) Ferrari–Canny L1 (0 = not force-closure); volume (B,) wrench-hull volume, NaN
+    by default (`volume_for: none`: epsilon alone skips most of each hull); `force_closure` gives
+    it for every force-closure grasp, `all` for every grasp as GraspIt;
     legacy_epsilon (B,) the released code's metric (NOT Ferrari–Canny); interpenetration_cm3 (B,);
     n_contacts (B,) long; friction; timings (s) per stage.
     """
@@ -113,7 +114,7 @@ def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = No
     eps, vol = epsilon_quality_batch(contacts.points.double().numpy(), contacts.normals.double().numpy(),
                                      contacts.mask.numpy(), friction=float(s["friction"]), torque_radius=radius,
                                      center=centre, cone_edges=int(s["cone_edges"]), n_jobs=s["quality_n_jobs"],
-                                     compute_volume=s["volume_for"] == "all")
+                                     volume=str(s["volume_for"]))
     t["epsilon_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     legacy = legacy_epsilon_batch(contacts.normals.double(), contacts.mask).float()

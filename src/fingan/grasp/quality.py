@@ -21,10 +21,20 @@ Units: forces are in units of the total normal force (dimensionless), torques ar
 therefore dimensionless and the volume is in (dimensionless)^6.  ``friction`` is the Coulomb
 coefficient mu (GraspIt: rubber on plastic 1.0, dex-net 0.5): always report it with epsilon.
 
-The hull is computed with qhull (``scipy.spatial.ConvexHull``) with the ``QJ`` option: qhull
-joggles the input by ~1e-11 instead of merging facets, which is about twice as fast in 6-D and
-moves epsilon by ~1e-10 and the volume by ~1e-9 relative, far below any physical meaning.  A wrench set of affine rank
-< 6, or any qhull failure, gives (0, 0), never an exception.
+The hull is computed with qhull (``scipy.spatial.ConvexHull``) with the ``Q0`` option (no
+facet merging; a precision error falls back to ``QJ``, joggling the input by ~1e-11, which moves
+epsilon by ~1e-10).  A wrench set of affine rank < 6, or any qhull failure, gives (0, 0), never
+an exception.
+
+Epsilon alone does not need the whole hull (a 6-D hull of ~45 wrenches has ~2000 facets, and
+only the nearest one matters).  :func:`nearest_facet_epsilon` grows the hull of a subset S of the
+wrenches: conv(S) lies inside conv(W), so its nearest facet is no farther than W's
+(``eps_S <= eps_W``); and if no wrench of W lies beyond that facet's plane, the plane supports
+conv(W) too, so ``eps_W <= eps_S``: the two are equal.  Otherwise the wrenches farthest beyond
+the nearest few facets join S and the hull is extended.  When the origin is outside conv(S), the
+same test on the most violated facet either certifies it outside conv(W) (epsilon 0) or adds
+wrenches.  It ends with qhull's own facet distance, typically after 3-5 rounds on half the
+wrenches, 3-4x faster than the full hull.
 
 The legacy metric of the released Multi-FinGAN evaluation (NOT this epsilon) lives in
 :mod:`fingan.grasp.legacy`.
@@ -49,6 +59,7 @@ __all__ = [
     "epsilon_quality_batch",
     "friction_cone_tangents",
     "hull_quality",
+    "nearest_facet_epsilon",
     "volume_quality",
     "wrench_space_quality",
 ]
@@ -70,6 +81,10 @@ _QHULL_FALLBACK = "QJ"
 # wrenches; used only to decide whether process parallelism pays.
 _QHULL_US_PER_K2 = 2.5
 _PARALLEL_MIN_SERIAL_S = 0.25
+#: measured cost of `nearest_facet_epsilon` relative to the full hull on planner grasps
+_FACET_SEARCH_SHARE = 0.3
+#: a wrench counts as beyond a facet's plane only by more than this (wrench norms are ~1)
+_BEYOND_TOL = 1e-12
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -198,6 +213,56 @@ def hull_quality(wrenches: Any, *, check_rank: bool = True) -> tuple[float, floa
     return (eps if eps > EPSILON_TOL else 0.0), float(hull.volume)
 
 
+def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *, per_round: int = 4) -> float:
+    """Epsilon of conv(wrenches) without building the whole hull (exact; module docstring).
+
+    wrenches (K, 6) float, contact-major (K = C * cone_edges: the edges of one cone are
+    consecutive), as :func:`contact_wrenches` gives them reshaped.  Starts from two opposite edges
+    of every cone (every other edge for 3 contacts); each round adds, for the ``per_round`` nearest facets of the current hull,
+    the wrench farthest beyond the facet's plane.  Equals ``hull_quality(wrenches)[0]`` up to
+    rounding; a degenerate set or any qhull failure gives what :func:`hull_quality` gives.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    w = np.asarray(wrenches, dtype=np.float64).reshape(-1, 6)
+    K = w.shape[0]
+    if K < 7:
+        return 0.0
+    E = int(cone_edges)
+    k = np.arange(K) % E
+    # two opposite edges per cone; with only 3 contacts (6 wrenches, too few for a 6-D
+    # simplex) every other edge
+    in_s = ((k == 0) | (k == E // 2)) if K // E >= 4 else (k % 2 == 0)
+    if in_s.sum() < 7:
+        return hull_quality(w, check_rank=False)[0]
+    try:
+        hull = ConvexHull(w[in_s], qhull_options=_QHULL_OPTIONS, incremental=True)
+    except (QhullError, ValueError):  # the starting subset is flat: use every wrench
+        return hull_quality(w, check_rank=False)[0]
+    try:
+        for _ in range(K):
+            eq = hull.equations  # unit normal . x + offset <= 0 inside; origin distance = -offset
+            dist = -eq[:, -1]
+            r = min(per_round, len(dist))
+            near = np.argpartition(dist, r - 1)[:r] if len(dist) > r else np.arange(len(dist))
+            near = near[np.argsort(dist[near])]
+            support = w @ eq[near, :6].T  # (K, r): how far each wrench reaches along each normal
+            far = support.argmax(0)
+            beyond = support[far, np.arange(r)] > dist[near] + _BEYOND_TOL
+            new = np.unique(far[beyond])
+            new = new[~in_s[new]]
+            if not beyond[0] or new.size == 0:  # the nearest facet's plane supports conv(W)
+                e = float(dist[near[0]])
+                return e if e > EPSILON_TOL else 0.0
+            in_s[new] = True
+            hull.add_points(w[new])
+    except (QhullError, ValueError):  # a precision failure while growing: the whole hull decides
+        return hull_quality(w, check_rank=False)[0]
+    finally:
+        hull.close()
+    return hull_quality(w, check_rank=False)[0]
+
+
 def _one_grasp_wrenches(points, normals, *, friction, torque_radius, center, cone_edges, tangents):
     """Wrenches (C*E, 6) of one grasp's contacts, or None when it has fewer than 3 contacts
     (two point contacts cannot resist torque about the line joining them)."""
@@ -256,7 +321,9 @@ def epsilon_quality(
     # a cheap separation certificate saves the hull for most non-force-closure grasps
     if w is None or _separated(w[None], np.ones((1, len(w)), bool))[0]:
         return 0.0
-    return hull_quality(w)[0]
+    if not _affine_full_rank(w):
+        return 0.0
+    return nearest_facet_epsilon(w, cone_edges)
 
 
 def volume_quality(
@@ -348,11 +415,14 @@ def _pad(points: Any, normals: Any, mask: Any | None) -> tuple[np.ndarray, np.nd
     return P, N, valid
 
 
-def _hull_chunk(wrench_sets: list[np.ndarray]) -> list[tuple[float, float]]:
-    return [hull_quality(w, check_rank=False) for w in wrench_sets]
+def _hull_chunk(wrench_sets: list[np.ndarray], cone_edges: int, full_hull: bool) -> list[tuple[float, float]]:
+    if full_hull:
+        return [hull_quality(w, check_rank=False) for w in wrench_sets]
+    return [(nearest_facet_epsilon(w, cone_edges), math.nan) for w in wrench_sets]
 
 
-def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int) -> list[tuple[float, float]]:
+def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int,
+                    full_hull: bool) -> list[tuple[float, float]]:
     """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers, each given
     an equal share of the estimated cost (greedy, largest first).  The caller computing its own
     share, rather than sleeping on a pool of `jobs` workers, is what makes two processes pay on two
@@ -366,9 +436,10 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int) -> list
         shares[j].append(int(i))
         loads[j] += cost[i]
     executor = get_reusable_executor(max_workers=jobs - 1)
-    futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c])) for c in shares[1:] if c]
+    futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
+               for c in shares[1:] if c]
     res: list = [None] * len(sets)
-    for i, v in zip(shares[0], _hull_chunk([sets[i] for i in shares[0]])):
+    for i, v in zip(shares[0], _hull_chunk([sets[i] for i in shares[0]], cone_edges, full_hull)):
         res[i] = v
     for c, f in futures:
         for i, v in zip(c, f.result()):
@@ -385,6 +456,9 @@ def _resolve_jobs(n_jobs: int | None, est_serial_s: float, n_hulls: int) -> int:
     return max(1, min(int(n_jobs), n_hulls))
 
 
+VOLUME_MODES = ("all", "force_closure", "none")
+
+
 def epsilon_quality_batch(
     points: Any,
     normals: Any,
@@ -395,7 +469,7 @@ def epsilon_quality_batch(
     center: Any = (0.0, 0.0, 0.0),
     cone_edges: int = DEFAULT_CONE_EDGES,
     n_jobs: int | None = None,
-    compute_volume: bool = True,
+    volume: str = "all",
     dedupe_tol: float = 1e-9,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Epsilon and volume of many grasps: returns (epsilon (B,), volume (B,)) float64 numpy.
@@ -404,20 +478,24 @@ def epsilon_quality_batch(
     (B, C) bool marking real contacts (m; OUTWARD object normals).  friction and torque_radius
     (m): scalars or (B,); center (3,) or (B, 3) m.  n_jobs: None = automatic (serial unless the
     estimated hull work makes worker processes pay), 1 = serial, k = k processes, -1 = all CPUs.
-    compute_volume=False skips qhull for grasps already proven non-force-closure and returns
-    NaN volumes for them (the others' volumes come free with their hull); much faster on poor
-    grasps.
+    volume: which grasps get the hull volume, which needs each one's whole hull:
+      "all" (as GraspIt: every grasp; 0 for fewer than 3 contacts or a degenerate hull);
+      "force_closure" (every grasp not certified non-force-closure by a cheap separation test,
+      so every force-closure one; NaN for the rest);
+      "none" (all NaN; epsilon comes from :func:`nearest_facet_epsilon`, about 2.5x faster).
     dedupe_tol: contacts closer than this in position (m) and unit normal are merged.
 
     Pipeline: wrenches for the whole batch in numpy; grasps with < 3 distinct contacts or an
-    affinely rank-deficient wrench set score (0, 0) without qhull; the rest get one qhull call
-    each (qhull holds the GIL, so parallelism uses worker processes, this one included, with
-    cost-balanced shares).  Results equal :func:`wrench_space_quality` per grasp.
+    affinely rank-deficient wrench set score (0, 0) without qhull; the rest get qhull (qhull
+    holds the GIL, so parallelism uses worker processes, this one included, with cost-balanced
+    shares).  Epsilons equal :func:`wrench_space_quality`'s per grasp in every mode.
     """
+    if volume not in VOLUME_MODES:
+        raise ValueError(f"volume must be one of {VOLUME_MODES}; got {volume!r}")
     P, N, valid = _pad(points, normals, mask)
     B = P.shape[0]
     eps = np.zeros(B)
-    vol = np.zeros(B) if compute_volume else np.full(B, np.nan)
+    vol = np.zeros(B) if volume == "all" else np.full(B, np.nan)
     if B == 0 or P.shape[1] == 0:
         return eps, vol
     valid = _dedupe(P, N, valid, dedupe_tol)
@@ -427,7 +505,7 @@ def epsilon_quality_batch(
     W = W.reshape(B, -1, 6)
     wvalid = np.repeat(valid, E, axis=1)
     todo = valid.sum(1) >= 3
-    if not compute_volume:
+    if volume != "all":
         todo &= ~_separated(W, wvalid)
     idx = np.flatnonzero(todo)
     if idx.size:
@@ -442,12 +520,15 @@ def epsilon_quality_batch(
         return eps, vol
     sets = [W[b][wvalid[b]] for b in idx]
     cost = np.array([len(w) ** 2 for w in sets], float)
-    jobs = _resolve_jobs(n_jobs, cost.sum() * _QHULL_US_PER_K2 * 1e-6, len(sets))
+    full_hull = volume != "none"
+    est_s = cost.sum() * _QHULL_US_PER_K2 * 1e-6 * (1.0 if full_hull else _FACET_SEARCH_SHARE)
+    jobs = _resolve_jobs(n_jobs, est_s, len(sets))
     if jobs == 1:
-        res = _hull_chunk(sets)
+        res = _hull_chunk(sets, E, full_hull)
     else:
-        res = _parallel_hulls(sets, cost, jobs)
+        res = _parallel_hulls(sets, cost, jobs, E, full_hull)
     e, v = np.array(res, float).reshape(-1, 2).T
     eps[idx] = e
-    vol[idx] = v  # free wherever the hull was computed, also with compute_volume=False
+    if full_hull:
+        vol[idx] = v
     return eps, vol

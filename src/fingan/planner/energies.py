@@ -28,7 +28,7 @@ alignment of the contact normal with it.
   ``fingan.grasp.quality.epsilon_quality_batch`` imported at call time (unscaled cones at the
   active contacts: that function knows nothing of GraspIt's scaling; called as
   ``epsilon_quality_batch(points (B,C,3), normals (B,C,3) outward, mask=(B,C) bool, friction=,
-  torque_radius=, center=, cone_edges=, n_jobs=1, compute_volume=False) -> (eps (B,), vol)``).
+  torque_radius=, center=, cone_edges=, n_jobs=1, volume="none") -> (eps (B,), vol)``).
 - Collision (GraspIt rejects colliding states as illegal): points of the hand (its surface
   samples, or the virtual contacts) deeper than ``tolerance`` inside the object make the state
   illegal and add ``energy + depth_weight * depth_mm`` to the total, so an illegal state is
@@ -237,7 +237,7 @@ def _grasp_epsilon_batch(points: Tensor, outward_normals: Tensor, mask: Tensor, 
                            "(issue 3); use baseline.potential_quality.backend=planner until it exists") from exc
     kwargs = dict(mask=mask, friction=friction, torque_radius=torque_radius, center=center, cone_edges=cone_edges)
     try:  # the grasp module's batch returns (epsilon, volume); serial and epsilon-only is what pays here
-        eps = fn(points.detach().cpu(), outward_normals.detach().cpu(), n_jobs=1, compute_volume=False, **kwargs)
+        eps = fn(points.detach().cpu(), outward_normals.detach().cpu(), n_jobs=1, volume="none", **kwargs)
     except TypeError:
         eps = fn(points, outward_normals, **kwargs)
     if isinstance(eps, tuple):
