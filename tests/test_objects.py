@@ -162,14 +162,15 @@ def test_batch_shapes_and_dtypes(box):
 
 
 def test_distance_only_kernel_equals_query_bitwise(box, sphere):
-    """SDFGrid.distance (the distance-channel kernel) returns query()[0] exactly, inside and
-    outside the grid box, and falls back to query (with its gradient) for points needing grad."""
+    """SDFGrid.distance (the eager distance-channel kernel) returns query()[0] exactly, inside
+    and outside the grid box, and falls back to query (with its gradient) for points needing
+    grad.  (The native kernel's agreement is tested in test_native.py.)"""
     g = torch.Generator().manual_seed(4)
     for fixture in (box, sphere):
         grid = fixture[-1]
         p = (torch.rand(5000, 3, generator=g) - 0.5) * 0.4      # well beyond the grid on every side
-        assert torch.equal(grid.distance(p), grid.query(p)[0])
-        assert torch.equal(grid.distance(p.double()), grid.query(p.double())[0])
+        assert torch.equal(grid.distance(p, backend="eager"), grid.query(p)[0])
+        assert torch.equal(grid.distance(p.double(), backend="eager"), grid.query(p.double())[0])
         x = p[:64].clone().requires_grad_(True)
         grid.distance(x).sum().backward()
         y = p[:64].clone().requires_grad_(True)

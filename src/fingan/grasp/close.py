@@ -50,6 +50,7 @@ class _FingerGeometry:
     one: Tensor            # (F, 1) True, the validity mask of a single point
     prox_groups: tuple     # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
     dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding)
+    link_groups: tuple     # both links' groups, distal first: points (F,Gd+Gp,M,3), valid, is_distal (Gd+Gp,)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
 
@@ -143,6 +144,12 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
         t = lambda a: torch.as_tensor(a, dtype=dtype)  # noqa: E731
         return t(P), torch.as_tensor(V), t(C), t(R)
 
+    prox_groups, dist_groups = grouped(raw["prox"]), grouped(raw["dist"])
+    M = max(prox_groups[0].shape[2], dist_groups[0].shape[2])
+
+    def pad_m(x):  # pad the per-group sample axis (dim 2) to M (zeros / False are masked)
+        return torch.nn.functional.pad(x, (0, 0, 0, M - x.shape[2]) if x.dim() == 4 else (0, M - x.shape[2]))
+
     geo = _FingerGeometry(
         prox_link=torch.tensor(prox_link), dist_link=torch.tensor(dist_link),
         prox_q=torch.tensor([f.proximal_q for f in hand.fingers]),
@@ -153,7 +160,10 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
         dist_pts=dense["dist"][0], dist_valid=dense["dist"][1],
         prox_center=spheres["prox"][0], prox_radius=spheres["prox"][1],
         dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1], one=torch.ones(F, 1, dtype=torch.bool),
-        prox_groups=grouped(raw["prox"]), dist_groups=grouped(raw["dist"]),
+        prox_groups=prox_groups, dist_groups=dist_groups,
+        link_groups=(torch.cat([pad_m(dist_groups[0]), pad_m(prox_groups[0])], 1),
+                     torch.cat([pad_m(dist_groups[1]), pad_m(prox_groups[1])], 1),
+                     torch.arange(dist_groups[0].shape[1] + prox_groups[0].shape[1]) < dist_groups[0].shape[1]),
         sample_spacing=dense_gap,
     )
     cache[key] = geo
@@ -190,30 +200,32 @@ class _Sweep:
         d = self.field.distance(p, b[:, None].expand(p.shape[:-1]))
         return torch.where(valid, d, torch.full_like(d, float("inf"))).min(-1).values
 
-    def _all_dense(self, b, f, d_prox, d_dist, with_proximal):
-        """Dense samples of the rows' moving links, posed: points (S, P, 3), valid (S, P)."""
-        g = self.geo
-        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
-        D = A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
-        pts, valid = _apply(D, g.dist_pts[f]), g.dist_valid[f]
-        if with_proximal:
-            pts = torch.cat([pts, _apply(A, g.prox_pts[f])], 1)
-            valid = torch.cat([valid, g.prox_valid[f]], 1)
-        return pts, valid
-
-    def nearest_samples(self, b, f, d_prox, d_dist, *, with_proximal: bool, k: int) -> tuple[Tensor, Tensor]:
+    def nearest_samples(self, b, f, d_prox, d_dist, *, with_proximal: bool, k: int,
+                        n_groups: int = 3) -> tuple[Tensor, Tensor]:
         """Local coordinates (S, k, 3) and link flags (S, k) (True = distal) of each row's k dense
-        samples nearest the object at the given angles."""
+        samples nearest the object at the given angles, chosen among the samples of the
+        `n_groups` sample groups whose bounding spheres come nearest (a sample's distance is at
+        least its group's bound, so the nearest samples lie in those groups but for ties)."""
         g = self.geo
-        pts, valid = self._all_dense(b, f, d_prox, d_dist, with_proximal)
+        A, D = self._frames(b, f, d_prox, d_dist)
+        bounds = []
+        for frames, (_, _, gc, gr) in [(D, g.dist_groups), (A, g.prox_groups)][: 2 if with_proximal else 1]:
+            c = gc[f] @ frames[:, :3, :3].transpose(-1, -2) + frames[:, None, :3, 3]  # (S, G, 3)
+            bounds.append(self.field.distance(c, b[:, None].expand(c.shape[:-1])) - gr[f])
+        bound = torch.cat(bounds, 1)                       # (S, G'): distal groups, then proximal
+        n = min(n_groups, bound.shape[1])
+        gi = bound.topk(n, dim=1, largest=False).indices   # (S, n) into `link_groups`
+        gpts, gvalid, gdist = g.link_groups
+        S, M = b.shape[0], gpts.shape[2]
+        local = gpts[f[:, None], gi].reshape(S, n * M, 3)
+        valid = gvalid[f[:, None], gi].reshape(S, n * M)
+        is_dist = gdist[gi][..., None].expand(S, n, M).reshape(S, n * M)
+        pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
         d = self.field.distance(pts, b[:, None].expand(pts.shape[:-1]))
         d = torch.where(valid, d, torch.full_like(d, float("inf")))
-        idx = d.topk(min(k, d.shape[1]), dim=1, largest=False).indices
-        local = g.dist_pts[f]
-        is_dist = torch.ones(idx.shape[0], local.shape[1], dtype=torch.bool)
-        if with_proximal:
-            local = torch.cat([local, g.prox_pts[f]], 1)
-            is_dist = torch.cat([is_dist, torch.zeros(idx.shape[0], g.prox_pts.shape[1], dtype=torch.bool)], 1)
+        best = d.topk(min(k, d.shape[1]), dim=1, largest=False)
+        # fewer than k real samples in those groups: repeat the nearest instead of padding
+        idx = torch.where(torch.isinf(best.values), best.indices[:, :1], best.indices)
         return local.gather(1, idx[..., None].expand(-1, -1, 3)), is_dist.gather(1, idx)
 
     def clearance_subset(self, b, f, d_prox, d_dist, active: tuple[Tensor, Tensor]) -> Tensor:
@@ -345,7 +357,8 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         lo = delta[b, f, first[b, f] - 1]   # verified free (dense check, or sphere bound > stop)
         hi = delta[b, f, first[b, f]]       # verified touching
         # Bisect with the `active` samples nearest the object at `hi` only: a sample farther than
-        # the others can still be the first to touch, so the result is checked with all of them.
+        # the others can still be the first to touch, so the result is checked with all of them
+        # and, where it fails (~3% of rows), the bisection is redone with all of them.
         active = sweep.nearest_samples(b, f, *angles_of(b, f, hi), with_proximal=with_prox, k=active_k)
         for _ in range(bisect):
             mid = (lo + hi) / 2
@@ -353,7 +366,17 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
             lo = torch.where(free, mid, lo)
             hi = torch.where(free, hi, mid)
         ok = clear(b, f, lo, "dense") > stop
-        result[b, f] = torch.where(ok, lo, delta[b, f, first[b, f] - 1])
+        if not bool(ok.all()):
+            # a sample outside the active set touches first: bisect those rows with all samples
+            r = (~ok).nonzero(as_tuple=True)[0]
+            lo_r, hi_r = delta[b[r], f[r], first[b[r], f[r]] - 1], lo[r]
+            for _ in range(bisect):
+                mid = (lo_r + hi_r) / 2
+                free = clear(b[r], f[r], mid, "dense") > stop
+                lo_r = torch.where(free, mid, lo_r)
+                hi_r = torch.where(free, hi_r, mid)
+            lo[r] = lo_r
+        result[b, f] = lo
     return result
 
 

@@ -44,9 +44,10 @@ class _CellTable:
     owners: list        # owners[j]: earlier links that can overlap link j
     link_sdf: list      # SDFGrid of each link solid, link frame
     prone: Tensor       # (L, Cmax) bool: the cell came within h of an owner in some configuration
-    cell_group: Tensor  # (L, Cmax) long: the cell's group (cubes of 4 x 4 x 4 cells)
-    group_c: Tensor     # (L, G, 3) group bounding-sphere centres, link frame
+    group_c: Tensor     # (L, G, 3) bounding-sphere centres of cell groups (cubes of 4 x 4 x 4 cells), link frame
     group_r: Tensor     # (L, G) radii, reaching the cells' corners (-inf for padding)
+    group_cells: Tensor  # (L, G, M) long: the cells of each group (0 for padding)
+    group_valid: Tensor  # (L, G, M) bool: False for padding
 
 
 
@@ -136,18 +137,24 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
         _, inv = np.unique(np.floor(C[i, :n].numpy() / (4 * h)).astype(np.int64), axis=0, return_inverse=True)
         groups.append(inv.reshape(-1))
     G = max(int(g.max()) + 1 for g in groups)
-    cell_group = torch.zeros(L, cmax, dtype=torch.long)
     gc = torch.zeros(L, G, 3, dtype=hand.dtype)
     gr = torch.full((L, G), -float("inf"), dtype=hand.dtype)
     for i, g in enumerate(groups):
         n = len(g)
-        cell_group[i, :n] = torch.as_tensor(g)
         for k in range(int(g.max()) + 1):
             pts = C[i, :n][torch.as_tensor(g == k)]
             lo, hi = pts.min(0).values, pts.max(0).values
             gc[i, k] = (lo + hi) / 2
             gr[i, k] = (pts - gc[i, k]).norm(dim=-1).max() + 0.5 * 3**0.5 * h
-    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, cell_group, gc, gr)
+    members = [[np.flatnonzero(g == k) for k in range(int(g.max()) + 1)] for g in groups]
+    M = max(len(m) for ms in members for m in ms)
+    group_cells = torch.zeros(L, G, M, dtype=torch.long)
+    group_valid = torch.zeros(L, G, M, dtype=torch.bool)
+    for i, ms in enumerate(members):
+        for k, m in enumerate(ms):
+            group_cells[i, k, : len(m)], group_valid[i, k, : len(m)] = torch.as_tensor(m), True
+    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, gc, gr,
+                       group_cells, group_valid)
     cache[key] = table
     return table
 
@@ -173,10 +180,13 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     # groups of cells whose bounding sphere reaches into the object
     gw = tab.group_c[li] @ Rn.transpose(-1, -2) + tn[:, None]             # (S, G, 3)
     g_near = field.distance(gw, b[:, None].expand(gw.shape[:-1])) < tab.group_r[li]
-    cand = g_near.gather(1, tab.cell_group[li]) & (tab.link_frac[li] > 0)   # (S, Cmax)
-    r, k = cand.nonzero(as_tuple=True)
-    if not r.numel():
+    gs, gi = g_near.nonzero(as_tuple=True)
+    if not gs.numel():
         return out.to(hand.dtype)
+    # the cells of the near groups (every stored cell has link_frac > 0)
+    slots = tab.group_valid[li[gs], gi]                                    # (N, M)
+    r = gs[:, None].expand(slots.shape)[slots]
+    k = tab.group_cells[li[gs], gi][slots]
     bb, ll = b[r], li[r]
     p = (Rn[r] @ tab.centre[ll, k][..., None]).squeeze(-1) + tn[r]          # (Q, 3) cell centres
     d = field.distance(p, bb)

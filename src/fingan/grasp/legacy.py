@@ -94,6 +94,14 @@ def legacy_epsilon_batch(normals: torch.Tensor, mask: torch.Tensor | None = None
     out = torch.zeros(B, dtype=dt, device=dev)
     if C == 0:
         return out
+    # real contacts first, then drop the padding columns: the enumeration is O(C^3)
+    order = torch.sort((~valid).to(torch.int8), dim=1, stable=True).indices
+    normals = normals.gather(1, order[..., None].expand(-1, -1, 3))
+    valid = valid.gather(1, order)
+    C = int(valid.sum(1).max())
+    normals, valid = normals[:, :C], valid[:, :C]
+    if C == 0:
+        return out
     nrm = normals.norm(dim=-1, keepdim=True)
     if bool(((nrm[..., 0] < 1e-12) & valid).any()):
         raise ValueError("normals has a zero-length vector among the masked-in contacts")

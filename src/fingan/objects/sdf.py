@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from .native import native_distance
+
 log = logging.getLogger(__name__)
 
 # Bump when the build algorithm changes so stale cache files are not reused.
@@ -317,19 +319,26 @@ class SDFGrid:
 
     def distance(self, points: torch.Tensor, backend: str = "auto") -> torch.Tensor:
         """Signed distance only, (...) metres: `query(points)[0]`, cheaper where no gradient is
-        needed (the distance-channel kernel below `compile_threshold` points).  Differentiable
-        like `query` when points require grad."""
+        needed.  backend "auto": the native kernel (`native.py`) for CPU float points, else the
+        compiled kernel from `compile_threshold` points, else eager torch; "native", "eager"
+        (the distance-channel torch kernel) or "compiled" force one ("native" falls back to
+        eager where it cannot serve).  Differentiable like `query` when points require grad."""
+        if backend not in ("auto", "eager", "compiled", "native"):
+            raise ValueError(f"SDFGrid.distance: backend must be 'auto', 'native', 'eager' or 'compiled', "
+                             f"got {backend!r}")
         points = _as_points(points, "distance")
-        if (points.requires_grad and torch.is_grad_enabled()) or backend == "compiled" or (
-                backend == "auto" and points.numel() >= 3 * self.compile_threshold and _compiled_kernel() is not None):
-            return self.query(points, backend=backend)[0]
-        if backend not in ("auto", "eager"):
-            raise ValueError(f"SDFGrid.distance: backend must be 'auto', 'eager' or 'compiled', got {backend!r}")
+        if (points.requires_grad and torch.is_grad_enabled()) or backend == "compiled":
+            return self.query(points, backend="auto" if backend == "native" else backend)[0]
         flat = points.reshape(-1, 3).detach()
         packed, meta, strides = self._tensors(flat.dtype, flat.device)
         values = self._values(flat.dtype, flat.device, packed)
-        with torch.no_grad():
-            return _trilinear_distance(flat, values, meta, strides).reshape(points.shape[:-1])
+        out = native_distance(flat, values, meta, strides) if backend in ("auto", "native") else None
+        if out is None:
+            if backend == "auto" and flat.shape[0] >= self.compile_threshold and _compiled_kernel() is not None:
+                return self.query(points, backend="compiled")[0]
+            with torch.no_grad():
+                out = _trilinear_distance(flat, values, meta, strides)
+        return out.reshape(points.shape[:-1])
 
     def _values(self, dtype, device, packed) -> torch.Tensor:
         k = ("values", dtype, device)

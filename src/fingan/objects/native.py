@@ -1,0 +1,111 @@
+"""The native SDF distance kernel (`trilinear.c`): built on first use, loaded through ctypes.
+
+Eager torch spends most of a small query on per-operation overhead (about 20 operations: 0.25 ms
+for 100 points) and a large one on memory traffic between them; the C loop does the same
+arithmetic in one pass (~10 us per call, ~35-70 ns per point on this project's 2-core CPU).  It
+is compiled once per source version with the system C compiler (`$CC`, else `cc`) into
+`cache_dir()/native/` (written atomically, so concurrent first uses are safe) and used by
+`SDFGrid.distance` for CPU float32/float64 points that need no gradient.
+
+`FINGAN_NATIVE=0` turns it off; without a compiler, or when the build fails, a warning says so
+once and everything stays in eager torch.  Inside the grid box the result is bitwise the eager
+kernel's; outside it the added distance to the box may differ in the last bit (torch's norm sums
+differently), a few 1e-8 m in float32.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+
+import torch
+
+__all__ = ["native_available", "native_distance"]
+
+_SOURCE = Path(__file__).with_name("trilinear.c")
+_FLAGS = ["-O3", "-std=c99", "-fPIC", "-shared", "-pthread", "-ffp-contract=off"]
+#: points per thread below which splitting the work costs more than it saves
+MIN_POINTS_PER_THREAD = 8_192
+_STATE: dict = {"lib": None, "tried": False}
+_LOCK = threading.Lock()
+
+
+def _build(cc: str, out: Path) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem, suffix=".tmp")
+    os.close(fd)
+    try:
+        res = subprocess.run([cc, *_FLAGS, str(_SOURCE), "-o", tmp, "-lm"], capture_output=True, text=True,
+                             timeout=120)
+        if res.returncode != 0:
+            raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:500]}")
+        os.chmod(tmp, 0o755)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _load():
+    if os.environ.get("FINGAN_NATIVE", "1") == "0":
+        return None
+    with _LOCK:
+        if _STATE["tried"]:
+            return _STATE["lib"]
+        _STATE["tried"] = True
+        try:
+            from ..paths import cache_dir
+
+            cc = os.environ.get("CC") or "cc"
+            if shutil.which(cc) is None:
+                raise RuntimeError(f"no C compiler ({cc!r} not found; set CC)")
+            tag = hashlib.sha256(_SOURCE.read_bytes() + " ".join([cc, *_FLAGS, platform.machine()]).encode())
+            out = cache_dir() / "native" / f"trilinear-{tag.hexdigest()[:16]}.so"
+            if not out.exists():
+                _build(cc, out)
+            lib = ctypes.CDLL(str(out))  # CDLL releases the GIL during calls
+            for name, ct in (("fingan_trilinear_distance_f32", ctypes.c_float),
+                             ("fingan_trilinear_distance_f64", ctypes.c_double)):
+                fn = getattr(lib, name)
+                fn.restype = ctypes.c_int
+                fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
+                               ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int64]
+            _STATE["lib"] = lib
+        except Exception as exc:  # no compiler, read-only cache, foreign platform: stay in torch
+            warnings.warn(f"native SDF kernel unavailable ({exc}); using eager torch "
+                          "(set FINGAN_NATIVE=0 to silence)", stacklevel=3)
+        return _STATE["lib"]
+
+
+def native_available() -> bool:
+    """True when the native kernel is built and loaded (building it on first call)."""
+    return _load() is not None
+
+
+def native_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor,
+                    strides: torch.Tensor) -> torch.Tensor | None:
+    """Distances (P,) at points (P, 3), or None when the kernel cannot serve this call (not
+    built, not CPU, not float32/float64, or mixed dtypes).  Arguments as `_trilinear_distance`."""
+    if points.device.type != "cpu" or points.dtype not in (torch.float32, torch.float64):
+        return None
+    if values.dtype != points.dtype or meta.dtype != points.dtype or strides.dtype != torch.int64:
+        return None
+    lib = _load()
+    if lib is None:
+        return None
+    fn = lib.fingan_trilinear_distance_f32 if points.dtype == torch.float32 else lib.fingan_trilinear_distance_f64
+    pts = points.contiguous()
+    vals, m, st = values.contiguous(), meta.contiguous(), strides.contiguous()
+    out = torch.empty(pts.shape[0], dtype=pts.dtype)
+    if pts.shape[0]:
+        fn(pts.data_ptr(), pts.shape[0], vals.data_ptr(), m.data_ptr(), st.data_ptr(), out.data_ptr(),
+           torch.get_num_threads(), MIN_POINTS_PER_THREAD)
+    return out

@@ -1,0 +1,82 @@
+"""The native SDF distance kernel (objects/trilinear.c via objects/native.py) against eager torch."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import trimesh
+
+from fingan.objects import SDFSettings, build_sdf, native
+from fingan.objects.sdf import _trilinear_distance
+
+
+@pytest.fixture(scope="module")
+def grid():
+    mesh = trimesh.creation.capsule(height=0.08, radius=0.03)
+    return build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.003, margin=0.02), mesh=mesh)
+
+
+@pytest.fixture(scope="module")
+def available():
+    if not native.native_available():
+        pytest.skip("no C compiler here: the native kernel is not built (eager torch serves every query)")
+    return True
+
+
+def _eager(grid, p):
+    packed, meta, strides = grid._tensors(p.dtype, p.device)
+    return _trilinear_distance(p, grid._values(p.dtype, p.device, packed), meta, strides)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_native_equals_eager_inside_the_box_bitwise_and_outside_to_rounding(grid, available, dtype):
+    g = torch.Generator().manual_seed(0)
+    lo, hi = (torch.as_tensor(b, dtype=dtype) for b in grid.bounds)
+    p = lo + (hi - lo) * (torch.rand(40000, 3, generator=g, dtype=dtype) * 1.3 - 0.15)  # half outside the box
+    inside = ((p >= lo) & (p <= hi)).all(1)
+    assert 0.2 < inside.float().mean() < 0.8
+    d_native = grid.distance(p, backend="native")
+    d_eager = _eager(grid, p)
+    assert torch.equal(d_native[inside], d_eager[inside])
+    tol = 4 * torch.finfo(dtype).eps
+    assert torch.allclose(d_native[~inside], d_eager[~inside], rtol=tol, atol=0.0)
+    assert torch.equal(grid.distance(p), d_native)  # "auto" picks the native kernel
+
+
+def test_threads_shapes_and_odd_input(grid, available):
+    g = torch.Generator().manual_seed(1)
+    n = 4 * native.MIN_POINTS_PER_THREAD + 17  # split over threads when allowed
+    p = (torch.rand(n, 3, generator=g) - 0.5) * 0.08  # inside the grid box: bitwise like eager
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = grid.distance(p, backend="native")
+        torch.set_num_threads(2)
+        two = grid.distance(p, backend="native")
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(one, two)
+    # leading dims, a non-contiguous view, no points
+    view = p[:600].reshape(20, 30, 3).transpose(0, 1)
+    assert torch.equal(grid.distance(view, backend="native"), _eager(grid, view.reshape(-1, 3)).reshape(30, 20))
+    assert grid.distance(torch.zeros(0, 3), backend="native").shape == (0,)
+    # non-finite points never read outside the grid: NaN stays NaN, infinity is infinitely far
+    bad = torch.tensor([[float("nan"), 0.0, 0.0], [float("inf"), 0.0, 0.0], [0.0, -float("inf"), 0.0]])
+    out = grid.distance(bad, backend="native")
+    assert torch.isnan(out[0]) and torch.isinf(out[1:]).all() and (out[1:] > 0).all()
+
+
+def test_a_failed_build_warns_once_and_falls_back_to_eager(grid, monkeypatch, tmp_path):
+    monkeypatch.setattr(native, "_STATE", {"lib": None, "tried": False})
+    monkeypatch.setenv("FINGAN_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
+    p = torch.rand(100, 3) * 0.05
+    with pytest.warns(UserWarning, match="native SDF kernel unavailable"):
+        d = grid.distance(p)
+    assert torch.equal(d, _eager(grid, p))
+    packed, meta, strides = grid._tensors(p.dtype, p.device)
+    assert native.native_distance(p, grid._values(p.dtype, p.device, packed), meta, strides) is None
+    assert not list((tmp_path / "native").glob("*.so"))  # nothing half-written is left behind
+    monkeypatch.setattr(native, "_STATE", {"lib": None, "tried": False})
+    monkeypatch.setenv("FINGAN_NATIVE", "0")
+    assert not native.native_available()
