@@ -183,44 +183,58 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     gs, gi = g_near.nonzero(as_tuple=True)
     if not gs.numel():
         return out.to(hand.dtype)
-    # the cells of the near groups (every stored cell has link_frac > 0)
+    # the cells of the near groups (every stored cell has link_frac > 0); flat indices into the
+    # (L * Cmax) cell tables, since index_select on one dimension is several times cheaper than
+    # advanced indexing with two index tensors
     slots = tab.group_valid[li[gs], gi]                                    # (N, M)
     r = gs[:, None].expand(slots.shape)[slots]
-    k = tab.group_cells[li[gs], gi][slots]
-    bb, ll = b[r], li[r]
-    p = (Rn[r] @ tab.centre[ll, k][..., None]).squeeze(-1) + tn[r]          # (Q, 3) cell centres
-    d = field.distance(p, bb)
+    cell = li.index_select(0, r) * tab.centre.shape[1] + tab.group_cells[li[gs], gi][slots]
+    bb = b.index_select(0, r)
+    p = _rotate(Rn.index_select(0, r), tab.centre.view(-1, 3).index_select(0, cell)) + tn.index_select(0, r)
+    d = field.distance(p, bb)                                              # (Q,) at the cell centres
     half_diag = 0.5 * 3**0.5 * tab.h
-    full = d < -half_diag
-    if full.any():
-        f = full.nonzero().squeeze(-1)
-        owned = _owned_elsewhere(tab, T, bb[f], ll[f], p[f][:, None], tab.prone[ll[f], k[f]][:, None])[:, 0]
-        out.index_add_(0, bb[f], (tab.link_frac[ll[f], k[f]] * ~owned).double() * tab.h**3)
+    full = (d < -half_diag).nonzero().squeeze(-1)
+    if full.numel():
+        fc = cell.index_select(0, full)
+        owned = _owned_elsewhere(tab, T, bb[full], fc // tab.centre.shape[1], p[full][:, None],
+                                 tab.prone.view(-1).index_select(0, fc)[:, None])[:, 0]
+        out.index_add_(0, bb[full], (tab.link_frac.view(-1).index_select(0, fc) * ~owned).double() * tab.h**3)
     cross = (d.abs() <= half_diag).nonzero().squeeze(-1)
     if cross.numel():
         # Sub-cells that can hold link AND object: inside (or within a/2 of) the link, and, since
         # a signed distance is 1-Lipschitz, no farther outside the object than the cell centre's
         # distance minus the sub-cell's offset allows.  Only those are queried.
         a = tab.h / tab.s
-        rr, cb, cl, ck = r[cross], bb[cross], ll[cross], k[cross]
-        dl = tab.sub_dl[cl, ck]                                                   # (N, s^3)
+        n_sub = tab.sub_offset.shape[0]
+        cc = cell.index_select(0, cross)
+        dl = tab.sub_dl.view(-1, n_sub).index_select(0, cc)                      # (N, s^3)
         reach = tab.sub_offset.norm(dim=-1)                                       # (s^3,)
-        maybe = (dl < a / 2) & (d[cross][:, None] - reach[None] < a / 2)
-        n, j = maybe.nonzero(as_tuple=True)
-        if n.numel():
-            local = tab.centre[cl[n], ck[n]] + tab.sub_offset[j]                  # (M, 3) link frame
-            sp = (Rn[rr[n]] @ local[..., None]).squeeze(-1) + tn[rr[n]]
-            ds = field.distance(sp, cb[n])
-            share = (torch.minimum(-dl[n, j], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+        maybe = (dl < a / 2) & (d.index_select(0, cross)[:, None] - reach[None] < a / 2)
+        flat = maybe.view(-1).nonzero().squeeze(-1)
+        if flat.numel():
+            n = flat // n_sub
+            # sub-cell centre = cell centre + the rotated offset (one (3, 3) x (3, s^3) product per
+            # crossing cell instead of one matrix-vector product per sub-cell)
+            off_w = (Rn.index_select(0, r.index_select(0, cross)) @ tab.sub_offset.T).transpose(1, 2)
+            sp = p.index_select(0, cross.index_select(0, n)) + off_w.reshape(-1, 3).index_select(0, flat)
+            sb = bb.index_select(0, cross.index_select(0, n))
+            ds = field.distance(sp, sb)
+            dls = dl.view(-1).index_select(0, flat)
+            share = (torch.minimum(-dls, torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
             # the union rule only matters where a share is counted
-            hit = (share > 0) & tab.prone[cl[n], ck[n]]
-            if hit.any():
-                h_ = hit.nonzero().squeeze(-1)
-                owned = _owned_elsewhere(tab, T, cb[n][h_], cl[n][h_], sp[h_][:, None],
-                                         torch.ones(h_.numel(), 1, dtype=torch.bool))[:, 0]
-                share[h_] = share[h_] * ~owned
-            out.index_add_(0, cb[n], share.double() * a**3)
+            sc = cc.index_select(0, n)
+            hit = ((share > 0) & tab.prone.view(-1).index_select(0, sc)).nonzero().squeeze(-1)
+            if hit.numel():
+                owned = _owned_elsewhere(tab, T, sb[hit], sc[hit] // tab.centre.shape[1], sp[hit][:, None],
+                                         torch.ones(hit.numel(), 1, dtype=torch.bool))[:, 0]
+                share[hit] = share[hit] * ~owned
+            out.index_add_(0, sb, share.double() * a**3)
     return out.to(hand.dtype)
+
+
+def _rotate(R: Tensor, v: Tensor) -> Tensor:
+    """R (Q, 3, 3) applied to v (Q, 3): elementwise products beat Q tiny matrix products."""
+    return (R * v[:, None, :]).sum(-1)
 
 
 def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Tensor, check: Tensor) -> Tensor:
