@@ -332,6 +332,24 @@ def test_batch_dedupes_repeated_contacts_and_parallel_equals_serial():
     np.testing.assert_allclose(v2, v1, rtol=1e-7)
 
 
+def test_automatic_parallelism_starts_the_worker_before_relying_on_it(monkeypatch):
+    import os
+
+    from fingan.grasp import quality
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one CPU: hulls are always computed serially")
+    monkeypatch.setattr(quality, "_POOL", {"warmup": None})
+    assert quality._resolve_jobs(None, 0.01, 50) == 1          # too little work for a worker
+    assert quality._POOL["warmup"] is None
+    assert quality._resolve_jobs(None, 0.5, 50) == 1           # worth it, but no worker yet: start one
+    assert quality._POOL["warmup"] is not None
+    assert quality._POOL["warmup"].result(timeout=120) == []
+    assert quality._resolve_jobs(None, 0.5, 50) == 2           # the worker is up
+    assert quality._resolve_jobs(None, 0.5, 1) == 1            # one hull cannot be shared
+    assert quality._resolve_jobs(1, 9.0, 50) == 1 and quality._resolve_jobs(2, 0.0, 50) == 2
+
+
 def test_bad_input_is_reported_clearly():
     with pytest.raises(ValueError, match="torque_radius"):
         epsilon_quality(np.zeros((3, 3)), np.eye(3), torque_radius=0.0)

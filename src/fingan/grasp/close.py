@@ -171,16 +171,19 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
 
 
 def _rot4(axis: Tensor, angle: Tensor) -> Tensor:
-    """Homogeneous rotations (S, 4, 4) about unit axes (S, 3) by angles (S,) (Rodrigues)."""
-    K = torch.zeros(axis.shape[:-1] + (3, 3), dtype=axis.dtype, device=axis.device)
+    """Homogeneous rotations (S, 4, 4) about unit axes (S, 3) by angles (S,): Rodrigues'
+    R = c I + s [a]x + (1 - c) a a^T written out entry by entry (one stack, no matrix products)."""
     x, y, z = axis.unbind(-1)
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -z, y, -x
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = z, -y, x
-    s, c = torch.sin(angle)[..., None, None], torch.cos(angle)[..., None, None]
-    T = torch.zeros(angle.shape + (4, 4), dtype=angle.dtype, device=angle.device)
-    T[..., :3, :3] = torch.eye(3, dtype=angle.dtype, device=angle.device) + s * K + (1 - c) * (K @ K)
-    T[..., 3, 3] = 1.0
-    return T
+    s, c = torch.sin(angle), torch.cos(angle)
+    C = 1.0 - c
+    xs, ys, zs = x * s, y * s, z * s
+    xC, yC, zC = x * C, y * C, z * C
+    xyC, yzC, zxC = x * yC, y * zC, z * xC
+    o, i = torch.zeros_like(angle), torch.ones_like(angle)
+    return torch.stack([x * xC + c, xyC - zs, zxC + ys, o,
+                        xyC + zs, y * yC + c, yzC - xs, o,
+                        zxC - ys, yzC + xs, z * zC + c, o,
+                        o, o, o, i], -1).reshape(angle.shape + (4, 4))
 
 
 def _apply(T: Tensor, p: Tensor) -> Tensor:
@@ -230,17 +233,19 @@ class _Sweep:
 
     def clearance_subset(self, b, f, d_prox, d_dist, active: tuple[Tensor, Tensor]) -> Tensor:
         """(S,) min distance of the `active` samples (from `nearest_samples`) at the given angles."""
-        g = self.geo
         local, is_dist = active
-        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
-        D = A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
+        A, D = self._frames(b, f, d_prox, d_dist)
         pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
         return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
 
     def _frames(self, b, f, d_prox, d_dist):
+        """World frames (S, 4, 4) of the proximal and distal links of rows (grasp b, finger f)
+        with the proximal joint turned by d_prox and the distal by d_dist (rad)."""
         g = self.geo
-        A = self.T_prox[b, f] @ _rot4(g.axis_prox[f], d_prox)
-        return A, A @ self.T_pd[b, f] @ _rot4(g.axis_dist[f], d_dist)
+        rows = b * self.T_prox.shape[1] + f  # one flat index: index_select beats 2-D indexing
+        A = self.T_prox.flatten(0, 1).index_select(0, rows) @ _rot4(g.axis_prox.index_select(0, f), d_prox)
+        D = A @ self.T_pd.flatten(0, 1).index_select(0, rows) @ _rot4(g.axis_dist.index_select(0, f), d_dist)
+        return A, D
 
     def _grouped_min(self, b, f, frames, groups, stop: float) -> Tensor:
         """(S,) min distance of the dense samples, exact wherever it is <= `stop`: only groups

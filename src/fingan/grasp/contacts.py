@@ -113,11 +113,12 @@ def find_contacts(hand, obj_or_field, pose: Tensor, q: Tensor, *, tolerance: flo
     b, li, gi = near.nonzero(as_tuple=True)
     if b.numel():
         p = local[li, gi] @ R[b, li].transpose(-1, -2) + t[b, li][:, None]     # (S, M, 3)
-        dd, gg = field.query(p, b[:, None].expand(p.shape[:-1]))
+        dd = field.distance(p, b[:, None].expand(p.shape[:-1]))
         hit = valid[li, gi] & (dd <= tolerance)
         rows, cols = hit.nonzero(as_tuple=True)
         key = b[rows] * L + li[rows]                       # (grasp, link) of each touching sample
-        pts, dist, grad = p[rows, cols], dd[rows, cols], gg[rows, cols]
+        pts = p[rows, cols]
+        dist, grad = field.query(pts, b[rows])             # normals only where a sample touches
         for k in range(K):
             if not key.numel():
                 break

@@ -80,7 +80,12 @@ _QHULL_FALLBACK = "QJ"
 # Measured on this project's 2-core CPU: one 6-D qhull call costs about 2.5 us * K^2 for K
 # wrenches; used only to decide whether process parallelism pays.
 _QHULL_US_PER_K2 = 2.5
-_PARALLEL_MIN_SERIAL_S = 0.25
+# Worker processes pay from this much estimated serial hull work once a worker is running
+# (submitting to a warm one costs ~10 ms), and from the larger figure while none is, since
+# starting one costs ~2 s (a fresh interpreter importing numpy, scipy and torch).
+_PARALLEL_MIN_SERIAL_S = 0.1
+_PARALLEL_COLD_MIN_SERIAL_S = 2.0
+_POOL: dict = {"warmup": None}
 #: measured cost of `nearest_facet_epsilon` relative to the full hull on planner grasps
 _FACET_SEARCH_SHARE = 0.3
 #: a wrench counts as beyond a facet's plane only by more than this (wrench norms are ~1)
@@ -436,6 +441,8 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
         shares[j].append(int(i))
         loads[j] += cost[i]
     executor = get_reusable_executor(max_workers=jobs - 1)
+    if _POOL["warmup"] is None:
+        _POOL["warmup"] = executor.submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
     futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
                for c in shares[1:] if c]
     res: list = [None] * len(sets)
@@ -447,10 +454,26 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
     return res
 
 
+def _warm_worker() -> bool:
+    """True when the reusable hull worker is running; otherwise start it in the background (it
+    boots on the other core while this process goes on) and return False."""
+    from joblib.externals.loky import get_reusable_executor
+
+    w = _POOL["warmup"]
+    if w is None:
+        _POOL["warmup"] = get_reusable_executor(max_workers=1).submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
+        return False
+    return w.done() and w.exception() is None
+
+
 def _resolve_jobs(n_jobs: int | None, est_serial_s: float, n_hulls: int) -> int:
     cpus = os.cpu_count() or 1
     if n_jobs is None:  # auto: processes only when the hull work dwarfs their start-up
-        return min(cpus, n_hulls) if (cpus > 1 and est_serial_s >= _PARALLEL_MIN_SERIAL_S) else 1
+        if cpus < 2 or n_hulls < 2 or est_serial_s < _PARALLEL_MIN_SERIAL_S:
+            return 1
+        if est_serial_s < _PARALLEL_COLD_MIN_SERIAL_S and not _warm_worker():
+            return 1  # this batch serially; the next ones find the worker up
+        return min(cpus, n_hulls)
     if n_jobs < 0:
         return max(1, min(cpus + 1 + n_jobs, n_hulls))
     return max(1, min(int(n_jobs), n_hulls))
