@@ -299,15 +299,15 @@ class _Sweep:
 
 def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tensor, *, moving: str,
                  coupling: float, dist_room: Tensor, stop: float, steps: int, bisect: int,
-                 window: int = 2, active_k: int = 24) -> Tensor:
+                 window: int = 1, active_k: int = 24) -> Tensor:
     """Sweep one joint per finger from 0 to `span` (B, F); returns the swept angle (B, F).
 
     moving = "proximal": the proximal angle sweeps (distal follows by `coupling`, capped at
     `dist_room`), both links count; "distal": the distal angle sweeps, only the distal link counts.
     Coarse-to-fine: a lower bound from the links' bounding spheres at every candidate angle finds
-    where a contact may start; the dense samples (by groups) check a window of candidates from
-    there (moving on while none touches); bisection refines between the last free and the first
-    touching candidate.
+    where a contact may start; the dense samples (by groups) check the candidates it cannot rule
+    out, `window` at a time, in order, until one touches; bisection refines between the last free
+    and the first touching candidate.
     """
     B, F = span.shape
     K1 = steps + 1
@@ -324,7 +324,7 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         dp, dd = angles_of(b, f, dlt)
         return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level, stop=stop)
 
-    # Only the FIRST touching candidate matters, so candidates are examined in windows from the
+    # Only the FIRST touching candidate matters, so candidates are examined in order from the
     # first one the cheap sphere bound cannot rule out.
     bb, ff = torch.meshgrid(torch.arange(B), torch.arange(F), indexing="ij")
     bb = bb[..., None].expand(B, F, K1).reshape(-1)
@@ -335,21 +335,22 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
     cursor = torch.where(maybe.any(-1), maybe.float().argmax(-1), torch.full_like(first, K1))
     pending = cursor < K1
     while pending.any():
+        # the next `window` candidates the sphere bound cannot rule out (one at a time measured
+        # fastest: a dense check costs more than a round of these small tensor operations)
         b, f = pending.nonzero(as_tuple=True)
-        ks = cursor[b, f][:, None] + torch.arange(window)[None]              # (S, W)
-        ok = (ks < K1) & maybe[b[:, None], f[:, None], ks.clamp(max=K1 - 1)]
-        sb, sf, sk = b[:, None].expand_as(ks)[ok], f[:, None].expand_as(ks)[ok], ks[ok]
-        hit_rows = torch.zeros(sb.shape[0], dtype=torch.bool)
-        if sb.numel():
-            hit_rows = clear(sb, sf, delta[sb, sf, sk], "dense") <= stop
-            maybe[sb[~hit_rows], sf[~hit_rows], sk[~hit_rows]] = False
-        hit = torch.zeros_like(ok)
-        hit[ok] = hit_rows
+        open_ = maybe[b, f] & (ar[None] >= cursor[b, f][:, None])           # (S, K+1)
+        sel = open_ & (open_.cumsum(1) <= window)
+        r, sk = sel.nonzero(as_tuple=True)
+        sb, sf = b[r], f[r]
+        hit_rows = clear(sb, sf, delta[sb, sf, sk], "dense") <= stop
+        maybe[sb[~hit_rows], sf[~hit_rows], sk[~hit_rows]] = False
+        hit = torch.zeros_like(sel)
+        hit[r[hit_rows], sk[hit_rows]] = True
         found = hit.any(-1)
-        kfirst = ks.gather(1, hit.float().argmax(-1, keepdim=True)).squeeze(1)
-        first[b[found], f[found]] = kfirst[found]
-        # None touched in the window: continue from the next candidate after it.
-        later = maybe[b, f] & (ar[None] >= (cursor[b, f] + window)[:, None])
+        first[b[found], f[found]] = hit.float().argmax(-1)[found]       # earlier ones are all free
+        # none touched: continue after the last candidate examined
+        last = torch.where(sel, ar[None], torch.full_like(sel, -1, dtype=torch.long)).max(-1).values
+        later = maybe[b, f] & (ar[None] > last[:, None])
         nxt = torch.where(later.any(-1), later.float().argmax(-1), torch.full_like(b, K1))
         cursor[b, f] = torch.where(found, torch.full_like(b, K1), nxt)
         pending = cursor < K1
