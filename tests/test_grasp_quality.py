@@ -311,6 +311,17 @@ def test_nearest_facet_search_equals_the_whole_hull():
         n_fc += whole > 0
         n_zero += whole == 0
     assert n_fc >= 40 and n_zero >= 40, (n_fc, n_zero)
+    # scipy's public incremental ConvexHull (used where its private _Qhull is missing) agrees
+    import scipy.spatial._qhull as qh
+
+    sets = [contact_wrenches(*random_contacts(rng, 8)[:2], friction=0.5, torque_radius=0.1).reshape(-1, 6)
+            for _ in range(10)]
+    fast = [nearest_facet_epsilon(W, 8) for W in sets]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delattr(qh, "_Qhull")
+        public = [nearest_facet_epsilon(W, 8) for W in sets]
+    np.testing.assert_allclose(public, fast, atol=1e-12)
+    assert np.allclose(fast, [hull_quality(W)[0] for W in sets], atol=1e-9) and max(fast) > 0
     # a starting subset (edges 0 and 4 of every cone) that is flat falls back to the whole hull
     for _ in range(5):
         W = rng.normal(size=(32, 6))

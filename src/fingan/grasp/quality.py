@@ -218,6 +218,41 @@ def hull_quality(wrenches: Any, *, check_rank: bool = True) -> tuple[float, floa
     return (eps if eps > EPSILON_TOL else 0.0), float(hull.volume)
 
 
+class _GrowingHull:
+    """An incremental qhull ("Q0") that yields only facet equations.  scipy's public
+    `ConvexHull(incremental=True)` also recomputes the volume, area and vertex arrays after every
+    `add_points` (~20% of the facet search); its underlying `_Qhull` object does not, and is used
+    where this scipy has it, the public class otherwise."""
+
+    def __init__(self, points: np.ndarray):
+        try:
+            from scipy.spatial._qhull import _Qhull
+        except ImportError:
+            _Qhull = None
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        if _Qhull is not None:
+            try:
+                self._raw = _Qhull(b"i", pts, _QHULL_OPTIONS.encode(), required_options=b"Qt", incremental=True)
+                self._hull = None
+                return
+            except TypeError:  # another scipy's signature
+                pass
+        from scipy.spatial import ConvexHull
+
+        self._raw, self._hull = None, ConvexHull(pts, qhull_options=_QHULL_OPTIONS, incremental=True)
+
+    def equations(self) -> np.ndarray:
+        """(F, 7) facet planes: unit outward normal (6) and offset, normal . x + offset <= 0 inside."""
+        return self._hull.equations if self._raw is None else self._raw.get_simplex_facet_array()[2]
+
+    def add(self, points: np.ndarray) -> None:
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        (self._hull.add_points if self._raw is None else self._raw.add_points)(pts)
+
+    def close(self) -> None:
+        (self._hull if self._raw is None else self._raw).close()
+
+
 def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *, per_round: int = 4) -> float:
     """Epsilon of conv(wrenches) without building the whole hull (exact; module docstring).
 
@@ -227,7 +262,7 @@ def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *
     the wrench farthest beyond the facet's plane.  Equals ``hull_quality(wrenches)[0]`` up to
     rounding; a degenerate set or any qhull failure gives what :func:`hull_quality` gives.
     """
-    from scipy.spatial import ConvexHull, QhullError
+    from scipy.spatial import QhullError
 
     w = np.asarray(wrenches, dtype=np.float64).reshape(-1, 6)
     K = w.shape[0]
@@ -241,12 +276,12 @@ def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *
     if in_s.sum() < 7:
         return hull_quality(w, check_rank=False)[0]
     try:
-        hull = ConvexHull(w[in_s], qhull_options=_QHULL_OPTIONS, incremental=True)
+        hull = _GrowingHull(w[in_s])
     except (QhullError, ValueError):  # the starting subset is flat: use every wrench
         return hull_quality(w, check_rank=False)[0]
     try:
         for _ in range(K):
-            eq = hull.equations  # unit normal . x + offset <= 0 inside; origin distance = -offset
+            eq = hull.equations()  # unit normal . x + offset <= 0 inside; origin distance = -offset
             dist = -eq[:, -1]
             r = min(per_round, len(dist))
             near = np.argpartition(dist, r - 1)[:r] if len(dist) > r else np.arange(len(dist))
@@ -260,7 +295,7 @@ def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *
                 e = float(dist[near[0]])
                 return e if e > EPSILON_TOL else 0.0
             in_s[new] = True
-            hull.add_points(w[new])
+            hull.add(w[new])
     except (QhullError, ValueError):  # a precision failure while growing: the whole hull decides
         return hull_quality(w, check_rank=False)[0]
     finally:
