@@ -4,10 +4,12 @@
 
 Stages (`fingan.model.sampling.sample_grasps`): encode (preprocess + E(I)), classify, generate,
 refine (the refinement layer: fingers closed to 5 mm), score (`evaluate_grasps`: the real closing
-primitive, contacts, Ferrari-Canny epsilon + volume, legacy metric, interpenetration). An untrained
-small-encoder model on a 256 px rendered view of a box primitive; the sampled grasps' scores
-depend on training, the costs per stage hardly do (scoring grows with the contacts found).
-Timings on the shared 2-core machine are inflated by contention.
+primitive, contacts, Ferrari-Canny epsilon (the hull volume is off by default), legacy metric,
+interpenetration). An untrained small-encoder model on a 256 px rendered view of a box primitive;
+`--checkpoint` takes a trained model instead, whose grasps touch with more contacts and overlap
+the object more, which costs more to score. The timed runs follow one untimed warm-up call (and the
+start of the hull worker it triggers). Timings on the shared 2-core machine are inflated by
+contention.
 """
 
 from __future__ import annotations
@@ -58,6 +60,10 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
         model.set_class_joints(q_c)
         refine = dict(cfg.refine)
     sample_grasps(model, hand, obj, views, n, 0, grasp_cfg=cfg.grasp, refine_cfg=refine)  # warm-up (caches)
+    from fingan.grasp.quality import _POOL
+
+    if _POOL["warmup"] is not None:  # a hull worker started by the warm-up: let it finish booting
+        _POOL["warmup"].result()
     runs = []
     for i in range(repeats):
         rec, _, tm = sample_grasps(model, hand, obj, views, n, 1 + i, grasp_cfg=cfg.grasp, refine_cfg=refine)

@@ -5,7 +5,7 @@
 # every candidate closed and scored; ranked by epsilon per (object, view); summary = per object the
 # means of its 10 best grasps across views. Writes to the run folder:
 #   grasps.parquet  one row per evaluated grasp: method, variant, dataset, split, object, view, rank
-#                   (0 = best in its view), epsilon, volume, legacy_epsilon, interpenetration_cm3,
+#                   (0 = best in its view), epsilon, volume (NaN unless grasp.volume_for), legacy_epsilon, interpenetration_cm3,
 #                   n_contacts, class, pose_t, pose_r, q (closed), time_s, friction
 #   summary.csv     per object: top-k means of epsilon, legacy_epsilon, interpenetration_cm3,
 #                   n_contacts, time_s (mean per view), force_closure_rate

@@ -274,3 +274,9 @@ def test_evaluate_record(hand, slim):
     # a far hand touches nothing: no contacts, epsilon 0, no interpenetration
     far = evaluate_grasps(hand, box, _facing(torch.tensor([0.0, 0.0, 1.0]), 0.4)[None], torch.zeros(1, 7))
     assert far.n_contacts[0] == 0 and far.epsilon[0] == 0 and far.interpenetration_cm3[0] == 0
+    # the hull volume only on request, with the same epsilons; a bad setting is named
+    assert torch.isnan(rec.volume).all()
+    vol = evaluate_grasps(hand, box, pose, torch.zeros(B, 7), {"friction": 0.5, "volume_for": "all"})
+    assert torch.allclose(vol.epsilon, rec.epsilon, atol=1e-6) and (vol.volume > 0).all()
+    with pytest.raises(ValueError, match="grasp.volume_for"):
+        evaluate_grasps(hand, box, pose, torch.zeros(B, 7), {"volume_for": "hull"})

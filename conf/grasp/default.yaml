@@ -6,7 +6,8 @@ contact_tolerance: 0.002   # m: a hand sample within this of the surface (or ins
 cluster_radius: 0.01       # m: touching samples of one link within this of a seed form one contact
 max_contacts_per_link: 2
 quality_n_jobs: null       # processes for the qhull epsilon (null = automatic)
-volume_for: none  # wrench-hull volume for: none (NaN; epsilon alone skips most of each hull) | force_closure | all (as GraspIt)
+volume_for: none           # wrench-hull volume (GraspIt QualVolume) for: none (NaN: epsilon alone needs only part
+                           # of each hull, ~3x cheaper) | force_closure | all (every grasp, as GraspIt)
 close:
   stop_distance: 0.0       # m from the surface at which a closing finger stops
   distal_coupling: 0.344   # distal/proximal speed while the proximal joint turns (the real hand's)

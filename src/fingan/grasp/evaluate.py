@@ -19,7 +19,7 @@ from .close import close_fingers
 from .contacts import Contacts, find_contacts
 from .interpenetration import interpenetration_volume
 from .legacy import legacy_epsilon_batch
-from .quality import epsilon_quality_batch
+from .quality import VOLUME_MODES, epsilon_quality_batch
 
 Tensor = torch.Tensor
 
@@ -97,6 +97,8 @@ def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = No
     the distance field (default: the object's SDF grid).
     """
     s = _settings(cfg)
+    if s["volume_for"] not in VOLUME_MODES:
+        raise ValueError(f"grasp.volume_for must be one of {VOLUME_MODES}; got {s['volume_for']!r}")
     field = field if field is not None else obj.sdf
     pose = hand.pose_matrix(pose).to(hand.dtype)
     q = q.to(hand.dtype)
