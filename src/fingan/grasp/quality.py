@@ -258,8 +258,8 @@ def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *
 
     wrenches (K, 6) float, contact-major (K = C * cone_edges: the edges of one cone are
     consecutive), as :func:`contact_wrenches` gives them reshaped.  Starts from two opposite edges
-    of every cone (every other edge for 3 contacts); each round adds, for the ``per_round`` nearest facets of the current hull,
-    the wrench farthest beyond the facet's plane.  Equals ``hull_quality(wrenches)[0]`` up to
+    of every cone (every other edge for 3 contacts); each round adds, for the ``per_round``
+    nearest facets of the current hull, the wrench farthest beyond the facet's plane.  Equals ``hull_quality(wrenches)[0]`` up to
     rounding; a degenerate set or any qhull failure gives what :func:`hull_quality` gives.
     """
     from scipy.spatial import QhullError
@@ -476,8 +476,7 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
         shares[j].append(int(i))
         loads[j] += cost[i]
     executor = get_reusable_executor(max_workers=jobs - 1)
-    if _POOL["warmup"] is None:
-        _POOL["warmup"] = executor.submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
+    _start_worker(executor)
     futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
                for c in shares[1:] if c]
     res: list = [None] * len(sets)
@@ -489,15 +488,21 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
     return res
 
 
+def _start_worker(executor) -> None:
+    """Have the executor's worker import this module (an empty chunk) unless that was done."""
+    if _POOL["warmup"] is None:
+        _POOL["warmup"] = executor.submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
+
+
 def _warm_worker() -> bool:
     """True when the reusable hull worker is running; otherwise start it in the background (it
     boots on the other core while this process goes on) and return False."""
     from joblib.externals.loky import get_reusable_executor
 
-    w = _POOL["warmup"]
-    if w is None:
-        _POOL["warmup"] = get_reusable_executor(max_workers=1).submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
+    if _POOL["warmup"] is None:
+        _start_worker(get_reusable_executor(max_workers=1))
         return False
+    w = _POOL["warmup"]
     return w.done() and w.exception() is None
 
 
@@ -540,7 +545,7 @@ def epsilon_quality_batch(
       "all" (as GraspIt: every grasp; 0 for fewer than 3 contacts or a degenerate hull);
       "force_closure" (every grasp not certified non-force-closure by a cheap separation test,
       so every force-closure one; NaN for the rest);
-      "none" (all NaN; epsilon comes from :func:`nearest_facet_epsilon`, about 2.5x faster).
+      "none" (all NaN; epsilon comes from :func:`nearest_facet_epsilon`, 3-4x faster).
     dedupe_tol: contacts closer than this in position (m) and unit normal are merged.
 
     Pipeline: wrenches for the whole batch in numpy; grasps with < 3 distinct contacts or an
