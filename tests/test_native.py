@@ -80,3 +80,44 @@ def test_a_failed_build_warns_once_and_falls_back_to_eager(grid, monkeypatch, tm
     monkeypatch.setattr(native, "_STATE", {"lib": None, "tried": False})
     monkeypatch.setenv("FINGAN_NATIVE", "0")
     assert not native.native_available()
+
+
+def test_fused_sweep_kernels_equal_their_torch_versions(available):
+    """The closing sweep's grouped and posed minima (native) against `_Sweep`'s torch code."""
+    from fingan.geometry import invert_pose, random_rotations
+    from fingan.grasp.close import _Sweep, finger_geometry
+    from fingan.grasp.fields import as_field
+    from fingan.hand import load_hand
+    from fingan.objects import build_object
+
+    hand = load_hand("bh280")
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    obj = build_object(mesh.vertices, mesh.faces, name="ball")
+    g = torch.Generator().manual_seed(5)
+    n = 48
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (0.04 + 0.0795 + 0.03 * torch.rand(n, generator=g)[:, None])
+    q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
+    geo = finger_geometry(hand)
+    T = hand.link_transforms(pose, q)
+    sweep = _Sweep(geo, as_field(obj), T[:, geo.prox_link], invert_pose(T[:, geo.prox_link]) @ T[:, geo.dist_link])
+    b = torch.arange(n).repeat_interleave(3 * 6)
+    f = torch.arange(3).repeat_interleave(6).repeat(n)
+    dp = torch.linspace(0.0, 1.2, 6).repeat(3 * n)
+    A, D = sweep._frames(b, f, dp, 0.344 * dp)
+    for frames, groups in ((A, geo.prox_groups), (D, geo.dist_groups)):
+        for stop in (0.0, 0.003):
+            fast = sweep._grouped_min(b, f, frames, groups, stop)
+            ref = sweep._grouped_min_torch(b, f, frames, groups, stop)
+            near = ref <= stop
+            assert 0.05 < near.float().mean() < 0.95
+            assert torch.allclose(fast, ref, atol=2e-7, rtol=0), (fast - ref).abs().max()
+    active = sweep.nearest_samples(b, f, dp, 0.344 * dp, with_proximal=True, k=24)
+    fast = sweep.clearance_subset(b, f, dp, 0.344 * dp, active)
+    local, is_dist = active
+    pts = torch.where(is_dist[..., None], local @ D[:, :3, :3].transpose(-1, -2) + D[:, None, :3, 3],
+                      local @ A[:, :3, :3].transpose(-1, -2) + A[:, None, :3, 3])
+    ref = obj.sdf.distance(pts, backend="eager").min(-1).values
+    assert torch.allclose(fast, ref, atol=2e-7, rtol=0)

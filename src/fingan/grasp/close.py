@@ -24,7 +24,8 @@ import torch
 import trimesh
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle
-from .fields import DistanceField, as_field, hand_cache
+from ..objects.native import native_grouped_min, native_posed_min
+from .fields import DistanceField, as_field, grid_rows, hand_cache
 
 Tensor = torch.Tensor
 
@@ -235,6 +236,20 @@ class _Sweep:
         """(S,) min distance of the `active` samples (from `nearest_samples`) at the given angles."""
         local, is_dist = active
         A, D = self._frames(b, f, d_prox, d_dist)
+        parts = grid_rows(self.field, b) if local.dtype == torch.float32 else None
+        if parts is not None:
+            out = torch.empty(b.shape[0], dtype=local.dtype)
+            for grid, rows in parts:
+                sel = (D, A, local, is_dist) if rows is None else (D[rows], A[rows], local[rows], is_dist[rows])
+                res = native_posed_min(grid, *sel)
+                if res is None:
+                    break
+                if rows is None:
+                    out = res
+                else:
+                    out[rows] = res
+            else:
+                return out
         pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
         return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
 
@@ -250,7 +265,28 @@ class _Sweep:
     def _grouped_min(self, b, f, frames, groups, stop: float) -> Tensor:
         """(S,) min distance of the dense samples, exact wherever it is <= `stop`: only groups
         whose bounding sphere comes within `stop` are queried; the others contribute their
-        lower bound (which is > stop)."""
+        lower bound (which is > stop).  The native kernel where the field is SDF grids, else
+        `_grouped_min_torch`."""
+        parts = grid_rows(self.field, b) if frames.dtype == torch.float32 else None
+        if parts is not None:
+            gpts, gvalid, gc, gr = groups
+            counts = gvalid.sum(-1)
+            out = torch.empty(b.shape[0], dtype=frames.dtype)
+            for grid, rows in parts:
+                sel = (frames, f) if rows is None else (frames[rows], f[rows])
+                res = native_grouped_min(grid, sel[0], sel[1], gc, gr, gpts, counts, stop)
+                if res is None:
+                    break
+                if rows is None:
+                    out = res
+                else:
+                    out[rows] = res
+            else:
+                return out
+        return self._grouped_min_torch(b, f, frames, groups, stop)
+
+    def _grouped_min_torch(self, b, f, frames, groups, stop: float) -> Tensor:
+        """`_grouped_min` in torch, for any field."""
         gpts, gvalid, gc, gr = groups
         R, t = frames[:, :3, :3], frames[:, :3, 3]
         S, G = b.shape[0], gc.shape[1]

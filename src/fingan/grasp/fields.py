@@ -90,6 +90,17 @@ class _QueryOnlyField:
         return self.field.query(points, batch_index)[0]
 
 
+def grid_rows(field, batch_index: Tensor) -> list | None:
+    """[(SDFGrid, rows)] covering `batch_index` (S,) long: which rows each grid serves (rows None =
+    all of them), or None when the field is not backed by SDF grids (e.g. an analytic field)."""
+    if isinstance(field, SingleObjectField):
+        return [(field.sdf, None)] if hasattr(field.sdf, "packed") else None
+    if isinstance(field, MultiObjectField):
+        obj = field.object_index.to(batch_index.device)[batch_index]
+        return [(field.grids[o], (obj == o).nonzero().squeeze(-1)) for o in torch.unique(obj).tolist()]
+    return None
+
+
 def hand_cache(hand) -> dict:
     """Per-hand store for the analysis' precomputed sample tables.  Kept on the hand object, so a
     table lives exactly as long as its hand (a module-level dict keyed by id(hand) could hand a

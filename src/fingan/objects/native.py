@@ -28,12 +28,14 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["native_available", "native_distance"]
+__all__ = ["native_available", "native_distance", "native_grouped_min", "native_posed_min"]
 
 _SOURCE = Path(__file__).with_name("trilinear.c")
 _FLAGS = ["-O3", "-std=c99", "-fPIC", "-shared", "-pthread", "-ffp-contract=off"]
-#: points per thread below which splitting the work costs more than it saves
+#: points (rows for the grouped minimum) per thread below which splitting the work costs more
+#: than it saves
 MIN_POINTS_PER_THREAD = 8_192
+MIN_ROWS_PER_THREAD = 256
 _STATE: dict = {"lib": None, "tried": False}
 _LOCK = threading.Lock()
 
@@ -72,12 +74,18 @@ def _load():
             if not out.exists():
                 _build(cc, out)
             lib = ctypes.CDLL(str(out))  # CDLL releases the GIL during calls
-            for name, ct in (("fingan_trilinear_distance_f32", ctypes.c_float),
-                             ("fingan_trilinear_distance_f64", ctypes.c_double)):
+            ptr, i64 = ctypes.c_void_p, ctypes.c_int64
+            for name in ("fingan_trilinear_distance_f32", "fingan_trilinear_distance_f64"):
                 fn = getattr(lib, name)
                 fn.restype = ctypes.c_int
-                fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
-                               ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int64]
+                fn.argtypes = [ptr, i64, ptr, ptr, ptr, ptr, ctypes.c_int, i64]
+            fn = lib.fingan_grouped_min_f32
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ptr, ptr, i64, ptr, ptr, ptr, ptr, i64, i64, ptr, ptr, ptr, ctypes.c_float, ptr,
+                           ctypes.c_int, i64]
+            fn = lib.fingan_posed_min_f32
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ptr, ptr, ptr, ptr, i64, i64, ptr, ptr, ptr, ptr, ctypes.c_int, i64]
             _STATE["lib"] = lib
         except Exception as exc:  # no compiler, read-only cache, foreign platform: stay in torch
             warnings.warn(f"native SDF kernel unavailable ({exc}); using eager torch "
@@ -108,4 +116,57 @@ def native_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tens
     if pts.shape[0]:
         fn(pts.data_ptr(), pts.shape[0], vals.data_ptr(), m.data_ptr(), st.data_ptr(), out.data_ptr(),
            torch.get_num_threads(), MIN_POINTS_PER_THREAD)
+    return out
+
+
+def native_grouped_min(grid, frames: torch.Tensor, finger: torch.Tensor, centres: torch.Tensor,
+                       radii: torch.Tensor, points: torch.Tensor, counts: torch.Tensor,
+                       stop: float) -> torch.Tensor | None:
+    """The fused `_Sweep._grouped_min` (see trilinear.c) for rows on one SDFGrid `grid`, or None
+    when the kernel cannot serve (not built, not CPU float32).
+
+    frames (S, 4, 4) world <- link; finger (S,) long; centres (F, G, 3), radii (F, G) (-inf =
+    padding), points (F, G, M, 3) and counts (F, G) (the first counts[f, g] points are real) of
+    each finger's sample groups.  Returns (S,) float32: the minimum sample distance, exact wherever
+    it is <= stop, else a lower bound above stop."""
+    tensors = (frames, centres, radii, points)
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+        return None
+    lib = _load()
+    if lib is None:
+        return None
+    packed, meta, strides = grid._tensors(torch.float32, frames.device)
+    values = grid._values(torch.float32, frames.device, packed)
+    fr, fi = frames.contiguous(), finger.to(torch.int64).contiguous()
+    c, r, p, n = centres.contiguous(), radii.contiguous(), points.contiguous(), counts.to(torch.int64).contiguous()
+    S = fr.shape[0]
+    out = torch.empty(S, dtype=torch.float32)
+    if S:
+        lib.fingan_grouped_min_f32(fr.data_ptr(), fi.data_ptr(), S, c.data_ptr(), r.data_ptr(), p.data_ptr(),
+                                   n.data_ptr(), c.shape[1], p.shape[2], values.data_ptr(), meta.data_ptr(),
+                                   strides.contiguous().data_ptr(), float(stop), out.data_ptr(),
+                                   torch.get_num_threads(), MIN_ROWS_PER_THREAD)
+    return out
+
+
+def native_posed_min(grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: torch.Tensor,
+                     use_a: torch.Tensor) -> torch.Tensor | None:
+    """(S,) float32 minimum distance on one SDFGrid of k points per row, given in link
+    coordinates (S, k, 3) and posed by frame_a (S, 4, 4) where use_a (S, k) bool, else by
+    frame_b; None when the kernel cannot serve (not built, not CPU float32)."""
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in (frame_a, frame_b, local)):
+        return None
+    lib = _load()
+    if lib is None:
+        return None
+    packed, meta, strides = grid._tensors(torch.float32, local.device)
+    values = grid._values(torch.float32, local.device, packed)
+    fa, fb, lc = frame_a.contiguous(), frame_b.contiguous(), local.contiguous()
+    ua = use_a.to(torch.uint8).contiguous()
+    S, k = lc.shape[0], lc.shape[1]
+    out = torch.empty(S, dtype=torch.float32)
+    if S:
+        lib.fingan_posed_min_f32(fa.data_ptr(), fb.data_ptr(), lc.data_ptr(), ua.data_ptr(), S, k, values.data_ptr(),
+                                 meta.data_ptr(), strides.contiguous().data_ptr(), out.data_ptr(),
+                                 torch.get_num_threads(), MIN_ROWS_PER_THREAD)
     return out
