@@ -121,3 +121,29 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
                       local @ A[:, :3, :3].transpose(-1, -2) + A[:, None, :3, 3])
     ref = obj.sdf.distance(pts, backend="eager").min(-1).values
     assert torch.allclose(fast, ref, atol=2e-7, rtol=0)
+
+
+def test_native_sweep_splits_rows_by_object(available):
+    """A batch over two objects (MultiObjectField) closes exactly as each object's grasps alone."""
+    from fingan.geometry import random_rotations
+    from fingan.grasp import MultiObjectField, close_fingers
+    from fingan.hand import load_hand
+    from fingan.objects import build_object
+
+    hand = load_hand("bh280")
+    objs = [build_object(m.vertices, m.faces, name=n) for n, m in
+            (("ball", trimesh.creation.icosphere(subdivisions=3, radius=0.04)),
+             ("brick", trimesh.creation.box(extents=(0.05, 0.07, 0.12))))]
+    g = torch.Generator().manual_seed(6)
+    n = 12
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (0.05 + 0.0795)
+    q = torch.zeros(n, 7)
+    which = torch.arange(n) % 2
+    both = close_fingers(hand, MultiObjectField([o.sdf for o in objs], which), pose, q)
+    for k, o in enumerate(objs):
+        alone = close_fingers(hand, o, pose[which == k], q[which == k])
+        assert torch.equal(both[which == k], alone)
+    assert (both[:, 1:4] > 0.05).any()  # some finger moved and stopped on an object

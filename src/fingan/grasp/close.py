@@ -236,22 +236,28 @@ class _Sweep:
         """(S,) min distance of the `active` samples (from `nearest_samples`) at the given angles."""
         local, is_dist = active
         A, D = self._frames(b, f, d_prox, d_dist)
-        parts = grid_rows(self.field, b) if local.dtype == torch.float32 else None
-        if parts is not None:
-            out = torch.empty(b.shape[0], dtype=local.dtype)
-            for grid, rows in parts:
-                sel = (D, A, local, is_dist) if rows is None else (D[rows], A[rows], local[rows], is_dist[rows])
-                res = native_posed_min(grid, *sel)
-                if res is None:
-                    break
-                if rows is None:
-                    out = res
-                else:
-                    out[rows] = res
-            else:
-                return out
+        out = self._native_rows(b, native_posed_min, D, A, local, is_dist)
+        if out is not None:
+            return out
         pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
         return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
+
+    def _native_rows(self, b, kernel, *row_tensors) -> Tensor | None:
+        """(S,) from a native kernel `kernel(grid, *row_tensors)` run per SDF grid of the field
+        (rows split by the grid their grasp is on), or None when the field is not made of grids
+        or the kernel cannot serve these tensors (then the caller's torch code runs)."""
+        parts = grid_rows(self.field, b)
+        if parts is None:
+            return None
+        out = torch.empty(b.shape[0], dtype=torch.float32)
+        for grid, rows in parts:
+            res = kernel(grid, *(row_tensors if rows is None else [t[rows] for t in row_tensors]))
+            if res is None:
+                return None
+            if rows is None:
+                return res
+            out[rows] = res
+        return out
 
     def _frames(self, b, f, d_prox, d_dist):
         """World frames (S, 4, 4) of the proximal and distal links of rows (grasp b, finger f)
@@ -267,23 +273,11 @@ class _Sweep:
         whose bounding sphere comes within `stop` are queried; the others contribute their
         lower bound (which is > stop).  The native kernel where the field is SDF grids, else
         `_grouped_min_torch`."""
-        parts = grid_rows(self.field, b) if frames.dtype == torch.float32 else None
-        if parts is not None:
-            gpts, gvalid, gc, gr = groups
-            counts = gvalid.sum(-1)
-            out = torch.empty(b.shape[0], dtype=frames.dtype)
-            for grid, rows in parts:
-                sel = (frames, f) if rows is None else (frames[rows], f[rows])
-                res = native_grouped_min(grid, sel[0], sel[1], gc, gr, gpts, counts, stop)
-                if res is None:
-                    break
-                if rows is None:
-                    out = res
-                else:
-                    out[rows] = res
-            else:
-                return out
-        return self._grouped_min_torch(b, f, frames, groups, stop)
+        gpts, gvalid, gc, gr = groups
+        counts = gvalid.sum(-1)
+        out = self._native_rows(b, lambda grid, fr, ff: native_grouped_min(grid, fr, ff, gc, gr, gpts, counts, stop),
+                                frames, f)
+        return out if out is not None else self._grouped_min_torch(b, f, frames, groups, stop)
 
     def _grouped_min_torch(self, b, f, frames, groups, stop: float) -> Tensor:
         """`_grouped_min` in torch, for any field."""
