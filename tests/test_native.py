@@ -147,3 +147,31 @@ def test_native_sweep_splits_rows_by_object(available):
         alone = close_fingers(hand, o, pose[which == k], q[which == k])
         assert torch.equal(both[which == k], alone)
     assert (both[:, 1:4] > 0.05).any()  # some finger moved and stopped on an object
+
+
+def test_interpenetration_and_closing_equal_with_and_without_native(available, monkeypatch):
+    """The whole native path against eager torch: the same closed joints (to the float rounding
+    of posing samples in another order) and the same interpenetration volumes."""
+    from fingan.geometry import random_rotations
+    from fingan.grasp import close_fingers, interpenetration_volume
+    from fingan.hand import load_hand
+    from fingan.objects import build_object
+
+    hand = load_hand("bh280")
+    mesh = trimesh.creation.box(extents=(0.06, 0.05, 0.12))
+    obj = build_object(mesh.vertices, mesh.faces, name="brick")
+    g = torch.Generator().manual_seed(7)
+    n = 40
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (0.03 + 0.0795 + 0.02 * torch.rand(n, generator=g)[:, None])  # some overlap
+    q = torch.zeros(n, 7)
+    q_native = close_fingers(hand, obj, pose, q)
+    v_native = interpenetration_volume(hand, obj, pose, q_native)
+    monkeypatch.setattr(native, "_STATE", {"lib": None, "tried": True})  # as if no compiler
+    q_torch = close_fingers(hand, obj, pose, q)
+    v_torch = interpenetration_volume(hand, obj, pose, q_native)
+    assert (v_torch > 0).sum() >= 10
+    assert torch.allclose(v_native, v_torch, rtol=1e-5, atol=1e-12)
+    assert (q_native - q_torch).abs().max() < 1e-3

@@ -25,7 +25,7 @@ import trimesh
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle
 from ..objects.native import native_grouped_min, native_posed_min
-from .fields import DistanceField, as_field, grid_rows, hand_cache
+from .fields import DistanceField, as_field, hand_cache, per_grid
 
 Tensor = torch.Tensor
 
@@ -243,21 +243,10 @@ class _Sweep:
         return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
 
     def _native_rows(self, b, kernel, *row_tensors) -> Tensor | None:
-        """(S,) from a native kernel `kernel(grid, *row_tensors)` run per SDF grid of the field
-        (rows split by the grid their grasp is on), or None when the field is not made of grids
-        or the kernel cannot serve these tensors (then the caller's torch code runs)."""
-        parts = grid_rows(self.field, b)
-        if parts is None:
-            return None
-        out = torch.empty(b.shape[0], dtype=torch.float32)
-        for grid, rows in parts:
-            res = kernel(grid, *(row_tensors if rows is None else [t[rows] for t in row_tensors]))
-            if res is None:
-                return None
-            if rows is None:
-                return res
-            out[rows] = res
-        return out
+        """(S,) from a native kernel `kernel(grid, *row_tensors)` run per SDF grid of the field,
+        or None when the field is not made of grids or the kernel cannot serve these tensors
+        (then the caller's torch code runs)."""
+        return per_grid(self.field, b, kernel, *row_tensors)
 
     def _frames(self, b, f, d_prox, d_dist):
         """World frames (S, 4, 4) of the proximal and distal links of rows (grasp b, finger f)

@@ -101,6 +101,24 @@ def grid_rows(field, batch_index: Tensor) -> list | None:
     return None
 
 
+def per_grid(field, batch_index: Tensor, kernel, *row_tensors: Tensor) -> Tensor | None:
+    """Run `kernel(grid, *rows_of_each_tensor)` once per SDF grid of the field, each call on the
+    rows whose grasp (`batch_index` (S,)) is on that grid, and reassemble the (S, ...) result in
+    row order; None when the field is not made of grids or the kernel declines (returns None)."""
+    parts = grid_rows(field, batch_index)
+    if parts is None:
+        return None
+    out = None
+    for grid, rows in parts:
+        res = kernel(grid, *(row_tensors if rows is None else [t[rows] for t in row_tensors]))
+        if res is None or rows is None:
+            return res
+        if out is None:
+            out = res.new_empty((batch_index.shape[0],) + tuple(res.shape[1:]))
+        out[rows] = res
+    return out
+
+
 def hand_cache(hand) -> dict:
     """Per-hand store for the analysis' precomputed sample tables.  Kept on the hand object, so a
     table lives exactly as long as its hand (a module-level dict keyed by id(hand) could hand a

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .fields import DistanceField, as_field, hand_cache
+from ..objects.native import native_subcell_shares
+from .fields import DistanceField, as_field, hand_cache, per_grid
 
 Tensor = torch.Tensor
 
@@ -209,6 +210,19 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
         cc = cell.index_select(0, cross)
         dl = tab.sub_dl.view(-1, n_sub).index_select(0, cc)                      # (N, s^3)
         reach = tab.sub_offset.norm(dim=-1)                                       # (s^3,)
+        cb, rot = bb.index_select(0, cross), Rn.index_select(0, r.index_select(0, cross))
+        pc, dc = p.index_select(0, cross), d.index_select(0, cross)
+        shares = per_grid(field, cb, lambda grid, *x: native_subcell_shares(grid, *x, tab.sub_offset, reach, a),
+                          pc, rot, dc, dl)
+        if shares is not None:  # the native kernel did the sub-cells; the union rule stays here
+            i, j = ((shares > 0) & tab.prone.view(-1).index_select(0, cc)[:, None]).nonzero(as_tuple=True)
+            if i.numel():
+                sp = pc[i] + _rotate(rot[i], tab.sub_offset[j])
+                owned = _owned_elsewhere(tab, T, cb[i], cc[i] // tab.centre.shape[1], sp[:, None],
+                                         torch.ones(i.numel(), 1, dtype=torch.bool))[:, 0]
+                shares[i, j] = shares[i, j] * ~owned
+            out.index_add_(0, cb, shares.double().sum(1) * a**3)
+            return out.to(hand.dtype)
         maybe = (dl < a / 2) & (d.index_select(0, cross)[:, None] - reach[None] < a / 2)
         flat = maybe.view(-1).nonzero().squeeze(-1)
         if flat.numel():

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["native_available", "native_distance", "native_grouped_min", "native_posed_min"]
+__all__ = ["native_available", "native_distance", "native_grouped_min", "native_posed_min", "native_subcell_shares"]
 
 _SOURCE = Path(__file__).with_name("trilinear.c")
 _FLAGS = ["-O3", "-std=c99", "-fPIC", "-shared", "-pthread", "-ffp-contract=off"]
@@ -86,6 +86,10 @@ def _load():
             fn = lib.fingan_posed_min_f32
             fn.restype = ctypes.c_int
             fn.argtypes = [ptr, ptr, ptr, ptr, i64, i64, ptr, ptr, ptr, ptr, ctypes.c_int, i64]
+            fn = lib.fingan_subcell_shares_f32
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ptr, ptr, ptr, ptr, i64, ptr, ptr, i64, ctypes.c_float, ptr, ptr, ptr, ptr,
+                           ctypes.c_int, i64]
             _STATE["lib"] = lib
         except Exception as exc:  # no compiler, read-only cache, foreign platform: stay in torch
             warnings.warn(f"native SDF kernel unavailable ({exc}); using eager torch "
@@ -169,4 +173,29 @@ def native_posed_min(grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: 
         lib.fingan_posed_min_f32(fa.data_ptr(), fb.data_ptr(), lc.data_ptr(), ua.data_ptr(), S, k, values.data_ptr(),
                                  meta.data_ptr(), strides.contiguous().data_ptr(), out.data_ptr(),
                                  torch.get_num_threads(), MIN_ROWS_PER_THREAD)
+    return out
+
+
+def native_subcell_shares(grid, centre: torch.Tensor, rot: torch.Tensor, d: torch.Tensor, dl: torch.Tensor,
+                          offset: torch.Tensor, reach: torch.Tensor, a: float) -> torch.Tensor | None:
+    """Sub-cell overlap shares (N, s^3) float32 of N cells on one SDFGrid (see trilinear.c):
+    centre (N, 3) world, rot (N, 3, 3) link rotations, d (N,) object distance at the centres,
+    dl (N, s^3) link distances at the sub-cell centres, offset (s^3, 3) link frame and reach
+    (s^3,) their lengths, a the sub-cell side (m); None when the kernel cannot serve."""
+    ts = (centre, rot, d, dl, offset, reach)
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in ts):
+        return None
+    lib = _load()
+    if lib is None:
+        return None
+    packed, meta, strides = grid._tensors(torch.float32, centre.device)
+    values = grid._values(torch.float32, centre.device, packed)
+    c, r, dd, l, o, re = (t.contiguous() for t in ts)
+    N, n_sub = l.shape
+    out = torch.empty(N, n_sub, dtype=torch.float32)
+    if N:
+        lib.fingan_subcell_shares_f32(c.data_ptr(), r.data_ptr(), dd.data_ptr(), l.data_ptr(), N, o.data_ptr(),
+                                      re.data_ptr(), n_sub, float(a), values.data_ptr(), meta.data_ptr(),
+                                      strides.contiguous().data_ptr(), out.data_ptr(), torch.get_num_threads(),
+                                      MIN_ROWS_PER_THREAD)
     return out

@@ -9,6 +9,8 @@
  *    the minimum distance over the samples of the others.
  * 3. fingan_posed_min_f32: close.py's `_Sweep.clearance_subset`: the minimum distance of a few
  *    posed samples per row.
+ * 4. fingan_subcell_shares_f32: interpenetration.py's sub-cell overlap shares of the cells the
+ *    object's surface crosses.
  *
  * Grid arguments: values (N,) node distances, C order; meta (7,) = origin (3), 1 / pitch, last
  * node index per axis (nx - 1, ny - 1, nz - 1); strides (3,) flat-index strides.  Points outside
@@ -175,4 +177,48 @@ int fingan_posed_min_f32(const float *frame_a, const float *frame_b, const float
                          float *out, int threads, int64_t min_rows) {
     posed_t ctx = {frame_a, frame_b, local, use_a, k, values, meta, strides, out};
     return parallel_for(posed_range, &ctx, S, threads, min_rows);
+}
+
+/* ---------------------------------------------------------------- sub-cell overlap shares */
+/* interpenetration.py's crossing cells: cell i (world centre, link rotation (3, 3) row-major,
+ * object distance at the centre d[i], link distances at its n_sub sub-cell centres) and the
+ * sub-cell offsets (link frame) with their lengths.  A sub-cell can hold link and object only
+ * when dl < a/2 and d - reach < a/2 (1-Lipschitz); there its share of both is
+ * clamp(min(-dl, a/2) - max(ds, -a/2), 0, a) / a with ds the object distance at the sub-cell
+ * centre; elsewhere 0.  out (n, n_sub). */
+typedef struct {
+    const float *centre; const float *rot; const float *d; const float *dl; const float *offset;
+    const float *reach; int64_t n_sub; float a;
+    const float *values; const float *meta; const int64_t *strides; float *out;
+} shares_t;
+
+static void shares_range(void *ctx, int64_t lo, int64_t hi) {
+    const shares_t *c = (const shares_t *)ctx;
+    const float half = c->a / 2;
+    for (int64_t i = lo; i < hi; i++) {
+        const float *R = c->rot + 9 * i, *q = c->centre + 3 * i;
+        for (int64_t j = 0; j < c->n_sub; j++) {
+            float dl = c->dl[i * c->n_sub + j], share = 0.0f;
+            if (dl < half && c->d[i] - c->reach[j] < half) {
+                const float *o = c->offset + 3 * j;
+                float x = q[0] + (R[0] * o[0] + R[1] * o[1] + R[2] * o[2]);
+                float y = q[1] + (R[3] * o[0] + R[4] * o[1] + R[5] * o[2]);
+                float z = q[2] + (R[6] * o[0] + R[7] * o[1] + R[8] * o[2]);
+                float ds = lookup_f32(c->values, c->meta, c->strides, x, y, z);
+                float top = -dl < half ? -dl : half, bottom = ds > -half ? ds : -half;
+                share = top - bottom;
+                share = share < 0.0f ? 0.0f : (share > c->a ? c->a : share);
+                share /= c->a;
+            }
+            c->out[i * c->n_sub + j] = share;
+        }
+    }
+}
+
+int fingan_subcell_shares_f32(const float *centre, const float *rot, const float *d, const float *dl,
+                              int64_t n, const float *offset, const float *reach, int64_t n_sub, float a,
+                              const float *values, const float *meta, const int64_t *strides, float *out,
+                              int threads, int64_t min_rows) {
+    shares_t ctx = {centre, rot, d, dl, offset, reach, n_sub, a, values, meta, strides, out};
+    return parallel_for(shares_range, &ctx, n, threads, min_rows);
 }
