@@ -17,6 +17,8 @@ Link solids overlap each other near the joints (knuckle and palm, proximal link 
 ...), so the hand's volume is the UNION of its links: a sub-cell (or full cell) of link j is
 dropped when its centre lies inside an earlier link that can overlap j (pairs found at start-up
 over random configurations).
+Where the field is SDF grids, the sub-cell shares run in the native kernel (objects/native.py);
+the torch code below is its twin for other fields.
 """
 
 from __future__ import annotations
@@ -223,15 +225,15 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
                 shares[i, j] = shares[i, j] * ~owned
             out.index_add_(0, cb, shares.double().sum(1) * a**3)
             return out.to(hand.dtype)
-        maybe = (dl < a / 2) & (d.index_select(0, cross)[:, None] - reach[None] < a / 2)
+        maybe = (dl < a / 2) & (dc[:, None] - reach[None] < a / 2)
         flat = maybe.view(-1).nonzero().squeeze(-1)
         if flat.numel():
             n = flat // n_sub
             # sub-cell centre = cell centre + the rotated offset (one (3, 3) x (3, s^3) product per
             # crossing cell instead of one matrix-vector product per sub-cell)
-            off_w = (Rn.index_select(0, r.index_select(0, cross)) @ tab.sub_offset.T).transpose(1, 2)
-            sp = p.index_select(0, cross.index_select(0, n)) + off_w.reshape(-1, 3).index_select(0, flat)
-            sb = bb.index_select(0, cross.index_select(0, n))
+            off_w = (rot @ tab.sub_offset.T).transpose(1, 2)
+            sp = pc.index_select(0, n) + off_w.reshape(-1, 3).index_select(0, flat)
+            sb = cb.index_select(0, n)
             ds = field.distance(sp, sb)
             dls = dl.view(-1).index_select(0, flat)
             share = (torch.minimum(-dls, torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a

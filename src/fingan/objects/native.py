@@ -1,18 +1,21 @@
-"""The native SDF distance kernel (`trilinear.c`): built on first use, loaded through ctypes.
+"""Native kernels (`trilinear.c`) for the hot SDF loops: built on first use, loaded through ctypes.
 
 Eager torch spends most of a small query on per-operation overhead (about 20 operations: 0.25 ms
-for 100 points) and a large one on memory traffic between them; the C loop does the same
-arithmetic in one pass (~10 us per call, ~35-70 ns per point on this project's 2-core CPU).  It
-is compiled once per source version with the system C compiler (`$CC`, else `cc`) into
-`cache_dir()/native/` (written atomically, so concurrent first uses are safe) and used by
-`SDFGrid.distance` for CPU float32/float64 points that need no gradient.
+for 100 points) and a large one on memory traffic between them; a C loop does the same
+arithmetic in one pass (~10 us per call, ~35-70 ns per point on this project's 2-core CPU).
+Four kernels, each with a torch twin that runs wherever it cannot:
+- `native_distance`: `SDFGrid.distance` for CPU float32/float64 points that need no gradient;
+- `native_grouped_min` and `native_posed_min`: the closing sweep's clearances (close.py);
+- `native_subcell_shares`: interpenetration's sub-cell overlap shares (interpenetration.py).
+The library is compiled once per source version with the system C compiler (`$CC`, else `cc`)
+into `cache_dir()/native/` (written atomically, so concurrent first uses are safe).
 
 `FINGAN_NATIVE=0` turns it off; without a compiler, or when the build fails, a warning says so
-once and everything stays in eager torch.  Inside the grid box the result is bitwise the eager
+once and everything stays in eager torch.  Inside the grid box a distance is bitwise the eager
 kernel's; outside it the added distance to the box may differ in the last bit (torch's norm sums
-differently), a few 1e-8 m in float32.
+differently), a few 1e-8 m in float32.  The fused kernels pose points with another order of float
+operations than torch's matrix products: ~1e-8 m.
 """
-
 from __future__ import annotations
 
 import ctypes
@@ -98,7 +101,7 @@ def _load():
 
 
 def native_available() -> bool:
-    """True when the native kernel is built and loaded (building it on first call)."""
+    """True when the native kernels are built and loaded (building them on first call)."""
     return _load() is not None
 
 
