@@ -23,6 +23,19 @@ def available():
     return True
 
 
+def _palm_facing_origin(n, seed, standoff, spread=0.0):
+    """n poses (n, 4, 4) with the palm facing the origin from random directions, the palm
+    `standoff` (+ up to `spread`, m) beyond the palm-to-fingertip-base offset."""
+    from fingan.geometry import random_rotations
+
+    g = torch.Generator().manual_seed(seed)
+    R = random_rotations(n, generator=g)
+    pose = torch.eye(4).repeat(n, 1, 1)
+    pose[:, :3, :3] = R
+    pose[:, :3, 3] = -R[:, :, 2] * (standoff + 0.0795 + spread * torch.rand(n, generator=g)[:, None])
+    return pose, g
+
+
 def _eager(grid, p):
     packed, meta, strides = grid._tensors(p.dtype, p.device)
     return _trilinear_distance(p, grid._values(p.dtype, p.device, packed), meta, strides)
@@ -84,7 +97,7 @@ def test_a_failed_build_warns_once_and_falls_back_to_eager(grid, monkeypatch, tm
 
 def test_fused_sweep_kernels_equal_their_torch_versions(available):
     """The closing sweep's grouped and posed minima (native) against `_Sweep`'s torch code."""
-    from fingan.geometry import invert_pose, random_rotations
+    from fingan.geometry import invert_pose
     from fingan.grasp.close import _Sweep, finger_geometry
     from fingan.grasp.fields import as_field
     from fingan.hand import load_hand
@@ -93,12 +106,8 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
     hand = load_hand("bh280")
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
     obj = build_object(mesh.vertices, mesh.faces, name="ball")
-    g = torch.Generator().manual_seed(5)
     n = 48
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (0.04 + 0.0795 + 0.03 * torch.rand(n, generator=g)[:, None])
+    pose, g = _palm_facing_origin(n, 5, 0.04, 0.03)
     q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
     geo = finger_geometry(hand)
     T = hand.link_transforms(pose, q)
@@ -125,7 +134,6 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
 
 def test_native_sweep_splits_rows_by_object(available):
     """A batch over two objects (MultiObjectField) closes exactly as each object's grasps alone."""
-    from fingan.geometry import random_rotations
     from fingan.grasp import MultiObjectField, close_fingers
     from fingan.hand import load_hand
     from fingan.objects import build_object
@@ -134,12 +142,8 @@ def test_native_sweep_splits_rows_by_object(available):
     objs = [build_object(m.vertices, m.faces, name=n) for n, m in
             (("ball", trimesh.creation.icosphere(subdivisions=3, radius=0.04)),
              ("brick", trimesh.creation.box(extents=(0.05, 0.07, 0.12))))]
-    g = torch.Generator().manual_seed(6)
     n = 12
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (0.05 + 0.0795)
+    pose, _ = _palm_facing_origin(n, 6, 0.05)
     q = torch.zeros(n, 7)
     which = torch.arange(n) % 2
     both = close_fingers(hand, MultiObjectField([o.sdf for o in objs], which), pose, q)
@@ -152,7 +156,6 @@ def test_native_sweep_splits_rows_by_object(available):
 def test_interpenetration_and_closing_equal_with_and_without_native(available, monkeypatch):
     """The whole native path against eager torch: the same closed joints (to the float rounding
     of posing samples in another order) and the same interpenetration volumes."""
-    from fingan.geometry import random_rotations
     from fingan.grasp import close_fingers, interpenetration_volume
     from fingan.hand import load_hand
     from fingan.objects import build_object
@@ -160,12 +163,8 @@ def test_interpenetration_and_closing_equal_with_and_without_native(available, m
     hand = load_hand("bh280")
     mesh = trimesh.creation.box(extents=(0.06, 0.05, 0.12))
     obj = build_object(mesh.vertices, mesh.faces, name="brick")
-    g = torch.Generator().manual_seed(7)
     n = 40
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (0.03 + 0.0795 + 0.02 * torch.rand(n, generator=g)[:, None])  # some overlap
+    pose, _ = _palm_facing_origin(n, 7, 0.03, 0.02)  # close enough for some overlap
     q = torch.zeros(n, 7)
     q_native = close_fingers(hand, obj, pose, q)
     v_native = interpenetration_volume(hand, obj, pose, q_native)

@@ -100,6 +100,18 @@ def _load():
         return _STATE["lib"]
 
 
+def _serving(grid, tensors, device) -> tuple | None:
+    """(library, values, meta, strides) for a fused kernel on `grid`, or None when it cannot
+    serve: not built, or some tensor not CPU float32."""
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+        return None
+    lib = _load()
+    if lib is None:
+        return None
+    packed, meta, strides = grid._tensors(torch.float32, device)
+    return lib, grid._values(torch.float32, device, packed), meta, strides.contiguous()
+
+
 def native_available() -> bool:
     """True when the native kernels are built and loaded (building them on first call)."""
     return _load() is not None
@@ -136,14 +148,10 @@ def native_grouped_min(grid, frames: torch.Tensor, finger: torch.Tensor, centres
     padding), points (F, G, M, 3) and counts (F, G) (the first counts[f, g] points are real) of
     each finger's sample groups.  Returns (S,) float32: the minimum sample distance, exact wherever
     it is <= stop, else a lower bound above stop."""
-    tensors = (frames, centres, radii, points)
-    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+    serving = _serving(grid, (frames, centres, radii, points), frames.device)
+    if serving is None:
         return None
-    lib = _load()
-    if lib is None:
-        return None
-    packed, meta, strides = grid._tensors(torch.float32, frames.device)
-    values = grid._values(torch.float32, frames.device, packed)
+    lib, values, meta, strides = serving
     fr, fi = frames.contiguous(), finger.to(torch.int64).contiguous()
     c, r, p, n = centres.contiguous(), radii.contiguous(), points.contiguous(), counts.to(torch.int64).contiguous()
     S = fr.shape[0]
@@ -151,7 +159,7 @@ def native_grouped_min(grid, frames: torch.Tensor, finger: torch.Tensor, centres
     if S:
         lib.fingan_grouped_min_f32(fr.data_ptr(), fi.data_ptr(), S, c.data_ptr(), r.data_ptr(), p.data_ptr(),
                                    n.data_ptr(), c.shape[1], p.shape[2], values.data_ptr(), meta.data_ptr(),
-                                   strides.contiguous().data_ptr(), float(stop), out.data_ptr(),
+                                   strides.data_ptr(), float(stop), out.data_ptr(),
                                    torch.get_num_threads(), MIN_ROWS_PER_THREAD)
     return out
 
@@ -161,20 +169,17 @@ def native_posed_min(grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: 
     """(S,) float32 minimum distance on one SDFGrid of k points per row, given in link
     coordinates (S, k, 3) and posed by frame_a (S, 4, 4) where use_a (S, k) bool, else by
     frame_b; None when the kernel cannot serve (not built, not CPU float32)."""
-    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in (frame_a, frame_b, local)):
+    serving = _serving(grid, (frame_a, frame_b, local), local.device)
+    if serving is None:
         return None
-    lib = _load()
-    if lib is None:
-        return None
-    packed, meta, strides = grid._tensors(torch.float32, local.device)
-    values = grid._values(torch.float32, local.device, packed)
+    lib, values, meta, strides = serving
     fa, fb, lc = frame_a.contiguous(), frame_b.contiguous(), local.contiguous()
     ua = use_a.to(torch.uint8).contiguous()
     S, k = lc.shape[0], lc.shape[1]
     out = torch.empty(S, dtype=torch.float32)
     if S:
         lib.fingan_posed_min_f32(fa.data_ptr(), fb.data_ptr(), lc.data_ptr(), ua.data_ptr(), S, k, values.data_ptr(),
-                                 meta.data_ptr(), strides.contiguous().data_ptr(), out.data_ptr(),
+                                 meta.data_ptr(), strides.data_ptr(), out.data_ptr(),
                                  torch.get_num_threads(), MIN_ROWS_PER_THREAD)
     return out
 
@@ -186,19 +191,16 @@ def native_subcell_shares(grid, centre: torch.Tensor, rot: torch.Tensor, d: torc
     dl (N, s^3) link distances at the sub-cell centres, offset (s^3, 3) link frame and reach
     (s^3,) their lengths, a the sub-cell side (m); None when the kernel cannot serve."""
     ts = (centre, rot, d, dl, offset, reach)
-    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in ts):
+    serving = _serving(grid, ts, centre.device)
+    if serving is None:
         return None
-    lib = _load()
-    if lib is None:
-        return None
-    packed, meta, strides = grid._tensors(torch.float32, centre.device)
-    values = grid._values(torch.float32, centre.device, packed)
+    lib, values, meta, strides = serving
     c, r, dd, l, o, re = (t.contiguous() for t in ts)
     N, n_sub = l.shape
     out = torch.empty(N, n_sub, dtype=torch.float32)
     if N:
         lib.fingan_subcell_shares_f32(c.data_ptr(), r.data_ptr(), dd.data_ptr(), l.data_ptr(), N, o.data_ptr(),
                                       re.data_ptr(), n_sub, float(a), values.data_ptr(), meta.data_ptr(),
-                                      strides.contiguous().data_ptr(), out.data_ptr(), torch.get_num_threads(),
+                                      strides.data_ptr(), out.data_ptr(), torch.get_num_threads(),
                                       MIN_ROWS_PER_THREAD)
     return out

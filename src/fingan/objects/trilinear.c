@@ -96,6 +96,14 @@ static int parallel_for(range_fn fn, void *ctx, int64_t n, int threads, int64_t 
 DEFINE_LOOKUP(f32, float, floorf, fminf, fmaxf, sqrtf)
 DEFINE_LOOKUP(f64, double, floor, fmin, fmax, sqrt)
 
+/* ---------------------------------------------------------------- posing */
+/* p (3,) link frame -> (x, y, z) world through T (4, 4) row-major world <- link. */
+static inline void pose_point(const float *T, const float *p, float *x, float *y, float *z) {
+    *x = T[0] * p[0] + T[1] * p[1] + T[2] * p[2] + T[3];
+    *y = T[4] * p[0] + T[5] * p[1] + T[6] * p[2] + T[7];
+    *z = T[8] * p[0] + T[9] * p[1] + T[10] * p[2] + T[11];
+}
+
 /* ---------------------------------------------------------------- grouped clearance */
 /* Row s: frame (4, 4) world <- link, finger[s] selects the link's groups: centres (G, 3),
  * radii (G,) (-inf = padding), points (G, M, 3) of which the first counts[g] are real.
@@ -117,10 +125,8 @@ static void grouped_range(void *ctx, int64_t lo, int64_t hi) {
         float best = INFINITY;
         for (int64_t g = 0; g < c->G; g++) {
             if (!(rad[g] > -INFINITY)) continue;  /* padding */
-            const float *q = cen + 3 * g;
-            float x = T[0] * q[0] + T[1] * q[1] + T[2] * q[2] + T[3];
-            float y = T[4] * q[0] + T[5] * q[1] + T[6] * q[2] + T[7];
-            float z = T[8] * q[0] + T[9] * q[1] + T[10] * q[2] + T[11];
+            float x, y, z;
+            pose_point(T, cen + 3 * g, &x, &y, &z);
             float bound = lookup_f32(c->values, c->meta, c->strides, x, y, z) - rad[g];
             if (bound > c->stop) {
                 if (bound < best) best = bound;
@@ -128,10 +134,8 @@ static void grouped_range(void *ctx, int64_t lo, int64_t hi) {
             }
             const float *p = c->points + 3 * c->M * (c->G * f + g);
             for (int64_t m = 0; m < cnt[g]; m++, p += 3) {
-                float px = T[0] * p[0] + T[1] * p[1] + T[2] * p[2] + T[3];
-                float py = T[4] * p[0] + T[5] * p[1] + T[6] * p[2] + T[7];
-                float pz = T[8] * p[0] + T[9] * p[1] + T[10] * p[2] + T[11];
-                float d = lookup_f32(c->values, c->meta, c->strides, px, py, pz);
+                pose_point(T, p, &x, &y, &z);
+                float d = lookup_f32(c->values, c->meta, c->strides, x, y, z);
                 if (d < best) best = d;
             }
         }
@@ -161,10 +165,8 @@ static void posed_range(void *ctx, int64_t lo, int64_t hi) {
         float best = INFINITY;
         for (int64_t j = 0; j < c->k; j++) {
             const float *T = (c->use_a[s * c->k + j] ? c->frame_a : c->frame_b) + 16 * s;
-            const float *p = c->local + 3 * (s * c->k + j);
-            float x = T[0] * p[0] + T[1] * p[1] + T[2] * p[2] + T[3];
-            float y = T[4] * p[0] + T[5] * p[1] + T[6] * p[2] + T[7];
-            float z = T[8] * p[0] + T[9] * p[1] + T[10] * p[2] + T[11];
+            float x, y, z;
+            pose_point(T, c->local + 3 * (s * c->k + j), &x, &y, &z);
             float d = lookup_f32(c->values, c->meta, c->strides, x, y, z);
             if (d < best) best = d;
         }
