@@ -1,7 +1,8 @@
 """Benchmark: score 1000 grasps on one YCB object: close + contacts + epsilon + interpenetration.
 
-Target (issue 3): <= 3 s on this 2-core CPU, timed (best of 3) after one untimed first call. The grasps are pre-grasps like the planner's (see
-`palm_facing_poses`): palm facing the object from random directions, just clear of it. Prints the split per stage and writes
+Target (issue 3): <= 3 s on this 2-core CPU, timed (best of 3) after one untimed first call.
+The grasps are pre-grasps like the planner's (see `palm_facing_poses`): palm facing the object
+from random directions, just clear of it. Prints the split per stage and writes
 benchmarks/results/grasp.json. Run: `python benchmarks/bench_grasp.py [--n 1000] [--object NAME]`.
 Uses ../shared's YCB mustard bottle when present, else a generated cylinder.
 """
