@@ -73,9 +73,9 @@ def main() -> None:
     t0 = time.perf_counter()
     evaluate_grasps(hand, obj, pose, q)
     first_call = time.perf_counter() - t0
-    from fingan.grasp.quality import _POOL
-    if _POOL["warmup"] is not None:
-        _POOL["warmup"].result()
+    from fingan.grasp.quality import wait_for_hull_worker
+
+    wait_for_hull_worker()  # a hull worker started by the warm-up: let it finish booting
     runs = []
     for _ in range(3):
         t0 = time.perf_counter()

@@ -60,10 +60,9 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
         model.set_class_joints(q_c)
         refine = dict(cfg.refine)
     sample_grasps(model, hand, obj, views, n, 0, grasp_cfg=cfg.grasp, refine_cfg=refine)  # warm-up (caches)
-    from fingan.grasp.quality import _POOL
+    from fingan.grasp.quality import wait_for_hull_worker
 
-    if _POOL["warmup"] is not None:  # a hull worker started by the warm-up: let it finish booting
-        _POOL["warmup"].result()
+    wait_for_hull_worker()  # a hull worker started by the warm-up: let it finish booting
     runs = []
     for i in range(repeats):
         rec, _, tm = sample_grasps(model, hand, obj, views, n, 1 + i, grasp_cfg=cfg.grasp, refine_cfg=refine)

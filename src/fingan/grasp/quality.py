@@ -494,6 +494,13 @@ def _start_worker(executor) -> None:
         _POOL["warmup"] = executor.submit(_hull_chunk, [], DEFAULT_CONE_EDGES, False)
 
 
+def wait_for_hull_worker() -> None:
+    """Block until a hull worker started in the background has booted (benchmarks call this so
+    their timed runs do not share the CPU with its start-up); no-op when none was started."""
+    if _POOL["warmup"] is not None:
+        _POOL["warmup"].result()
+
+
 def _warm_worker() -> bool:
     """True when the reusable hull worker is running; otherwise start it in the background (it
     boots on the other core while this process goes on) and return False."""
