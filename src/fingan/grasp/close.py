@@ -50,7 +50,7 @@ class _FingerGeometry:
     dist_radius: Tensor    # (F,)
     one: Tensor            # (F, 1) True, the validity mask of a single point
     prox_groups: tuple     # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
-    dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding)
+    dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding), counts (F,G) (valid = first counts)
     link_groups: tuple     # both links' groups, distal first: points (F,Gd+Gp,M,3), valid, is_distal (Gd+Gp,)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
 
@@ -143,7 +143,7 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
                 C[i, j] = (g.min(0) + g.max(0)) / 2
                 R[i, j] = np.linalg.norm(g - C[i, j], axis=1).max()
         t = lambda a: torch.as_tensor(a, dtype=dtype)  # noqa: E731
-        return t(P), torch.as_tensor(V), t(C), t(R)
+        return t(P), torch.as_tensor(V), t(C), t(R), torch.as_tensor(V.sum(-1))
 
     prox_groups, dist_groups = grouped(raw["prox"]), grouped(raw["dist"])
     M = max(prox_groups[0].shape[2], dist_groups[0].shape[2])
@@ -213,7 +213,7 @@ class _Sweep:
         g = self.geo
         A, D = self._frames(b, f, d_prox, d_dist)
         bounds = []
-        for frames, (_, _, gc, gr) in [(D, g.dist_groups), (A, g.prox_groups)][: 2 if with_proximal else 1]:
+        for frames, (_, _, gc, gr, _) in [(D, g.dist_groups), (A, g.prox_groups)][: 2 if with_proximal else 1]:
             c = gc[f] @ frames[:, :3, :3].transpose(-1, -2) + frames[:, None, :3, 3]  # (S, G, 3)
             bounds.append(self.field.distance(c, b[:, None].expand(c.shape[:-1])) - gr[f])
         bound = torch.cat(bounds, 1)                       # (S, G'): distal groups, then proximal
@@ -236,17 +236,11 @@ class _Sweep:
         """(S,) min distance of the `active` samples (from `nearest_samples`) at the given angles."""
         local, is_dist = active
         A, D = self._frames(b, f, d_prox, d_dist)
-        out = self._native_rows(b, native_posed_min, D, A, local, is_dist)
+        out = per_grid(self.field, b, native_posed_min, D, A, local, is_dist)  # None: not grids
         if out is not None:
             return out
         pts = torch.where(is_dist[..., None], _apply(D, local), _apply(A, local))
         return self.field.distance(pts, b[:, None].expand(pts.shape[:-1])).min(-1).values
-
-    def _native_rows(self, b, kernel, *row_tensors) -> Tensor | None:
-        """(S,) from a native kernel `kernel(grid, *row_tensors)` run per SDF grid of the field,
-        or None when the field is not made of grids or the kernel cannot serve these tensors
-        (then the caller's torch code runs)."""
-        return per_grid(self.field, b, kernel, *row_tensors)
 
     def _frames(self, b, f, d_prox, d_dist):
         """World frames (S, 4, 4) of the proximal and distal links of rows (grasp b, finger f)
@@ -262,15 +256,14 @@ class _Sweep:
         whose bounding sphere comes within `stop` are queried; the others contribute their
         lower bound (which is > stop).  The native kernel where the field is SDF grids, else
         `_grouped_min_torch`."""
-        gpts, gvalid, gc, gr = groups
-        counts = gvalid.sum(-1)
-        out = self._native_rows(b, lambda grid, fr, ff: native_grouped_min(grid, fr, ff, gc, gr, gpts, counts, stop),
-                                frames, f)
+        gpts, _, gc, gr, counts = groups
+        out = per_grid(self.field, b, lambda grid, fr, ff: native_grouped_min(grid, fr, ff, gc, gr, gpts, counts, stop),
+                       frames, f)
         return out if out is not None else self._grouped_min_torch(b, f, frames, groups, stop)
 
     def _grouped_min_torch(self, b, f, frames, groups, stop: float) -> Tensor:
         """`_grouped_min` in torch, for any field."""
-        gpts, gvalid, gc, gr = groups
+        gpts, gvalid, gc, gr, _ = groups
         R, t = frames[:, :3, :3], frames[:, :3, 3]
         S, G = b.shape[0], gc.shape[1]
         c = gc[f] @ R.transpose(-1, -2) + t[:, None]                             # (S, G, 3)
@@ -343,6 +336,14 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         dp, dd = angles_of(b, f, dlt)
         return sweep.clearance(b, f, dp, dd, with_proximal=with_prox, level=level, stop=stop)
 
+    def bisect_free(lo, hi, is_free):
+        """`bisect` halvings of [lo, hi] (free at lo, touching at hi); the last free angle."""
+        for _ in range(bisect):
+            mid = (lo + hi) / 2
+            free = is_free(mid)
+            lo, hi = torch.where(free, mid, lo), torch.where(free, hi, mid)
+        return lo
+
     # Only the FIRST touching candidate matters, so candidates are examined in order from the
     # first one the cheap sphere bound cannot rule out.
     bb, ff = torch.meshgrid(torch.arange(B), torch.arange(F), indexing="ij")
@@ -385,22 +386,13 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         # the others can still be the first to touch, so the result is checked with all of them
         # and, where it fails (~3% of rows), the bisection is redone with all of them.
         active = sweep.nearest_samples(b, f, *angles_of(b, f, hi), with_proximal=with_prox, k=active_k)
-        for _ in range(bisect):
-            mid = (lo + hi) / 2
-            free = sweep.clearance_subset(b, f, *angles_of(b, f, mid), active) > stop
-            lo = torch.where(free, mid, lo)
-            hi = torch.where(free, hi, mid)
+        lo = bisect_free(lo, hi, lambda a: sweep.clearance_subset(b, f, *angles_of(b, f, a), active) > stop)
         ok = clear(b, f, lo, "dense") > stop
         if not bool(ok.all()):
             # a sample outside the active set touches first: bisect those rows with all samples
             r = (~ok).nonzero(as_tuple=True)[0]
-            lo_r, hi_r = delta[b[r], f[r], first[b[r], f[r]] - 1], lo[r]
-            for _ in range(bisect):
-                mid = (lo_r + hi_r) / 2
-                free = clear(b[r], f[r], mid, "dense") > stop
-                lo_r = torch.where(free, mid, lo_r)
-                hi_r = torch.where(free, hi_r, mid)
-            lo[r] = lo_r
+            lo[r] = bisect_free(delta[b[r], f[r], first[b[r], f[r]] - 1], lo[r],
+                                lambda a: clear(b[r], f[r], a, "dense") > stop)
         result[b, f] = lo
     return result
 

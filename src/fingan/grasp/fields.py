@@ -46,13 +46,16 @@ class MultiObjectField:
         self.grids = list(grids)
         self.object_index = object_index.long()
 
+    def rows_by_grid(self, batch_index: Tensor) -> list[tuple]:
+        """[(grid, indices into batch_index)] per distinct object of batch_index (P,) long."""
+        obj = self.object_index.to(batch_index.device)[batch_index]
+        return [(self.grids[o], (obj == o).nonzero().squeeze(-1)) for o in torch.unique(obj).tolist()]
+
     def _groups(self, points: Tensor, batch_index: Tensor | None, what: str):
         """(flat points (P, 3), [(grid, flat indices of its points)] per distinct object)."""
         if batch_index is None:
             raise ValueError(f"MultiObjectField.{what} needs batch_index (which grasp each point belongs to)")
-        obj = self.object_index.to(points.device)[batch_index.expand(points.shape[:-1])].reshape(-1)
-        return points.reshape(-1, 3), [(self.grids[o], (obj == o).nonzero().squeeze(-1))
-                                       for o in torch.unique(obj).tolist()]
+        return points.reshape(-1, 3), self.rows_by_grid(batch_index.expand(points.shape[:-1]).reshape(-1))
 
     def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
         flat, groups = self._groups(points, batch_index, "query")
@@ -96,8 +99,7 @@ def grid_rows(field, batch_index: Tensor) -> list | None:
     if isinstance(field, SingleObjectField):
         return [(field.sdf, None)] if hasattr(field.sdf, "packed") else None
     if isinstance(field, MultiObjectField):
-        obj = field.object_index.to(batch_index.device)[batch_index]
-        return [(field.grids[o], (obj == o).nonzero().squeeze(-1)) for o in torch.unique(obj).tolist()]
+        return field.rows_by_grid(batch_index)
     return None
 
 
