@@ -10,6 +10,7 @@ import torch
 import trimesh
 
 from fingan.geometry import random_rotations
+from hand_poses import palm_facing_origin
 from fingan.grasp import (close_fingers, evaluate_grasps, find_contacts, finger_geometry,
                           interpenetration_volume)
 from fingan.hand import load_hand
@@ -131,10 +132,7 @@ def test_grouped_and_sphere_clearance_agree_with_all_samples(hand, sphere):
 
     g = torch.Generator().manual_seed(3)
     n = 64
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (0.04 + 0.0795 + 0.03 * torch.rand(n, generator=g)[:, None])
+    pose = palm_facing_origin(n, g, 0.04, 0.03)
     q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
     geo = finger_geometry(hand)
     T = hand.link_transforms(pose, q)
@@ -222,10 +220,7 @@ def test_interpenetration_skipping_matches_the_all_cells_reference(hand, box):
     """Bounding spheres, cell groups and the Lipschitz sub-cell pruning change nothing."""
     g = torch.Generator().manual_seed(5)
     n = 12
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (0.03 + 0.0795 + 0.06 * torch.rand(n, generator=g)[:, None])
+    pose = palm_facing_origin(n, g, 0.03, 0.06)
     pose[-2:, :3, 3] *= 3.0  # far away
     q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g)
     fast = interpenetration_volume(hand, box, pose, q).double()

@@ -7,6 +7,7 @@ import torch
 import trimesh
 
 from fingan.objects import SDFSettings, build_sdf, native
+from hand_poses import palm_facing_origin
 from fingan.objects.sdf import _trilinear_distance
 
 
@@ -21,19 +22,6 @@ def available():
     if not native.native_available():
         pytest.skip("no C compiler here: the native kernel is not built (eager torch serves every query)")
     return True
-
-
-def _palm_facing_origin(n, seed, standoff, spread=0.0):
-    """n poses (n, 4, 4) with the palm facing the origin from random directions, the palm
-    `standoff` (+ up to `spread`, m) beyond the palm-to-fingertip-base offset."""
-    from fingan.geometry import random_rotations
-
-    g = torch.Generator().manual_seed(seed)
-    R = random_rotations(n, generator=g)
-    pose = torch.eye(4).repeat(n, 1, 1)
-    pose[:, :3, :3] = R
-    pose[:, :3, 3] = -R[:, :, 2] * (standoff + 0.0795 + spread * torch.rand(n, generator=g)[:, None])
-    return pose, g
 
 
 def _eager(grid, p):
@@ -107,7 +95,8 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
     obj = build_object(mesh.vertices, mesh.faces, name="ball")
     n = 48
-    pose, g = _palm_facing_origin(n, 5, 0.04, 0.03)
+    g = torch.Generator().manual_seed(5)
+    pose = palm_facing_origin(n, g, 0.04, 0.03)
     q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
     geo = finger_geometry(hand)
     T = hand.link_transforms(pose, q)
@@ -143,7 +132,7 @@ def test_native_sweep_splits_rows_by_object(available):
             (("ball", trimesh.creation.icosphere(subdivisions=3, radius=0.04)),
              ("brick", trimesh.creation.box(extents=(0.05, 0.07, 0.12))))]
     n = 12
-    pose, _ = _palm_facing_origin(n, 6, 0.05)
+    pose = palm_facing_origin(n, torch.Generator().manual_seed(6), 0.05)
     q = torch.zeros(n, 7)
     which = torch.arange(n) % 2
     both = close_fingers(hand, MultiObjectField([o.sdf for o in objs], which), pose, q)
@@ -164,7 +153,7 @@ def test_interpenetration_and_closing_equal_with_and_without_native(available, m
     mesh = trimesh.creation.box(extents=(0.06, 0.05, 0.12))
     obj = build_object(mesh.vertices, mesh.faces, name="brick")
     n = 40
-    pose, _ = _palm_facing_origin(n, 7, 0.03, 0.02)  # close enough for some overlap
+    pose = palm_facing_origin(n, torch.Generator().manual_seed(7), 0.03, 0.02)  # close enough for some overlap
     q = torch.zeros(n, 7)
     q_native = close_fingers(hand, obj, pose, q)
     v_native = interpenetration_volume(hand, obj, pose, q_native)
