@@ -435,9 +435,9 @@ def test_potential_quality_energy_cases():
 def test_potential_quality_grasp_backend_is_imported_at_call_time(monkeypatch):
     calls = {}
 
-    def fake_batch(points, normals, *, mask, friction, torque_radius, center, cone_edges):
+    def fake_batch(points, normals, *, mask, friction, torque_radius, center, cone_edges, n_jobs, volume):
         calls["shape"] = tuple(points.shape), int(mask.sum()), friction, torque_radius
-        return torch.full((points.shape[0],), 0.123)
+        return torch.full((points.shape[0],), 0.123), None
 
     mod = types.ModuleType("fingan.grasp.quality")
     mod.epsilon_quality_batch = fake_batch
@@ -590,9 +590,7 @@ def test_initial_pose_distribution_callable():
 
 
 def test_potential_quality_with_the_grasp_modules_epsilon():
-    quality = pytest.importorskip("fingan.grasp.quality")
-    if not hasattr(quality, "epsilon_quality_batch"):
-        pytest.skip("fingan.grasp.quality.epsilon_quality_batch not there yet")
+    from fingan.grasp import quality
     obj = SphereObject((0.0, 0.0, 0.0), 0.04)
     tri = [[math.cos(a), math.sin(a), 0.0] for a in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
     hand = _contacts_on_sphere(obj, tri)

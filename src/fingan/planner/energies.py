@@ -38,7 +38,6 @@ alignment of the contact normal with it.
 
 from __future__ import annotations
 
-import importlib
 import math
 from typing import Callable
 
@@ -229,19 +228,12 @@ def hull_epsilon_batch(wrenches: Tensor, valid: Tensor) -> Tensor:
 
 def _grasp_epsilon_batch(points: Tensor, outward_normals: Tensor, mask: Tensor, *, friction: float,
                          torque_radius: float, center, cone_edges: int) -> Tensor:
-    try:
-        quality = importlib.import_module("fingan.grasp.quality")
-        fn = quality.epsilon_quality_batch
-    except (ImportError, AttributeError) as exc:
-        raise RuntimeError("potential quality backend 'grasp' needs fingan.grasp.quality.epsilon_quality_batch "
-                           "(issue 3); use baseline.potential_quality.backend=planner until it exists") from exc
-    kwargs = dict(mask=mask, friction=friction, torque_radius=torque_radius, center=center, cone_edges=cone_edges)
-    try:  # the grasp module's batch returns (epsilon, volume); serial and epsilon-only is what pays here
-        eps = fn(points.detach().cpu(), outward_normals.detach().cpu(), n_jobs=1, volume="none", **kwargs)
-    except TypeError:
-        eps = fn(points, outward_normals, **kwargs)
-    if isinstance(eps, tuple):
-        eps = eps[0]
+    from ..grasp.quality import epsilon_quality_batch  # at call time, only for backend="grasp"
+
+    # serial and epsilon-only is what pays inside an annealing step
+    eps, _ = epsilon_quality_batch(points.detach().cpu(), outward_normals.detach().cpu(), mask=mask, friction=friction,
+                                   torque_radius=torque_radius, center=center, cone_edges=cone_edges, n_jobs=1,
+                                   volume="none")
     eps = torch.as_tensor(np.asarray(eps), dtype=torch.float64, device=points.device)
     # GraspIt's convention for this energy: -1 for anything that is not force-closure.
     return torch.where(eps > 0, eps, torch.full_like(eps, -1.0))
