@@ -21,11 +21,9 @@ from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, 
 from . import figures, tables
 from .aggregate import check_summaries, dataset_labels, per_object_means, select_top_k
 from .compare import PairedTest, metric, run_tests
-from .inputs import RunInfo, find_grasp_files, load_frame, load_results
+from .inputs import RunInfo, find_grasp_files, find_sim_files, load_frame, load_results
 from .readme import render_readme
 from .stats import ZERO_METHODS
-
-SIM_FILE = "grasps_sim.parquet"
 
 log = logging.getLogger(__name__)
 
@@ -222,19 +220,6 @@ def _sim_frame(sim_df: pd.DataFrame, labels_map: dict) -> pd.DataFrame:
     extra = dataset_labels(sim)
     sim["label"] = [labels_map.get((d, s), extra[(d, s)]) for d, s in zip(sim["dataset"], sim["split"])]
     return sim
-
-
-def find_sim_files(inputs) -> list[Path]:
-    """`grasps_sim.parquet` files: each input is the file or a folder searched recursively."""
-    found: set[Path] = set()
-    for item in inputs or ():
-        path = Path(str(item)).expanduser()
-        hits = [path] if path.is_file() else sorted(path.rglob(SIM_FILE)) if path.is_dir() else []
-        if not hits:
-            raise FileNotFoundError(f"report.sim_inputs: {path} is not a {SIM_FILE} or a folder holding one "
-                                    "(run `python -m fingan.simulate input=<evaluation run>` first)")
-        found.update(h.resolve() for h in hits)
-    return sorted(found)
 
 
 def _stats_csv(tests: list[PairedTest], alpha: float) -> str:

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 GRASPS_FILE = "grasps.parquet"
+SIM_FILE = "grasps_sim.parquet"  # written by `python -m fingan.simulate`
 
 REQUIRED_COLUMNS = ("method", "dataset", "object", "view", "epsilon", "legacy_epsilon",
                     "interpenetration_cm3", "time_s")
@@ -40,33 +41,45 @@ class RunInfo:
     n_rows: int = 0
 
 
+def _files_named(item, filename: str, key: str, hint: str) -> list[Path]:
+    """The `filename` files one input names (resolved): the file itself, the one directly in a
+    run folder, or every one under a folder."""
+    path = Path(str(item)).expanduser()
+    if path.is_file():
+        return [path.resolve()]
+    if (path / filename).is_file():
+        return [(path / filename).resolve()]
+    if path.is_dir():
+        hits = sorted(path.rglob(filename))
+        if not hits:
+            raise FileNotFoundError(f"{key} {path} holds no {filename}; {hint}")
+        return [h.resolve() for h in hits]
+    raise FileNotFoundError(f"{key} {path} does not exist; {hint}")
+
+
 def find_grasp_files(inputs: Iterable[str | os.PathLike] = (), sweep_dir: str | os.PathLike | None = None) -> list[Path]:
     """All `grasps.parquet` files: each input is a run folder or a parquet file; `sweep_dir` is
     searched recursively. Returns resolved, de-duplicated paths in sorted order."""
     found: set[Path] = set()
     for item in inputs or ():
-        path = Path(str(item)).expanduser()
-        if path.is_file():
-            found.add(path.resolve())
-        elif (path / GRASPS_FILE).is_file():
-            found.add((path / GRASPS_FILE).resolve())
-        elif path.is_dir():
-            hits = sorted(path.rglob(GRASPS_FILE))
-            if not hits:
-                raise FileNotFoundError(f"report input {path} holds no {GRASPS_FILE}; pass evaluation run folders")
-            found.update(h.resolve() for h in hits)
-        else:
-            raise FileNotFoundError(f"report input {path} does not exist; check report.inputs")
+        found.update(_files_named(item, GRASPS_FILE, "report input", "pass evaluation run folders (report.inputs)"))
     if sweep_dir:
         root = Path(str(sweep_dir)).expanduser()
         if not root.is_dir():
             raise FileNotFoundError(f"report.sweep_dir {root} is not a folder")
-        hits = sorted(root.rglob(GRASPS_FILE))
-        if not hits:
-            raise FileNotFoundError(f"no {GRASPS_FILE} under report.sweep_dir={root}; did the evaluation jobs finish?")
-        found.update(h.resolve() for h in hits)
+        found.update(_files_named(root, GRASPS_FILE, "report.sweep_dir",
+                                  "did the evaluation jobs finish?"))
     if not found:
         raise ValueError("nothing to report: set report.inputs=[run folders] or report.sweep_dir=<sweep folder>")
+    return sorted(found)
+
+
+def find_sim_files(inputs: Iterable[str | os.PathLike]) -> list[Path]:
+    """`grasps_sim.parquet` files: each input is the file or a folder searched recursively."""
+    found: set[Path] = set()
+    for item in inputs or ():
+        found.update(_files_named(item, SIM_FILE, "report.sim_inputs",
+                                  f"run `python -m fingan.simulate input=<evaluation run>` to write {SIM_FILE}"))
     return sorted(found)
 
 
