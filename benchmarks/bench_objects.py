@@ -64,7 +64,7 @@ def main() -> dict:
     mesh, label, repair = load_mesh(args.object)
     settings = SDFSettings()
     cpu0 = time.process_time()
-    t_build, grid = best_of(lambda: build_sdf(mesh.vertices, mesh.faces, settings, mesh=mesh), 2)
+    t_build, grid = best_of(lambda: build_sdf(mesh.vertices, mesh.faces, settings), 2)
     cpu_build = (time.process_time() - cpu0) / 2
 
     # Accuracy: points within 2 cm of the surface.

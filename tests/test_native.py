@@ -14,7 +14,7 @@ from fingan.objects.sdf import _trilinear_distance
 @pytest.fixture(scope="module")
 def grid():
     mesh = trimesh.creation.capsule(height=0.08, radius=0.03)
-    return build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.003, margin=0.02), mesh=mesh)
+    return build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.003, margin=0.02))
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ COARSE = SDFSettings(pitch=0.004, margin=0.03)
 @pytest.fixture(scope="module")
 def sphere():
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=R)
-    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.002, margin=0.03), mesh=mesh)
+    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.002, margin=0.03))
     return mesh, grid
 
 
@@ -31,7 +31,7 @@ def sphere():
 def box():
     ext = np.array([0.06, 0.04, 0.1])
     mesh = trimesh.creation.box(extents=ext)
-    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.002, margin=0.03), mesh=mesh)
+    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.002, margin=0.03))
     return ext, mesh, grid
 
 
@@ -198,10 +198,10 @@ def test_out_of_grid_queries_positive_increasing(box):
 
 def test_cache_hit_and_corrupt_file_rebuilt(tmp_path):
     mesh = trimesh.creation.box(extents=[0.05, 0.07, 0.09])
-    g1 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path, mesh=mesh)
+    g1 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path)
     files = list(tmp_path.glob("*.npz"))
     assert g1.build_info["cache"] == "built" and len(files) == 1
-    g2 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path, mesh=mesh)
+    g2 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path)
     assert g2.build_info["cache"] == "hit"
     assert np.array_equal(g1.values, g2.values) and np.array_equal(g1.gradient, g2.gradient)
     assert np.array_equal(g1.origin, g2.origin) and g1.pitch == g2.pitch
@@ -212,12 +212,12 @@ def test_cache_hit_and_corrupt_file_rebuilt(tmp_path):
     data = files[0].read_bytes()
     files[0].write_bytes(data[: len(data) // 3])
     with pytest.warns(UserWarning, match="corrupt"):
-        g4 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path, mesh=mesh)
+        g4 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path)
     assert g4.build_info["cache"] == "built" and np.array_equal(g4.values, g1.values)
     assert SDFGrid.load(files[0], expect_key=g1.key).build_info["cache"] == "hit"  # rewritten
     files[0].write_bytes(b"not a zip file")
     with pytest.warns(UserWarning, match="corrupt"):
-        get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path, mesh=mesh)
+        get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path)
     assert not list(tmp_path.glob("*.tmp"))
 
 
@@ -447,10 +447,11 @@ def test_ycb_loader_finds_36_metre_scale(shared):
     assert np.allclose(objset.get("003_cracker_box").extents, [0.072, 0.164, 0.213], atol=0.003)
 
 
-def test_egad_loader_finds_7_in_metres(shared):
+def test_egad_loader_finds_14_in_metres(shared):
     cfg = {"name": "egad", "loader": "egad", "root": str(shared / "datasets" / "egad"),
            "units": "mm", "cache": False, "surface_samples": 64, "sdf": {"pitch": 0.006, "margin": 0.03}}
     objset = load_dataset(cfg)
-    assert objset.names == ["A0", "B1", "C2", "D3", "E4", "F5", "G6"]
-    obj = objset.load(6)
+    assert objset.names == ["A0", "A2", "B1", "B4", "C2", "C6", "D1", "D3", "E3", "E4", "F0", "F5",
+                            "G5", "G6"]
+    obj = objset.load(13)
     assert obj.mesh.is_watertight and 0.08 < obj.extents.max() < 0.12

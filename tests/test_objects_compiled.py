@@ -19,7 +19,7 @@ def test_compiled_kernel_matches_eager(monkeypatch):
     # the suite turns the compiled kernel off (tests/conftest.py); this test turns it back on
     monkeypatch.setenv("FINGAN_SDF_COMPILE", "1")
     mesh = trimesh.creation.box(extents=[0.05, 0.07, 0.09])
-    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.004, margin=0.03), mesh=mesh)
+    grid = build_sdf(mesh.vertices, mesh.faces, SDFSettings(pitch=0.004, margin=0.03))
     rng = np.random.default_rng(0)
     p = torch.tensor(rng.uniform(-0.12, 0.12, size=(4096, 3)), dtype=torch.float32)
     d_e, g_e = grid.query(p, backend="eager")

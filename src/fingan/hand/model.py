@@ -24,6 +24,7 @@ import trimesh
 
 from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
+from ..winding import inside_mesh
 from ..paths import shared_dir
 from .urdf import build_chain, link_geometry, union_meshes
 
@@ -120,7 +121,7 @@ def sample_interior(mesh: trimesh.Trimesh, n: int) -> np.ndarray:
     for _ in range(6):  # adjust the spacing until the count is within ~15 % of the target
         axes = [np.arange(lo[i] + h / 2, hi[i], h) for i in range(3)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        inside = grid[mesh.contains(grid)] if len(grid) else grid
+        inside = grid[inside_mesh(mesh.vertices, mesh.faces, grid)] if len(grid) else grid
         m = len(inside)
         if m and abs(m - n) <= 0.15 * n:
             break

@@ -12,15 +12,17 @@ from omegaconf import DictConfig
 from fingan.runtime import output_dir, seed_everything, write_run_record
 
 from .datasets import load_dataset
+from .sdf import sign_check
 
 log = logging.getLogger(__name__)
 
 COLUMNS = ["name", "status", "extent_x", "extent_y", "extent_z", "faces_in", "faces",
            "watertight_before", "watertight_after", "repair_method", "units", "volume_cm3",
-           "max_radius", "sdf_shape", "sdf_cache", "load_s", "reason", "path"]
+           "max_radius", "sdf_shape", "sdf_cache", "sign_near_nodes", "sign_flips", "sign_uncertain",
+           "load_s", "reason", "path"]
 
 
-def _row(entry, obj, reason: str | None, load_s: float | None) -> dict[str, Any]:
+def _row(entry, obj, reason: str | None, load_s: float | None, check_sign: bool) -> dict[str, Any]:
     row: dict[str, Any] = {c: None for c in COLUMNS}
     row.update(name=entry.name, path=entry.path, load_s=load_s)
     if obj is None:
@@ -35,6 +37,10 @@ def _row(entry, obj, reason: str | None, load_s: float | None) -> dict[str, Any]
                volume_cm3=round(obj.volume * 1e6, 2), max_radius=round(obj.max_radius, 4),
                sdf_shape="x".join(map(str, info["sdf_shape"])), sdf_cache=info["sdf_cache"],
                reason="; ".join(info.get("warnings", [])) or None)
+    if check_sign:  # the grid's signs against the exact winding number, nodes within 3 mm
+        check = sign_check(obj.sdf, obj.mesh.vertices, obj.mesh.faces, within=0.003)
+        row.update(sign_near_nodes=check["near_nodes"], sign_flips=check["sign_flips"],
+                   sign_uncertain=check["sign_uncertain"])
     return row
 
 
@@ -59,7 +65,8 @@ def run_objects(cfg: DictConfig) -> dict[str, Any]:
                          "reason": why})
     for i, e in enumerate(objset.entries):
         obj = objset._loaded.get(i)
-        rows.append(_row(e, obj, objset._failed.get(i), objset.load_times.get(e.name)))
+        rows.append(_row(e, obj, objset._failed.get(i), objset.load_times.get(e.name),
+                         bool(cfg.get("sign_check", True))))
     rows.sort(key=lambda r: r["name"])
     df = pd.DataFrame(rows, columns=COLUMNS)
     manifest = Path(out) / "manifest.csv"
@@ -67,7 +74,7 @@ def run_objects(cfg: DictConfig) -> dict[str, Any]:
     n_ok = int((df.status == "ok").sum())
     n_skip = int((df.status != "ok").sum())
     show = df[["name", "extent_x", "extent_y", "extent_z", "faces", "watertight_before",
-               "watertight_after", "repair_method", "status"]].copy()
+               "watertight_after", "repair_method", "sign_flips", "sign_uncertain", "status"]].copy()
     show["status"] = [s if s == "ok" else f"skipped: {r}" for s, r in zip(df.status, df.reason)]
     with pd.option_context("display.max_rows", None, "display.width", 200,
                            "display.max_colwidth", 80):

@@ -96,7 +96,7 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
     nrm = mesh.face_normals[fid]
     settings = sdf if isinstance(sdf, SDFSettings) else SDFSettings.from_cfg(sdf)
     grid = get_sdf(mesh.vertices, mesh.faces, settings, cache_dir=cache_dir, use_cache=cache,
-                   mesh=mesh, label=label)
+                   label=label)
     info = {
         "units": unit, "unit_factor": factor, "scale": scale,
         "extents": [float(x) for x in mesh.extents],

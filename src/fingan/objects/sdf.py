@@ -13,9 +13,9 @@ Build (`build_sdf`):
 2. every other node takes the exact distance to the closest *triangle* of its nearest band node
    (`scipy.ndimage.distance_transform_edt` with indices): an upper bound, exact when the true
    closest point lies on that triangle and very close otherwise;
-3. sign: ray-parity `mesh.contains` (embree) for band nodes; the non-band nodes form connected
-   components, each signed by a majority vote of three of its nodes (components that touch the
-   grid border are outside);
+3. sign: inside where the generalised winding number of the node exceeds 0.5
+   (`fingan.winding`, libigl's fast winding number) at every node: deterministic, exact for
+   closed meshes, robust for slightly open ones;
 4. gradient channels: central differences of the distance grid, optionally Gaussian-smoothed.
 
 Query (`SDFGrid.query`): trilinear interpolation of all four channels, so the returned gradient
@@ -41,12 +41,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..winding import inside_mesh, winding_number_exact, INSIDE_THRESHOLD
 from .native import native_distance
 
 log = logging.getLogger(__name__)
 
 # Bump when the build algorithm changes so stale cache files are not reused.
-SDF_VERSION = 2
+SDF_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -537,23 +538,19 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
             closest_tri.numpy())
 
 
-def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
-              mesh=None) -> SDFGrid:
+def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None) -> SDFGrid:
     """Build the signed-distance grid of a watertight mesh (metres). See the module docstring.
 
-    vertices (V, 3) float, faces (F, 3) int; `mesh`: the trimesh (for `contains`), built if None.
+    vertices (V, 3) float, faces (F, 3) int. Deterministic: two builds of the same mesh and settings are bitwise equal.
     """
     import time
 
-    import trimesh
     from scipy import ndimage
 
     s = settings or SDFSettings()
     t0 = time.perf_counter()
     verts = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    if mesh is None:
-        mesh = trimesh.Trimesh(verts, faces, process=False)
     origin, pitch, shape = _grid_for(np.stack([verts.min(0), verts.max(0)]), s)
     best, closest, closest_tri = _band_distances(verts, faces, origin, pitch, shape, s.band)
     t_band = time.perf_counter()
@@ -580,26 +577,9 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
         dist[sel] = np.minimum(dist[sel], (p - q).norm(dim=-1).numpy())
     t_far = time.perf_counter()
 
-    # Sign: band nodes by ray parity; far components by a vote of three of their nodes.
-    inside = np.zeros(len(nodes), dtype=bool)
-    band_idx = np.flatnonzero(band)
-    inside[band_idx] = mesh.contains(nodes[band_idx])
-    labels, n_comp = ndimage.label(~band3)
-    labels = labels.reshape(-1)
-    if n_comp:
-        far_idx = np.flatnonzero(labels)
-        order = far_idx[np.argsort(labels[far_idx], kind="stable")]
-        lab_sorted = labels[order]
-        starts = np.searchsorted(lab_sorted, np.arange(1, n_comp + 1))
-        ends = np.searchsorted(lab_sorted, np.arange(1, n_comp + 1), side="right") - 1
-        picks = np.stack([order[starts], order[(starts + ends) // 2], order[ends]], 1)
-        votes = mesh.contains(nodes[picks.reshape(-1)]).reshape(-1, 3).sum(1) >= 2
-        border = np.zeros(shape, dtype=bool)
-        border[[0, -1], :, :] = border[:, [0, -1], :] = border[:, :, [0, -1]] = True
-        touches = np.zeros(n_comp + 1, dtype=bool)
-        touches[np.unique(labels.reshape(shape)[border])] = True
-        comp_inside = votes & ~touches[1:]
-        inside[far_idx] = comp_inside[labels[far_idx] - 1]
+    # Sign: the winding number at every node (inside where w > 0.5; fingan.winding). Exact and
+    # deterministic for closed meshes, robust for slightly open scans (ray parity was neither).
+    inside = inside_mesh(verts, faces, nodes)
     values = np.where(inside, -dist, dist).reshape(shape)
     t_sign = time.perf_counter()
 
@@ -608,7 +588,7 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
         grad = np.stack([ndimage.gaussian_filter(grad[..., i], s.smooth_gradient, mode="nearest")
                          for i in range(3)], axis=-1)
     t1 = time.perf_counter()
-    info = {"nodes": int(np.prod(shape)), "band_nodes": int(band.sum()), "far_components": int(n_comp),
+    info = {"nodes": int(np.prod(shape)), "band_nodes": int(band.sum()), "sign": "winding_number",
             "time_band_s": t_band - t0, "time_far_s": t_far - t_band, "time_sign_s": t_sign - t_far,
             "time_total_s": t1 - t0, "cache": "built"}
     return SDFGrid(values, grad, origin, pitch, key=sdf_cache_key(verts, faces, s), settings=s,
@@ -616,8 +596,7 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
 
 
 def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
-            cache_dir: str | os.PathLike | None = None, use_cache: bool = True, mesh=None,
-            label: str = "") -> SDFGrid:
+            cache_dir: str | os.PathLike | None = None, use_cache: bool = True, label: str = "") -> SDFGrid:
     """The mesh's SDF grid from the disk cache, building (and caching) it when missing or corrupt.
 
     Cache file: `<cache_dir or fingan.paths.cache_dir()/sdf>/<key>.npz`, key = hash of the mesh
@@ -636,10 +615,29 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
                 return SDFGrid.load(path, expect_key=key)
             except ValueError as exc:
                 warnings.warn(f"{exc} ({label or 'mesh'}); rebuilding it")
-    grid = build_sdf(vertices, faces, s, mesh=mesh)
+    grid = build_sdf(vertices, faces, s)
     if path is not None:
         try:
             grid.save(path)
         except OSError as exc:  # a read-only cache must not stop the run
             warnings.warn(f"could not write SDF cache {path}: {exc}")
     return grid
+
+
+def sign_check(grid: SDFGrid, vertices: np.ndarray, faces: np.ndarray, within: float = 0.003,
+               on_surface: float = 1e-6) -> dict[str, int]:
+    """Check the grid's signs against the exact winding number near the surface.
+
+    Nodes with `on_surface` <= |distance| < `within` (metres) are compared with
+    `winding_number_exact > 0.5`; nodes closer than `on_surface` lie on the surface itself, where
+    the sign is a convention and changes the value by under a micrometre.
+    Returns `near_nodes`, `sign_flips` (grid sign disagrees with the exact winding number) and
+    `sign_uncertain` (exact winding number within 0.25 of the threshold: open parts of a scan,
+    where inside/outside is ill-defined). A closed mesh has 0 of both.
+    """
+    values = grid.values.reshape(-1)
+    near = np.flatnonzero((np.abs(values) < within) & (np.abs(values) >= on_surface))
+    w = winding_number_exact(vertices, faces, grid.nodes().reshape(-1, 3)[near])
+    flips = (values[near] < 0) != (w > INSIDE_THRESHOLD)
+    return {"near_nodes": int(len(near)), "sign_flips": int(flips.sum()),
+            "sign_uncertain": int((np.abs(w - INSIDE_THRESHOLD) < 0.25).sum())}
