@@ -2,8 +2,10 @@
 
 - build: one 16k-face YCB object (default 003_cracker_box), default grid (2 mm, 4 cm margin),
   cache off; target <= 5 s;
-- accuracy vs trimesh's exact signed distance (`trimesh.proximity.signed_distance`, positive
-  inside -> negated) for points within 2 cm of the surface; target median <= 1 mm;
+- accuracy vs the exact signed distance (trimesh's exact closest-point distance, signed by the
+  exact winding number: trimesh's own `signed_distance` signs by ray parity) for points within
+  2 cm of the surface; target median <= 1 mm; sign agreement of every grid node within 3 mm of
+  the surface with the exact winding number (`sign_check`; target 0 flips);
 - query: 1e6 points with gradients (eager torch and the torch.compile'd kernel; the compile
   time is reported separately), forward only and forward + backward; target <= 100 ms.
 Prints a table and writes benchmarks/results/objects.json.
@@ -26,8 +28,10 @@ import trimesh
 
 from fingan.objects import SDFSettings, build_sdf, make_watertight
 from fingan.objects.mesh import read_mesh_arrays
+from fingan.objects.sdf import sign_check
 from fingan.paths import shared_dir
 from fingan.runtime import atomic_write_text
+from fingan.winding import winding_number_exact
 
 
 def best_of(fn, repeats: int) -> tuple[float, object]:
@@ -71,8 +75,10 @@ def main() -> dict:
     sp, _ = trimesh.sample.sample_surface(mesh, args.accuracy_points, seed=args.seed)
     p = sp + rng.normal(size=sp.shape) * 0.01
     t0 = time.perf_counter()
-    ref = -trimesh.proximity.signed_distance(mesh, p)
+    _, unsigned, _ = trimesh.proximity.closest_point(mesh, p)
+    ref = np.where(winding_number_exact(mesh.vertices, mesh.faces, p) > 0.5, -unsigned, unsigned)
     t_ref = time.perf_counter() - t0
+    signs = sign_check(grid, mesh.vertices, mesh.faces, within=0.003)
     sel = np.abs(ref) <= 0.02
     d, _ = grid.query(torch.tensor(p, dtype=torch.float32), backend="eager")
     err = np.abs(d.numpy() - ref)[sel]
@@ -113,6 +119,7 @@ def main() -> dict:
         ("accuracy median |err| (<=2 cm)", f"{np.median(err) * 1e3:.4f} mm", "<= 1 mm"),
         ("accuracy p95 / max", f"{np.percentile(err, 95) * 1e3:.3f} / {err.max() * 1e3:.3f} mm", ""),
         ("sign agreement (|d| > 1 mm)", f"{sign_ok * 100:.3f} %", ""),
+        ("sign flips, nodes within 3 mm", f"{signs['sign_flips']} of {signs['near_nodes']}", "0"),
         ("compile (first call)", f"{compile_s:.1f} s", "one-off per process"),
         ("compiled vs eager max diff", f"{max_diff:.2e}", ""),
         *rows,
@@ -128,13 +135,13 @@ def main() -> dict:
         "build_s": t_build, "build_cpu_s": cpu_build, "build_info": grid.build_info,
         "accuracy_points": int(sel.sum()), "median_abs_err_m": float(np.median(err)),
         "p95_abs_err_m": float(np.percentile(err, 95)), "max_abs_err_m": float(err.max()),
-        "sign_agreement": sign_ok, "trimesh_reference_s": t_ref,
+        "sign_agreement": sign_ok, "sign_check_3mm": signs, "reference_s": t_ref,
         "query_points": args.points, "compile_s": compile_s, "compiled_vs_eager_max_diff": max_diff,
         "query": results,
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
                     "load_avg": list(os.getloadavg()), "platform": platform.platform(),
                     "torch": torch.__version__},
-        "targets": {"build_s": 5.0, "median_abs_err_m": 1e-3, "query_s": 0.1},
+        "targets": {"build_s": 5.0, "median_abs_err_m": 1e-3, "query_s": 0.1, "sign_flips": 0},
     }
     out = Path(args.out)
     atomic_write_text(out, json.dumps(record, indent=2, default=str))

@@ -1,0 +1,71 @@
+"""End-to-end reproducibility: the tiny pipeline run twice from empty caches on the default data
+(one run generating serially, the other with two worker processes) gives identical result files.
+
+Only wall-clock times may differ: the `time_s` column and the sampling-time rows of the tables.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+TIME_COLUMNS = ("time_s",)
+
+
+def _run(root, n_jobs: int):
+    from fingan.pipeline import run_pipeline
+    from fingan.runtime import compose
+
+    ov = ["profile=tiny", "tracking=none", f"pipeline.out_dir={root / 'out'}",
+          f"pipeline.report_dir={root / 'reports'}",
+          f"pipeline.overrides.generate=['generate.cache_dir={root / 'cache'}','generate.n_jobs={n_jobs}']"]
+    res = run_pipeline(compose("pipeline", ov), overrides=["tracking=none"])
+    assert res["failed"] == [], res
+    return root
+
+
+def _without_times(text: str) -> list[str]:
+    return [line for line in text.splitlines() if "time" not in line.lower()]
+
+
+@pytest.mark.slow
+def test_tiny_pipeline_twice_gives_identical_results(tmp_path, monkeypatch):
+    monkeypatch.setenv("FINGAN_SDF_COMPILE", "0")
+    monkeypatch.setenv("FINGAN_CACHE", str(tmp_path / "fingan_cache"))  # SDF grids built anew
+    a = _run(tmp_path / "a", n_jobs=1)
+    monkeypatch.setenv("FINGAN_CACHE", str(tmp_path / "fingan_cache_b"))
+    b = _run(tmp_path / "b", n_jobs=2)
+
+    # the generated dataset: every array of every object, bitwise
+    objs_a = sorted((a / "cache").rglob("objects/*.npz"))
+    assert objs_a and [p.name for p in objs_a] == [p.name for p in sorted((b / "cache").rglob("objects/*.npz"))]
+    for pa in objs_a:
+        pb = next((b / "cache").rglob(f"objects/{pa.name}"))
+        with np.load(pa) as za, np.load(pb) as zb:
+            assert sorted(za.files) == sorted(zb.files)
+            for k in za.files:
+                assert np.array_equal(za[k], zb[k]), (pa.name, k)
+
+    # the evaluation rows of both methods
+    for m in ("multifingan", "annealing"):
+        rel = f"out/evaluate/random_urdfs/{m}/grasps.parquet"
+        ga, gb = pd.read_parquet(a / rel), pd.read_parquet(b / rel)
+        assert len(ga) > 0
+        cols = [c for c in ga.columns if c not in TIME_COLUMNS]
+        pd.testing.assert_frame_equal(ga[cols], gb[cols], check_exact=True)
+
+    # the report's tables and statistics
+    names = sorted(p.name for p in (a / "reports").iterdir()
+                   if p.suffix in (".md", ".tex", ".csv") and p.name != "README.md")
+    assert {"table1.md", "statistics.csv", "per_object.csv"} <= set(names)
+    for name in names:
+        ta, tb = (a / "reports" / name).read_text(), (b / "reports" / name).read_text()
+        if name == "per_object.csv":
+            pa, pb = pd.read_csv(a / "reports" / name), pd.read_csv(b / "reports" / name)
+            cols = [c for c in pa.columns if c not in TIME_COLUMNS]
+            pd.testing.assert_frame_equal(pa[cols], pb[cols], check_exact=True)
+        else:
+            assert _without_times(ta) == _without_times(tb), name
