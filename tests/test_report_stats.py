@@ -101,12 +101,6 @@ def test_benjamini_hochberg_hand_computed():
     assert np.isnan(benjamini_hochberg([np.nan])).all()
 
 
-def test_benjamini_hochberg_matches_scipy():
-    rng = np.random.default_rng(1)
-    p = np.concatenate([rng.uniform(0, 0.01, 5), rng.uniform(0, 1, 20)])
-    np.testing.assert_allclose(benjamini_hochberg(p), scipy.stats.false_discovery_control(p), rtol=1e-12)
-
-
 def test_wilson_interval():
     lo, hi = wilson_interval(8, 10)
     assert (lo, hi) == (pytest.approx(0.49016, abs=1e-5), pytest.approx(0.94332, abs=1e-5))

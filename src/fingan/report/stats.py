@@ -128,39 +128,32 @@ def wilcoxon_signed_rank(d, *, alternative: str = "greater", zero_method: str = 
 def benjamini_hochberg(pvalues) -> np.ndarray:
     """Benjamini–Hochberg adjusted p-values (q-values) for a family (m,) of p-values.
 
-    q_(i) = min_{j >= i} min(1, m * p_(j) / j) over the ascending order; NaN p-values are not part
-    of the family (m counts the finite ones) and stay NaN. Reject H0_i at FDR level a when q_i <= a.
+    `scipy.stats.false_discovery_control(method="bh")` over the finite p-values: NaN p-values are
+    not part of the family (m counts the finite ones) and stay NaN. Reject H0_i at FDR level a
+    when q_i <= a.
     """
     p = np.asarray(pvalues, dtype=np.float64)
     if p.ndim != 1:
         raise ValueError(f"p-values must be 1-D, got shape {p.shape}")
     out = np.full(p.shape, np.nan)
-    ok = np.flatnonzero(np.isfinite(p))
-    m = ok.size
-    if m == 0:
+    ok = np.isfinite(p)
+    if not ok.any():
         return out
     if np.any((p[ok] < 0) | (p[ok] > 1)):
         raise ValueError("p-values must lie in [0, 1]")
-    order = ok[np.argsort(p[ok], kind="stable")]
-    scaled = p[order] * m / np.arange(1, m + 1)
-    # Running minimum from the largest p downwards makes the q-values monotone in p.
-    q = np.minimum.accumulate(scaled[::-1])[::-1]
-    out[order] = np.minimum(q, 1.0)
+    out[ok] = scipy.stats.false_discovery_control(p[ok], method="bh")
     return out
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval (lower, upper) for a binomial proportion; (nan, nan) when n == 0."""
+    """Wilson score interval (lower, upper) for a binomial proportion; (nan, nan) when n == 0.
+
+    `scipy.stats.binomtest(k, n).proportion_ci(method="wilson")`.
+    """
     if n <= 0:
         return (math.nan, math.nan)
     if not 0 <= successes <= n:
         raise ValueError(f"successes must be in [0, n={n}], got {successes}")
-    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
-    phat = successes / n
-    denom = 1 + z * z / n
-    centre = (phat + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(phat * (1 - phat) / n + z * z / (4 * n * n))
-    # The bounds are exactly 0 / 1 at k = 0 / n; round-off would print them as 0.000 anyway, but keep them exact.
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return (lo, hi)
+    ci = scipy.stats.binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence,
+                                                                     method="wilson")
+    return (float(ci.low), float(ci.high))
