@@ -6,7 +6,6 @@ Only wall-clock times may differ: the `time_s` column and the sampling-time rows
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pandas as pd
