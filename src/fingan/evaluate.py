@@ -9,6 +9,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from .checks import exit_on_config_error
 from .paths import CONF_DIR
 
 
@@ -19,7 +20,8 @@ def main(cfg: DictConfig) -> None:
     from .runtime import output_dir
 
     out = output_dir(cfg)
-    run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate")
+    with exit_on_config_error():
+        run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate")
 
 
 if __name__ == "__main__":

@@ -57,11 +57,13 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="experiment")
 def main(cfg: DictConfig) -> None:
+    from .checks import exit_on_config_error
     from .jobs import run_job
     from .runtime import output_dir
 
     out = output_dir(cfg)
-    run_job(cfg, out, lambda: run_experiment(cfg, out), name="experiment")
+    with exit_on_config_error():
+        run_job(cfg, out, lambda: run_experiment(cfg, out), name="experiment")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from .checks import exit_on_config_error
 from .paths import CONF_DIR
 
 
@@ -15,7 +16,8 @@ from .paths import CONF_DIR
 def main(cfg: DictConfig) -> None:
     from .data.generation import run_generate
 
-    run_generate(cfg)
+    with exit_on_config_error():
+        run_generate(cfg)
 
 
 if __name__ == "__main__":

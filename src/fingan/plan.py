@@ -117,11 +117,13 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
     import pandas as pd
     import torch
 
+    from .checks import check_config
     from .data.candidates import candidate_rows, plan_and_score
     from .hand import load_hand
     from .runtime import atomic_path, output_dir, seed_everything, write_run_record
     from .tracking import Tracker
 
+    check_config(cfg, "baseline")
     seed_everything(int(cfg.seed))
     out = output_dir(cfg)
     hand = load_hand(cfg.hand)
@@ -158,10 +160,12 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="plan")
 def main(cfg: DictConfig) -> None:
+    from .checks import exit_on_config_error
     from .jobs import run_job
     from .runtime import output_dir
 
-    run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan")
+    with exit_on_config_error():
+        run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from .checks import exit_on_config_error
 from .paths import CONF_DIR
 
 
@@ -14,7 +15,8 @@ from .paths import CONF_DIR
 def main(cfg: DictConfig) -> None:
     from .model.sampling import run_sample
 
-    run_sample(cfg)
+    with exit_on_config_error():
+        run_sample(cfg)
 
 
 if __name__ == "__main__":

@@ -280,8 +280,10 @@ def _bar(iterable, total: int, enabled: bool, desc: str):
 
 def run_generate(cfg: DictConfig) -> dict[str, Any]:
     """Generate (or resume) the dataset of `cfg`; returns a summary with `folder` and counts."""
+    from ..checks import check_config
     from ..runtime import git_revision, output_dir, seed_everything, write_run_record
 
+    check_config(cfg, "baseline")  # class-seeded planner runs
     seed_everything(int(cfg.seed))
     t_start = time.perf_counter()
     folder = dataset_folder(cfg)

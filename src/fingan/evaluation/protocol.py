@@ -387,11 +387,14 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     """`python -m fingan.evaluate`: evaluate `cfg.method` on `cfg.dataset` (split `cfg.eval.split`)
     and write grasps.parquet, summary.csv and run.json to `out_dir` (default: the run folder,
     `fingan.runtime.output_dir`); log them to MLflow (`tracking`). Returns the run.json metrics."""
+    from ..checks import check_config
     from ..jobs import config_hash
     from ..objects import ObjectLoadError
     from ..runtime import atomic_path, atomic_write_text, output_dir, seed_everything, write_run_record
     from ..tracking import Tracker, run_name_from_overrides
 
+    if str(cfg.method.name) == AnnealingMethod.name:
+        check_config(cfg, "baseline")
     seed_everything(int(cfg.seed))
     if cfg.eval.get("threads"):
         torch.set_num_threads(int(cfg.eval.threads))

@@ -274,10 +274,12 @@ def run_sample(cfg) -> dict[str, Any]:
     import pandas as pd
     from omegaconf import OmegaConf
 
+    from ..checks import check_config
     from ..runtime import output_dir, seed_everything, write_run_record
     from .classes import GRASP_CLASSES
     from .training import cached_hand, load_checkpoint
 
+    check_config(cfg, "sample")
     seed_everything(int(cfg.seed))
     if not cfg.get("checkpoint"):
         raise ValueError("checkpoint=<training run folder or checkpoints/last.pt> is required")

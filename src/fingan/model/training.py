@@ -561,8 +561,10 @@ def _resume_path(cfg: DictConfig, out_dir: Path) -> Path | None:
 
 def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Train (or resume) in `out_dir`; returns the last epoch's metrics (also in run.json)."""
+    from ..checks import check_config
     from ..tracking import Tracker, run_name_from_overrides
 
+    check_config(cfg, "train")
     torch.set_num_threads(int(cfg.train.get("threads") or torch.get_num_threads()))
     trainer = Trainer(cfg, out_dir)
     rp = _resume_path(cfg, out_dir)
