@@ -194,7 +194,7 @@ def test_critic_real_joints_are_refined_like_the_generated_ones(dataset_root, tm
     assert torch.equal(raw.q_real, raw.data.grasp_q)
 
 
-def test_sample_app_writes_table_and_picture(dataset_root, tmp_path):
+def test_sample_app_writes_table_and_picture(dataset_root, tmp_path, capsys):
     import pandas as pd
 
     from fingan.model.training import run_train
@@ -204,7 +204,11 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path):
     run_train(_cfg(dataset_root, tmp_path / "run", "val.every=0", "train.epochs=1"))
     cfg = compose("sample", ["profile=tiny", f"checkpoint={tmp_path / 'run'}", "object=box_00", "n=5",
                              f"output_dir={tmp_path / 'sample'}", "views=all"])
+    capsys.readouterr()
     res = run_sample(cfg)
+    # It says where it wrote its output.
+    assert f"-> {tmp_path / 'sample'}/ (grasps.parquet" in capsys.readouterr().out
+    assert res["output_dir"] == str(tmp_path / "sample")
     df = pd.read_parquet(tmp_path / "sample" / "grasps.parquet")
     assert len(df) == 5 * N_VIEWS and res["n_grasps"] == len(df)
     for col in ("method", "dataset", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",

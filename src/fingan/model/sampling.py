@@ -316,4 +316,8 @@ def run_sample(cfg) -> dict[str, Any]:
                "n_contacts_top10": float(top["n_contacts"].mean()),
                "force_closure": float((df["epsilon"] > 0).mean()), "timings": tm}
     write_run_record(cfg, out, summary)
+    print(f"sample {dataset}/{obj.name}: {len(df)} grasps over {V} view(s), top-10 mean eps "
+          f"{summary['epsilon_top10']:.4f}, force-closure {summary['force_closure']:.2f} -> "
+          f"{out}/ (grasps.parquet, best_grasps.png, run.json)")
+    summary["output_dir"] = str(out)
     return summary
