@@ -150,6 +150,22 @@ def test_bad_input_is_an_error_outcome_not_an_exception(hand, box):
     assert res.reason == "error" and "7" in res.detail
 
 
+def test_joints_outside_the_limits_are_an_error_not_clipped(hand, box):
+    """q = -1 used to be clipped to 0 silently (and then succeed); beyond 1e-6 rad it is a row error."""
+    from fingan.sim.protocols import JOINT_LIMIT_TOLERANCE, within_joint_limits
+
+    res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], [-1.0] * 7, fast())
+    assert not res.success and res.reason == "error" and res.steps == 0
+    assert "outside the hand's limits" in res.detail and "spread = -1 not in [0, 3.14159] rad" in res.detail
+    res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], [0, 2.5, 0, 0, 0, 0, 0], fast())
+    assert res.reason == "error" and "prox1 = 2.5 not in [0, 2.44]" in res.detail and "spread" not in res.detail
+    # float32 round-off at a limit is not a violation: clipped onto the limit.
+    q = np.array([-0.5 * JOINT_LIMIT_TOLERANCE, 2.44 + 0.5 * JOINT_LIMIT_TOLERANCE, 0, 0, 0, 0, 0.84])
+    assert np.array_equal(within_joint_limits(hand, q), [0, 2.44, 0, 0, 0, 0, 0.84])
+    with pytest.raises(ValueError, match="dist3"):
+        within_joint_limits(hand, np.array([0, 0, 0, 0, 0, 0, 0.84 + 2 * JOINT_LIMIT_TOLERANCE]))
+
+
 def test_disturbance_protocol(hand, box, firm):
     res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], Q0, fast(protocol="disturbance"))
     assert res.protocol == "disturbance" and len(res.resisted) == 6
@@ -197,6 +213,7 @@ def test_same_seed_same_outcomes_and_batch_independent(hand, box, firm):
     pd.testing.assert_frame_equal(_outcomes(a), _outcomes(b))
     assert a.loc[0, "sim_translation"] != firm.translation       # the jitter did act
     assert list(a["sim_reason"]) == ["success", "missed", "error"]
+    assert list(a["sim_error"]) == [False, False, True]
     assert "could not be loaded" in a.loc[2, "sim_detail"]
     rev = simulate_table(df.iloc[::-1], objects, hand, fast(), seed=3)   # firm grasp simulated last
     assert list(rev["sim_reason"]) == ["error", "missed", "success"]
@@ -214,6 +231,23 @@ def test_success_table_wilson():
     lo, hi = wilson_interval(3, 4)
     assert math.isclose(t.loc["m", "ci_low"], lo) and math.isclose(t.loc["m", "ci_high"], hi)
     assert t.loc["m", "failures"] == "missed:1" and t.loc["n", "rate"] == 0.0
+    assert t.loc["m", "errors"] == 0
+
+
+def test_success_table_leaves_error_rows_out_of_the_denominator():
+    """2 of 3 simulated grasps succeed; 2 more rows errored (unknown object, joints out of range): 2/3, not
+    2/5, and the errors are counted apart. Tables without sim_error (older files) go by sim_reason."""
+    df = pd.DataFrame({"dataset": ["d"] * 5, "method": ["m"] * 5, "object": list("abcde"),
+                       "sim_protocol": ["lift_rotate"] * 5, "sim_success": [True, True, False, False, False],
+                       "sim_error": [False, False, False, True, True],
+                       "sim_reason": ["success", "success", "missed", "error", "error"],
+                       "sim_time_s": [1.0, 1.0, 1.0, 0.0, 0.0]})
+    for frame in (df, df.drop(columns=["sim_error"])):
+        t = success_table(frame).iloc[0]
+        assert (t["n"], t["successes"], t["errors"], t["objects"]) == (3, 2, 2, 3)
+        assert t["rate"] == pytest.approx(2 / 3) and t["failures"] == "missed:1" and t["time_per_grasp_s"] == 1.0
+    only_errors = success_table(df.iloc[3:]).iloc[0]
+    assert only_errors["n"] == 0 and only_errors["errors"] == 2 and math.isnan(only_errors["rate"])
 
 
 def test_select_top_k():
@@ -276,6 +310,11 @@ def test_run_simulate_parquet_round_trip(tmp_path):
              pose_r=[0.0, 0, 0], q=Q0, epsilon=0.0),
         dict(method="m1", dataset="other", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0], q=Q0,
              epsilon=0.1),
+        # rows that cannot be simulated: joints out of range, an object the dataset does not have
+        dict(method="m2", dataset="primitives", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0],
+             q=[-1.0] * 7, epsilon=0.1),
+        dict(method="m2", dataset="primitives", object="ghost", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0],
+             q=Q0, epsilon=0.1),
     ])
     src = tmp_path / "grasps.parquet"
     df.to_parquet(src, index=False)
@@ -286,14 +325,21 @@ def test_run_simulate_parquet_round_trip(tmp_path):
                                "sim.hold_time=0.2", "top_k=2"])
     res = run_simulate(cfg)
     back = pd.read_parquet(out / "grasps_sim.parquet")
-    assert len(back) == 2 and set(back["dataset"]) == {"primitives"}
+    assert len(back) == 4 and set(back["dataset"]) == {"primitives"}
     assert set(OUTCOME_COLUMNS) <= set(back.columns) and {"epsilon", "view", "rank", "q"} <= set(back.columns)
     assert back["sim_success"].dtype == bool and back["sim_resist_px"].isna().all()
     assert np.allclose(np.stack(back["pose_t"].to_numpy())[0], t_firm)
-    assert list(back["sim_reason"]) == ["success", "missed"]
-    succ = pd.read_csv(out / "success.csv")
-    assert succ.loc[0, "n"] == 2 and succ.loc[0, "successes"] == 1 and succ.loc[0, "rate"] == 0.5
-    assert (out / "run.json").is_file() and res["metrics"]["grasps"] == 2
+    assert list(back["sim_reason"]) == ["success", "missed", "error", "error"]
+    # Errored rows stay in the output with their message ...
+    assert list(back["sim_error"]) == [False, False, True, True]
+    assert "outside the hand's limits" in back.loc[2, "sim_detail"] and "ghost" in back.loc[3, "sim_detail"]
+    # ... and out of every denominator: m1 1/2, m2 nothing simulated, 2 errored rows.
+    succ = pd.read_csv(out / "success.csv").set_index("method")
+    assert succ.loc["m1", "n"] == 2 and succ.loc["m1", "successes"] == 1 and succ.loc["m1", "rate"] == 0.5
+    assert succ.loc["m1", "errors"] == 0 and succ.loc["m2", "n"] == 0 and succ.loc["m2", "errors"] == 2
+    m = res["metrics"]
+    assert (out / "run.json").is_file() and (m["grasps"], m["simulated"], m["errors"]) == (4, 2, 2)
+    assert m["success_rate"] == 0.5
     assert any("other datasets" in n for n in res["metrics"]["notes"])
 
 
@@ -311,3 +357,15 @@ def test_object_hold_pins_until_released(hand, box):
     for _ in range(120):                                         # 0.5 s of free fall: ~1.2 m
         sc.step()
     assert sc.object_com()[2] < -0.9
+
+
+def test_run_simulate_names_missing_columns(tmp_path):
+    from fingan.runtime import compose
+    from fingan.sim import run_simulate
+
+    src = tmp_path / "grasps.parquet"
+    pd.DataFrame([dict(method="m", dataset="primitives", pose_t=FIRM_T, pose_r=[0.0, 0, 0])]).to_parquet(src)
+    cfg = compose("simulate", [f"input={src}", "dataset=primitives", f"output_dir={tmp_path / 'out'}"])
+    with pytest.raises(ValueError, match=r"lacks columns \['object', 'q'\]") as err:
+        run_simulate(cfg)
+    assert str(src) in str(err.value)

@@ -2,10 +2,14 @@
 
 `simulate_table(df, objects, hand, settings)` takes rows with `object`, `pose_t` (3,), `pose_r` (3,)
 and `q` (dof,) and returns the same rows with the `sim_*` columns of `OUTCOME_COLUMNS` added.
+A row that could not be simulated (NaN pose, unknown object, short `q`, joints outside the hand's
+limits) is kept with `sim_error` True, `sim_reason` "error" and the message in `sim_detail`; it is no
+outcome, so success rates leave it out of their denominator and count it apart (`errors`).
 Work is split into chunks of one object's grasps, so a worker builds (or reads) an object's collision
 geometry once; each grasp resets the scene, so a grasp's outcome does not depend on which worker ran
 it or what ran before (the determinism the tests check). `success_table` gives, per dataset, method
-and protocol, n, successes, the rate and its 95% Wilson interval.
+and protocol, n (simulated rows, errors excluded), successes, the rate and its 95% Wilson interval,
+and the errored rows.
 """
 
 from __future__ import annotations
@@ -21,10 +25,29 @@ from .assets import HandSpec, SimObject, vhacd_file
 from .protocols import SimResult, simulate_grasp
 from .settings import DIRECTION_COLUMNS, ERROR, SimSettings
 
-OUTCOME_COLUMNS = ("sim_success", "sim_reason", "sim_detail", "sim_protocol", "sim_time_s", "sim_duration_s",
+OUTCOME_COLUMNS = ("sim_success", "sim_error", "sim_reason", "sim_detail", "sim_protocol", "sim_time_s", "sim_duration_s",
                    "sim_steps", "sim_translation", "sim_rotation", "sim_penetration", "sim_contact_links",
                    "sim_mass", "sim_friction", "sim_n_resisted",
                    *(f"sim_resist_{c}" for c in DIRECTION_COLUMNS))
+GRASP_COLUMNS = ("object", "pose_t", "pose_r", "q")  # what simulate_table reads from each row
+
+
+def require_columns(df: pd.DataFrame, source: str = "the grasp table") -> None:
+    """ValueError naming the missing columns when `df` lacks any of GRASP_COLUMNS."""
+    missing = [c for c in GRASP_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"{source} lacks columns {missing}; it needs {', '.join(GRASP_COLUMNS)} "
+                         "(a grasps.parquet from evaluation or planning)")
+
+
+def error_rows(df: pd.DataFrame) -> pd.Series:
+    """(rows,) bool: the rows that could not be simulated (`sim_error`; files written before that
+    column existed: `sim_reason` "error")."""
+    if "sim_error" in df.columns:
+        return df["sim_error"].fillna(False).astype(bool)
+    if "sim_reason" in df.columns:
+        return df["sim_reason"].astype(str) == ERROR
+    return pd.Series(False, index=df.index)
 
 
 def _vector(x: Any, n: int, what: str) -> np.ndarray:
@@ -66,7 +89,7 @@ def _prepare_collision(obj: SimObject, settings: SimSettings) -> str | None:
 
 def result_columns(res: SimResult, friction: float) -> dict[str, Any]:
     """The `sim_*` values of one outcome (per-direction columns are <NA> outside the disturbance test)."""
-    row = {"sim_success": bool(res.success), "sim_reason": res.reason, "sim_detail": res.detail,
+    row = {"sim_success": bool(res.success), "sim_error": res.reason == ERROR, "sim_reason": res.reason, "sim_detail": res.detail,
            "sim_protocol": res.protocol, "sim_time_s": float(res.time_s), "sim_duration_s": float(res.sim_time_s),
            "sim_steps": int(res.steps), "sim_translation": float(res.translation),
            "sim_rotation": float(res.rotation), "sim_penetration": float(res.penetration),
@@ -93,10 +116,7 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
     (default `settings.n_jobs`; 1 = in process). The grasp index used to seed pose jitter is the row's
     position in `df`, so results do not depend on n_jobs or chunking."""
     s = settings or SimSettings()
-    missing = [c for c in ("object", "pose_t", "pose_r", "q") if c not in df.columns]
-    if missing:
-        raise ValueError(f"the grasp table lacks columns {missing}; it needs object, pose_t, pose_r and q "
-                         "(a grasps.parquet from evaluation or planning)")
+    require_columns(df)
     n_jobs = int(n_jobs if n_jobs is not None else s.n_jobs)
     if s.gui:
         n_jobs = 1  # one window
@@ -160,8 +180,9 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
 
 
 def success_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """Per dataset, method (and variant when present) and protocol: objects, n, successes, rate, the
-    Wilson interval (ci_low, ci_high), mean wall time per grasp, and the failure reasons with counts."""
+    """Per dataset, method (and variant when present) and protocol: objects, n (simulated rows), successes,
+    rate, the Wilson interval (ci_low, ci_high), `errors` (rows that could not be simulated: not in n),
+    mean wall time per simulated grasp, and the failure reasons with counts."""
     from ..report.stats import wilson_interval
 
     if "sim_success" not in df.columns:
@@ -172,13 +193,16 @@ def success_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
             work[c] = ""
     keys = ["dataset", "method"] + (["variant"] if "variant" in work.columns else []) + ["sim_protocol"]
     rows = []
-    for key, g in work.groupby(keys, sort=True, dropna=False):
+    work["_error"] = error_rows(work)
+    for key, g_all in work.groupby(keys, sort=True, dropna=False):
+        g = g_all[~g_all["_error"]]
         n, k = len(g), int(g["sim_success"].astype(bool).sum())
         lo, hi = wilson_interval(k, n, confidence)
         fails = g.loc[~g["sim_success"].astype(bool), "sim_reason"].value_counts()
         rows.append({**dict(zip(keys, key if isinstance(key, tuple) else (key,))),
                      "objects": int(g["object"].nunique()) if "object" in g else 0, "n": n, "successes": k,
                      "rate": k / n if n else math.nan, "ci_low": lo, "ci_high": hi,
-                     "time_per_grasp_s": float(g["sim_time_s"].mean()),
+                     "errors": int(g_all["_error"].sum()),
+                     "time_per_grasp_s": float(g["sim_time_s"].mean()) if n else math.nan,
                      "failures": ";".join(f"{r}:{c}" for r, c in fails.items())})
     return pd.DataFrame(rows)

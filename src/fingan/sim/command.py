@@ -4,8 +4,9 @@
         sim=lift_rotate top_k=1
 
 Writes to the run folder: `grasps_sim.parquet` (the simulated rows with the `sim_*` columns),
-`success.csv` (per dataset, method and protocol: n, successes, rate, 95% Wilson interval) and
-`run.json`. Only rows of the configured dataset are simulated (a table holding YCB and EGAD grasps is
+`success.csv` (per dataset, method and protocol: n, successes, rate, 95% Wilson interval, errors) and
+`run.json`. Rows that could not be simulated (`sim_error`) are kept with their message and counted
+apart: no success rate has them in its denominator. Only rows of the configured dataset are simulated (a table holding YCB and EGAD grasps is
 run once per dataset); `top_k` keeps each object's best grasps per method.
 """
 
@@ -23,7 +24,7 @@ from omegaconf import DictConfig
 
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
-from .batch import simulate_table, success_table
+from .batch import error_rows, require_columns, simulate_table, success_table
 from .settings import SimSettings
 
 log = logging.getLogger(__name__)
@@ -89,6 +90,7 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"input {path} does not exist; pass input= a grasps.parquet (or its run folder)")
     df = pd.read_parquet(path)
+    require_columns(df, str(path))
     n_in = len(df)
     ds_name = str(cfg.dataset.get("name", ""))
     notes = []
@@ -114,16 +116,20 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
         result.to_parquet(tmp, index=False)
     with atomic_path(out / "success.csv") as tmp:
         table.to_csv(tmp, index=False)
-    n = len(result)
-    k = int(result["sim_success"].sum()) if n else 0
-    metrics = {"input": str(path), "rows_in": n_in, "grasps": n, "successes": k,
-               "success_rate": k / n if n else math.nan,
-               "time_per_grasp_s": float(result["sim_time_s"].mean()) if n else math.nan,
+    errors = error_rows(result)
+    n = int((~errors).sum())  # simulated rows: the denominator of the success rate
+    k = int(result.loc[~errors, "sim_success"].sum()) if n else 0
+    metrics = {"input": str(path), "rows_in": n_in, "grasps": len(result), "simulated": n,
+               "errors": int(errors.sum()), "successes": k, "success_rate": k / n if n else math.nan,
+               "time_per_grasp_s": float(result.loc[~errors, "sim_time_s"].mean()) if n else math.nan,
                "wall_s": time.perf_counter() - t_start,
                "reasons": {str(r): int(c) for r, c in result["sim_reason"].value_counts().items()},
                "success": table.to_dict(orient="records"), "notes": notes}
     write_run_record(cfg, out, metrics)
+    if errors.any():
+        log.warning("%d of %d rows could not be simulated (sim_error; not counted in the success rates), e.g. %s",
+                    int(errors.sum()), len(result), result.loc[errors, "sim_detail"].iloc[0])
     for r in table.itertuples():
-        log.info("%s/%s %s: %d/%d = %.3f [%.3f, %.3f]", r.dataset, r.method, r.sim_protocol, r.successes, r.n,
-                 r.rate, r.ci_low, r.ci_high)
+        log.info("%s/%s %s: %d/%d = %.3f [%.3f, %.3f], %d errored rows", r.dataset, r.method, r.sim_protocol,
+                 r.successes, r.n, r.rate, r.ci_low, r.ci_high, r.errors)
     return {"metrics": metrics, "grasps": result, "success": table, "output_dir": out}

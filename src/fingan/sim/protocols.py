@@ -217,11 +217,27 @@ def _outcome(runner: _Runner | None, scene: GraspScene | None, settings: SimSett
                      final_q=q, **kw)
 
 
+JOINT_LIMIT_TOLERANCE = 1e-6  # rad: float32 round-off of a joint stored at its limit
+
+
+def within_joint_limits(hand: HandSpec, q: np.ndarray, tol: float = JOINT_LIMIT_TOLERANCE) -> np.ndarray:
+    """`q` (dof,) clipped onto the hand's limits when it is within `tol` rad of them; a joint further
+    outside raises ValueError naming it (a grasp the hand cannot take is an error, not a clipped one)."""
+    lower, upper = np.asarray(hand.joint_lower), np.asarray(hand.joint_upper)
+    bad = np.flatnonzero((q < lower - tol) | (q > upper + tol))
+    if len(bad):
+        raise ValueError("joints outside the hand's limits: " + ", ".join(
+            f"{hand.joint_names[i]} = {q[i]:.6g} not in [{lower[i]:g}, {upper[i]:g}] rad" for i in bad))
+    return np.clip(q, lower, upper)
+
+
 def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose_r: Sequence[float],
                    q: Sequence[float], settings: SimSettings | None = None, *, seed: int = 0,
                    index: int = 0) -> SimResult:
     """Simulate one grasp (pose_t (3,) m, pose_r (3,) axis-angle: the palm in the object frame; q (dof,)
-    rad) under `settings.protocol`. Never raises for a bad grasp: failures come back as outcomes.
+    rad) under `settings.protocol`. Never raises for a bad grasp: failures come back as outcomes, and
+    a grasp that cannot be simulated (non-finite pose or q, wrong length, a joint outside the hand's
+    limits by more than JOINT_LIMIT_TOLERANCE) comes back with reason "error".
     `seed` and `index` seed the optional pose jitter (`jitter_translation` / `jitter_rotation`)."""
     s = settings or SimSettings()
     t0 = time.perf_counter()
@@ -243,7 +259,7 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
             jit[:3, 3] = rng.normal(scale=s.jitter_translation, size=3)
             T_obj_palm = T_obj_palm @ jit
         lower, upper = np.asarray(hand.joint_lower), np.asarray(hand.joint_upper)
-        q = np.clip(q, lower, upper)
+        q = within_joint_limits(hand, q)
         preshape = q.copy()
         if s.preshape == "open":
             for pi, di in hand.fingers:
