@@ -261,16 +261,84 @@ def test_mm_detection_and_declared_units(tmp_path):
         assert np.allclose(_obj(m_box, units="m").extents, [0.1, 0.06, 0.04])
         assert np.allclose(_obj(m_box, units="auto").extents, [0.1, 0.06, 0.04])
         assert np.allclose(_obj(m_box, units="m", scale=2.0).extents, [0.2, 0.12, 0.08])
-    # declared metres on a 100-unit mesh: honoured, but never silently
+    # declared metres on a 3-unit mesh: outside the plausible range, refused (not planned on as a 3 m
+    # object); a wider dataset.max_extent honours it
     big = trimesh.creation.box(extents=[3.0, 2.5, 2.5])
-    with pytest.warns(UserWarning, match="declared units 'm'"):
-        obj = _obj(big, units="m", sdf=SDFSettings(pitch=0.1, margin=0.1))
+    with pytest.raises(ObjectLoadError, match=r"max extent 3 m .*outside the plausible range \[0.005, 1\] m"):
+        _obj(big, units="m", sdf=SDFSettings(pitch=0.1, margin=0.1))
+    obj = _obj(big, units="m", sdf=SDFSettings(pitch=0.1, margin=0.1), extent_range=(0.005, 5.0))
     assert np.allclose(obj.extents, [3.0, 2.5, 2.5])
     # through a file, as EGAD loads
     path = tmp_path / "mm.obj"
     mm_box.export(path)
     obj = load_object(path, units="mm", sdf=COARSE, surface_samples=64, cache=False)
     assert np.allclose(obj.extents, [0.1, 0.06, 0.04])
+
+
+def test_implausible_extent_is_refused_with_the_unit_hint(tmp_path):
+    """A mm mesh declared as metres (100 m), a metre mesh declared as mm (0.1 mm), a 2 mm crumb: each
+    refused naming the object, its extent and the fix; a dataset skips it with that reason."""
+    mm_box = trimesh.creation.box(extents=[100.0, 60.0, 40.0])
+    with pytest.raises(ObjectLoadError) as err:
+        _obj(mm_box, name="mm_box", units="m")
+    msg = str(err.value)
+    assert msg.startswith("mm_box: max extent 100 m (units=m, read as m, scale=1)")
+    assert "[0.005, 1] m (dataset.min_extent, dataset.max_extent)" in msg and "set dataset.units=mm" in msg
+    with pytest.raises(ObjectLoadError, match="0.0001 m .*set dataset.units=m$"):
+        _obj(trimesh.creation.box(extents=[0.1, 0.06, 0.04]), units="mm")
+    with pytest.raises(ObjectLoadError, match=r"0.002 m .*check its units; dataset.scale=100 would make it 0.2 m"):
+        _obj(trimesh.creation.box(extents=[0.002, 0.001, 0.001]), units="m")
+    # Through a dataset config: EGAD-like files in millimetres declared as metres.
+    folder = tmp_path / "egad" / "egad_eval_set"
+    folder.mkdir(parents=True)
+    mm_box.export(folder / "box.obj")
+    cfg = {"name": "egad", "loader": "egad", "root": str(tmp_path / "egad"), "units": "m", "cache": False,
+           "surface_samples": 64, "sdf": {"pitch": 0.004, "margin": 0.03}}
+    objset = load_dataset(cfg)
+    with pytest.warns(UserWarning, match="set dataset.units=mm"):
+        assert objset.objects == []
+    assert "outside the plausible range" in objset.skipped[0][2] and str(folder / "box.obj") in objset.skipped[0][1]
+    # The range is config (dataset.min_extent / dataset.max_extent).
+    objset = load_dataset({**cfg, "max_extent": 200.0})
+    assert np.allclose(objset.load(0).extents, [100.0, 60.0, 40.0])
+    with pytest.raises(ValueError, match="dataset.min_extent and dataset.max_extent"):
+        load_dataset({**cfg, "min_extent": 1.0, "max_extent": 0.5})
+    from fingan.runtime import compose
+
+    for ds in ("ycb", "egad", "random_urdfs", "primitives"):
+        d = compose("objects", [f"dataset={ds}"]).dataset
+        assert (d.min_extent, d.max_extent) == (0.005, 1.0)
+
+
+def _max_extents_in_metres(cfg) -> dict[str, float]:
+    """name -> max extent (m) of every object of a dataset config as `load_dataset` would read it
+    (its units, scale and extent range; raises ObjectLoadError for a refused one). Files only, no repair."""
+    from fingan.objects.core import read_urdf_mesh
+    from fingan.objects.datasets import discover, load_options
+    from fingan.objects.mesh import read_mesh_arrays, resolve_units
+
+    rng = load_options(cfg).extent_range
+    out = {}
+    for e in discover(cfg)[0]:
+        path, scale = Path(e.path), e.scale
+        if path.suffix == ".urdf":
+            path, s = read_urdf_mesh(path)
+            scale *= s
+        v, _ = read_mesh_arrays(path)
+        if not np.isfinite(v).all():
+            continue  # 168: skipped for its NaN vertices
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            factor, _ = resolve_units(v, e.units, scale, e.name, rng)
+        out[e.name] = float((v.max(0) - v.min(0)).max() * factor)
+    return out
+
+
+def test_default_data_is_inside_the_plausible_extent_range():
+    from fingan.runtime import compose
+
+    ext = _max_extents_in_metres(compose("objects", ["dataset=random_urdfs"]).dataset)
+    assert len(ext) == 999 and 0.005 < min(ext.values()) and max(ext.values()) < 0.3
 
 
 def _uv_split_obj(path: Path, mesh: trimesh.Trimesh) -> None:
@@ -454,3 +522,13 @@ def test_egad_loader_finds_7_in_metres(shared):
     assert objset.names == ["A0", "B1", "C2", "D3", "E4", "F5", "G6"]
     obj = objset.load(6)
     assert obj.mesh.is_watertight and 0.08 < obj.extents.max() < 0.12
+
+
+def test_shared_data_is_inside_the_plausible_extent_range(shared):
+    """No YCB or EGAD object is refused by the default 5 mm - 1 m range (their own units configs)."""
+    from fingan.runtime import compose
+
+    for ds, n in (("ycb", 36), ("egad", 14)):
+        cfg = compose("objects", [f"dataset={ds}", f"dataset.root={shared / 'datasets' / ds}"]).dataset
+        ext = _max_extents_in_metres(cfg)
+        assert len(ext) == n and 0.05 < min(ext.values()) and max(ext.values()) < 0.4, ds

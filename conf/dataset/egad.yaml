@@ -5,6 +5,8 @@ loader: egad
 root: null                 # required: the EGAD folder (holding egad_eval_set/)
 units: mm                  # declared: EGAD meshes are millimetres
 scale: 1.0
+min_extent: 0.005          # m: an object whose max extent (after units and scale) is outside
+max_extent: 1.0            # [min_extent, max_extent] is refused (wrong units?)
 select: null
 max_objects: null
 n_jobs: 1

@@ -6,6 +6,8 @@ size_range: [0.04, 0.12]   # metres: box sides, diameters, lengths
 generator_seed: 0          # the set is a function of this seed (not the run's seed)
 units: m
 scale: 1.0
+min_extent: 0.005          # m: an object whose max extent (after units and scale) is outside
+max_extent: 1.0            # [min_extent, max_extent] is refused (wrong units?)
 select: null
 max_objects: null
 n_jobs: 1

@@ -5,6 +5,8 @@ loader: random_urdfs
 root: null                 # null = the copy inside the installed pybullet_data package
 units: m                   # metres after the URDF scale
 scale: 1.0                 # extra factor on top of the URDF's mesh scale
+min_extent: 0.005          # m: an object whose max extent (after units and scale) is outside
+max_extent: 1.0            # [min_extent, max_extent] is refused (wrong units?)
 select: null
 max_objects: 24            # kept small so the quick pipeline stays fast; null = the whole split
 n_jobs: 1

@@ -5,6 +5,8 @@ loader: ycb
 root: null                 # required: the YCB folder (relative to the repo root, or absolute)
 units: auto                # google_16k meshes are in metres; auto also catches a mm export
 scale: 1.0
+min_extent: 0.005          # m: an object whose max extent (after units and scale) is outside
+max_extent: 1.0            # [min_extent, max_extent] is refused (wrong units?)
 select: null               # optional name patterns kept before splitting
 max_objects: null          # cap on the chosen split (sorted by name)
 n_jobs: 1                  # joblib processes for building objects

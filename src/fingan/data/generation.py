@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from ..objects.mesh import DEFAULT_EXTENT_RANGE
 from .classes import GRASP_CLASSES, NUM_CLASSES
 
 log = logging.getLogger(__name__)
@@ -50,6 +51,11 @@ def content_config(cfg: DictConfig) -> dict[str, Any]:
     out["seed"] = data.get("seed")
     out["generate"] = {k: v for k, v in (out["generate"] or {}).items() if k not in NON_CONTENT_GENERATE_KEYS}
     out["dataset"] = {k: v for k, v in (out["dataset"] or {}).items() if k not in NON_CONTENT_DATASET_KEYS}
+    # The plausible-extent keys came after datasets were generated; at their defaults they select the
+    # same objects as before they existed, so they leave the hash (and the existing caches) as it was.
+    for key, default in zip(("min_extent", "max_extent"), DEFAULT_EXTENT_RANGE):
+        if key in out["dataset"] and float(out["dataset"][key]) == default:
+            del out["dataset"][key]
     out["format_version"] = FORMAT_VERSION
     return out
 

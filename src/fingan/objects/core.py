@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .mesh import MIN_VOLUME, ObjectLoadError, make_watertight, read_mesh_arrays, resolve_units
+from .mesh import DEFAULT_EXTENT_RANGE, MIN_VOLUME, ObjectLoadError, make_watertight, read_mesh_arrays, resolve_units
 from .sdf import SDFGrid, SDFSettings, get_sdf
 
 log = logging.getLogger(__name__)
@@ -66,7 +66,8 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
                  path: str = "", units: str = "auto", scale: float = 1.0,
                  sdf: SDFSettings | dict | None = None, surface_samples: int = 2048,
                  sample_seed: int = 0, cache: bool = True, cache_dir: str | os.PathLike | None = None,
-                 remesh_pitch: float = 0.002, allow_remesh: bool = True) -> GraspObject:
+                 remesh_pitch: float = 0.002, allow_remesh: bool = True,
+                 extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> GraspObject:
     """A GraspObject from raw vertex/face arrays (any units; see `load_object`)."""
     import trimesh
 
@@ -80,7 +81,7 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
         raise ObjectLoadError(f"{label}: {bad} vertices are NaN/inf")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ObjectLoadError(f"{label}: face indices out of range")
-    factor, unit = resolve_units(vertices, units, scale, label)
+    factor, unit = resolve_units(vertices, units, scale, label, extent_range)
     raw_ext = (vertices.max(0) - vertices.min(0)) * factor
     if float(raw_ext.max()) <= 0:
         raise ObjectLoadError(f"{label}: zero extent (all vertices coincide)")
@@ -118,13 +119,16 @@ def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: st
                 units: str = "auto", scale: float = 1.0, sdf: SDFSettings | dict | None = None,
                 surface_samples: int = 2048, sample_seed: int = 0, cache: bool = True,
                 cache_dir: str | os.PathLike | None = None, remesh_pitch: float = 0.002,
-                allow_remesh: bool = True) -> GraspObject:
+                allow_remesh: bool = True,
+                extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> GraspObject:
     """Load one mesh file (OBJ/STL/PLY/... or a URDF with one mesh) as a GraspObject.
 
     units: "auto" (max extent > 2 m -> millimetres, with a warning), "m" or "mm"; `scale`
     multiplies the file's coordinates before the unit conversion (a URDF's mesh scale is read
-    and applied automatically). sdf: SDFSettings or a mapping of its fields. Raises
-    ObjectLoadError (with the file and the reason) for unusable objects.
+    and applied automatically). extent_range: (min, max) plausible max extent in metres after the
+    conversion (default 5 mm - 1 m; None: unchecked); outside it the object is refused with a unit
+    hint. sdf: SDFSettings or a mapping of its fields. Raises ObjectLoadError (with the file and the
+    reason) for unusable objects.
     """
     path = Path(path)
     if path.suffix.lower() == ".urdf":
@@ -134,7 +138,7 @@ def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: st
     return build_object(vertices, faces, name=name or path.stem, dataset=dataset, path=str(path),
                         units=units, scale=scale, sdf=sdf, surface_samples=surface_samples,
                         sample_seed=sample_seed, cache=cache, cache_dir=cache_dir,
-                        remesh_pitch=remesh_pitch, allow_remesh=allow_remesh)
+                        remesh_pitch=remesh_pitch, allow_remesh=allow_remesh, extent_range=extent_range)
 
 
 def read_urdf_mesh(urdf: str | os.PathLike) -> tuple[Path, float]:

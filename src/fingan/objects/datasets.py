@@ -29,7 +29,7 @@ from omegaconf import DictConfig, OmegaConf
 from fingan.paths import REPO_ROOT
 
 from .core import GraspObject, build_object, load_object
-from .mesh import ObjectLoadError
+from .mesh import DEFAULT_EXTENT_RANGE, ObjectLoadError
 from .primitives import primitive_mesh, primitive_specs
 from .sdf import SDFSettings
 
@@ -62,13 +62,15 @@ class LoadOptions:
     cache_dir: str | None = None
     remesh_pitch: float = 0.002
     allow_remesh: bool = True
+    extent_range: tuple[float, float] = DEFAULT_EXTENT_RANGE  # (dataset.min_extent, dataset.max_extent) m
 
 
 def load_entry(entry: ObjectEntry, opts: LoadOptions) -> GraspObject:
     """Load one entry; raises ObjectLoadError (file + reason) when it is unusable."""
     kw = dict(dataset=entry.dataset, units=entry.units, scale=entry.scale, sdf=opts.sdf,
               surface_samples=opts.surface_samples, sample_seed=opts.sample_seed, cache=opts.cache,
-              cache_dir=opts.cache_dir, remesh_pitch=opts.remesh_pitch, allow_remesh=opts.allow_remesh)
+              cache_dir=opts.cache_dir, remesh_pitch=opts.remesh_pitch, allow_remesh=opts.allow_remesh,
+              extent_range=opts.extent_range)
     if entry.spec is not None:
         mesh = primitive_mesh(entry.spec)
         obj = build_object(mesh.vertices, mesh.faces, name=entry.name, path=entry.path, **kw)
@@ -310,7 +312,18 @@ def load_options(cfg: Any) -> LoadOptions:
         cache_dir=cache_dir,
         remesh_pitch=float(_get(cfg, "remesh_pitch", 0.002)),
         allow_remesh=bool(_get(cfg, "allow_remesh", True)),
+        extent_range=extent_range(cfg),
     )
+
+
+def extent_range(cfg: Any) -> tuple[float, float]:
+    """(dataset.min_extent, dataset.max_extent) in metres, checked: 0 < min < max."""
+    lo = float(_get(cfg, "min_extent", DEFAULT_EXTENT_RANGE[0]))
+    hi = float(_get(cfg, "max_extent", DEFAULT_EXTENT_RANGE[1]))
+    if not 0 < lo < hi:
+        raise ValueError(f"dataset.min_extent and dataset.max_extent must satisfy 0 < min < max (metres), "
+                         f"got {lo:g} and {hi:g}")
+    return lo, hi
 
 
 def load_dataset(cfg_dataset: Any, split: str | None = None, names: list[str] | None = None, *,

@@ -16,6 +16,7 @@ Every successful path ends with consistent outward winding (`fix_normals`, posit
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,8 +25,10 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-# Largest plausible object extent in metres; above it `units: auto` assumes millimetres.
+# A max extent above this many metres makes `units: auto` assume millimetres.
 AUTO_MM_THRESHOLD = 2.0
+# (min, max) plausible max extent of a graspable object, metres (dataset.min_extent / max_extent).
+DEFAULT_EXTENT_RANGE = (0.005, 1.0)
 MIN_VOLUME = 1e-9  # m^3 (1 mm^3): anything smaller is "zero volume"
 
 
@@ -68,29 +71,54 @@ def read_mesh_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return vertices.reshape(-1, 3), faces.reshape(-1, 3)
 
 
-def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str) -> tuple[float, str]:
+def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str,
+                  extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> tuple[float, str]:
     """The factor that brings `vertices * scale` to metres, and the unit it assumed.
 
     units: "m", "mm" or "auto" (auto: a max extent above AUTO_MM_THRESHOLD metres means
-    millimetres, with a warning). Declared "m" with an implausible size warns instead of
-    silently producing a 100 m object.
+    millimetres, with a warning). The object's max extent in metres must then lie in
+    `extent_range` (min, max) m (None: no check); outside it ObjectLoadError names the object,
+    its extent and the units that would fit (a mesh in mm declared as m would otherwise be
+    planned on as a 100 m object).
     """
-    ext = float((vertices.max(0) - vertices.min(0)).max()) * scale
+    raw = float((vertices.max(0) - vertices.min(0)).max())
+    ext = raw * scale
     units = str(units).lower()
     if units == "mm":
-        return scale * 1e-3, "mm"
-    if units == "m":
-        if ext > AUTO_MM_THRESHOLD:
-            warnings.warn(f"{label}: declared units 'm' but the mesh spans {ext:.1f} m; "
-                          f"set units=mm (or units=auto) if it is in millimetres")
-        return scale, "m"
-    if units == "auto":
+        factor, unit = scale * 1e-3, "mm"
+    elif units == "m":
+        factor, unit = scale, "m"
+    elif units == "auto":
         if ext > AUTO_MM_THRESHOLD:
             warnings.warn(f"{label}: max extent {ext:.1f} > {AUTO_MM_THRESHOLD} m, assuming "
                           f"millimetres (declare units=mm or units=m to silence this)")
-            return scale * 1e-3, "mm"
-        return scale, "m"
-    raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+            factor, unit = scale * 1e-3, "mm"
+        else:
+            factor, unit = scale, "m"
+    else:
+        raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+    if extent_range is not None:
+        check_extent(raw * factor, extent_range, label=label, units=units, unit=unit, scale=scale)
+    return factor, unit
+
+
+def check_extent(extent: float, extent_range: tuple[float, float], *, label: str, units: str = "m",
+                 unit: str = "m", scale: float = 1.0) -> None:
+    """ObjectLoadError when the max extent `extent` (m) lies outside `extent_range` (min, max) m,
+    with the unit hint (units=mm / units=m, or the dataset.scale factor that would fit)."""
+    lo, hi = (float(x) for x in extent_range)
+    if lo <= extent <= hi or extent == 0.0:  # zero extent has its own error in build_object
+        return
+    if unit == "m" and lo <= extent * 1e-3 <= hi:
+        hint = "if the mesh is in millimetres, set dataset.units=mm"
+    elif unit == "mm" and lo <= extent * 1e3 <= hi:
+        hint = "if the mesh is in metres, set dataset.units=m"
+    else:
+        factor = 10.0 ** round(math.log10(0.1 / extent))  # to about 10 cm
+        hint = f"check its units; dataset.scale={scale * factor:g} would make it {extent * factor:.3g} m"
+    raise ObjectLoadError(f"{label}: max extent {extent:.4g} m (units={units}, read as {unit}, scale={scale:g}) is "
+                          f"outside the plausible range [{lo:g}, {hi:g}] m (dataset.min_extent, dataset.max_extent); "
+                          f"{hint}")
 
 
 def merge_by_position(vertices: np.ndarray, faces: np.ndarray):
