@@ -200,15 +200,30 @@ def test_table3_absent_and_present(tmp_path, report):
     texts = [[c.text for c in r] for r in t.rows]
     z2 = scipy.stats.norm.ppf(0.975) ** 2
     # 0 of 12 successes: Wilson upper bound = z^2 / (n + z^2).
-    assert texts[0] == ["YCB", "Annealing", "shake", "4", "12", "0", "0.000", f"[0.000, {z2 / (12 + z2):.3f}]",
-                        "slipped (9)"]
+    assert texts[0] == ["YCB", "Annealing", "shake", "4", "12", "0", "0", "0.000",
+                        f"[0.000, {z2 / (12 + z2):.3f}]", "slipped (9)"]
     # 7 of 12 (ε >= 0.5: 2 + 2 + 2 + 1).
     ph, n = 7 / 12, 12
     c = (ph + z2 / (2 * n)) / (1 + z2 / n)
     h = math.sqrt(z2) / (1 + z2 / n) * math.sqrt(ph * (1 - ph) / n + z2 / (4 * n * n))
-    assert texts[1] == ["YCB", "Multi-FinGAN", "shake", "4", "12", "7", "0.583", f"[{c - h:.3f}, {c + h:.3f}]",
+    assert texts[1] == ["YCB", "Multi-FinGAN", "shake", "4", "12", "0", "7", "0.583", f"[{c - h:.3f}, {c + h:.3f}]",
                         "slipped (4)"]
-    assert t.rows[1][6].bold and not t.rows[0][6].bold
+    assert t.rows[1][7].bold and not t.rows[0][7].bold
+
+    # Rows the simulation could not run (sim_error) are counted apart and left out of the rate: 7 of 12
+    # still, not 7 of 15; a method with nothing but errors has no rate (and nothing to bold).
+    sim = results(sim=True)
+    sim = sim[sim["dataset"] == "ycb"].assign(sim_error=False)
+    bad = sim[sim["method"] == "multifingan"].head(3).assign(sim_success=False, sim_reason="error", sim_error=True,
+                                                               object="o9")
+    only_bad = bad.assign(method="other")
+    t = build_report(results(), None, tmp_path / "err", OPTS,
+                     sim_df=pd.concat([sim, bad, only_bad], ignore_index=True)).tables["table3"]
+    texts = {r[1].text: [c.text for c in r] for r in t.rows}
+    assert texts["Multi-FinGAN"] == ["YCB", "Multi-FinGAN", "shake", "4", "12", "3", "7", "0.583",
+                                     f"[{c - h:.3f}, {c + h:.3f}]", "slipped (4)"]
+    assert texts["other"] == ["YCB", "other", "shake", "0", "0", "3", "0", "—", "—", "—"]
+    assert t.columns[5] == "errors" and any("sim_error" in n for n in t.notes)
 
 
 def test_table3_from_separate_simulation_files(tmp_path):
@@ -359,3 +374,110 @@ def test_runs_of_one_object_are_averaged_and_rank_by_is_honoured():
     po_leg = per_object_means(a, 2, rank_by="legacy_epsilon").set_index(["method", "variant", "dataset", "object"])
     assert po_leg.loc[("multifingan", "none", "ycb", "o3"), "epsilon"] == pytest.approx(0.35)
     assert po_leg.loc[("multifingan", "none", "ycb", "o3"), "force_closure_rate"] == pytest.approx(0.5)
+
+
+# ---- inputs that must not give a silent wrong result -------------------------------------------------
+
+def test_mixed_friction_is_split_by_mu(tmp_path):
+    """Results at μ = 1 and μ = 0.5 (ε halved): never pooled, each μ its own column group with its own
+    tests and bold marks; methods evaluated at different μ are not compared at all."""
+    a = results()
+    b = results().assign(friction=0.5)
+    b["epsilon"] = b["epsilon"] * 0.5
+    res = build_report(pd.concat([a, b], ignore_index=True), None, tmp_path / "split", OPTS)
+    t1 = res.tables["table1"]
+    assert [g for g, _ in t1.groups] == ["", "YCB, μ = 0.5", "YCB, μ = 1", "EGAD, μ = 0.5", "EGAD, μ = 1"]
+    ref = build_report(a, None, tmp_path / "ref", OPTS).tables["table1"]
+    for row in range(5):  # the μ = 1 block is the μ = 1 report, cell for cell
+        for meth in ("Annealing", "Multi-FinGAN", "p (n pairs)"):
+            got, want = t1.cell(row, meth, "YCB, μ = 1"), ref.cell(row, meth, "YCB")
+            assert (got.text, got.bold) == (want.text, want.bold)
+    assert t1.cell(0, "Multi-FinGAN", "YCB, μ = 0.5").text == "0.325 ± 0.065"
+    assert sorted({t.label for t in res.tests if t.family == "Table I"}) == ["egad@0.5", "egad@1", "ycb@0.5", "ycb@1"]
+    assert all(t.result.n_pairs == (4 if t.label.startswith("ycb") else 3) for t in res.tests if t.family == "Table I")
+    assert (res.per_object["n_runs"] == 1).all() and set(res.per_object["mu"]) == {"0.5", "1"}
+    assert any("nothing is compared across μ" in n for n in res.notes)
+    readme = (tmp_path / "split" / "README.md").read_text()
+    assert "YCB, μ = 0.5 · Annealing" in readme
+
+    # Annealing at μ = 1, Multi-FinGAN at μ = 0.5: no p-value, no winner.
+    mixed = pd.concat([a[a["method"] == "annealing"], b[b["method"] == "multifingan"]], ignore_index=True)
+    res = build_report(mixed, None, tmp_path / "apart", OPTS)
+    assert not [t for t in res.tests if t.family == "Table I"]
+    assert not any(c.bold for r in res.tables["table1"].rows for c in r)
+    assert "p (n pairs)" not in res.tables["table1"].columns
+
+
+def test_unreadable_parquet_skips_its_run_and_is_listed(tmp_path, report):
+    sweep, out, hyd = tmp_path / "sweep", tmp_path / "out", tmp_path / "hydra"
+    _write_sweep(sweep)
+    (sweep / "2").mkdir()
+    (sweep / "2" / "grasps.parquet").write_bytes(b"PAR1 truncated by a killed job")
+    bad_sim = tmp_path / "sim" / "grasps_sim.parquet"
+    bad_sim.parent.mkdir()
+    bad_sim.write_bytes(b"not a parquet")
+    cfg = compose("report", [f"report.sweep_dir={sweep}", f"report.out_dir={out}", f"output_dir={hyd}",
+                             "report.top_k=2", "report.min_pairs=3", "report.figures=false",
+                             f"report.sim_inputs=[{bad_sim}]"])
+    with pytest.warns(UserWarning) as caught:
+        res = run_report(cfg)
+    messages = " | ".join(str(w.message) for w in caught if "skipping" in str(w.message))
+    assert f"skipping {sweep / '2' / 'grasps.parquet'}: grasps.parquet unreadable" in messages
+    assert f"skipping {bad_sim}: grasps_sim.parquet unreadable (ArrowInvalid" in messages
+    for key in ("table1", "table2"):  # the two readable runs, as before
+        assert [[c.text for c in r] for r in res.tables[key].rows] == \
+               [[c.text for c in r] for r in report.tables[key].rows]
+    readme = (out / "README.md").read_text()
+    assert "| 2 | `unknown` | not recorded | skipped: grasps.parquet unreadable (" in readme
+    assert "- run 2: grasps.parquet unreadable (" in readme and f"- {bad_sim}: grasps_sim.parquet unreadable" in readme
+    record = json.loads((hyd / "run.json").read_text())["metrics"]
+    assert record["n_runs"] == 2 and record["skipped_runs"] == ["2"] and record["skipped_inputs"] == [str(bad_sim)]
+    # Nothing readable: one error naming the runs.
+    only = tmp_path / "only"
+    (only / "x").mkdir(parents=True)
+    (only / "x" / "grasps.parquet").write_bytes(b"junk")
+    with pytest.warns(UserWarning), pytest.raises(ValueError, match="no readable grasps.parquet.*x: grasps.parquet"):
+        run_report(compose("report", [f"report.sweep_dir={only}", f"output_dir={hyd}"]))
+
+
+def test_summary_mismatch_says_it_is_because_of_top_k(tmp_path):
+    from fingan.report.aggregate import check_summaries
+    from fingan.report.inputs import find_grasp_files, load_results, run_folders
+
+    sweep = tmp_path / "sweep"
+    _write_sweep(sweep)  # run 1's summary.csv says 0.9 for annealing/ycb/o1; its top-2 mean is 0.2
+    files = find_grasp_files(sweep_dir=sweep)
+    df, _ = load_results(files, root=sweep)
+    dirs = run_folders(files, sweep)
+    summary = [sweep / "1" / "summary.csv"]
+    (sweep / "1" / "run.json").write_text(json.dumps({"git_revision": "rev1", "metrics": {"top_k": 10}}))
+    notes = check_summaries(df, summary, top_k=2, run_dirs=dirs)
+    assert notes == ["1/summary.csv: 1 per-object mean(s) differ from the recomputed ones because of top_k: "
+                     "summary.csv averages each object's 10 best grasps (eval.top_k=10), this report its 2 best "
+                     "(report.top_k=2); the report's own means are used"]
+    assert "because of rank_by" in check_summaries(df, summary, top_k=10, rank_by="legacy_epsilon", run_dirs=dirs)[0]
+    # Same top_k: a real disagreement, value by value.
+    (sweep / "1" / "run.json").write_text(json.dumps({"git_revision": "rev1", "config": {"eval": {"top_k": 2}}}))
+    notes = check_summaries(df, summary, top_k=2, run_dirs=dirs)
+    assert notes == ["summary.csv disagrees on epsilon for annealing/none/ycb/o1: 0.9 there vs 0.2 recomputed "
+                     "(used; both with top_k=2)"]
+
+
+def test_readme_names_inputs_relative_to_the_repository(tmp_path):
+    from fingan.paths import REPO_ROOT, shared_dir
+    from fingan.report.inputs import RunInfo
+
+    runs = [RunInfo(run="trained_ycb", git_revision="abc", n_rows=len(results()),
+                    overrides=("method=multifingan", "checkpoint=/tmp/exp/ycbint",
+                               f"dataset.root={shared_dir() / 'datasets' / 'ycb'}",
+                               f"data.root={REPO_ROOT / 'data' / 'cache' / 'datasets' / 'ycb-1'}"))]
+    opts = ReportOptions(top_k=2, min_pairs=3, figures=False, inputs=[str(REPO_ROOT / "multirun" / "shared" / "a")],
+                         sim_inputs=[str(shared_dir() / "sims" / "b")])
+    build_report(results(), runs, tmp_path, opts)
+    readme = (tmp_path / "README.md").read_text()
+    assert ("| trained_ycb | `abc` | method=multifingan checkpoint=/tmp/exp/ycbint dataset.root=../shared/datasets/ycb "
+            "data.root=data/cache/datasets/ycb-1 |") in readme
+    assert "report.inputs=[multirun/shared/a] report.sim_inputs=[../shared/sims/b]" in readme
+    assert str(REPO_ROOT) not in readme.replace(str(tmp_path), "") and str(shared_dir()) not in readme
+    assert ("machine paths outside the repository and ../shared (another user cannot rerun these as given): "
+            "checkpoint=/tmp/exp/ycbint (trained_ycb)") in readme

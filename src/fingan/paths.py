@@ -25,3 +25,57 @@ def cache_dir() -> Path:
     """Default on-disk cache (SDF grids, datasets); override with `FINGAN_CACHE`."""
     env = os.environ.get("FINGAN_CACHE")
     return Path(env).expanduser().resolve() if env else REPO_ROOT / "data" / "cache"
+
+
+def display_path(path: str | os.PathLike) -> str:
+    """A path as a published report names it, so that another user can rerun it: relative to the
+    repository root when it lies inside it, `../shared/...` under the shared data folder (its place
+    beside the repository, whatever `FINGAN_SHARED` says here), otherwise as given. Relative paths
+    are kept as given."""
+    p = Path(os.path.expanduser(str(path)))
+    if not p.is_absolute():
+        return Path(str(path)).as_posix()
+    resolved = p.resolve()
+    for base, prefix in ((REPO_ROOT.resolve(), ""), (shared_dir(), "../shared/")):
+        try:
+            rel = resolved.relative_to(base).as_posix()
+        except ValueError:
+            continue
+        return (prefix + rel) if rel != "." else (prefix.rstrip("/") or ".")
+    return str(path)
+
+
+def _override_values(override: str) -> tuple[str, list[str], bool] | None:
+    """`key=value` / `key=[a,b]` -> (key, values, is a list); None when it is no `key=value`."""
+    key, eq, value = str(override).partition("=")
+    if not eq:
+        return None
+    if value.startswith("[") and value.endswith("]"):
+        inner = value[1:-1]
+        return key, ([v.strip() for v in inner.split(",")] if inner.strip() else []), True
+    return key, [value], False
+
+
+def _display_value(value: str) -> str:
+    v = value.strip("'\"")
+    return display_path(v) if v.startswith(("/", "~")) else value
+
+
+def display_override(override: str) -> str:
+    """A Hydra override `key=value` (or `key=[a,b]`) with every absolute path value through `display_path`."""
+    parsed = _override_values(override)
+    if parsed is None:
+        return str(override)
+    key, values, is_list = parsed
+    shown = [_display_value(v) for v in values]
+    return f"{key}=[{','.join(shown)}]" if is_list else f"{key}={shown[0]}"
+
+
+def machine_paths(override: str) -> list[str]:
+    """The path values of an override that `display_path` cannot name portably (absolute, outside the
+    repository and the shared folder), e.g. ["/tmp/exp/ycbint"] for `checkpoint=/tmp/exp/ycbint`."""
+    parsed = _override_values(override)
+    if parsed is None:
+        return []
+    return [v for v in (_display_value(x).strip("'\"") for x in parsed[1])
+            if v.startswith(("/", "~"))]

@@ -4,6 +4,10 @@ The paper reports "the mean over the 10 top-ranked grasps per object": per objec
 grasps across views are ranked by ε (descending) and the best `top_k` are averaged. Sampling time
 is per object: the mean over its views of the view's sampling time (the planner has one "view",
 -1), so it does not depend on how many of a view's grasps reached the top k.
+
+Results at different friction coefficients (`mu`, from the `friction` column) are never pooled: μ
+is part of the per-object key, and when the inputs mix μ the dataset labels carry it
+("ycb:train@0.5"), so every table block, test and bold mark stays within one μ.
 """
 
 from __future__ import annotations
@@ -13,27 +17,37 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-KEY = ["method", "variant", "dataset", "split", "object"]
+KEY = ["method", "variant", "dataset", "split", "mu", "object"]
 TOPK_METRICS = ["epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "force_closure_rate"]
 OBJECT_METRICS = TOPK_METRICS + ["time_s"]
 
 
 def _normalized(df: pd.DataFrame) -> pd.DataFrame:
     """Fill optional columns (split, variant, run, ...) unless the frame came through load_frame already."""
-    if {"run", "variant", "split", "rank"} <= set(df.columns):
+    if {"run", "variant", "split", "rank", "mu"} <= set(df.columns):
         return df
     from .inputs import load_frame
 
     return load_frame(df)
 
 
-def dataset_labels(df: pd.DataFrame) -> dict[tuple[str, str], str]:
-    """(dataset, split) -> column label: the dataset name, with ':split' only when a dataset has several."""
-    pairs = sorted(set(zip(df["dataset"], df["split"])))
-    n_splits: dict[str, int] = {}
-    for ds, _ in pairs:
-        n_splits[ds] = n_splits.get(ds, 0) + 1
-    return {(ds, sp): (f"{ds}:{sp}" if n_splits[ds] > 1 and sp else ds) for ds, sp in pairs}
+def dataset_labels(df: pd.DataFrame, mixed_mu: bool | None = None) -> dict[tuple[str, str, str], str]:
+    """(dataset, split, mu) -> column label "<dataset>[:<split>][@<mu>]": ':split' only when a dataset
+    has several, '@mu' ('@?' for μ not recorded) only when the results mix friction coefficients
+    (`mixed_mu`, default: more than one `mu` in `df`)."""
+    df = _normalized(df)
+    triples = sorted(set(zip(df["dataset"], df["split"], df["mu"])))
+    splits: dict[str, set[str]] = {}
+    for ds, sp, _ in triples:
+        splits.setdefault(ds, set()).add(sp)
+    mixed = len({mu for *_, mu in triples}) > 1 if mixed_mu is None else mixed_mu
+    return {(ds, sp, mu): (f"{ds}:{sp}" if len(splits[ds]) > 1 and sp else ds) + (f"@{mu or '?'}" if mixed else "")
+            for ds, sp, mu in triples}
+
+
+def row_labels(df: pd.DataFrame, labels: dict[tuple[str, str, str], str]) -> list[str]:
+    """The label of every row of `df` (columns dataset, split, mu) from a `dataset_labels` map."""
+    return [labels[key] for key in zip(df["dataset"], df["split"], df["mu"])]
 
 
 def select_top_k(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon") -> pd.DataFrame:
@@ -71,38 +85,81 @@ def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon"
     out = per_run.groupby(KEY, sort=True).agg(
         **{m: (m, "mean") for m in OBJECT_METRICS}, n_topk=("n_topk", "min"),
         n_grasps=("n_grasps", "sum"), n_runs=("run", "nunique")).reset_index()
-    labels = dataset_labels(df)
-    out["label"] = [labels[(d, s)] for d, s in zip(out["dataset"], out["split"])]
+    out["label"] = row_labels(out, dataset_labels(df))
     return out
 
 
-def check_summaries(per_obj: pd.DataFrame, summary_files: list[Path], tol: float = 1e-6) -> list[str]:
-    """Compare the evaluation's own `summary.csv` top-k means with ours; return one line per mismatch.
+def summary_top_k(run_dir: Path) -> int | None:
+    """The `eval.top_k` an evaluation run's summary.csv was made with (its run.json), None when unknown."""
+    import json
 
-    Only objects present in both and the columns ε / interpenetration are compared (the evaluation
-    may average time differently). A missing or unreadable file is skipped."""
+    try:
+        record = json.loads((Path(run_dir) / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+    k = (record.get("metrics") or {}).get("top_k")
+    if k is None:
+        k = ((record.get("config") or {}).get("eval") or {}).get("top_k")
+    try:
+        return int(k) if k is not None else None
+    except (TypeError, ValueError):
+        return None
+
+
+def check_summaries(df: pd.DataFrame, summary_files: list[Path], *, top_k: int = 10, rank_by: str = "epsilon",
+                    run_dirs: dict[str, Path] | None = None, tol: float = 1e-6) -> list[str]:
+    """Compare each evaluation run's own `summary.csv` top-k means with the ones recomputed from its
+    rows (`df`, the run found through `run_dirs`: run name -> folder); return notes on disagreements.
+
+    summary.csv ranks by epsilon with the run's `eval.top_k` (its run.json): when that differs from
+    `top_k` (or `rank_by` is not epsilon) a disagreement is expected and the note says it is because
+    of top_k (rank_by), one line per file; otherwise one line per disagreeing value. Only objects
+    present in both and the columns ε / interpenetration are compared (the evaluation may average time
+    differently). A missing or unreadable file is skipped."""
+    from .inputs import normalize_variant
+
+    df = _normalized(df)
+    folders = {Path(d).resolve(): run for run, d in (run_dirs or {}).items()}
     notes: list[str] = []
     for path in sorted(summary_files):
+        run = folders.get(Path(path).parent.resolve())
+        name = run or path.parent.name
         try:
             s = pd.read_csv(path)
         except Exception as exc:  # a broken summary must not stop the report; we recompute anyway
-            notes.append(f"{path.parent.name}/summary.csv unreadable ({type(exc).__name__}); ignored")
+            notes.append(f"{name}/summary.csv unreadable ({type(exc).__name__}); ignored")
             continue
         if "variant" not in s.columns:
             s["variant"] = "none"
-        from .inputs import normalize_variant
-
         s["variant"] = [normalize_variant(v) for v in s["variant"]]
         keys = [k for k in ("method", "variant", "dataset", "object") if k in s.columns]
         if len(keys) < 4:
             continue
         s = s.astype({"method": str, "dataset": str, "object": str})
-        merged = s.merge(per_obj, on=keys, suffixes=("_summary", ""))
+        rows = df[df["run"] == run] if run is not None else df
+        merged = s.merge(per_object_means(rows, top_k, rank_by), on=keys, suffixes=("_summary", ""))
+        bad = []
         for col in ("epsilon", "interpenetration_cm3"):
             if f"{col}_summary" not in merged.columns:
                 continue
-            bad = merged[~np.isclose(merged[f"{col}_summary"], merged[col], rtol=tol, atol=tol, equal_nan=True)]
-            for _, r in bad.iterrows():
-                notes.append(f"summary.csv disagrees on {col} for {r['method']}/{r['variant']}/{r['dataset']}/"
-                             f"{r['object']}: {r[f'{col}_summary']:.6g} there vs {r[col]:.6g} recomputed (used)")
+            off = merged[~np.isclose(merged[f"{col}_summary"], merged[col], rtol=tol, atol=tol, equal_nan=True)]
+            bad += [(col, r) for _, r in off.iterrows()]
+        if not bad:
+            continue
+        k_summary = summary_top_k(path.parent)
+        causes = []
+        if k_summary is not None and k_summary != top_k:
+            causes.append(f"top_k: summary.csv averages each object's {k_summary} best grasps (eval.top_k={k_summary}), "
+                          f"this report its {top_k} best (report.top_k={top_k})")
+        if rank_by != "epsilon":
+            causes.append(f"rank_by: summary.csv ranks by epsilon, this report by {rank_by} (report.rank_by)")
+        if causes:
+            notes.append(f"{name}/summary.csv: {len(bad)} per-object mean(s) differ from the recomputed ones because of "
+                         + "; and because of ".join(causes) + "; the report's own means are used")
+            continue
+        same = (f"both with top_k={top_k}" if k_summary is not None else
+                f"summary.csv's top_k is not recorded in its run.json; report.top_k={top_k}")
+        for col, r in bad:
+            notes.append(f"summary.csv disagrees on {col} for {r['method']}/{r['variant']}/{r['dataset']}/"
+                         f"{r['object']}: {r[f'{col}_summary']:.6g} there vs {r[col]:.6g} recomputed (used; {same})")
     return notes

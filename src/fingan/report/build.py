@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,11 +18,12 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from ..paths import display_path
 from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, seed_everything, write_run_record
 from . import figures, tables
-from .aggregate import check_summaries, dataset_labels, per_object_means, select_top_k
+from .aggregate import check_summaries, dataset_labels, per_object_means, row_labels, select_top_k
 from .compare import PairedTest, metric, run_tests
-from .inputs import RunInfo, find_grasp_files, find_sim_files, load_frame, load_results
+from .inputs import RunInfo, find_grasp_files, find_sim_files, load_frame, load_results, read_parquet_or_reason
 from .readme import render_readme
 from .stats import ZERO_METHODS
 
@@ -87,25 +89,14 @@ class ReportOptions:
         """The canonical command line that rebuilds this report."""
         parts = ["python -m fingan.report"]
         if self.inputs:
-            parts.append("report.inputs=[" + ",".join(_display_path(i) for i in self.inputs) + "]")
+            parts.append("report.inputs=[" + ",".join(display_path(i) for i in self.inputs) + "]")
         if self.sweep_dir:
-            parts.append(f"report.sweep_dir={_display_path(self.sweep_dir)}")
+            parts.append(f"report.sweep_dir={display_path(self.sweep_dir)}")
         if self.sim_inputs:
-            parts.append("report.sim_inputs=[" + ",".join(_display_path(i) for i in self.sim_inputs) + "]")
-        parts += [f"report.out_dir={_display_path(self.out_dir)}", f"report.top_k={self.top_k}",
+            parts.append("report.sim_inputs=[" + ",".join(display_path(i) for i in self.sim_inputs) + "]")
+        parts += [f"report.out_dir={display_path(self.out_dir)}", f"report.top_k={self.top_k}",
                   f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
         return " ".join(parts)
-
-
-def _display_path(p: str) -> str:
-    """A path as given, relative to the working directory when it lies under it (no machine paths)."""
-    path = Path(p).expanduser()
-    if path.is_absolute():
-        try:
-            return path.resolve().relative_to(Path.cwd().resolve()).as_posix()
-        except ValueError:
-            return path.as_posix()
-    return path.as_posix()
 
 
 @dataclass
@@ -129,13 +120,18 @@ def _write(path: Path, text: str, written: list[Path]) -> None:
 def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os.PathLike,
                  options: ReportOptions | None = None, *, summary_files: list[Path] | None = None,
                  drawer: figures.GraspDrawer | None = None, run_dirs: dict | None = None,
-                 sim_df: pd.DataFrame | None = None) -> ReportResult:
+                 sim_df: pd.DataFrame | None = None, skipped_inputs: list[tuple[str, str]] | None = None
+                 ) -> ReportResult:
     """Build every table, figure and the README from a results frame (one row per grasp).
 
     `runs`: provenance for the README (None: one anonymous run). `drawer`: the best-grasp picture
     callable (default: fingan.hand.draw.draw_grasp when present). `sim_df`: simulated grasps
     (`python -m fingan.simulate`'s grasps_sim.parquet rows) for Table III; None: the rows of `df`
-    that carry `sim_success`."""
+    that carry `sim_success`. `runs` may hold skipped runs (`RunInfo.skipped`) and `skipped_inputs`
+    (file, reason) other unreadable inputs: the README lists both.
+
+    When the results mix friction coefficients, every block of Tables I-III, every test and every
+    bold mark is within one μ (the dataset labels carry μ, `fingan.report.aggregate.dataset_labels`)."""
     # The README's command must name the folder actually written.
     opts = dataclasses.replace(options or ReportOptions(), out_dir=str(out_dir))
     opts.validate()
@@ -145,8 +141,10 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     if df.empty:
         raise ValueError("the results hold no grasps; nothing to report")
     runs = runs or [RunInfo(run="run", git_revision="unknown", n_rows=len(df))]
-    labels_map = dataset_labels(df)
-    df["label"] = [labels_map[(d, s)] for d, s in zip(df["dataset"], df["split"])]
+    sim = load_frame(sim_df) if sim_df is not None else None
+    mixed_mu = len(set(df["mu"]) | (set(sim["mu"]) if sim is not None else set())) > 1
+    labels_map = dataset_labels(df, mixed_mu)
+    df["label"] = row_labels(df, labels_map)
     notes: list[str] = []
 
     per_obj = per_object_means(df, opts.top_k, opts.rank_by)
@@ -156,7 +154,7 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
         notes.append(f"{len(short)} object(s) had fewer than {opts.top_k} grasps; their means use all they had: "
                      + ", ".join(f"{r.method}/{r.variant}/{r.label}/{r.object} ({r.n_topk})" for r in short.itertuples()))
     if opts.check_summary and summary_files:
-        notes += check_summaries(per_obj, summary_files)
+        notes += check_summaries(df, summary_files, top_k=opts.top_k, rank_by=opts.rank_by, run_dirs=run_dirs)
 
     labels = tables.order_labels(per_obj["label"])
     variants = tables.order_variants(per_obj["variant"])
@@ -170,9 +168,12 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
             seen.add((t.family, t.label, t.treatment, t.baseline))
             notes.append(f"{t.family} {t.label} {t.treatment} vs {t.baseline}: {t.n_unpaired} object(s) lack a "
                          f"partner and are left out of the tests ({t.result.n_pairs} pairs)")
-    mus = sorted({f"{m:g}" for m in df["friction"].dropna().unique()})
-    if len(mus) > 1:
-        notes.append(f"results mix friction coefficients μ = {', '.join(mus)}; ε is only comparable at equal μ")
+    if mixed_mu:
+        mus = sorted(set(df["mu"]) | (set(sim["mu"]) if sim is not None else set()),
+                     key=lambda m: float(m) if m else math.inf)
+        notes.append(f"results mix friction coefficients μ = {', '.join(m or 'not recorded' for m in mus)}: "
+                     "ε is only comparable at equal μ, so every table block, test and bold mark is within one μ "
+                     "(column groups '…, μ = …'); nothing is compared across μ")
 
     tabs = {
         "table1": tables.table1(per_obj, tests, metrics=list(opts.table1_metrics), baseline=opts.baseline,
@@ -181,7 +182,7 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
         "table2": tables.table2(per_obj, tests, ablation_method=opts.ablation_method,
                                 metrics=list(opts.ablation_metrics), test_metrics=list(opts.ablation_test_metrics),
                                 top_k=opts.top_k, full_variant=opts.full_variant),
-        "table3": tables.table3(_sim_frame(sim_df, labels_map) if sim_df is not None else df,
+        "table3": tables.table3(_sim_frame(sim, labels_map, mixed_mu) if sim is not None else df,
                                 baseline=opts.baseline, treatment=opts.treatment),
         "statistics": tables.stats_table(tests, alpha=opts.alpha, zero_method=opts.zero_method,
                                          full_variant=opts.full_variant),
@@ -208,17 +209,17 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     written += figs
 
     readme = render_readme(tabs, figs=[f.name for f in figs], runs=runs, df=df, tests=tests, notes=notes,
-                           options=opts, report_revision=git_revision())
+                           options=opts, report_revision=git_revision(), skipped_inputs=skipped_inputs or [])
     _write(out / "README.md", readme, written)
     _remove_stale(out, written)
     return ReportResult(out, sorted(written), tabs, tests, per_obj, notes)
 
 
-def _sim_frame(sim_df: pd.DataFrame, labels_map: dict) -> pd.DataFrame:
-    """Simulated rows with the results frame's normalised columns and dataset labels."""
-    sim = load_frame(sim_df)
-    extra = dataset_labels(sim)
-    sim["label"] = [labels_map.get((d, s), extra[(d, s)]) for d, s in zip(sim["dataset"], sim["split"])]
+def _sim_frame(sim: pd.DataFrame, labels_map: dict, mixed_mu: bool) -> pd.DataFrame:
+    """Simulated rows (normalised by load_frame) with the results frame's dataset labels."""
+    extra = dataset_labels(sim, mixed_mu)
+    sim = sim.copy()
+    sim["label"] = [labels_map.get(k, extra[k]) for k in zip(sim["dataset"], sim["split"], sim["mu"])]
     return sim
 
 
@@ -250,15 +251,26 @@ def run_report(cfg: DictConfig) -> ReportResult:
     files = find_grasp_files(opts.inputs, opts.sweep_dir)
     root = Path(opts.sweep_dir).expanduser().resolve() if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)
-    summaries = [f.parent / "summary.csv" for f in files if (f.parent / "summary.csv").is_file()]
     from .inputs import run_folders
 
-    sim_files = find_sim_files(opts.sim_inputs)
-    sim_df = pd.concat([pd.read_parquet(f) for f in sim_files], ignore_index=True) if sim_files else None
+    skipped_dirs = {run_folders(files, root)[r.run] for r in runs if r.skipped}
+    summaries = [f.parent / "summary.csv" for f in files
+                 if (f.parent / "summary.csv").is_file() and f.parent not in skipped_dirs]
+
+    sim_frames, skipped_inputs = [], []
+    for f in find_sim_files(opts.sim_inputs):
+        frame, why = read_parquet_or_reason(f)
+        if frame is None:
+            skipped_inputs.append((display_path(f), why))
+        else:
+            sim_frames.append(frame)
+    sim_df = pd.concat(sim_frames, ignore_index=True) if sim_frames else None
     result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries, run_dirs=run_folders(files, root),
-                          sim_df=sim_df)
+                          sim_df=sim_df, skipped_inputs=skipped_inputs)
     metrics: dict[str, Any] = {
-        "n_runs": len(runs), "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
+        "n_runs": sum(not r.skipped for r in runs), "skipped_runs": [r.run for r in runs if r.skipped],
+        "skipped_inputs": [p for p, _ in skipped_inputs],
+        "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
         "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
         "n_reject_bh": sum(t.reject_bh(opts.alpha) for t in result.tests),
         "out_dir": str(result.out_dir), "files": [p.name for p in result.files], "command": opts.command(),

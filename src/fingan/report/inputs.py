@@ -2,13 +2,16 @@
 
 A *run* is the folder holding one `grasps.parquet` (the evaluation stage writes `run.json` and,
 under Hydra, `.hydra/overrides.yaml` beside it). Rows get a `run` column naming their run folder
-relative to a common root, so reports do not depend on where the results live on disk.
+relative to a common root, so reports do not depend on where the results live on disk. A parquet
+that cannot be read skips its run with a warning naming it (`RunInfo.skipped`), the others are
+reported.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
@@ -32,13 +35,15 @@ FULL_VARIANT_ALIASES = {"", "none", "full", "nan", "None"}
 class RunInfo:
     """Provenance of one evaluation run: `run` (folder relative to the common root),
     `git_revision`, `overrides` (Hydra overrides of the evaluation command, [] when unknown),
-    `command` (recorded command line or ""), `n_rows`."""
+    `command` (recorded command line or ""), `n_rows`; `skipped`: why the run is not in the report
+    ("" when it is), e.g. its grasps.parquet is unreadable."""
 
     run: str
     git_revision: str
     overrides: tuple[str, ...] = field(default_factory=tuple)
     command: str = ""
     n_rows: int = 0
+    skipped: str = ""
 
 
 def _files_named(item, filename: str, key: str, hint: str) -> list[Path]:
@@ -135,18 +140,35 @@ def run_folders(files: list[Path], root: Path | None = None) -> dict[str, Path]:
     return out
 
 
+def read_parquet_or_reason(path: Path) -> tuple[pd.DataFrame | None, str]:
+    """(frame, "") or (None, why it cannot be read), warning with the file named."""
+    try:
+        return pd.read_parquet(path), ""
+    except Exception as exc:  # noqa: BLE001 - a truncated or foreign file must not sink the report
+        first = (str(exc).strip().splitlines() or [""])[0]
+        why = f"{path.name} unreadable ({type(exc).__name__}{': ' + first if first else ''})"
+        warnings.warn(f"report: skipping {path}: {why}", stacklevel=2)
+        return None, why
+
+
 def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFrame, list[RunInfo]]:
     """Concatenate `grasps.parquet` files into one DataFrame (one row per grasp) plus run provenance.
 
     Adds `run` (run folder relative to `root`, default their common parent) and `git_revision`
     columns, fills optional columns (`split` "", `variant` "none", ...) and normalises the full
     model's variant name to "none". Raises ValueError naming the file and the missing columns.
+    An unreadable parquet skips its run with a warning; it comes back as a RunInfo with `skipped`
+    set (n_rows 0), so the report can list it. ValueError when no run is readable.
     """
     frames, runs = [], []
     for run_name, run_dir in run_folders(files, root).items():
         f = run_dir / "grasps.parquet" if (run_dir / "grasps.parquet").exists() else next(
             x for x in sorted(Path(y) for y in files) if Path(x).parent == run_dir)
-        df = pd.read_parquet(f)
+        df, why = read_parquet_or_reason(f)
+        if df is None:
+            rev, overrides, command = _read_provenance(run_dir)
+            runs.append(RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, skipped=why))
+            continue
         missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
         if missing:
             raise ValueError(f"{f} lacks columns {missing}; it must follow the evaluation schema "
@@ -157,7 +179,19 @@ def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFr
         df["git_revision"] = rev
         frames.append(df)
         runs.append(RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, n_rows=len(df)))
+    if not frames:
+        raise ValueError("no readable grasps.parquet among the report inputs: "
+                         + "; ".join(f"{r.run}: {r.skipped}" for r in runs))
     return pd.concat(frames, ignore_index=True), runs
+
+
+def mu_text(friction) -> str:
+    """The `mu` column: a friction coefficient as reports print it ("0.5"), "" when not recorded."""
+    try:
+        f = float(friction)
+    except (TypeError, ValueError):
+        return ""
+    return "" if not np.isfinite(f) else f"{f:g}"
 
 
 def load_frame(df: pd.DataFrame) -> pd.DataFrame:
@@ -170,6 +204,7 @@ def load_frame(df: pd.DataFrame) -> pd.DataFrame:
     for col in ("method", "dataset", "object", "split", "class"):
         df[col] = df[col].fillna("").astype(str)
     df["view"] = df["view"].astype(np.int64)
+    df["mu"] = [mu_text(f) for f in df["friction"]]  # results at different μ are never pooled
     if "run" not in df.columns:
         df["run"] = "run"
     if "git_revision" not in df.columns:

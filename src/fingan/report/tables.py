@@ -120,16 +120,28 @@ def variant_name(v: str) -> str:
     return "none (full)" if v == "none" else v
 
 
+def parse_label(label: str) -> tuple[str, str, str | None]:
+    """A dataset label "<dataset>[:<split>][@<mu>]" (`fingan.report.aggregate.dataset_labels`) ->
+    (dataset, split or "", mu: None when the label carries no μ, "?" when μ was not recorded)."""
+    rest, at, mu = label.partition("@")
+    ds, _, split = rest.partition(":")
+    return ds, split, (mu if at else None)
+
+
 def label_name(label: str) -> str:
-    ds, _, split = label.partition(":")
+    ds, split, mu = parse_label(label)
     name = DATASET_NAMES.get(ds, ds)
-    return f"{name} ({split})" if split else name
+    name = f"{name} ({split})" if split else name
+    if mu is not None:
+        name += ", μ not recorded" if mu == "?" else f", μ = {mu}"
+    return name
 
 
 def order_labels(labels) -> list[str]:
     def key(label):
-        ds = label.partition(":")[0]
-        return (DATASET_ORDER.index(ds) if ds in DATASET_ORDER else len(DATASET_ORDER), label)
+        ds, split, mu = parse_label(label)
+        return (DATASET_ORDER.index(ds) if ds in DATASET_ORDER else len(DATASET_ORDER), ds, split,
+                float(mu) if mu not in (None, "?") else math.inf)
     return sorted(set(labels), key=key)
 
 
@@ -244,9 +256,12 @@ def table2(per_obj: pd.DataFrame, tests: list[PairedTest], *, ablation_method: s
 
 def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
     """Table III: simulated grasp success per dataset × method (× variant, × protocol) with a 95% Wilson
-    interval, over every grasp with a `sim_success` value; one line when there are none."""
-    columns = ["dataset", "method", "protocol", "objects", "grasps", "successes", "success rate", "95% Wilson CI",
-               "top failure reason"]
+    interval, over every grasp with a `sim_success` value; rows that could not be simulated (`sim_error`)
+    are counted in `errors` and left out of grasps, successes and the rate. One line when there are none."""
+    from ..sim.batch import error_rows
+
+    columns = ["dataset", "method", "protocol", "objects", "grasps", "errors", "successes", "success rate",
+               "95% Wilson CI", "top failure reason"]
     table = Table("table3", "Table III: grasp success in simulation", columns)
     if "sim_success" not in df.columns or df["sim_success"].isna().all():
         table.empty = ("No simulation results in the inputs (no sim_success column): Table III appears once "
@@ -254,6 +269,7 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
         return table
     sim = df[df["sim_success"].notna()].copy()
     sim["sim_success"] = sim["sim_success"].astype(bool)
+    sim["_error"] = error_rows(sim)
     sim["sim_protocol"] = sim["sim_protocol"].fillna("").astype(str) if "sim_protocol" in sim else ""
     sim["sim_reason"] = sim["sim_reason"].fillna("").astype(str) if "sim_reason" in sim else ""
     for label in order_labels(sim["label"]):
@@ -263,21 +279,26 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
             hm = here[here["method"] == meth]
             for v in order_variants(hm["variant"]):
                 for proto in sorted(hm["sim_protocol"].unique()):
-                    g = hm[(hm["variant"] == v) & (hm["sim_protocol"] == proto)]
+                    g_all = hm[(hm["variant"] == v) & (hm["sim_protocol"] == proto)]
+                    g = g_all[~g_all["_error"]]
                     n, k = len(g), int(g["sim_success"].sum())
                     lo, hi = wilson_interval(k, n)
                     fails = Counter(r for r in g.loc[~g["sim_success"], "sim_reason"] if r)
                     top = min(fails.items(), key=lambda kv: (-kv[1], kv[0])) if fails else None
                     name = method_name(meth) + ("" if v == "none" else f" ({v})")
                     rows.append([Cell(label_name(label)), Cell(name), Cell(proto or DASH),
-                                 Cell(str(g["object"].nunique())), Cell(str(n)), Cell(str(k))])
-                    cells.append((Cell(fmt(k / n, 3), value=k / n), Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]"),
-                                  Cell(f"{top[0]} ({top[1]})" if top else DASH)))
+                                 Cell(str(g["object"].nunique())), Cell(str(n)), Cell(str(int(g_all["_error"].sum()))),
+                                 Cell(str(k))])
+                    rate = Cell(fmt(k / n, 3), value=k / n) if n else Cell(DASH)
+                    ci = Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]") if n else Cell(DASH)
+                    cells.append((rate, ci, Cell(f"{top[0]} ({top[1]})" if top else DASH)))
         rates = bold_best([c[0] for c in cells], True, 3)
         for r, c, rate in zip(rows, cells, rates):
             table.rows.append(r + [rate, c[1], c[2]])
-    table.notes.append("Over every grasp the simulation stage executed (rows with sim_success); "
-                       "Wilson score interval at 95%; best rate per dataset in bold.")
+    table.notes.append("Over every grasp the simulation stage executed (rows with sim_success); errors: rows that "
+                       "could not be simulated (sim_error: bad pose, joints outside the hand's limits, unknown "
+                       "object), not counted in grasps or the rate. Wilson score interval at 95%; best rate per "
+                       "dataset in bold.")
     return table
 
 
