@@ -2,7 +2,8 @@
 #     sim=lift_rotate top_k=1
 # Simulates the grasps of a grasps.parquet in PyBullet (sim=lift_rotate: the paper's lift and +-90 deg
 # wrist rotation; sim=disturbance: six pushes of k x the object's weight) and writes grasps_sim.parquet
-# (the rows with sim_* columns), success.csv (rate and 95% Wilson interval per dataset/method/protocol)
+# (the rows with sim_* columns; rows that cannot be simulated keep sim_error and their message), success.csv
+# (rate and 95% Wilson interval per dataset/method/protocol, errored rows counted apart, not in the rate)
 # and run.json to the run folder. Objects are found by the `object` column in the dataset config.
 defaults:
   - hand: bh280
