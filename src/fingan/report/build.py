@@ -132,6 +132,8 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
 
     When the results mix friction coefficients, every block of Tables I-III, every test and every
     bold mark is within one μ (the dataset labels carry μ, `fingan.report.aggregate.dataset_labels`)."""
+    # Before anything is written: writing into a tracked folder (reports/) would mark it dirty.
+    report_revision = git_revision()
     # The README's command must name the folder actually written.
     opts = dataclasses.replace(options or ReportOptions(), out_dir=str(out_dir))
     opts.validate()
@@ -209,7 +211,7 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     written += figs
 
     readme = render_readme(tabs, figs=[f.name for f in figs], runs=runs, df=df, tests=tests, notes=notes,
-                           options=opts, report_revision=git_revision(), skipped_inputs=skipped_inputs or [])
+                           options=opts, report_revision=report_revision, skipped_inputs=skipped_inputs or [])
     _write(out / "README.md", readme, written)
     _remove_stale(out, written)
     return ReportResult(out, sorted(written), tabs, tests, per_obj, notes)
