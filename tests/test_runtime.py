@@ -25,3 +25,37 @@ def test_failed_block_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
             raise RuntimeError("interrupted")
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+
+
+def test_stale_temporaries_are_removed_and_live_ones_kept(tmp_path):
+    from fingan.runtime import PROCESS_START, remove_stale_temporaries
+
+    with atomic_path(tmp_path / "last.pt") as live:  # a write of this process, in progress
+        live.write_bytes(b"new")
+        stale = tmp_path / ".last.pt.k1ll3d_x.tmp"  # what a run killed mid-save left
+        stale.write_bytes(bytes(1024))
+        os.utime(stale, (PROCESS_START - 60, PROCESS_START - 60))
+        mine = tmp_path / ".notes.tmp"  # not the pattern of atomic_path: someone else's file
+        mine.write_text("keep")
+        os.utime(mine, (0, 0))
+        assert remove_stale_temporaries(tmp_path) == [stale]
+        assert live.exists() and mine.exists()
+    assert (tmp_path / "last.pt").read_bytes() == b"new"
+    # shared caches: by age, since other processes started before this one may be writing
+    old = tmp_path / ".grid.npz.abcd1234.tmp"
+    old.write_bytes(b"x")
+    os.utime(old, (PROCESS_START - 7200, PROCESS_START - 7200))
+    assert remove_stale_temporaries(tmp_path, min_age_s=3600) == [old]
+
+
+def test_sha256_sidecar_round_trip(tmp_path):
+    import hashlib
+
+    from fingan.runtime import file_sha256, read_sha256_sidecar, sha256_sidecar, write_sha256_sidecar
+
+    path = tmp_path / "w.pt"
+    path.write_bytes(b"weights")
+    assert read_sha256_sidecar(path) is None
+    digest = write_sha256_sidecar(path)
+    assert digest == file_sha256(path) == hashlib.sha256(b"weights").hexdigest() == read_sha256_sidecar(path)
+    assert sha256_sidecar(path).read_text() == f"{digest}  w.pt\n"  # `sha256sum -c` reads it

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import random
+import re
 import subprocess
 import tempfile
+import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
@@ -16,6 +20,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from .paths import CONF_DIR, REPO_ROOT
+
+# When this process (its fingan) started: temporaries older than this are no write of ours.
+PROCESS_START = time.time()
 
 
 def to_plain(cfg: Any) -> Any:
@@ -89,6 +96,106 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             tmp.unlink()
 
 
+# `atomic_path`'s temporaries: mkstemp(prefix=".<name>.", suffix=".tmp") adds 8 of [a-z0-9_].
+_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+_CLEANED: set[tuple[str, float | None]] = set()
+
+
+def remove_stale_temporaries(folder: str | os.PathLike, *, min_age_s: float | None = None) -> list[Path]:
+    """Delete the temporaries `atomic_path` leaves in `folder` (not recursive) when a process is
+    killed mid-write (`.<name>.<8 random>.tmp`), and return them. `min_age_s=None`: those last
+    modified before this process started (folders only this run writes to: checkpoints, a run or
+    dataset folder); a number: those untouched for that many seconds (caches that concurrent
+    processes share; those are swept once per process, being large)."""
+    folder = Path(folder)
+    if min_age_s is not None:
+        key = (str(folder.resolve()), min_age_s)
+        if key in _CLEANED:
+            return []
+        _CLEANED.add(key)
+    if not folder.is_dir():
+        return []
+    cutoff = PROCESS_START if min_age_s is None else time.time() - float(min_age_s)
+    removed = []
+    for p in folder.iterdir():
+        try:
+            if _TEMPORARY.match(p.name) and p.is_file() and p.stat().st_mtime < cutoff:
+                p.unlink()
+                removed.append(p)
+        except OSError:  # gone meanwhile, or not ours to delete
+            continue
+    if removed:
+        import logging
+
+        logging.getLogger(__name__).info("removed %d stale temporary file(s) in %s: %s", len(removed), folder,
+                                         ", ".join(p.name for p in removed))
+    return removed
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes (the one checksum of caches, manifests, jobs and checkpoints)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_sidecar(path: str | os.PathLike) -> Path:
+    """`<path>.sha256`, the checksum file beside `path` (`sha256sum -c` format)."""
+    path = Path(path)
+    return path.with_name(path.name + ".sha256")
+
+
+def write_sha256_sidecar(path: str | os.PathLike) -> str:
+    """Write `<path>.sha256` atomically (after `path` itself); returns the checksum."""
+    path = Path(path)
+    digest = file_sha256(path)
+    atomic_write_text(sha256_sidecar(path), f"{digest}  {path.name}\n")
+    return digest
+
+
+def read_sha256_sidecar(path: str | os.PathLike) -> str | None:
+    """The checksum recorded in `<path>.sha256`, or None when there is no (readable) one."""
+    try:
+        text = sha256_sidecar(path).read_text().split()
+    except OSError:
+        return None
+    return text[0].lower() if text and re.fullmatch(r"[0-9a-fA-F]{64}", text[0]) else None
+
+
+_CACHE_WARNED: set[str] = set()
+
+
+def cache_write_failed(kind: str, path: str | os.PathLike, exc: BaseException, *, in_memory: bool = True) -> None:
+    """A cache that cannot be written (read-only `FINGAN_CACHE`, full disk) keeps its result in
+    memory (`in_memory=False`: in `process_temp_dir`, for results that must be files): one warning
+    per cache kind and process, never an error."""
+    if kind in _CACHE_WARNED:
+        return
+    _CACHE_WARNED.add(kind)
+    where = "in memory" if in_memory else "in a temporary folder"
+    warnings.warn(f"cannot write the {kind} cache ({path}: {type(exc).__name__}: {exc}); keeping it {where} for "
+                  "this process only (set FINGAN_CACHE to a writable folder to keep it across runs)", stacklevel=3)
+
+
+_PROCESS_TEMP: dict[str, Path] = {}
+
+
+def process_temp_dir(kind: str) -> Path:
+    """A private folder for `kind` that lives as long as this process (removed at exit): where a
+    cache whose results must be files (e.g. VHACD decompositions read by PyBullet) goes when the
+    real cache cannot be written."""
+    if kind not in _PROCESS_TEMP:
+        import atexit
+        import shutil
+
+        path = Path(tempfile.mkdtemp(prefix=f"fingan-{kind}-"))
+        atexit.register(shutil.rmtree, path, ignore_errors=True)
+        _PROCESS_TEMP[kind] = path
+    return _PROCESS_TEMP[kind]
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
@@ -109,6 +216,33 @@ def write_run_record(cfg: DictConfig, out_dir: Path, metrics: dict[str, Any] | N
     path = Path(out_dir) / "run.json"
     atomic_write_text(path, json.dumps(record, indent=2, default=str, sort_keys=True))
     return path
+
+
+def exit_with_parent(parent_pid: int, interval_s: float = 1.0) -> None:
+    """Worker-pool initializer (joblib / loky `initializer=exit_with_parent, initargs=(os.getpid(),)`):
+    a daemon thread ends this worker as soon as the process that started the pool (`parent_pid`) is
+    gone, even when it was SIGKILLed; loky's workers would otherwise finish their task and then idle
+    for minutes. `parent_pid` is normally the worker's parent, gone when the worker is re-parented
+    (also when that happened before this initializer ran); otherwise it is polled for existence."""
+    import threading
+
+    def alive() -> bool:
+        try:
+            os.kill(parent_pid, 0)
+            return True
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+
+    direct = os.getppid() == parent_pid or not alive()
+
+    def watch() -> None:
+        while (os.getppid() == parent_pid) if direct else alive():
+            time.sleep(interval_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="fingan-exit-with-parent", daemon=True).start()
 
 
 def compose(config_name: str, overrides: list[str] | None = None) -> DictConfig:
