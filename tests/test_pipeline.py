@@ -36,6 +36,31 @@ def test_pipeline_config_defaults_to_the_quick_profile():
     assert cfg.pipeline.out_dir == "outputs/pipeline/random_urdfs-quick"
 
 
+def test_a_finished_stage_whose_job_outputs_broke_runs_again(tmp_path, caplog):
+    import shutil
+
+    from fingan.jobs import output_checksums
+    from fingan.pipeline import Stages
+    from fingan.runtime import compose
+
+    true = shutil.which("true")
+    if true is None:
+        pytest.skip("needs the `true` program as a stand-in stage interpreter")
+    runner = Stages(compose("pipeline", [f"pipeline.python={true}"]), tmp_path)
+    run_dir, args = tmp_path / "train", ["profile=tiny"]
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / "last.pt").write_bytes(b"weights")
+    (run_dir / STAGE_FILE).write_text(json.dumps({"stage": "train", "status": "done", "args": args, "seconds": 1.0}))
+    job = {"status": "done", "outputs": output_checksums(run_dir, ["checkpoints/last.pt"])}
+    (run_dir / "job.json").write_text(json.dumps(job))
+    assert runner.run("train", "train", args, run_dir)["skipped"] is True
+    (run_dir / "checkpoints" / "last.pt").unlink()
+    with caplog.at_level("WARNING", logger="fingan.pipeline"):
+        rec = runner.run("train", "train", args, run_dir)
+    assert rec["skipped"] is False and rec["status"] == "done"
+    assert any("last.pt is missing: running it again" in r.getMessage() for r in caplog.records)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("FINGAN_TEST_PIPELINE") != "1",
                     reason="the tiny end-to-end pipeline takes ~3 min: set FINGAN_TEST_PIPELINE=1 to run it")

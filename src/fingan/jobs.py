@@ -2,8 +2,12 @@
 
 Every entry point runs its work through `run_job`. It
 - hashes the composed config (without the `hydra` node) and skips the job when its output
-  folder already holds a `job.json` with status "done" for the same hash (re-running a sweep
-  with a fixed `hydra.sweep.dir` only runs what is missing or changed);
+  folder already holds a `job.json` with status "done" for the same hash whose recorded outputs
+  (`outputs`: sha256 of each file the job names that exists when it finishes) are all still there
+  with the same checksum, and whose input files (`inputs`, e.g. the checkpoint an evaluation
+  reads) still have the checksums they had when it ran (re-running a sweep with a fixed
+  `hydra.sweep.dir` only runs what is missing, changed or broken); a done job whose outputs or
+  inputs are missing or differ is redone, with a warning saying which file;
 - in a multirun, records a failing job's traceback in `job.json` (status "failed") and returns
   instead of raising, so one bad job never sinks the others; in a single run it re-raises.
 """
@@ -20,7 +24,7 @@ from typing import Any, Callable
 
 from omegaconf import DictConfig, OmegaConf
 
-from .runtime import atomic_write_text, git_revision
+from .runtime import atomic_write_text, file_sha256, git_revision
 
 log = logging.getLogger(__name__)
 
@@ -53,17 +57,59 @@ def read_job(out_dir: Path) -> dict[str, Any] | None:
         return None
 
 
-def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str) -> Any:
-    """Run `fn()` as the job `name` writing to `out_dir`, with skip-if-done and failure isolation."""
+def output_checksums(out_dir: Path, outputs: tuple[str, ...] | list[str]) -> dict[str, str]:
+    """{relative path: sha256} of the named outputs that exist in `out_dir`."""
+    out_dir = Path(out_dir)
+    return {rel: file_sha256(out_dir / rel) for rel in outputs if (out_dir / rel).is_file()}
+
+
+def input_checksums(inputs: tuple | list) -> dict[str, str]:
+    """{absolute path: sha256} of the input files that exist."""
+    paths = [Path(p).expanduser().resolve() for p in inputs]
+    return {str(p): file_sha256(p) for p in paths if p.is_file()}
+
+
+def done_job_problem(out_dir: Path, job: dict[str, Any] | None) -> str | None:
+    """Why a done job cannot be trusted (a phrase), or None when every output it recorded is still
+    in `out_dir` with the same sha256 and every input it recorded still has its checksum."""
+    if job is None:
+        return "it has no job.json"
+    recorded = job.get("outputs")
+    if not isinstance(recorded, dict):
+        return "its job.json records no checksums of its outputs (written by an older fingan)"
+    for rel, digest in sorted(recorded.items()):
+        path = Path(out_dir) / rel
+        if not path.is_file():
+            return f"its output {path} is missing"
+        if file_sha256(path) != digest:
+            return f"its output {path} differs from the checksum recorded in job.json"
+    for path, digest in sorted((job.get("inputs") or {}).items()):
+        if not Path(path).is_file():
+            return f"its input {path} is missing"
+        if file_sha256(path) != digest:
+            return f"its input {path} changed since it ran"
+    return None
+
+
+def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str,
+            outputs: tuple[str, ...] | list[str] = (), inputs: tuple | list = ()) -> Any:
+    """Run `fn()` as the job `name` writing to `out_dir`, with skip-if-done and failure isolation.
+    `outputs`: the files (relative to `out_dir`) the job produces; `inputs`: files it reads whose
+    content is not in its config (a checkpoint). Their checksums go into job.json and a later
+    skip needs them unchanged."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     h = config_hash(cfg)
     prev = read_job(out_dir)
     if prev and prev.get("status") == "done" and prev.get("config_hash") == h and cfg.get("skip_done", True):
-        log.info("%s: already done with the same config in %s, skipping", name, out_dir)
-        return prev.get("result")
+        why = done_job_problem(out_dir, prev)
+        if why is None:
+            log.info("%s: already done with the same config in %s, skipping", name, out_dir)
+            return prev.get("result")
+        log.warning("%s: done before in %s, but %s: running it again", name, out_dir, why)
     start = time.time()
-    record = {"job": name, "config_hash": h, "git_revision": git_revision(), "started": start}
+    record = {"job": name, "config_hash": h, "git_revision": git_revision(), "started": start,
+              "inputs": input_checksums(inputs)}
     try:
         result = fn()
     except Exception as exc:  # noqa: BLE001 - the point is to record any failure
@@ -74,7 +120,8 @@ def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str)
             log.error("%s failed (recorded in %s/job.json): %s", name, out_dir, exc)
             return None
         raise
-    record.update(status="done", seconds=time.time() - start, result=_jsonable(result))
+    record.update(status="done", seconds=time.time() - start, result=_jsonable(result),
+                  outputs=output_checksums(out_dir, outputs))
     atomic_write_text(out_dir / "job.json", json.dumps(record, indent=2, default=str))
     return result
 

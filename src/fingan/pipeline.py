@@ -5,8 +5,9 @@ Each stage is a subprocess (`python -m fingan.<stage> ...`, its own Hydra run fo
 (dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed, tracking) go to every
 stage whose config has that group, `profile=<profile_name>` to all, plus `pipeline.overrides.<stage>`.
 
-Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command)
-is skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
+Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command,
+and, where the stage is a `fingan.jobs` job, its ``job.json`` outputs and inputs still intact) is
+skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
 ``train/checkpoints/last.pt`` and evaluation reuses its finished objects. The report always runs
 (cheap, deterministic). With `pipeline.keep_going` a failed stage is recorded and the stages that do
 not depend on it still run (the annealing evaluations do not need training); the command exits
@@ -88,10 +89,13 @@ class Stages:
                 prev = None
         if (not always and stage not in self.force and prev and prev.get("status") == "done"
                 and prev.get("args") == args):
-            log.info("stage %s: finished before with the same arguments, skipping (%s)", name, run_dir)
-            rec = {**prev, "skipped": True}
-            self.records.append(rec)
-            return rec
+            why = _broken_job(run_dir)
+            if why is None:
+                log.info("stage %s: finished before with the same arguments, skipping (%s)", name, run_dir)
+                rec = {**prev, "skipped": True}
+                self.records.append(rec)
+                return rec
+            log.warning("stage %s: finished before, but %s: running it again", name, why)
         print(f"\n=== pipeline stage {name}: {' '.join(cmd[1:])}", flush=True)
         env = {**os.environ, "HYDRA_FULL_ERROR": "1"}
         t0 = time.perf_counter()
@@ -117,6 +121,17 @@ class Stages:
         if rc != 0 and not self.cfg.pipeline.get("keep_going", True):
             raise RuntimeError(f"pipeline stage {name} failed (exit {rc}); see {log_path}")
         return rec
+
+
+def _broken_job(run_dir: Path) -> str | None:
+    """Why a stage that recorded itself done cannot be skipped (its job.json's outputs or inputs
+    are missing or changed), or None (also for stages that are no `fingan.jobs` job)."""
+    from .jobs import done_job_problem, read_job
+
+    job = read_job(run_dir)
+    if job is None or job.get("status") != "done":
+        return None
+    return done_job_problem(run_dir, job)
 
 
 def _run_json(run_dir: Path) -> dict[str, Any]:

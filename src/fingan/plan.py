@@ -161,7 +161,7 @@ def main(cfg: DictConfig) -> None:
     from .jobs import run_job
     from .runtime import output_dir
 
-    run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan")
+    run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan", outputs=("candidates.parquet",))
 
 
 if __name__ == "__main__":
