@@ -1,9 +1,16 @@
 """Dataset generation with the tiny profile: format, labels re-checked from the stored arrays,
 resume without redoing finished objects, corrupt / missing / failed entries rebuilt, new folder
-for a changed config."""
+for a changed config or hand description, an object whose mesh changed rebuilt, stale
+temporaries removed, worker processes that stop with their parent."""
 
 import json
 import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +149,116 @@ def test_stored_grasps_satisfy_their_class_rules(shared_cache):
         qs = [q[k == c] for q, k in train_q if (k == c).any()]
         want = np.concatenate(qs).mean(0) if qs else preshape_q(cfg.labels, cname).numpy()
         assert np.allclose(means[c], want, atol=1e-5), cname
+
+
+def _halve_obj(path: Path) -> None:
+    """Scale every vertex of an OBJ by 0.5 in place."""
+    out = []
+    for line in path.read_text().splitlines():
+        if line.startswith("v "):
+            line = "v " + " ".join(f"{float(t) * 0.5:.9g}" for t in line.split()[1:4])
+        out.append(line)
+    path.write_text("\n".join(out) + "\n")
+
+
+def test_an_object_whose_mesh_changed_is_rebuilt(tmp_path, counted, caplog):
+    import pybullet_data
+
+    from fingan.hand import hand_description_sha256
+
+    src = Path(pybullet_data.getDataPath()) / "random_urdfs"
+    root = tmp_path / "meshes"
+    for n in ("000", "900"):  # the tiny profile's train and unseen object
+        shutil.copytree(src / n, root / n)
+    cfg = _cfg(tmp_path / "cache", f"dataset.root={root}")
+    counted.clear()
+    generation.run_generate(cfg)
+    assert counted == {"000": 1, "900": 1}
+    folder = generation.dataset_folder(cfg)
+    man = json.loads((folder / "manifest.json").read_text())
+    hand_sha = hand_description_sha256(cfg.hand)
+    for e in man["objects"].values():  # each record names the mesh and hand content it was built from
+        assert e["status"] == "done" and len(e["source_sha256"]) == 64 and e["hand_sha256"] == hand_sha
+    with np.load(folder / man["objects"]["000"]["file"]) as z:
+        before = z["extents"]
+
+    _halve_obj(root / "000" / "000.obj")
+    stale = folder / "objects" / ".000.npz.k1ll3d_x.tmp"  # a write a SIGKILL interrupted
+    stale.write_bytes(bytes(64))
+    os.utime(stale, (0, 0))
+    counted.clear()
+    with caplog.at_level("WARNING", logger="fingan.data.generation"):
+        s = generation.run_generate(cfg)
+    assert counted == {"000": 1} and s["reused"] == 1
+    assert any("object 000: its mesh (source files) changed since it was built" in r.getMessage()
+               for r in caplog.records)
+    man2 = json.loads((folder / "manifest.json").read_text())
+    assert man2["objects"]["000"]["source_sha256"] != man["objects"]["000"]["source_sha256"]
+    with np.load(folder / man2["objects"]["000"]["file"]) as z:
+        after = z["extents"]
+    assert np.all(after < 0.75 * before)  # the stored extents are the new mesh's
+    assert not stale.exists()
+
+
+def test_the_hand_description_is_part_of_the_cache_key(tmp_path):
+    from fingan.paths import ASSETS_DIR
+
+    urdf = tmp_path / "bh280.urdf"
+    shutil.copyfile(ASSETS_DIR / "bh280.urdf", urdf)
+    a = generation.dataset_folder(_cfg(tmp_path, f"hand.urdf={urdf}"))
+    assert generation.dataset_folder(_cfg(tmp_path, f"hand.urdf={urdf}")) == a
+    text = urdf.read_text()
+    assert '<origin xyz="0 0 0.03975"' in text
+    urdf.write_text(text.replace('<origin xyz="0 0 0.03975"', '<origin xyz="0 0 0.04"', 1))  # same config, new hand
+    assert generation.dataset_folder(_cfg(tmp_path, f"hand.urdf={urdf}")) != a
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process states from /proc (Linux)")
+def test_generate_workers_stop_when_their_parent_is_killed(tmp_path):
+    """`generate`'s joblib workers (`parallel_unordered`) exit once their parent is SIGKILLed instead of
+    finishing their object and idling for minutes."""
+    import fingan
+
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    script = tmp_path / "parent.py"
+    script.write_text(textwrap.dedent("""
+        import os, sys, time
+        from fingan.data.generation import parallel_unordered
+
+        def work(i, folder):
+            open(os.path.join(folder, str(os.getpid())), "w").close()
+            time.sleep(300)  # an object that takes minutes
+
+        for _ in parallel_unordered(work, [(0, sys.argv[1]), (1, sys.argv[1])], 2):
+            pass
+    """))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(fingan.__file__).parents[1]),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    parent = subprocess.Popen([sys.executable, str(script), str(pids)], env=env)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers) < 2 and time.monotonic() < deadline and parent.poll() is None:
+            time.sleep(0.2)
+            workers = [int(p.name) for p in pids.iterdir()]
+        assert len(workers) == 2, f"the workers did not start (parent exit code {parent.poll()})"
+        parent.kill()
+        parent.wait()
+        deadline = time.monotonic() + 60
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived their killed parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        for w in workers:  # never leave the workers behind, even when the test fails
+            if _alive(w):
+                os.kill(w, 9)

@@ -4,14 +4,19 @@ grasps -> labels -> one cached dataset in the format of docs/conventions.md ("Ge
 Cache folder ``<generate.cache_dir or fingan.paths.cache_dir()/datasets>/<dataset>-<hash>/`` where
 the hash (`generation_hash`) covers every config that changes the content (dataset selection,
 hand, grasp analysis, baseline budget, labels, render settings, seed and the content keys of
-`generate`), never the parallelism or progress settings; a changed config gives a new folder.
+`generate`) and the hand description's content (`fingan.hand.hand_description_sha256`: its URDF
+and mesh files), never the parallelism or progress settings; a changed config gives a new folder.
 
-Resuming: an object whose manifest entry is ``done`` and whose npz still has the recorded
-sha256 is skipped; a missing or corrupt npz, or a ``failed`` entry, is rebuilt.  ``skipped``
-objects (unusable meshes) stay skipped.  The manifest is rewritten atomically after every
-object, the npz files are written atomically (tmp file + rename).  Objects run in parallel with
-joblib (``generate.n_jobs``); a failing object is recorded (status failed + reason) and the
-others go on.
+Resuming: an object whose manifest entry is ``done``, whose npz still has the recorded sha256 and
+whose source files (`object_source_sha256`: the mesh file, a URDF and its mesh, an OBJ's
+materials and textures) and hand description still hash to the recorded ``source_sha256`` and
+``hand_sha256`` is reused; anything else (missing or corrupt npz, changed mesh, ``failed``
+entry) is rebuilt, with a warning saying why when it was done.  ``skipped`` objects (unusable
+meshes) stay skipped until their source files change.  The manifest is rewritten atomically
+after every object, the npz files are written atomically (tmp file + rename); temporaries a
+killed run left behind are removed at start.  Objects run in parallel with joblib
+(``generate.n_jobs``; the workers stop when their parent dies); a failing object is recorded
+(status failed + reason) and the others go on.
 """
 
 from __future__ import annotations
@@ -51,6 +56,9 @@ def content_config(cfg: DictConfig) -> dict[str, Any]:
     out["generate"] = {k: v for k, v in (out["generate"] or {}).items() if k not in NON_CONTENT_GENERATE_KEYS}
     out["dataset"] = {k: v for k, v in (out["dataset"] or {}).items() if k not in NON_CONTENT_DATASET_KEYS}
     out["format_version"] = FORMAT_VERSION
+    from ..hand import hand_description_sha256
+
+    out["hand_sha256"] = hand_description_sha256(cfg.hand)
     return out
 
 
@@ -76,10 +84,52 @@ def dataset_folder(cfg: DictConfig) -> Path:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
+    from ..runtime import file_sha256 as sha
+
+    return sha(path)
+
+
+def object_source_files(entry) -> list[Path]:
+    """The files an object (an `ObjectEntry`) is built from: its mesh file, or a URDF and the mesh
+    it names, plus an OBJ's material libraries and their texture images (the renders use them);
+    none for procedural objects. Raises ObjectLoadError / OSError for an unreadable URDF."""
+    if entry.spec is not None:
+        return []
+    path = Path(str(entry.path))
+    files = [path]
+    if path.suffix.lower() == ".urdf":
+        from ..objects.core import read_urdf_mesh
+
+        path = read_urdf_mesh(path)[0]
+        files.append(path)
+    if path.suffix.lower() == ".obj" and path.is_file():
+        with open(path, "rb") as fh:
+            libs = [line.split(None, 1)[1].strip().decode(errors="replace") for line in fh
+                    if line.startswith(b"mtllib") and len(line.split(None, 1)) == 2]
+        for lib in libs:
+            mtl = path.parent / lib
+            if not mtl.is_file():
+                continue
+            files.append(mtl)
+            for line in mtl.read_text(errors="replace").splitlines():
+                words = line.split()
+                if words and words[0].startswith("map_") and (mtl.parent / words[-1]).is_file():
+                    files.append(mtl.parent / words[-1])
+    return files
+
+
+def object_source_sha256(entry) -> str | None:
+    """Hex sha256 over an object's source files (`object_source_files`: names and bytes), or of
+    its procedural spec; None when they cannot be read (the build then fails or skips it)."""
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
+    try:
+        if entry.spec is not None:
+            h.update(json.dumps(entry.spec.describe(), sort_keys=True, default=str).encode())
+        for f in object_source_files(entry):
+            h.update(f.name.encode() + b"\0")
+            h.update(file_sha256(f).encode())
+    except Exception:  # noqa: BLE001 - unreadable: never reuse, let the build report why
+        return None
     return h.hexdigest()
 
 
@@ -89,6 +139,68 @@ def entry_is_valid(folder: Path, entry: dict | None) -> bool:
         return False
     path = Path(folder) / entry["file"]
     return path.is_file() and file_sha256(path) == entry["sha256"]
+
+
+def entry_problem(folder: Path, entry: dict | None, source_sha256: str | None, hand_sha256: str) -> str | None:
+    """Why a manifest entry cannot be reused (a phrase), or None when it is ``done``, its npz has
+    the recorded sha256 and its source files and hand description are the ones it was built from."""
+    if not entry:
+        return "not built yet"
+    if entry.get("status") != "done":
+        return f"status {entry.get('status')}"
+    if not entry.get("file") or not entry.get("sha256"):
+        return "the manifest records no file or checksum for it"
+    path = Path(folder) / entry["file"]
+    if not path.is_file():
+        return f"{path} is missing"
+    if file_sha256(path) != entry["sha256"]:
+        return f"{path} does not match the sha256 in the manifest"
+    if "source_sha256" not in entry:
+        return "the manifest records no checksum of its mesh (built by an older fingan)"
+    if source_sha256 is None or entry["source_sha256"] != source_sha256:
+        return "its mesh (source files) changed since it was built"
+    if entry.get("hand_sha256") != hand_sha256:
+        return "the hand description changed since it was built"
+    return None
+
+
+def rebuild_advice(root: Path, manifest: dict) -> str:
+    """How to rebuild the missing or broken objects of a generated dataset (a clause)."""
+    if manifest.get("command"):
+        return f"rebuild it with `{manifest['command']}`, which regenerates only the missing or broken objects"
+    name = manifest.get("dataset") or ((manifest.get("config") or {}).get("dataset") or {}).get("name") or "<name>"
+    return (f"rebuild it with `python -m fingan.generate dataset={name} ...` and the config recorded in "
+            f"{Path(root) / 'manifest.json'}, which regenerates only the missing or broken objects")
+
+
+def verify_objects(root: Path, manifest: dict, names: list[str], objset=None) -> None:
+    """Check the npz of every object in `names` against the sha256 its manifest records, and its
+    source files against the recorded ``source_sha256`` when there is one; raises ValueError naming
+    the file and the command that rebuilds it. `objset`: the ObjectSet of `names` when loaded."""
+    from ..objects import load_dataset
+
+    root = Path(root)
+    entries = manifest.get("objects", {})
+    fix = rebuild_advice(root, manifest)
+    for n in names:
+        e = entries.get(n) or {}
+        path = root / str(e.get("file") or f"objects/{n}.npz")
+        if not e.get("sha256"):
+            raise ValueError(f"{root}/manifest.json records no sha256 for object {n} ({path}), so its data cannot "
+                             f"be verified: {fix}")
+        if not path.is_file():
+            raise ValueError(f"{path} is missing (object {n} is listed as done in {root}/manifest.json): {fix}")
+        if file_sha256(path) != e["sha256"]:
+            raise ValueError(f"{path} does not match the sha256 recorded in {root}/manifest.json (changed or damaged "
+                             f"after it was generated): {fix}")
+    recorded = {n: entries[n]["source_sha256"] for n in names if (entries.get(n) or {}).get("source_sha256")}
+    ds_cfg = (manifest.get("config") or {}).get("dataset")
+    if recorded and (ds_cfg or objset is not None):
+        objset = objset if objset is not None else load_dataset(ds_cfg, names=sorted(recorded))
+        for entry in objset.entries:
+            if entry.name in recorded and object_source_sha256(entry) != recorded[entry.name]:
+                raise ValueError(f"the mesh of object {entry.name} ({entry.path}) changed after {root} was generated "
+                                 f"from it: {fix}")
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -233,8 +345,8 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
 
 # --------------------------------------------------------------------------- the whole dataset
 
-def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str]], list[tuple[str, str, str]]]:
-    """[(name, split)] to build and [(name, split, reason)] skipped at discovery, per
+def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str, Any]], list[tuple[str, str, str]]]:
+    """[(name, split, ObjectEntry)] to build and [(name, split, reason)] skipped at discovery, per
     `generate.splits` and the per-split caps `generate.max_objects` (null: the dataset's)."""
     from ..objects import load_dataset
 
@@ -249,7 +361,7 @@ def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str]], list[tuple[
         for e in objs.entries:
             if e.name not in seen:
                 seen.add(e.name)
-                todo.append((e.name, str(split)))
+                todo.append((e.name, str(split), e))
         for n, _p, why in objs.skipped:
             if n not in seen:
                 seen.add(n)
@@ -280,13 +392,17 @@ def _bar(iterable, total: int, enabled: bool, desc: str):
 
 def run_generate(cfg: DictConfig) -> dict[str, Any]:
     """Generate (or resume) the dataset of `cfg`; returns a summary with `folder` and counts."""
-    from ..runtime import git_revision, output_dir, seed_everything, write_run_record
+    from ..hand import hand_description_sha256
+    from ..runtime import git_revision, output_dir, remove_stale_temporaries, seed_everything, write_run_record
 
     seed_everything(int(cfg.seed))
     t_start = time.perf_counter()
-    folder = dataset_folder(cfg)
-    (folder / "objects").mkdir(parents=True, exist_ok=True)
     h = generation_hash(cfg)
+    folder = cache_root(cfg) / f"{cfg.dataset.name}-{h}"
+    (folder / "objects").mkdir(parents=True, exist_ok=True)
+    for d in (folder, folder / "objects"):  # a killed run's half-written files
+        remove_stale_temporaries(d)
+    hand_sha = hand_description_sha256(cfg.hand)
     manifest = read_manifest(folder)
     if manifest is not None and manifest.get("config_hash") != h:
         raise RuntimeError(f"{folder}/manifest.json has config hash {manifest.get('config_hash')} but this "
@@ -299,22 +415,27 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
     manifest = manifest or {"format_version": FORMAT_VERSION, "config_hash": h}
     manifest.update(format_version=FORMAT_VERSION, config_hash=h, config=cfg_data, classes=list(GRASP_CLASSES),
                     val_views=val_views, dataset=str(cfg.dataset.name), git_revision=git_revision())
+    command = _command_line()
+    if command:
+        manifest["command"] = command
     manifest.setdefault("objects", {})
     todo, skipped = planned_objects(cfg)
     for name, split, why in skipped:
         manifest["objects"][name] = {"status": "skipped", "reason": why, "split": split, "file": None, "sha256": None,
                                      "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
                                      "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
-    build, reused = [], 0
-    for name, split in todo:
+    build, reused, sources = [], 0, {}
+    for name, split, obj_entry in todo:
         e = manifest["objects"].get(name)
-        if e and e.get("status") == "skipped":
-            continue
-        if entry_is_valid(folder, e):
+        sources[name] = src = object_source_sha256(obj_entry)
+        if e and e.get("status") == "skipped" and src is not None and e.get("source_sha256") == src:
+            continue  # unusable mesh, unchanged
+        why = entry_problem(folder, e, src, hand_sha)
+        if why is None:
             reused += 1
             continue
         if e and e.get("status") == "done":
-            log.warning("object %s: npz missing or checksum mismatch, rebuilding", name)
+            log.warning("object %s: %s; rebuilding it", name, why)
         build.append((name, split))
     if "class_joint_means" not in manifest:
         manifest["class_joint_means"] = compute_class_means(folder, manifest, cfg.labels).tolist()
@@ -326,13 +447,11 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
     if n_jobs == 1 or len(build) <= 1:
         results = (generate_object(cfg_data, n, s, str(folder)) for n, s in build)
     else:
-        from joblib import Parallel, delayed
-
-        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            delayed(_named)(cfg_data, n, s, str(folder)) for n, s in build)
+        results = parallel_unordered(_named, [(cfg_data, n, s, str(folder)) for n, s in build], n_jobs)
     built = []
     for res in _bar(results, len(build), progress, f"generate[{cfg.dataset.name}]"):
         name, entry = res if isinstance(res, tuple) else (build[len(built)][0], res)
+        entry.update(source_sha256=sources.get(name), hand_sha256=hand_sha)
         manifest["objects"][name] = entry
         built.append(name)
         if entry["status"] != "done":
@@ -350,6 +469,32 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
 
 def _named(cfg_data, name, split, folder):
     return name, generate_object(cfg_data, name, split, folder)
+
+
+def _command_line() -> str | None:
+    """`python -m fingan.generate <this run's overrides>` under Hydra (None in process)."""
+    try:
+        import shlex
+
+        from hydra.core.hydra_config import HydraConfig
+
+        if HydraConfig.initialized():
+            task = [o for o in HydraConfig.get().overrides.task if not o.split("=", 1)[0].startswith("hydra.")]
+            return shlex.join(["python", "-m", "fingan.generate", *task])
+    except Exception:  # noqa: BLE001 - a convenience for error messages only
+        pass
+    return None
+
+
+def parallel_unordered(fn, arg_tuples: list[tuple], n_jobs: int):
+    """`fn(*args)` for every args tuple on `n_jobs` joblib (loky) worker processes that stop with
+    this process (`fingan.runtime.exit_with_parent`); yields the results as they finish."""
+    from joblib import Parallel, delayed, parallel_config
+
+    from ..runtime import exit_with_parent
+
+    with parallel_config(backend="loky", initializer=exit_with_parent, initargs=(os.getpid(),)):
+        return Parallel(n_jobs=n_jobs, return_as="generator_unordered")(delayed(fn)(*a) for a in arg_tuples)
 
 
 def summarize_manifest(manifest: dict) -> dict[str, Any]:

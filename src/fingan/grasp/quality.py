@@ -475,7 +475,7 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
         j = int(loads.argmin())
         shares[j].append(int(i))
         loads[j] += cost[i]
-    executor = get_reusable_executor(max_workers=jobs - 1)
+    executor = get_reusable_executor(max_workers=jobs - 1, **_stop_with_this_process())
     _start_worker(executor)
     futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
                for c in shares[1:] if c]
@@ -486,6 +486,13 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
         for i, v in zip(c, f.result()):
             res[i] = v
     return res
+
+
+def _stop_with_this_process() -> dict:
+    """Executor arguments that end the hull workers when this process dies (even by SIGKILL)."""
+    from ..runtime import exit_with_parent
+
+    return {"initializer": exit_with_parent, "initargs": (os.getpid(),)}
 
 
 def _start_worker(executor) -> None:
@@ -507,7 +514,7 @@ def _warm_worker() -> bool:
     from joblib.externals.loky import get_reusable_executor
 
     if _POOL["warmup"] is None:
-        _start_worker(get_reusable_executor(max_workers=1))
+        _start_worker(get_reusable_executor(max_workers=1, **_stop_with_this_process()))
         return False
     w = _POOL["warmup"]
     return w.done() and w.exception() is None

@@ -4,9 +4,9 @@
 `draw_hand` / `save_hand_picture` (in `fingan.hand.draw`) draw it with matplotlib.
 """
 
-from .model import Finger, HandModel, load_hand, resolve_urdf
+from .model import Finger, HandModel, hand_description_sha256, load_hand, resolve_urdf
 
-__all__ = ["Finger", "HandModel", "load_hand", "resolve_urdf", "draw_hand", "save_hand_picture"]
+__all__ = ["Finger", "HandModel", "hand_description_sha256", "load_hand", "resolve_urdf", "draw_hand", "save_hand_picture"]
 
 
 def __getattr__(name):  # matplotlib only when drawing is asked for

@@ -448,3 +448,24 @@ def load_hand(cfg_hand: Mapping | str, device=None, dtype=torch.float32) -> Hand
                                     f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
         cfg_hand = OmegaConf.load(path)
     return HandModel(cfg_hand, device=device, dtype=dtype)
+
+
+def hand_description_sha256(cfg_hand: Mapping) -> str:
+    """Hex sha256 of everything a hand is built from: its config, its URDF file's bytes and those
+    of every mesh file the URDF names (in document order), so an edited URDF or link mesh changes it
+    although the config does not (the generated-dataset cache key, docs/conventions.md)."""
+    import hashlib
+    import json
+    import xml.etree.ElementTree as ET
+
+    from .urdf import clean_urdf_text, resolve_mesh_path
+
+    plain = dict(_to_plain(cfg_hand))
+    h = hashlib.sha256(json.dumps(plain, sort_keys=True, default=str).encode())
+    urdf = resolve_urdf(plain.get("urdf"))
+    text = urdf.read_bytes()
+    h.update(text)
+    for el in ET.fromstring(clean_urdf_text(text.decode())).iter("mesh"):
+        if el.get("filename"):
+            h.update(resolve_mesh_path(el.get("filename"), urdf.parent).read_bytes())
+    return h.hexdigest()
