@@ -16,6 +16,7 @@ defaults:
 
 seed: 0
 resume: null         # null | true (<output dir>/checkpoints/last.pt) | path to a checkpoint or run folder
+resume_force: false  # true: resume although the checkpoint was trained with another model/encoder/loss config
 progress: true       # tqdm bar over epochs
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
 

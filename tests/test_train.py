@@ -43,7 +43,7 @@ def write_synthetic_dataset(root, hand) -> dict:
     from fingan.grasp import close_fingers
     from fingan.objects import load_dataset
     from fingan.render import Renderer
-    from fingan.runtime import compose
+    from fingan.runtime import compose, file_sha256
 
     ds_cfg = compose("train", ["dataset=primitives"]).dataset
     from omegaconf import OmegaConf
@@ -79,7 +79,7 @@ def write_synthetic_dataset(root, hand) -> dict:
                      grasp_n_contacts=np.full(G, 4), feasible=feas, center_of_mass=com.astype(np.float32),
                      max_radius=np.float32(obj.max_radius), extents=obj.extents.astype(np.float32))
             entries[name] = {"status": "done", "reason": None, "split": "train", "file": f"objects/{name}.npz",
-                             "sha256": "", "n_views": N_VIEWS, "n_grasps": G,
+                             "sha256": file_sha256(root / "objects" / f"{name}.npz"), "n_views": N_VIEWS, "n_grasps": G,
                              "class_counts": {GRASP_CLASSES[c]: int((cls == c).sum()) for c in np.unique(cls)},
                              "feasible": feas.tolist(), "seconds": 0.0}
             all_q.append(q.numpy()), all_c.append(cls)
@@ -162,8 +162,8 @@ def test_tiny_training_checkpoints_and_resumes_exactly(dataset_root, tmp_path):
     resumed = run_train(_cfg(dataset_root, tmp_path / "split", "resume=true"))
     assert resumed["epoch"] == 2 and resumed["step"] == 2
 
-    a = torch.load(ck_full, weights_only=False)
-    b = torch.load(tmp_path / "split" / "checkpoints" / "last.pt", weights_only=False)
+    a = torch.load(ck_full, weights_only=True)  # format 2: tensors and plain data only
+    b = torch.load(tmp_path / "split" / "checkpoints" / "last.pt", weights_only=True)
     for k, v in a["model"].items():
         assert torch.equal(v, b["model"][k]), k
     assert torch.equal(a["v_cont"], b["v_cont"]) and int(a["v_cont"].sum()) > 0
@@ -217,3 +217,143 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path):
         assert np.all(np.diff(best) <= 1e-12)  # ranked by epsilon, best first
     assert set(df["class"]) <= set(GRASP_CLASSES)
     assert (tmp_path / "sample" / "best_grasps.png").stat().st_size > 1000
+
+
+# ----------------------------------------------------------------------------------------------
+# Checked inputs: the dataset's checksums, checkpoints (sha256, tensors only, config), "done" jobs
+# ----------------------------------------------------------------------------------------------
+
+class _Payload:
+    """Unpickling this calls os.mkdir(marker): the marker's existence shows that a load ran code."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (os.mkdir, (self.marker,))
+
+
+@pytest.fixture(scope="module")
+def trained(dataset_root, tmp_path_factory):
+    """A finished two-epoch tiny run (no validation); tests copy it before changing it."""
+    from fingan.model.training import run_train
+
+    out = tmp_path_factory.mktemp("trained") / "run"
+    run_train(_cfg(dataset_root, out, "val.every=0"))
+    return out
+
+
+def _copy_run(trained, dest):
+    import shutil
+
+    shutil.copytree(trained, dest)
+    return dest
+
+
+def test_training_refuses_a_dataset_file_that_differs_from_its_manifest(dataset_root, tmp_path):
+    import shutil
+
+    from fingan.model.training import run_train
+
+    root = tmp_path / "ds"
+    shutil.copytree(dataset_root, root)
+    shutil.copyfile(root / "objects" / "cylinder_00.npz", root / "objects" / "box_00.npz")
+    with pytest.raises(ValueError, match=r"box_00\.npz does not match the sha256 recorded in .*manifest\.json.*"
+                                         r"python -m fingan\.generate"):
+        run_train(_cfg(root, tmp_path / "out"))
+    assert not (tmp_path / "out" / "checkpoints" / "last.pt").exists()
+
+
+def test_checkpoint_has_a_checksum_and_tampered_weights_are_refused(trained, tmp_path):
+    from fingan.model.training import CheckpointError, load_checkpoint
+    from fingan.runtime import file_sha256
+
+    run = _copy_run(trained, tmp_path / "run")
+    ck = run / "checkpoints" / "last.pt"
+    side = ck.with_name("last.pt.sha256")
+    assert side.read_text().split() == [file_sha256(ck), "last.pt"]
+    model, _ = load_checkpoint(run)
+    key, value = next((k, v) for k, v in model.state_dict().items()
+                      if v.is_contiguous() and v.numel() >= 16 and v.abs().min() > 0)
+    blob = ck.read_bytes()
+    at = blob.find(value.numpy().tobytes())
+    assert at > 0
+    ck.write_bytes(blob[:at] + bytes(16) + blob[at + 16:])  # some weight bytes overwritten in place
+    changed = torch.load(ck, weights_only=True)["model"][key]
+    assert not torch.equal(changed, value)  # torch alone loads the damaged weights without a word
+    with pytest.raises(CheckpointError, match=r"last\.pt does not match its checksum last\.pt\.sha256"):
+        load_checkpoint(run)
+
+
+def test_a_checkpoint_carrying_pickled_code_is_refused(trained, tmp_path):
+    from fingan.model.training import CheckpointError, load_checkpoint
+    from fingan.runtime import write_sha256_sidecar
+
+    good = torch.load(trained / "checkpoints" / "last.pt", weights_only=True)
+    marker = tmp_path / "code-ran"
+    evil = tmp_path / "shared.pt"
+    torch.save({**good, "history": [_Payload(marker)]}, evil)
+    write_sha256_sidecar(evil)  # its checksum is right: the content is what is refused
+    with pytest.raises(CheckpointError, match=r"refusing to load .*shared\.pt: it holds pickled Python objects "
+                                              r"besides tensors and plain data \(it asks for \w+\.mkdir\), and "
+                                              r"fingan never runs code from a file"):
+        load_checkpoint(evil)
+    assert not marker.exists()
+    # a checkpoint of the old format (numpy RNG state pickled) gets the same refusal, naming the format
+    old = tmp_path / "old.pt"
+    torch.save({**good, "version": 1, "rng": {**good["rng"], "numpy": np.random.get_state()}}, old)
+    with pytest.raises(CheckpointError, match=r"older fingan, format 1.*python -m fingan\.train"):
+        load_checkpoint(old)
+
+
+def test_checkpoint_of_another_model_config_is_one_sentence(dataset_root, trained, tmp_path):
+    from fingan.model.training import CheckpointError, load_checkpoint, run_train
+    from fingan.runtime import write_sha256_sidecar
+
+    run = _copy_run(trained, tmp_path / "run")
+    with pytest.raises(CheckpointError, match=r"different `model` config \(model\.generator\.hidden: 512 there, "
+                                              r"256 here\)"):
+        run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "model.generator.hidden=256"))
+    # weights that do not fit the model their own config builds (another version of the model code)
+    ck = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
+    ck["config"]["model"]["generator"]["hidden"] = 256
+    foreign = tmp_path / "foreign.pt"
+    torch.save(ck, foreign)
+    write_sha256_sidecar(foreign)
+    with pytest.raises(CheckpointError, match=r"the weights in .*foreign\.pt do not fit the model its config builds"):
+        load_checkpoint(foreign)
+
+
+def test_resume_with_another_loss_is_refused_unless_forced(dataset_root, trained, tmp_path):
+    from fingan.model.training import CheckpointError, run_train
+
+    run = _copy_run(trained, tmp_path / "run")
+    # a save that a SIGKILL interrupted left its temporary behind
+    stale = run / "checkpoints" / ".last.pt.k1ll3d_x.tmp"
+    stale.write_bytes(bytes(1024))
+    os.utime(stale, (0, 0))
+    with pytest.raises(CheckpointError, match=r"different `loss` config \(loss\.variant: 'none' there, 'no_int' here.*"
+                                              r"trained partly with loss 'none', would be reported as 'no_int'.*"
+                                              r"resume_force=true"):
+        run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "loss=no_int"))
+    assert not stale.exists()  # removed at start
+    m = run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "loss=no_int", "resume_force=true"))
+    assert m["epoch"] == 2
+
+
+def test_a_done_training_whose_checkpoint_is_gone_is_redone(dataset_root, trained, tmp_path, caplog):
+    from fingan.model.training import load_checkpoint, run_train
+
+    run = _copy_run(trained, tmp_path / "run")
+    job = json.loads((run / "job.json").read_text())
+    assert set(job["outputs"]) == {"checkpoints/last.pt", "checkpoints/last.pt.sha256"}
+    cfg = _cfg(dataset_root, run, "val.every=0")
+    before = (run / "job.json").read_text()
+    run_train(cfg)  # intact: skipped
+    assert (run / "job.json").read_text() == before
+    (run / "checkpoints" / "last.pt").unlink()
+    with caplog.at_level("WARNING", logger="fingan.jobs"):
+        m = run_train(cfg)
+    assert any("last.pt is missing" in r.getMessage() and "running it again" in r.getMessage() for r in caplog.records)
+    assert m["epoch"] == 2 and load_checkpoint(run)[1]["epoch"] == 2
+    assert json.loads((run / "job.json").read_text())["started"] > job["started"]

@@ -28,7 +28,13 @@ generator losses (`fingan.model.losses.generator_losses`).
 
 Resume: checkpoints hold the model, both optimisers and schedulers, epoch and step, every RNG
 state (Python, NumPy, torch and the loop's own generator), V_cont and the metric history, so a
-resumed run continues bit for bit (`resume=true` reads <out_dir>/checkpoints/last.pt).
+resumed run continues bit for bit (`resume=true` reads <out_dir>/checkpoints/last.pt). Resuming
+with another `model`/`encoder` or `loss` config than the checkpoint's is refused (the loss would
+give the results the wrong ablation label) unless `resume_force=true`.
+
+Checkpoint files (format 2, docs/conventions.md): only tensors and plain data (the config as a
+plain dict, names, numbers), read with `torch.load(weights_only=True)`, so loading one never runs
+code from it; `<name>.sha256` beside each one is written after it and checked on every load.
 """
 
 from __future__ import annotations
@@ -48,7 +54,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..grasp import MultiObjectField
 from ..paths import REPO_ROOT, cache_dir
-from ..runtime import atomic_torch_save, seed_everything, write_run_record
+from ..runtime import (atomic_torch_save, file_sha256, read_sha256_sidecar, remove_stale_temporaries, seed_everything,
+                       sha256_sidecar, write_run_record, write_sha256_sidecar)
 from .classes import GRASP_CLASSES
 from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
@@ -59,7 +66,17 @@ from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initi
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+CHECKPOINT_FORMAT = "fingan-checkpoint"
+# What a finished training job must still hold to be skipped (fingan.jobs.run_job checksums).
+TRAIN_OUTPUTS: tuple[str, ...] = ("checkpoints/last.pt", "checkpoints/last.pt.sha256")
+# Config groups whose difference refuses a resume (resume_force=true overrides) / only warns.
+RESUME_REFUSED = ("model", "encoder", "loss")
+RESUME_WARNED = ("refine", "hand")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: damaged, foreign, pickled code, another model or loss."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -176,6 +193,9 @@ def load_grasp_data(root: Path, dataset_cfg: Any, *, split: str = "train", val_v
     val_views = 1 if val_views is None else int(val_views)
     ds_cfg = (manifest.get("config") or {}).get("dataset") or dataset_cfg
     objset = load_dataset(ds_cfg, names=names)
+    from ..data.generation import verify_objects
+
+    verify_objects(root, manifest, names, objset)  # before anything is read: sha256 of every npz, meshes
     objects = [objset.get(n) for n in names]
     rgb, depth, mask, T, vo, vl, vv = [], [], [], [], [], [], []
     gp, gq, gc, go, feas, cen = [], [], [], [], [], []
@@ -309,8 +329,11 @@ class Trainer:
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
+        """The checkpoint: tensors and plain data only (format 2, loadable with weights_only=True)."""
+        kind, keys, pos, has_gauss, gauss = np.random.get_state()
         return {
-            "version": CHECKPOINT_VERSION,
+            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+            "loss_variant": str(self.cfg.loss.get("variant", "")),
             "config": OmegaConf.to_container(self.cfg, resolve=True),
             "data_root": str(self.root), "object_names": self.data.object_names,
             "dataset_config": (self.data.manifest.get("config") or {}).get("dataset"),
@@ -319,29 +342,46 @@ class Trainer:
             "sched_g": self.sched_g.state_dict(), "sched_d": self.sched_d.state_dict(),
             "epoch": self.epoch, "step": self.step, "history": self.history,
             "v_cont": self.v_cont, "v_cont_rate": self.v_cont_rate,
-            "rng": {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state(),
-                    "loop": self.gen.get_state()},
+            "rng": {"python": random.getstate(), "torch": torch.get_rng_state(), "loop": self.gen.get_state(),
+                    "numpy": {"kind": str(kind), "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
+                              "pos": int(pos), "has_gauss": int(has_gauss), "gauss": float(gauss)}},
         }
 
     def save(self, path: Path) -> Path:
+        """Write the checkpoint atomically, then its `.sha256` beside it."""
         atomic_torch_save(self.state_dict(), path)
+        write_sha256_sidecar(path)
         return path
 
     def load(self, path: Path) -> None:
-        ck = torch.load(path, map_location=self.device, weights_only=False)
-        if ck.get("version") != CHECKPOINT_VERSION:
-            raise ValueError(f"{path}: checkpoint version {ck.get('version')}, expected {CHECKPOINT_VERSION}")
+        """Resume from `path`: refused (CheckpointError, one sentence) when the checkpoint is damaged
+        or foreign, or was trained with another model/encoder or loss config (resume_force=true
+        resumes anyway where the weights fit)."""
+        ck = read_checkpoint(path, device=self.device)
         old = ck["config"]
-        for key in ("model", "encoder", "loss", "refine", "hand"):
-            if old.get(key) != OmegaConf.to_container(self.cfg[key], resolve=True):
-                log.warning("resuming %s with a different `%s` config than it was trained with", path, key)
-        self.model.load_state_dict(ck["model"])
+        force = bool(self.cfg.get("resume_force", False))
+        for key in RESUME_REFUSED + RESUME_WARNED:
+            diff = config_differences(old.get(key), OmegaConf.to_container(self.cfg[key], resolve=True), key)
+            if not diff:
+                continue
+            if key in RESUME_WARNED or force:
+                log.warning("resuming %s with a different `%s` config than it was trained with: %s", path, key,
+                            "; ".join(diff))
+                continue
+            why = (f"the resumed model, trained partly with loss {ck.get('loss_variant')!r}, would be reported as "
+                   f"{str(self.cfg.loss.get('variant', ''))!r}" if key == "loss" else "its weights belong to that model")
+            raise CheckpointError(f"cannot resume {path}: it was trained with a different `{key}` config "
+                                  f"({'; '.join(diff)}) and {why}; resume with the checkpoint's `{key}`, train in a "
+                                  "new run folder, or set resume_force=true")
+        _load_weights(self.model, ck["model"], path)
         self.opt_g.load_state_dict(ck["opt_g"]), self.opt_d.load_state_dict(ck["opt_d"])
         self.sched_g.load_state_dict(ck["sched_g"]), self.sched_d.load_state_dict(ck["sched_d"])
         self.epoch, self.step, self.history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
         self.v_cont, self.v_cont_rate = ck["v_cont"], ck["v_cont_rate"]
         rng = ck["rng"]
-        random.setstate(rng["python"]), np.random.set_state(rng["numpy"])
+        n = rng["numpy"]
+        random.setstate(_as_tuples(rng["python"]))
+        np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
         torch.set_rng_state(rng["torch"]), self.gen.set_state(rng["loop"])
 
     # -- one iteration ------------------------------------------------------------------------
@@ -521,19 +561,92 @@ class Trainer:
 # Checkpoints for sampling / evaluation
 # ----------------------------------------------------------------------------------------------
 
-def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> tuple[MultiFinGAN, dict]:
-    """A trained model from a checkpoint (`checkpoints/last.pt` of a training run), in eval mode,
-    and the checkpoint dict (config, data_root, object_names, dataset_config, v_cont, history...)."""
+def config_differences(old: Any, new: Any, prefix: str) -> list[str]:
+    """'key: <old> there, <new> here' for every dotted key where two plain configs differ (old: the
+    checkpoint's)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += config_differences(old.get(k, "<absent>"), new.get(k, "<absent>"), f"{prefix}.{k}")
+        return out
+    return [] if old == new else [f"{prefix}: {old!r} there, {new!r} here"]
+
+
+def _as_tuples(x: Any) -> Any:
+    """random.setstate wants the nested tuples getstate gave (a checkpoint may hold lists)."""
+    return tuple(_as_tuples(v) for v in x) if isinstance(x, (list, tuple)) else x
+
+
+def _load_weights(model: torch.nn.Module, state: dict, path: Path) -> None:
+    """model.load_state_dict(state), a mismatch as one sentence instead of a state-dict traceback."""
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines()[1:] if ln.strip()]
+        raise CheckpointError(f"the weights in {path} do not fit the model its config builds ({len(lines)} "
+                              f"problem(s), first: {lines[0] if lines else exc}): the checkpoint comes from another "
+                              "model config or version of the model code; retrain with `python -m fingan.train`, or "
+                              "use the code and config it was trained with") from None
+
+
+def read_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> dict[str, Any]:
+    """The checkpoint dict of `path`, checked: its `.sha256` must match (a missing one is warned
+    about), it is loaded with `torch.load(weights_only=True)` (a file carrying pickled objects is
+    refused, so no code from it runs) and must be format 2. Raises CheckpointError (one sentence
+    naming the file and the fix)."""
+    import pickle
+
+    path = Path(path)
+    retrain = "retrain with `python -m fingan.train`"
+    want, have = read_sha256_sidecar(path), file_sha256(path)
+    if want is None:
+        log.warning("checkpoint %s has no checksum file %s beside it: loading it unverified", path,
+                    sha256_sidecar(path).name)
+    elif have != want:
+        raise CheckpointError(f"checkpoint {path} does not match its checksum {sha256_sidecar(path).name} (changed or "
+                              f"damaged after it was saved): restore the file or {retrain}")
+    try:
+        ck = torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        import re
+
+        wanted = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        raise CheckpointError(f"refusing to load {path}: it holds pickled Python objects besides tensors and plain "
+                              f"data ({'it asks for ' + wanted.group(1) if wanted else 'torch: ' + str(exc)[:80]}), "
+                              "and fingan never runs code from a file; it is a checkpoint of an older fingan, "
+                              f"format 1, or a crafted file: {retrain}") from None
+    except Exception as exc:  # noqa: BLE001 - truncated zip, not a torch file, ...
+        raise CheckpointError(f"cannot read checkpoint {path} ({type(exc).__name__}: {str(exc)[:160]}): the file is "
+                              f"damaged or not a torch file; restore it or {retrain}") from None
+    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT or ck.get("version") != CHECKPOINT_VERSION:
+        found = ck.get("version") if isinstance(ck, dict) else type(ck).__name__
+        raise CheckpointError(f"{path} is not a fingan checkpoint of format {CHECKPOINT_VERSION} (found version "
+                              f"{found}): {retrain}")
+    ck["sha256"] = have
+    return ck
+
+
+def checkpoint_file(path: str | Path) -> Path:
+    """The checkpoint file `checkpoint=` names: a .pt file, or a training run folder
+    (<run>/checkpoints/last.pt, else <folder>/last.pt); it may not exist."""
     path = _resolve_path(path)
     if path.is_dir():
         path = path / "checkpoints" / "last.pt" if (path / "checkpoints" / "last.pt").exists() else path / "last.pt"
+    return path
+
+
+def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> tuple[MultiFinGAN, dict]:
+    """A trained model from a checkpoint (`checkpoints/last.pt` of a training run), in eval mode,
+    and the checkpoint dict (config, data_root, object_names, dataset_config, v_cont, history...),
+    checked by `read_checkpoint` (sha256, tensors and plain data only)."""
+    path = checkpoint_file(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} not found: pass checkpoint=<run folder or .pt file> of "
                                 "`python -m fingan.train`")
-    ck = torch.load(path, map_location=device, weights_only=False)
+    ck = read_checkpoint(path, device=device)
     cfg = ck["config"]
     model = build_model(cfg["model"], cfg["encoder"]).to(device)
-    model.load_state_dict(ck["model"])
+    _load_weights(model, ck["model"], path)
     model.eval()
     ck["path"] = str(path)
     return model, ck
@@ -564,6 +677,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     from ..tracking import Tracker, run_name_from_overrides
 
     torch.set_num_threads(int(cfg.train.get("threads") or torch.get_num_threads()))
+    remove_stale_temporaries(Path(out_dir) / "checkpoints")  # a save a SIGKILL interrupted
+    remove_stale_temporaries(Path(out_dir))
     trainer = Trainer(cfg, out_dir)
     rp = _resume_path(cfg, out_dir)
     if rp is not None:
@@ -575,6 +690,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         if not last.exists():
             trainer.save(last)
         tr.log_artifact(last, "checkpoints")
+        if sha256_sidecar(last).is_file():
+            tr.log_artifact(sha256_sidecar(last), "checkpoints")  # travels with it, checked on load
         metrics.update({"epoch": trainer.epoch, "step": trainer.step, "checkpoint": str(last),
                         "data_root": str(trainer.root), "v_cont": int(trainer.v_cont.sum())})
         rec = write_run_record(cfg, out_dir, metrics)
@@ -588,4 +705,4 @@ def run_train(cfg: DictConfig) -> dict[str, Any]:
     from ..runtime import output_dir
 
     out = output_dir(cfg)
-    return run_job(cfg, out, lambda: train(cfg, out), name="train")
+    return run_job(cfg, out, lambda: train(cfg, out), name="train", outputs=TRAIN_OUTPUTS)
