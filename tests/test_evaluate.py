@@ -189,3 +189,57 @@ def test_multifingan_evaluation_schema_views_and_variant(tiny_checkpoint, tmp_pa
     meth = MultiFinGANMethod(cfg)
     assert meth.view_seed("box_00") == object_seed(int(cfg.eval.view_seed), "box_00")
     assert meth.view_seed("box_00") != object_seed(0, "box_00")  # the generator's lattice (seed 0)
+
+
+def test_a_done_evaluation_whose_parquet_was_truncated_is_redone(tmp_path, caplog):
+    from fingan.evaluate import main
+
+    out = tmp_path / "ann"
+    cfg = _cfg("method=annealing", "eval.objects=[box_00]", f"output_dir={out}")
+    main(cfg)
+    gp = out / "grasps.parquet"
+    rows = pd.read_parquet(gp)
+    before = (out / "job.json").read_text()
+    main(cfg)  # intact: skipped
+    assert (out / "job.json").read_text() == before
+    gp.write_bytes(gp.read_bytes()[: gp.stat().st_size // 2])
+    with caplog.at_level("WARNING", logger="fingan.jobs"):
+        main(cfg)
+    assert any("grasps.parquet differs from the checksum recorded in job.json" in r.getMessage()
+               for r in caplog.records)
+    pd.testing.assert_frame_equal(pd.read_parquet(gp), rows)  # rebuilt (from the finished objects)
+
+
+def test_an_evaluation_of_a_replaced_checkpoint_is_redone(tiny_checkpoint, tmp_path, monkeypatch, caplog):
+    import shutil
+
+    import torch
+
+    from fingan.evaluate import main
+    from fingan.evaluation import protocol
+    from fingan.runtime import write_sha256_sidecar
+
+    run = tmp_path / "train"
+    shutil.copytree(tiny_checkpoint, run)
+    out = tmp_path / "mf"
+    cfg = _cfg("method=multifingan", f"checkpoint={run}", "eval.objects=[box_00]", f"output_dir={out}")
+    calls: list[str] = []
+    real = protocol.MultiFinGANMethod.run
+
+    def counted(self, obj, seed):
+        calls.append(obj.name)
+        return real(self, obj, seed)
+
+    monkeypatch.setattr(protocol.MultiFinGANMethod, "run", counted)
+    main(cfg)
+    main(cfg)
+    assert calls == ["box_00"]  # the second run skipped the finished job
+    ck_path = run / "checkpoints" / "last.pt"
+    ck = torch.load(ck_path, weights_only=True)
+    ck["model"] = {k: v + 0.01 if v.is_floating_point() else v for k, v in ck["model"].items()}
+    torch.save(ck, ck_path)  # retrained in place: same path, another model
+    write_sha256_sidecar(ck_path)
+    with caplog.at_level("WARNING", logger="fingan.jobs"):
+        main(cfg)
+    assert any("last.pt changed since it ran" in r.getMessage() for r in caplog.records)
+    assert calls == ["box_00", "box_00"]  # its finished objects belonged to the old checkpoint

@@ -14,12 +14,13 @@ from .paths import CONF_DIR
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
-    from .evaluation import run_evaluate
+    from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
     from .jobs import run_job
     from .runtime import output_dir
 
     out = output_dir(cfg)
-    run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate")
+    run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate", outputs=EVALUATE_OUTPUTS,
+            inputs=evaluation_inputs(cfg))
 
 
 if __name__ == "__main__":

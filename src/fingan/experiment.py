@@ -24,9 +24,9 @@ from .paths import CONF_DIR
 
 def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str, Any]:
     """Train into `<out>/train` then evaluate into `<out>/evaluate`; returns both stages' metrics."""
-    from .evaluation import run_evaluate
+    from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
     from .jobs import read_job, run_job
-    from .model.training import train
+    from .model.training import TRAIN_OUTPUTS, train
     from .runtime import output_dir
 
     out = Path(out_dir) if out_dir is not None else output_dir(cfg)
@@ -37,7 +37,7 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
         with open_dict(tcfg):
             tcfg.resume = True  # an interrupted training goes on from its last checkpoint
     # hashed with the job's own config (not tcfg): resuming does not make it a different job
-    run_job(cfg, train_dir, lambda: train(tcfg, train_dir), name="train")
+    run_job(cfg, train_dir, lambda: train(tcfg, train_dir), name="train", outputs=TRAIN_OUTPUTS)
     job = read_job(train_dir) or {}
     if job.get("status") != "done":
         raise RuntimeError(f"training failed ({job.get('error', 'no job.json')}); see {train_dir}/job.json")
@@ -47,7 +47,8 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
         with open_dict(ecfg):
             ecfg.checkpoint = str(train_dir)
         eval_dir = out / "evaluate"
-        run_job(ecfg, eval_dir, lambda: run_evaluate(ecfg, eval_dir), name="evaluate")
+        run_job(ecfg, eval_dir, lambda: run_evaluate(ecfg, eval_dir), name="evaluate", outputs=EVALUATE_OUTPUTS,
+                inputs=evaluation_inputs(ecfg))
         ejob = read_job(eval_dir) or {}
         if ejob.get("status") != "done":
             raise RuntimeError(f"evaluation failed ({ejob.get('error')}); see {eval_dir}/job.json")
@@ -57,11 +58,14 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="experiment")
 def main(cfg: DictConfig) -> None:
+    from .evaluation import EVALUATE_OUTPUTS
     from .jobs import run_job
+    from .model.training import TRAIN_OUTPUTS
     from .runtime import output_dir
 
     out = output_dir(cfg)
-    run_job(cfg, out, lambda: run_experiment(cfg, out), name="experiment")
+    outputs = [f"train/{p}" for p in TRAIN_OUTPUTS] + [f"evaluate/{p}" for p in EVALUATE_OUTPUTS]
+    run_job(cfg, out, lambda: run_experiment(cfg, out), name="experiment", outputs=outputs)
 
 
 if __name__ == "__main__":

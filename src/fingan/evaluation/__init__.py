@@ -6,10 +6,12 @@ schema; `rank_per_view` and `summarize` the ranking and the per-object top-k sum
 """
 
 from .protocol import (
+    EVALUATE_OUTPUTS,
     GRASP_COLUMNS,
     SUMMARY_COLUMNS,
     AnnealingMethod,
     MultiFinGANMethod,
+    evaluation_inputs,
     evaluation_objects,
     make_method,
     object_seed,
@@ -18,5 +20,5 @@ from .protocol import (
     summarize,
 )
 
-__all__ = ["GRASP_COLUMNS", "SUMMARY_COLUMNS", "AnnealingMethod", "MultiFinGANMethod", "evaluation_objects",
+__all__ = ["EVALUATE_OUTPUTS", "GRASP_COLUMNS", "SUMMARY_COLUMNS", "AnnealingMethod", "MultiFinGANMethod", "evaluation_inputs", "evaluation_objects",
            "make_method", "object_seed", "rank_per_view", "run_evaluate", "summarize"]

@@ -54,6 +54,19 @@ from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 
+# What a finished evaluation job must still hold to be skipped (fingan.jobs.run_job checksums).
+EVALUATE_OUTPUTS: tuple[str, ...] = ("grasps.parquet", "summary.csv")
+
+
+def evaluation_inputs(cfg: DictConfig) -> list[Path]:
+    """The files an evaluation reads whose content its config does not pin: the checkpoint
+    (fingan.jobs.run_job redoes a finished evaluation when it changed)."""
+    if str(cfg.method.name) != "multifingan" or not cfg.get("checkpoint"):
+        return []
+    from ..model.training import checkpoint_file
+
+    return [checkpoint_file(cfg.checkpoint)]
+
 # The exact schema of grasps.parquet (docs/conventions.md, "Results").
 GRASP_COLUMNS: tuple[str, ...] = (
     "method", "variant", "dataset", "split", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
@@ -389,7 +402,8 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     `fingan.runtime.output_dir`); log them to MLflow (`tracking`). Returns the run.json metrics."""
     from ..jobs import config_hash
     from ..objects import ObjectLoadError
-    from ..runtime import atomic_path, atomic_write_text, output_dir, seed_everything, write_run_record
+    from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
+                           write_run_record)
     from ..tracking import Tracker, run_name_from_overrides
 
     seed_everything(int(cfg.seed))
@@ -397,6 +411,7 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
         torch.set_num_threads(int(cfg.eval.threads))
     out = Path(out_dir) if out_dir is not None else output_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)
     t_start = time.perf_counter()
     method = make_method(cfg)
     dataset = str(cfg.dataset.name)
@@ -405,7 +420,10 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     # finished objects of an interrupted run with the same config are reused
     part = out / "objects"
     part.mkdir(exist_ok=True)
+    remove_stale_temporaries(part)
     h = config_hash(cfg)
+    if getattr(method, "ck", None) is not None:  # another checkpoint at the same path: not the same run
+        h = f"{h}-{method.ck['sha256'][:16]}"
     stamp = part / "config_hash.txt"
     if not cfg.eval.get("resume", True) or not stamp.is_file() or stamp.read_text().strip() != h:
         for p in part.glob("*"):
@@ -429,9 +447,14 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                 base = part / _safe(f"{split}__{entry.name}")
                 pq, js = base.with_suffix(".parquet"), base.with_suffix(".json")
                 if pq.is_file() and js.is_file():
-                    frames.append(pd.read_parquet(pq))
-                    objects[key] = json.loads(js.read_text())
-                    continue
+                    try:
+                        done_df, done_info = pd.read_parquet(pq), json.loads(js.read_text())
+                        frames.append(done_df)
+                        objects[key] = done_info
+                        continue
+                    except Exception as exc:  # noqa: BLE001 - a truncated or foreign file: evaluate it again
+                        log.warning("evaluate %s: unreadable finished object %s (%s: %s), evaluating it again",
+                                    key, pq, type(exc).__name__, exc)
                 t_obj = time.perf_counter()
                 try:
                     obj = objs.load(i)
