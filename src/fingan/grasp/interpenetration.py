@@ -54,29 +54,47 @@ class _CellTable:
 
 
 
-def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
-    """Build (once per hand and setting) the link cell grids described in the module docstring."""
-    key = ("cell_table", cell, sub)
-    cache = hand_cache(hand)
-    if key in cache:
-        return cache[key]
+def cell_table_file(hand, *, cell: float = 0.005, sub: int = 4):
+    """The disk cache of `cell_table`: `<cache>/hand/cells-<hash of the link meshes and settings>.pt`."""
     import hashlib
 
-    from ..objects.sdf import SDFSettings, get_sdf
     from ..paths import cache_dir
-    from ..runtime import atomic_torch_save
 
-    digest = hashlib.sha256(f"cells-v2 {cell} {sub}".encode())
+    digest = hashlib.sha256(f"cells-v3 {cell} {sub}".encode())
     for n in hand.link_names:
         digest.update(n.encode())
         digest.update(np.ascontiguousarray(hand.link_meshes[n].vertices, dtype=np.float64).tobytes())
         digest.update(np.ascontiguousarray(hand.link_meshes[n].faces, dtype=np.int64).tobytes())
-    disk = cache_dir() / "hand" / f"cells-{digest.hexdigest()[:20]}.pt"
+    return cache_dir() / "hand" / f"cells-{digest.hexdigest()[:20]}.pt"
+
+
+def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
+    """Build (once per hand and setting) the link cell grids described in the module docstring.
+
+    The slow part (cell centres, sub-cell distances, overlap-prone cells) is cached on disk in
+    `cell_table_file`: tensors only, read with
+    `torch.load(weights_only=True)` (a file carrying pickled objects is refused and rebuilt, never
+    run); an unwritable cache keeps the table in memory with one warning."""
+    key = ("cell_table", cell, sub)
+    cache = hand_cache(hand)
+    if key in cache:
+        return cache[key]
+    import warnings
+
+    from ..objects.sdf import SDFSettings, get_sdf
+    from ..runtime import atomic_torch_save, cache_write_failed, remove_stale_temporaries
+
+    disk = cell_table_file(hand, cell=cell, sub=sub)
+    remove_stale_temporaries(disk.parent, min_age_s=3600)  # shared by concurrent processes
     cached = None
     if disk.exists():
         try:
-            cached = torch.load(disk, weights_only=False)
-        except Exception:  # corrupt cache: rebuild below
+            cached = torch.load(disk, weights_only=True)
+            cached = {"centres": [c.numpy() for c in cached["centres"]], "dls": list(cached["dls"]),
+                      "prone": cached["prone"]}
+        except Exception as exc:  # corrupt, foreign or pickled-code file: never run it, rebuild below
+            warnings.warn(f"unusable hand cell-table cache {disk} ({type(exc).__name__}: {str(exc)[:120]}); "
+                          "rebuilding it", stacklevel=2)
             cached = None
 
     h, s = float(cell), int(sub)
@@ -132,7 +150,11 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
                 local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
                 d = grids[p].distance(local.reshape(-1, 3)).reshape(64, -1)
                 prone[j] |= (d < h).any(0)
-        atomic_torch_save({"centres": centres, "dls": dls, "prone": prone}, disk)
+        try:
+            atomic_torch_save({"centres": [torch.from_numpy(np.ascontiguousarray(c)) for c in centres],
+                               "dls": dls, "prone": prone}, disk)
+        except OSError as exc:  # read-only or missing FINGAN_CACHE: the table lives in memory only
+            cache_write_failed("hand cell-table", disk, exc)
     # Groups of cells, so a query skips whole groups far from the object.
     groups = []
     for i in range(L):

@@ -246,7 +246,15 @@ def bh280_urdf_path() -> Path:
 
     p = cache_dir() / "hand" / f"bh280_{hashlib.sha1(text.encode()).hexdigest()[:12]}.urdf"
     if not p.exists() or p.read_text() != text:
-        write_bh280_urdf(p)
+        try:
+            write_bh280_urdf(p)
+        except OSError as exc:  # read-only FINGAN_CACHE: a copy in a folder of this process
+            from ..runtime import cache_write_failed, process_temp_dir
+
+            cache_write_failed("hand URDF", p, exc, in_memory=False)
+            p = process_temp_dir("hand") / p.name
+            if not p.exists():
+                write_bh280_urdf(p)
     return p
 
 

@@ -8,7 +8,8 @@ Four kernels, each with a torch twin that runs wherever it cannot:
 - `native_grouped_min` and `native_posed_min`: the closing sweep's clearances (close.py);
 - `native_subcell_shares`: interpenetration's sub-cell overlap shares (interpenetration.py).
 The library is compiled once per source version with the system C compiler (`$CC`, else `cc`)
-into `cache_dir()/native/` (written atomically, so concurrent first uses are safe).
+into `cache_dir()/native/` (written atomically, so concurrent first uses are safe; an unwritable
+cache: a folder of this process, with one warning).
 
 `FINGAN_NATIVE=0` turns it off; without a compiler, or when the build fails, a warning says so
 once and everything stays in eager torch.  Inside the grid box a distance is bitwise the eager
@@ -68,7 +69,14 @@ def _load():
             tag = hashlib.sha256(_SOURCE.read_bytes() + " ".join([cc, *_FLAGS, platform.machine()]).encode())
             out = cache_dir() / "native" / f"trilinear-{tag.hexdigest()[:16]}.so"
             if not out.exists():
-                _build(cc, out)
+                try:
+                    _build(cc, out)
+                except OSError as exc:  # read-only FINGAN_CACHE: build into a folder of this process
+                    from ..runtime import cache_write_failed, process_temp_dir
+
+                    cache_write_failed("native kernel", out, exc, in_memory=False)
+                    out = process_temp_dir("native") / out.name
+                    _build(cc, out)
             lib = ctypes.CDLL(str(out))  # CDLL releases the GIL during calls
             ptr, i64 = ctypes.c_void_p, ctypes.c_int64
             for name in ("fingan_trilinear_distance_f32", "fingan_trilinear_distance_f64"):

@@ -631,6 +631,9 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
     if use_cache:
         root = Path(cache_dir) if cache_dir else default_cache_dir() / "sdf"
         path = root / f"{key}.npz"
+        from fingan.runtime import remove_stale_temporaries
+
+        remove_stale_temporaries(root, min_age_s=3600)  # once per process; the cache is shared
         if path.exists():
             try:
                 return SDFGrid.load(path, expect_key=key)
@@ -640,6 +643,8 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
     if path is not None:
         try:
             grid.save(path)
-        except OSError as exc:  # a read-only cache must not stop the run
-            warnings.warn(f"could not write SDF cache {path}: {exc}")
+        except OSError as exc:  # a read-only cache must not stop the run: the grid stays in memory
+            from fingan.runtime import cache_write_failed
+
+            cache_write_failed("SDF", path, exc)
     return grid

@@ -180,7 +180,17 @@ def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, 
     out = root / f"{vhacd_key(obj, resolution, depth, concavity)}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if not os.access(root, os.W_OK):
+            raise PermissionError(f"no write permission on {root}")
+    except OSError as exc:  # read-only FINGAN_CACHE: decompositions go to a folder of this process
+        from ..runtime import cache_write_failed, process_temp_dir
+
+        cache_write_failed("VHACD", root, exc, in_memory=False)
+        out = process_temp_dir("vhacd") / out.name
+        if out.is_file() and out.stat().st_size > 0:
+            return out
     with tempfile.TemporaryDirectory(prefix="fingan-vhacd-") as tmp:
         src = Path(tmp) / "in.obj"
         write_obj(src, obj.vertices, obj.faces)
