@@ -1,6 +1,7 @@
 # python -m fingan.report report.sweep_dir=multirun/<date>/<time>   (or report.inputs=[run_dir,...])
 # Reads every grasps.parquet below the inputs and writes Tables I-III, the statistics, Figure 3 and a
-# README into report.out_dir; this run's own run.json goes to Hydra's output folder.
+# README into report.out_dir (default: this run's own output folder, beside its run.json). The
+# committed reports/ is only written when named: report.out_dir=reports (make run's pipeline does).
 defaults:
   - profile: default
   - _self_
@@ -12,7 +13,7 @@ report:
   inputs: []            # evaluation run folders (or grasps.parquet files, or folders searched recursively)
   sweep_dir: null       # a sweep folder, searched recursively for grasps.parquet
   sim_inputs: []        # Table III: grasps_sim.parquet files of `python -m fingan.simulate` (or folders holding them)
-  out_dir: reports      # relative to the working directory
+  out_dir: null         # null = this run's output folder (Hydra's run dir, or output_dir in process); relative: the working directory
   top_k: 10             # per object: mean of its top_k grasps by rank_by over all views (the paper: 10)
   rank_by: epsilon      # epsilon (Ferrari-Canny) or legacy_epsilon (the released code's ranking)
   alpha: 0.001          # decision level of every test (the paper's)

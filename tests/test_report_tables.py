@@ -321,6 +321,25 @@ def test_hydra_entry_in_process(tmp_path, report):
     assert (run_report(cfg2).out_dir / "table1.md").read_bytes() == (out / "table1.md").read_bytes()
 
 
+def test_default_out_dir_is_the_run_folder_not_the_committed_reports(tmp_path, monkeypatch):
+    sweep, run, cwd = tmp_path / "sweep", tmp_path / "run", tmp_path / "repo"
+    _write_sweep(sweep)
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)  # `python -m fingan.report` from the repository root
+    cfg = compose("report", [f"report.sweep_dir={sweep}", f"output_dir={run}", "report.top_k=2",
+                             "report.min_pairs=3", "report.figures=false"])
+    assert cfg.report.out_dir is None
+    res = run_report(cfg)
+    assert res.out_dir == run and (run / "table1.md").is_file() and (run / "run.json").is_file()
+    assert not (cwd / "reports").exists()
+    assert f"report.out_dir={run}" in (run / "README.md").read_text()  # the README names where it went
+    # the committed reports/ only when named
+    named = run_report(compose("report", [f"report.sweep_dir={sweep}", f"output_dir={run}", "report.top_k=2",
+                                          "report.min_pairs=3", "report.figures=false", "report.out_dir=reports"]))
+    assert named.out_dir.resolve() == (cwd / "reports").resolve()
+    assert (cwd / "reports" / "table1.md").is_file()
+
+
 def test_errors_name_the_fix(tmp_path):
     with pytest.raises(ValueError, match="report.inputs"):
         run_report(compose("report", [f"output_dir={tmp_path}"]))

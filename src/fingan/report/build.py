@@ -39,7 +39,7 @@ class ReportOptions:
     inputs: list[str] = field(default_factory=list)
     sweep_dir: str | None = None
     sim_inputs: list[str] = field(default_factory=list)
-    out_dir: str = "reports"
+    out_dir: str | None = None  # None: the run's output folder (run_report)
     top_k: int = 10
     rank_by: str = "epsilon"
     alpha: float = 0.001
@@ -92,7 +92,9 @@ class ReportOptions:
             parts.append(f"report.sweep_dir={_display_path(self.sweep_dir)}")
         if self.sim_inputs:
             parts.append("report.sim_inputs=[" + ",".join(_display_path(i) for i in self.sim_inputs) + "]")
-        parts += [f"report.out_dir={_display_path(self.out_dir)}", f"report.top_k={self.top_k}",
+        if self.out_dir:
+            parts.append(f"report.out_dir={_display_path(self.out_dir)}")
+        parts += [f"report.top_k={self.top_k}",
                   f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
         return " ".join(parts)
 
@@ -244,7 +246,8 @@ def _remove_stale(out: Path, written: list[Path]) -> None:
 
 def run_report(cfg: DictConfig) -> ReportResult:
     """`python -m fingan.report`: load the evaluation outputs named by `cfg.report`, build the report
-    into `cfg.report.out_dir`, and write `run.json` into this run's output folder."""
+    into `cfg.report.out_dir` (null: this run's output folder, never the committed reports/ unless
+    named), and write `run.json` into this run's output folder."""
     seed_everything(int(cfg.get("seed", 0)))
     opts = ReportOptions.from_cfg(cfg.report)
     files = find_grasp_files(opts.inputs, opts.sweep_dir)
@@ -255,14 +258,15 @@ def run_report(cfg: DictConfig) -> ReportResult:
 
     sim_files = find_sim_files(opts.sim_inputs)
     sim_df = pd.concat([pd.read_parquet(f) for f in sim_files], ignore_index=True) if sim_files else None
-    result = build_report(df, runs, opts.out_dir, opts, summary_files=summaries, run_dirs=run_folders(files, root),
-                          sim_df=sim_df)
+    run_dir = output_dir(cfg)
+    result = build_report(df, runs, opts.out_dir or run_dir, opts, summary_files=summaries,
+                          run_dirs=run_folders(files, root), sim_df=sim_df)
     metrics: dict[str, Any] = {
         "n_runs": len(runs), "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
         "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
         "n_reject_bh": sum(t.reject_bh(opts.alpha) for t in result.tests),
         "out_dir": str(result.out_dir), "files": [p.name for p in result.files], "command": opts.command(),
     }
-    write_run_record(cfg, output_dir(cfg), metrics)
+    write_run_record(cfg, run_dir, metrics)
     print(f"report: tables and figures in {result.out_dir}/ (README.md, table1.md, table2.md, table3.md, statistics.md)")
     return result
