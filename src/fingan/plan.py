@@ -165,7 +165,7 @@ def main(cfg: DictConfig) -> None:
     from .runtime import output_dir
 
     with exit_on_config_error():
-        run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan")
+        run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan", outputs=("candidates.parquet",))
 
 
 if __name__ == "__main__":
