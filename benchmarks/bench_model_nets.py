@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from fingan.model import build_model, critic_loss, gradient_penalty, sample_r0_test
-from fingan.paths import CONF_DIR
+from fingan.schemas import group_config
 from fingan.runtime import atomic_write_text
 
 RESULTS = Path(__file__).resolve().parent / "results" / "model_nets.json"
@@ -39,10 +38,10 @@ def main(threads: int | None = None) -> list[dict]:
     if threads:
         torch.set_num_threads(threads)
     torch.manual_seed(0)
-    cfg_model = OmegaConf.load(CONF_DIR / "model" / "multifingan.yaml")
+    cfg_model = group_config("model", "multifingan")
     rows: list[dict] = []
     for enc_name in ("small", "resnet50"):
-        cfg_enc = OmegaConf.load(CONF_DIR / "encoder" / f"{enc_name}.yaml")
+        cfg_enc = group_config("encoder", enc_name)
         model = build_model(cfg_model, cfg_enc)
         model.set_class_joints(torch.rand(7, 7))
         res, enc = cfg_enc.resolution, model.encoder

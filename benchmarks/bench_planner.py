@@ -17,10 +17,10 @@ import tempfile
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
 from fingan.hand import load_hand
-from fingan.paths import CONF_DIR, shared_dir
+from fingan.paths import shared_dir
+from fingan.schemas import group_config
 from fingan.planner.planning import plan_grasps
 from fingan.runtime import atomic_write_text
 
@@ -48,7 +48,7 @@ def objects(quick: bool):
 def main(quick: bool = False) -> dict:
     torch.set_num_threads(1)
     hand = load_hand("bh280")
-    base = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    base = group_config("baseline", "annealing")
     if quick:
         base.steps = 30000 + 4500
     rows = []

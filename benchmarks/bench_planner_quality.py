@@ -39,16 +39,16 @@ TARGETS = {"ycb": 0.8, "egad": 1.0}
 def load_cfgs(overrides: list[str], budget: int | None):
     from omegaconf import OmegaConf
 
-    from fingan.paths import CONF_DIR
+    from fingan.schemas import group_config
 
-    base = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    base = group_config("baseline", "annealing")
     for ov in overrides:
         k, v = ov.split("=", 1)
         OmegaConf.update(base, k, OmegaConf.create({"v": v})["v"] if v not in ("null", "None") else None,
                          force_add=True)
     if budget is not None:
         base.steps = int(budget)
-    grasp = OmegaConf.load(CONF_DIR / "grasp" / "default.yaml")
+    grasp = group_config("grasp", "default")
     return base, grasp
 
 
@@ -61,11 +61,10 @@ def variant_of(base, grasp) -> str:
 
 
 def dataset_cfg(name: str):
-    from omegaconf import OmegaConf
+    from fingan.paths import shared_dir
+    from fingan.schemas import group_config
 
-    from fingan.paths import CONF_DIR, shared_dir
-
-    cfg = OmegaConf.load(CONF_DIR / "dataset" / f"{name}.yaml")
+    cfg = group_config("dataset", name)
     cfg.root = str(shared_dir() / "datasets" / name)
     return cfg
 

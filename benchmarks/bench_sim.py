@@ -24,9 +24,9 @@ from pathlib import Path
 import pandas as pd
 import torch
 import trimesh
-from omegaconf import OmegaConf
 
-from fingan.paths import CONF_DIR, shared_dir
+from fingan.paths import shared_dir
+from fingan.schemas import group_config
 from fingan.runtime import atomic_write_text, compose
 from fingan.sim import HandSpec, SimObject, SimSettings, simulate_grasp, simulate_table, success_table
 from fingan.sim.assets import vhacd_file
@@ -60,7 +60,7 @@ def plan_top(objs, k: int, plan_steps: int) -> pd.DataFrame:
     from fingan.planner.planning import plan_grasps
 
     hand = load_hand("bh280")
-    base = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    base = group_config("baseline", "annealing")
     base.steps = int(base.k0) + int(plan_steps)
     rows = []
     for obj in objs:

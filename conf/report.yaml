@@ -3,6 +3,7 @@
 # README into report.out_dir; this run's own run.json goes to Hydra's output folder.
 defaults:
   - profile: default
+  - /schema/report@report   # typed: fingan.schemas.ReportOptions
   - _self_
 
 seed: 0

@@ -11,6 +11,9 @@ defaults:
   - encoder: small
   - loss: default
   - tracking: mlflow
+  - /schema/train@train     # typed nodes of this file (fingan.schemas)
+  - /schema/refine@refine
+  - /schema/val@val
   - _self_
   - profile: default
 

@@ -272,15 +272,13 @@ def test_pybullet_loads_urdf(hand):
 
 
 def test_bad_config_errors_name_the_problem():
-    from omegaconf import OmegaConf
+    from fingan.schemas import group_config
 
-    from fingan.paths import CONF_DIR
-
-    cfg = OmegaConf.load(CONF_DIR / "hand" / "bh280.yaml")
+    cfg = group_config("hand", "bh280")
     cfg.joint_map[0][0] = "no_such_joint"
     with pytest.raises(ValueError, match="no_such_joint"):
         load_hand(cfg)
-    cfg = OmegaConf.load(CONF_DIR / "hand" / "bh280.yaml")
+    cfg = group_config("hand", "bh280")
     cfg.urdf = "missing/hand.urdf"
     with pytest.raises(FileNotFoundError, match="missing/hand.urdf"):
         load_hand(cfg)

@@ -2,13 +2,12 @@
 
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from fingan.data.classes import CLASS_INDEX, GRASP_CLASSES
 from fingan.data.labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
-from fingan.paths import CONF_DIR
+from fingan.schemas import group_config
 
-LABELS = OmegaConf.load(CONF_DIR / "labels" / "default.yaml")
+LABELS = group_config("labels", "default")
 # Links: 0 palm, then (proximal, distal) for fingers 1, 2, 3.
 LINK_ROLE = torch.tensor([PALM, PROXIMAL, DISTAL, PROXIMAL, DISTAL, PROXIMAL, DISTAL])
 LINK_FINGER = torch.tensor([-1, 0, 0, 1, 1, 2, 2])

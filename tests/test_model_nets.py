@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from fingan.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 from fingan.model import (GRASP_CLASSES, NUM_CLASSES, GraspCritic, GraspGenerator, GraspTypeClassifier,
@@ -17,7 +16,7 @@ from fingan.model import (GRASP_CLASSES, NUM_CLASSES, GraspCritic, GraspGenerato
                           choose_classes, class_index, classification_loss, critic_loss,
                           generator_adversarial_loss, gradient_penalty, load_resnet50_weights, multi_hot,
                           multilabel_metrics, sample_r0_test, sample_r0_train, wrap_axis_angle)
-from fingan.paths import CONF_DIR
+from fingan.schemas import group_config
 
 
 # ------------------------------------------------------------------------------------------------
@@ -201,7 +200,7 @@ def test_resnet50_freezing_keeps_frozen_stages_fixed():
 # ------------------------------------------------------------------------------------------------
 
 def test_small_encoder_batch_100_forward_backward():
-    enc = build_encoder(OmegaConf.load(CONF_DIR / "encoder" / "small.yaml"))
+    enc = build_encoder(group_config("encoder", "small"))
     assert isinstance(enc, SmallEncoder) and enc.in_channels == 4 and enc.out_dim == 128
     x = torch.randn(100, 4, enc.resolution, enc.resolution)
     f = enc(x)
@@ -349,7 +348,7 @@ def _gen_inputs(B, F, dtype=torch.float32, seed=0, max_angle=math.pi - 0.2):
 
 
 def test_untrained_generator_returns_its_inputs_batch_100():
-    cfg = OmegaConf.load(CONF_DIR / "model" / "multifingan.yaml")
+    cfg = group_config("model", "multifingan")
     from fingan.model import build_generator
     gen = build_generator(cfg.generator, 128)
     feature, q_c, t0, r0 = _gen_inputs(100, 128)
@@ -479,8 +478,8 @@ def test_critic_shapes_losses_and_penalty_backprop():
 # ------------------------------------------------------------------------------------------------
 
 def test_build_model_from_configs_and_sample():
-    cfg_model = OmegaConf.load(CONF_DIR / "model" / "multifingan.yaml")
-    cfg_enc = OmegaConf.load(CONF_DIR / "encoder" / "small.yaml")
+    cfg_model = group_config("model", "multifingan")
+    cfg_enc = group_config("encoder", "small")
     cfg_enc.resolution = 32
     model = build_model(cfg_model, cfg_enc).eval()
     assert isinstance(model, MultiFinGAN) and model.r0_sigma == 0.2
@@ -505,7 +504,7 @@ def test_build_model_from_configs_and_sample():
     # conditioned critic from config; resnet50 encoder builds with 2048-d features
     cfg_model.critic.condition_on_image = True
     assert build_model(cfg_model, cfg_enc).critic.context_dim == cfg_enc.out_dim
-    enc = build_encoder(OmegaConf.load(CONF_DIR / "encoder" / "resnet50.yaml"))
+    enc = build_encoder(group_config("encoder", "resnet50"))
     assert isinstance(enc, ResNet50Encoder) and enc.out_dim == 2048 and enc.resolution == 256
     with pytest.raises(ValueError, match="encoder.name"):
         build_encoder({"name": "vit"})

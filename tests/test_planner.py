@@ -12,11 +12,11 @@ import torch
 from omegaconf import OmegaConf
 
 from fingan.geometry import axis_angle_to_matrix, pose_matrix, random_rotations, rotation_angle
-from fingan.paths import CONF_DIR
+from fingan.schemas import group_config
 from fingan.planner import annealing as A
 from fingan.planner import energies as En
 from fingan.planner.eigengrasps import (DISTAL_RATIO, ORIGIN_DOF, EigengraspPosture, JointPosture,
-                                        dof_to_q, make_posture)
+                                        make_posture)
 from fingan.planner.planning import initial_states, plan_grasps
 
 
@@ -89,7 +89,7 @@ class FakeHand:
 
 
 def tiny_cfg(**over):
-    cfg = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    cfg = group_config("baseline", "annealing")
     base = {"steps": 30000 + 16 * 61, "n_chains": 16, "keep_best": 40}
     base.update(over)
     for k, v in base.items():

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 from fingan.hand import load_hand
 from fingan.objects import build_object
 from fingan.objects.sdf import SDFSettings
-from fingan.paths import CONF_DIR
+from fingan.schemas import group_config
 from fingan.planner.planning import plan_grasps
 
 
@@ -28,7 +28,7 @@ def box():
 
 
 def _cfg(**over):
-    cfg = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    cfg = group_config("baseline", "annealing")
     for k, v in {"steps": 30000 + 32 * 41, "n_chains": 32, "keep_best": 50, **over}.items():
         OmegaConf.update(cfg, k, v)
     return cfg

@@ -289,11 +289,10 @@ def test_clear_errors(renderer, tmp_path):
 
 
 def test_from_config_and_path_with_scale(tmp_path):
-    from omegaconf import OmegaConf
 
-    from fingan.paths import CONF_DIR
+    from fingan.schemas import group_config
 
-    cfg = OmegaConf.load(CONF_DIR / "render" / "default.yaml")
+    cfg = group_config("render", "default")
     cfg.width, cfg.height = 64, 48
     mm = box_mesh()
     mm.apply_scale(1000.0)  # a mesh file in millimetres

@@ -1,6 +1,10 @@
 # GraspIt!-style simulated-annealing planner (src/fingan/planner/, `plan_grasps`).
 # GraspIt ANNEAL_DEFAULT: T(k) = t0 * exp(-c * k^(1/dim)), c = yc (neighbour) / hc (acceptance),
 # acceptance exp(err_adj * (E_old - E_new) / T), step y * max_jump with Ingber's y in [-1, 1].
+defaults:
+  - /schema/baseline@_here_
+  - _self_
+
 name: annealing
 t0: 1.0e6
 k0: 30000

@@ -1,28 +1,14 @@
 # YCB objects in the official layout: <root>/<id>_<name>/google_16k/textured.obj (or nontextured.*).
 # python -m fingan.objects dataset=ycb dataset.root=../shared/datasets/ycb
+defaults:
+  - /schema/dataset@_here_
+  - _common                # scale, extent range, sampling, repair, cache and SDF settings
+  - _self_
+
 name: ycb
 loader: ycb
-root: null                 # required: the YCB folder (relative to the repo root, or absolute)
+root: null                 # required: the YCB folder (fingan.paths.resolve: working dir, repository, shared data)
 units: auto                # google_16k meshes are in metres; auto also catches a mm export
-scale: 1.0
-min_extent: 0.005          # m: an object whose max extent (after units and scale) is outside
-max_extent: 1.0            # [min_extent, max_extent] is refused (wrong units?)
-select: null               # optional name patterns kept before splitting
-max_objects: null          # cap on the chosen split (sorted by name)
-n_jobs: 1                  # joblib processes for building objects
-surface_samples: 2048      # S surface points with normals per object
-sample_seed: 0
-remesh_pitch: 0.002        # voxel size (m) of the voxel-remesh repair fallback
-allow_remesh: true
-cache: true
-cache_dir: null            # SDF cache; null = fingan.paths.cache_dir()/sdf
-sdf:
-  pitch: 0.002             # node spacing (m)
-  resolution: null         # nodes along the longest side; overrides pitch when set
-  margin: 0.04             # padding around the bounding box (m)
-  max_nodes: 4000000       # the pitch grows to stay under this
-  band: 1.5                # exact-distance band (voxels)
-  smooth_gradient: 0.0     # Gaussian sigma (voxels) on the gradient channels
 # Patterns over names ('!pat' excludes, '@split' / '!@split' refer to another split).
 # The paper trains on YCB and tests on unseen objects: 6 of the 36 held out here.
 splits:

@@ -1,4 +1,8 @@
 # The paper's image encoder: ImageNet ResNet-50 on 256x256 RGB (depth is ignored), 2048-d feature.
+defaults:
+  - /schema/encoder_resnet50@_here_
+  - _self_
+
 name: resnet50
 # Local torchvision-format state dict (e.g. resnet50-0676ba61.pth); null = random init.
 # Relative paths resolve against the working directory, then the repository root.

@@ -1,4 +1,8 @@
 # A small RGB-D CNN for CPU training (the paper's encoder ignores depth; this one uses it).
+defaults:
+  - /schema/encoder_small@_here_
+  - _self_
+
 name: small
 resolution: 96           # input side in px (images are resized)
 channels: [16, 32, 64, 128]   # one stride-2 conv-BN-ReLU stage each (96 px -> 6x6 map)

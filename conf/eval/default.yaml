@@ -1,4 +1,8 @@
 # The paper's evaluation protocol (Lundell et al. 2021), fingan.evaluation.protocol.
+defaults:
+  - /schema/eval@_here_
+  - _self_
+
 split: all            # train | unseen | all (each split of dataset.splits in turn; rows carry `split`)
 objects: null         # explicit object names / patterns (then max_objects does not apply)
 max_objects: null     # per-split cap: null (the dataset's max_objects), an int, or {train: 12, unseen: 4}

@@ -1,4 +1,8 @@
 # Grasp analysis (fingan.grasp): the close-hand primitive, contacts and the quality metrics.
+defaults:
+  - /schema/grasp@_here_
+  - _self_
+
 friction: 0.5              # Coulomb mu of every epsilon (GraspIt rubber-on-plastic: 1.0; dex-net: 0.5)
 cone_edges: 8              # friction-cone edges (GraspIt: 8)
 torque_radius: null        # m; null = the object's max radius (GraspIt)

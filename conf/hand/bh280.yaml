@@ -1,5 +1,9 @@
 # The Barrett BH8-280, the project's own model (src/fingan/hand/bh280.py -> src/fingan/assets/bh280.urdf).
 # Loaded by fingan.hand.load_hand(cfg.hand). Units: metres, radians.
+defaults:
+  - /schema/hand@_here_
+  - _self_
+
 name: bh280
 # URDF file: null = the project's generated BH8-280; a relative path is tried from the working
 # directory, then against fingan.paths.shared_dir() (FINGAN_SHARED, default ../shared).

@@ -2,6 +2,10 @@
 # condition of c's rule; the planner is seeded from c's preshape when labelling.
 # Spread bands (rad): parallel ~0 (fingers 1, 2 beside each other, opposing finger 3),
 # sphere ~pi/3 (three fingers 120 deg apart), pinch ~pi (fingers 1 and 2 opposing).
+defaults:
+  - /schema/labels@_here_
+  - _self_
+
 spread_bands:
   parallel: [0.0, 0.45]
   sphere: [0.7, 1.45]

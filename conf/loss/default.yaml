@@ -1,5 +1,9 @@
 # Multi-FinGAN's loss weights (the paper: 1, 1, 10, 100, 100, 1); fingan.model.losses.
 # The ablation axis is `loss=glob(*)`: no_int, no_cont, no_orient, no_disc each zero one weight.
+defaults:
+  - /schema/loss@_here_
+  - _self_
+
 variant: none
 w_class: 1.0       # L_class: BCE of the grasp-type classifier
 w_disc: 1.0        # L_disc: -E[D(fake)], the generator's adversarial term

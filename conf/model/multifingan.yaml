@@ -1,4 +1,8 @@
 # Multi-FinGAN networks (Lundell et al. 2021). Released-code values are noted where they exist.
+defaults:
+  - /schema/model@_here_
+  - _self_
+
 name: multifingan
 classifier:
   num_classes: 7         # fingan.model.GRASP_CLASSES

@@ -1,5 +1,9 @@
 # PyBullet TinyRenderer RGB-D views of each object (fingan.render.Renderer.from_config).
 # Camera: OpenCV axes (x right, y down, z forward); depth = camera z in metres, background 0.
+defaults:
+  - /schema/render@_here_
+  - _self_
+
 width: 256          # pixels (paper: 256x256)
 height: 256
 n_views: 100        # viewpoints per object on a sphere around it (paper: 100 per training object)

@@ -3,6 +3,10 @@
 # Success: the object's pose in the palm frame stays within max_translation / max_rotation of its pose
 # when the fingers had closed. Failure reasons: missed, slipped_lift, dropped_rotation,
 # initial_collision, unstable (NaN, flung away, palm off its path, wall time), error. SI units.
+defaults:
+  - /schema/sim@_here_
+  - _self_
+
 name: lift_rotate
 protocol: lift_rotate
 time_step: 0.004166666666666667   # 1/240 s, fixed

@@ -1,1 +1,5 @@
+defaults:
+  - /schema/tracking_none@_here_
+  - _self_
+
 backend: none

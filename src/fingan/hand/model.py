@@ -436,16 +436,19 @@ class HandModel:
                 f"contacts={len(self.virtual_contact_link)}, dtype={self.dtype})")
 
 
+def hand_config(name: str):
+    """The composed `conf/hand/<name>.yaml` (its defaults list applied: bh280_reference inherits bh280)."""
+    from ..paths import CONF_DIR
+    from ..schemas import group_config
+
+    if not (CONF_DIR / "hand" / f"{name}.yaml").exists():
+        raise FileNotFoundError(f"no hand config {CONF_DIR / 'hand' / f'{name}.yaml'}; available: "
+                                f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
+    return group_config("hand", name)
+
+
 def load_hand(cfg_hand: Mapping | str, device=None, dtype=torch.float32) -> HandModel:
     """Build the HandModel of a hand config (`cfg.hand`), or of `conf/hand/<name>.yaml` when given a name."""
     if isinstance(cfg_hand, str):
-        from omegaconf import OmegaConf
-
-        from ..paths import CONF_DIR
-
-        path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
-        if not path.exists():
-            raise FileNotFoundError(f"no hand config {path}; available: "
-                                    f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
-        cfg_hand = OmegaConf.load(path)
+        cfg_hand = hand_config(cfg_hand)
     return HandModel(cfg_hand, device=device, dtype=dtype)

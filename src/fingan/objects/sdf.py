@@ -34,7 +34,6 @@ import json
 import logging
 import os
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,47 +41,13 @@ import numpy as np
 import torch
 
 from ..winding import inside_mesh, winding_number_exact, INSIDE_THRESHOLD
+from ..schemas import SDFSettings  # noqa: F401  (the dataset schema's `sdf` node)
 from .native import native_distance
 
 log = logging.getLogger(__name__)
 
 # Bump when the build algorithm changes so stale cache files are not reused.
 SDF_VERSION = 3
-
-
-@dataclass(frozen=True)
-class SDFSettings:
-    """Grid settings (all lengths in metres). They are part of the cache key.
-
-    pitch: node spacing; resolution: nodes along the longest padded side (overrides pitch when
-    set); margin: padding around the mesh's bounding box (hands approach from a distance);
-    max_nodes: the pitch grows until the grid has at most this many nodes; band: width of the
-    exact-distance band in voxels; smooth_gradient: Gaussian sigma (voxels) applied to the
-    gradient channels, 0 = plain central differences.
-    """
-
-    pitch: float = 0.002
-    resolution: int | None = None
-    margin: float = 0.04
-    max_nodes: int = 4_000_000
-    band: float = 1.5
-    smooth_gradient: float = 0.0
-
-    @classmethod
-    def from_cfg(cls, cfg: Any | None) -> "SDFSettings":
-        """From a mapping / DictConfig with any subset of the fields (others: defaults)."""
-        if cfg is None:
-            return cls()
-        get = cfg.get if hasattr(cfg, "get") else (lambda k, d=None: getattr(cfg, k, d))
-        kw = {}
-        for name in cls.__dataclass_fields__:
-            val = get(name, None)
-            if val is not None:
-                kw[name] = int(val) if name in ("resolution", "max_nodes") else float(val)
-        return cls(**kw)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,92 +11,27 @@ import dataclasses
 import logging
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ..paths import display_path
+from ..schemas import ReportOptions
 from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, seed_everything, write_run_record
 from . import figures, tables
 from .aggregate import check_summaries, dataset_labels, per_object_means, row_labels, select_top_k
-from .compare import PairedTest, metric, run_tests
+from .compare import PairedTest, run_tests
 from .inputs import RunInfo, find_grasp_files, find_sim_files, load_frame, load_results, read_parquet_or_reason
 from .readme import render_readme
-from .stats import ZERO_METHODS
 
 log = logging.getLogger(__name__)
 
 # Files this stage owns in out_dir: stale ones from an earlier build are removed.
 OWNED_PATTERNS = ("table*.md", "table*.tex", "statistics.*", "per_object.csv", "figure3_*.png", "best_grasps_*.png",
                   "README.md")
-
-
-@dataclass
-class ReportOptions:
-    """The `report:` config group as a typed object (see conf/report.yaml for each key)."""
-
-    inputs: list[str] = field(default_factory=list)
-    sweep_dir: str | None = None
-    sim_inputs: list[str] = field(default_factory=list)
-    out_dir: str = "reports"
-    top_k: int = 10
-    rank_by: str = "epsilon"
-    alpha: float = 0.001
-    zero_method: str = "wilcox"
-    min_pairs: int = 5
-    baseline: str = "annealing"
-    treatment: str = "multifingan"
-    ablation_method: str = "multifingan"
-    full_variant: str = "none"
-    table1_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
-                                                               "time_s", "force_closure_rate"])
-    test_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
-                                                             "time_s"])
-    ablation_metrics: list[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3"])
-    ablation_test_metrics: list[str] = field(default_factory=lambda: ["epsilon", "interpenetration_cm3"])
-    figures: bool = True
-    hist_bins: int = 20
-    n_picture_objects: int = 3
-    check_summary: bool = True
-
-    @classmethod
-    def from_cfg(cls, cfg: DictConfig | dict) -> "ReportOptions":
-        data = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown report.* keys {unknown}; known keys: {sorted(known)}")
-        opts = cls(**data)
-        opts.inputs = [str(i) for i in (opts.inputs or [])]
-        opts.sim_inputs = [str(i) for i in (opts.sim_inputs or [])]
-        opts.validate()
-        return opts
-
-    def validate(self) -> None:
-        if self.zero_method not in ZERO_METHODS:
-            raise ValueError(f"report.zero_method must be one of {ZERO_METHODS}, got {self.zero_method!r}")
-        if not 0 < self.alpha < 1:
-            raise ValueError(f"report.alpha must be in (0, 1), got {self.alpha}")
-        if self.top_k < 1:
-            raise ValueError(f"report.top_k must be >= 1, got {self.top_k}")
-        for name in (*self.table1_metrics, *self.test_metrics, *self.ablation_metrics, *self.ablation_test_metrics):
-            metric(name)
-
-    def command(self) -> str:
-        """The canonical command line that rebuilds this report."""
-        parts = ["python -m fingan.report"]
-        if self.inputs:
-            parts.append("report.inputs=[" + ",".join(display_path(i) for i in self.inputs) + "]")
-        if self.sweep_dir:
-            parts.append(f"report.sweep_dir={display_path(self.sweep_dir)}")
-        if self.sim_inputs:
-            parts.append("report.sim_inputs=[" + ",".join(display_path(i) for i in self.sim_inputs) + "]")
-        parts += [f"report.out_dir={display_path(self.out_dir)}", f"report.top_k={self.top_k}",
-                  f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
-        return " ".join(parts)
 
 
 @dataclass

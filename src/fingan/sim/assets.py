@@ -60,14 +60,9 @@ class HandSpec:
         from ..hand import resolve_urdf
 
         if isinstance(cfg_hand, str):
-            from omegaconf import OmegaConf
+            from ..hand.model import hand_config
 
-            from ..paths import CONF_DIR
-
-            path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
-            if not path.exists():
-                raise FileNotFoundError(f"no hand config {path}")
-            cfg_hand = OmegaConf.load(path)
+            cfg_hand = hand_config(cfg_hand)
         c = _plain(cfg_hand)
         urdf = resolve_urdf(c.get("urdf"))
         jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c["joint_map"])

@@ -1,0 +1,839 @@
+"""Typed config schemas: one dataclass per config group (and per typed node of a command's config).
+
+Each dataclass is registered with Hydra's ConfigStore as `schema/<name>`, and the YAML files name
+it first in their defaults list (Hydra's "structured config schema" pattern):
+
+    # conf/grasp/default.yaml                 # conf/train.yaml
+    defaults:                                 defaults:
+      - /schema/grasp@_here_                    - /schema/train@train
+      - _self_                                  - ...
+
+so a misspelt key or a value of the wrong type, in a YAML file or an override, fails at composition
+with Hydra's own error (`Could not override 'grasp.frction'`, `Value 'abc' of type 'str' could not
+be converted to Integer`). The YAML files keep their values and comments; the dataclass defaults
+are the same values (tests/test_schemas.py checks that they agree) and are the only defaults the
+code knows: library code gets a partial mapping (or None) as a typed object with `settings(cls,
+cfg)`. Table-like keys (a hand's joint map and fingers, the label rules, a dataset's splits) have
+no dataclass default: their home is the YAML file.
+
+`settings` keeps the rule of the `_get(cfg, key, default)` helpers it replaces: a key that is absent,
+or None where the field does not allow None, takes the schema's default; unknown keys are ignored
+(configs stored in checkpoints, manifests and run.json files of older runs still load).
+
+This module imports nothing heavy (the package registers the schemas on import, before any
+composition).
+"""
+
+import copy
+import dataclasses
+import functools
+import json
+import math
+from dataclasses import dataclass, field
+from collections.abc import Mapping
+from typing import Any, Dict, List, Optional, TypeVar
+
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
+
+T = TypeVar("T")
+
+
+# ============================================================================================
+# objects: conf/dataset/*.yaml
+
+
+@dataclass(unsafe_hash=True)
+class SDFSettings:
+    """Grid settings (all lengths in metres). They are part of the cache key.
+
+    pitch: node spacing; resolution: nodes along the longest padded side (overrides pitch when
+    set); margin: padding around the mesh's bounding box (hands approach from a distance);
+    max_nodes: the pitch grows until the grid has at most this many nodes; band: width of the
+    exact-distance band in voxels; smooth_gradient: Gaussian sigma (voxels) applied to the
+    gradient channels, 0 = plain central differences.
+    """
+
+    pitch: float = 0.002
+    resolution: Optional[int] = None
+    margin: float = 0.04
+    max_nodes: int = 4_000_000
+    band: float = 1.5
+    smooth_gradient: float = 0.0
+
+    @classmethod
+    def from_cfg(cls, cfg: Any | None) -> "SDFSettings":
+        """From a mapping / DictConfig with any subset of the fields (others: defaults)."""
+        return settings(cls, cfg)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass
+class DatasetConfig:
+    """`dataset=...`: the keys every loader has (conf/dataset/_common.yaml holds their values)."""
+
+    name: str = MISSING
+    loader: str = MISSING               # ycb | egad | random_urdfs | primitives
+    root: Optional[str] = None          # the data folder (fingan.paths.resolve); unused by primitives
+    units: str = "auto"                 # m | mm | auto
+    scale: float = 1.0
+    min_extent: float = 0.005           # m (fingan.objects.mesh.DEFAULT_EXTENT_RANGE)
+    max_extent: float = 1.0
+    select: Optional[List[str]] = None
+    max_objects: Optional[int] = None
+    n_jobs: int = 1
+    surface_samples: int = 2048
+    sample_seed: int = 0
+    remesh_pitch: float = 0.002
+    allow_remesh: bool = True
+    cache: bool = True
+    cache_dir: Optional[str] = None
+    sdf: SDFSettings = field(default_factory=SDFSettings)
+    splits: Dict[str, Any] = field(default_factory=dict)   # split -> pattern list (or one pattern)
+
+
+@dataclass
+class PrimitivesDatasetConfig(DatasetConfig):
+    """`dataset=primitives`: a procedural set (fingan.objects.primitives)."""
+
+    counts: Dict[str, int] = field(default_factory=dict)
+    size_range: List[float] = field(default_factory=lambda: [0.04, 0.12])
+    generator_seed: int = 0
+
+
+def dataset_settings(cfg: Any) -> DatasetConfig:
+    """`cfg.dataset` (or a mapping) as its typed schema (the primitives loader has its own)."""
+    plain = _plain(cfg) or {}
+    loader = plain.get("loader") or plain.get("name")
+    return settings(PrimitivesDatasetConfig if loader == "primitives" else DatasetConfig, plain)
+
+
+# ============================================================================================
+# hand: conf/hand/*.yaml
+
+
+@dataclass
+class FingerConfig:
+    name: str = MISSING
+    proximal_q: int = MISSING
+    distal_q: int = MISSING
+    knuckle: Optional[str] = None
+    proximal: str = MISSING
+    distal: str = MISSING
+
+
+@dataclass
+class HandConfig:
+    """`hand=...` (conf/hand/bh280.yaml documents every key)."""
+
+    name: str = "bh280"
+    urdf: Optional[str] = None
+    base_link: str = "bh_palm"
+    joint_names: List[str] = MISSING
+    joint_lower: List[float] = MISSING
+    joint_upper: List[float] = MISSING
+    joint_map: List[List[Any]] = MISSING           # [urdf joint, q index, multiplier(, offset)]
+    links: Optional[List[str]] = MISSING         # null = every URDF link with geometry
+    fingers: List[FingerConfig] = MISSING
+    solid_source: str = "collision"
+    surface_source: Optional[str] = "collision"    # None = solid_source
+    n_surface_points: int = 2048
+    surface_chunk: int = 16
+    n_interior_points: int = 3000
+    seed: int = 0
+    palm_center: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0795])
+    approach: List[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
+    fingertip: Optional[List[float]] = None
+    virtual_contacts: Dict[str, List[List[float]]] = field(default_factory=dict)
+
+
+# ============================================================================================
+# grasp analysis: conf/grasp/default.yaml
+
+
+@dataclass
+class CloseConfig:
+    stop_distance: float = 0.0
+    distal_coupling: float = 0.344
+    steps: int = 32
+    bisect: int = 7
+    sample_spacing: float = 0.005
+
+
+@dataclass
+class GraspConfig:
+    friction: float = 0.5
+    cone_edges: int = 8
+    torque_radius: Optional[float] = None
+    contact_tolerance: float = 0.002
+    cluster_radius: float = 0.01
+    max_contacts_per_link: int = 2
+    quality_n_jobs: Optional[int] = None
+    volume_for: str = "none"
+    close: CloseConfig = field(default_factory=CloseConfig)
+
+
+# ============================================================================================
+# the annealing planner: conf/baseline/annealing.yaml (package fingan.baseline)
+
+
+@dataclass
+class MaxJumpConfig:
+    translation: float = 0.1
+    rotation: float = 0.785398
+    eigengrasp_fraction: float = 0.25
+    joint_fraction: float = 0.5
+
+
+@dataclass
+class InitConfig:
+    standoff: float = 0.05
+    posture: str = "origin"
+
+
+@dataclass
+class UniqueConfig:
+    translation: float = 0.01
+    rotation: float = 0.2
+    joints: float = 0.2
+
+
+@dataclass
+class HandContactsEnergyConfig:
+    normal_weight: float = 50.0
+
+
+@dataclass
+class PotentialQualityEnergyConfig:
+    friction: float = 1.0
+    max_distance: float = 0.05
+    min_cos: float = 0.7
+    active_factor: float = 0.25
+    min_contacts: int = 3
+    cone_edges: int = 8
+    wrench_space: str = "force"
+    backend: str = "planner"
+
+
+@dataclass
+class CollisionConfig:
+    points: str = "surface"
+    max_points: Optional[int] = None
+    sdf_backend: Optional[str] = None
+    tolerance: float = 0.002
+    energy: float = 1000.0
+    depth_weight: float = 10.0
+
+
+@dataclass
+class BaselineConfig:
+    """`baseline=annealing`: the GraspIt!-style planner (fingan.baseline.plan_grasps)."""
+
+    name: str = "annealing"
+    t0: float = 1.0e6
+    k0: int = 30000
+    steps: int = 75000
+    count_from_k0: bool = True
+    compress_schedule: bool = True
+    dim: int = 8
+    yc: float = 7.0
+    hc: float = 7.0
+    err_adj: float = 1.0e-6
+    nbr_adj: float = 1.0
+    neighbour_t0: Optional[float] = None
+    n_chains: int = 64
+    torch_threads: Optional[int] = 1
+    search: str = "eigengrasp"
+    energy: str = "potential_quality"
+    max_jump: MaxJumpConfig = field(default_factory=MaxJumpConfig)
+    translation_margin: float = 0.25
+    resample_rounds: int = 10
+    init: InitConfig = field(default_factory=InitConfig)
+    keep_best: int = 360
+    unique: UniqueConfig = field(default_factory=UniqueConfig)
+    hand_contacts: HandContactsEnergyConfig = field(default_factory=HandContactsEnergyConfig)
+    potential_quality: PotentialQualityEnergyConfig = field(default_factory=PotentialQualityEnergyConfig)
+    collision: CollisionConfig = field(default_factory=CollisionConfig)
+
+
+# ============================================================================================
+# rendering and labels: conf/render/default.yaml, conf/labels/default.yaml
+
+
+@dataclass
+class LightSettings:
+    follow_camera: bool = True
+    direction: List[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    color: List[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    distance: float = 2.0
+    ambient: float = 0.6
+    diffuse: float = 0.35
+    specular: float = 0.05
+    shadow: bool = False
+
+
+@dataclass
+class RenderConfig:
+    width: int = 256
+    height: int = 256
+    n_views: int = 100
+    fov_deg: float = 45.0
+    near: float = 0.01
+    far: float = 10.0
+    distance: Optional[float] = None
+    fill: float = 0.85
+    color: List[float] = field(default_factory=lambda: [0.75, 0.75, 0.75])
+    light: LightSettings = field(default_factory=LightSettings)
+
+
+@dataclass
+class LabelsConfig:
+    spread_bands: Dict[str, List[float]] = MISSING
+    wrap_width: List[float] = field(default_factory=lambda: [0.045, 0.085])
+    min_fingers_wrap: int = 2
+    rules: Dict[str, Dict[str, Any]] = MISSING
+    preshapes: Dict[str, Dict[str, float]] = MISSING
+
+
+# ============================================================================================
+# Multi-FinGAN: conf/model/, conf/encoder/, conf/loss/, conf/train.yaml's train / refine / val
+
+
+@dataclass
+class ClassifierConfig:
+    num_classes: int = 7                 # len(fingan.model.GRASP_CLASSES)
+    hidden: List[int] = field(default_factory=list)
+    dropout: float = 0.0
+    threshold: float = 0.5
+    class_choice: str = "random"
+
+
+@dataclass
+class DeltaScaleConfig:
+    q: float = 1.0
+    t: float = 0.1
+    r: float = 1.0
+
+
+@dataclass
+class GeneratorConfig:
+    feature_proj: int = 128
+    hidden: int = 512
+    n_blocks: int = 2
+    dropout: float = 0.0
+    rot_input: str = "axis_angle"
+    rot_update: str = "add"
+    joint_residual: str = "all"
+    t_scale: float = 0.1
+    delta_scale: DeltaScaleConfig = field(default_factory=DeltaScaleConfig)
+    out_init_scale: float = 1.0e-3
+
+
+@dataclass
+class R0Config:
+    train_sigma: float = 0.2
+
+
+@dataclass
+class CriticConfig:
+    hidden: List[int] = field(default_factory=lambda: [48, 32, 16])
+    layer_norm: bool = True
+    joints: str = "all"
+    rotation: str = "axis_angle"
+    t_scale: float = 0.1
+    condition_on_image: bool = False
+    context_proj: int = 32
+
+
+@dataclass
+class ModelConfig:
+    name: str = "multifingan"
+    classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
+    generator: GeneratorConfig = field(default_factory=GeneratorConfig)
+    r0: R0Config = field(default_factory=R0Config)
+    critic: CriticConfig = field(default_factory=CriticConfig)
+
+
+@dataclass
+class SmallEncoderConfig:
+    name: str = "small"
+    resolution: int = 96
+    channels: List[int] = field(default_factory=lambda: [16, 32, 64, 128])
+    out_dim: int = 128
+    head: str = "flatten"
+    dropout: float = 0.0
+    use_depth: bool = True
+    depth_scale: float = 0.1
+    depth_clip: float = 1.0
+    depth_background: float = 1.0
+    mask_background: bool = True
+    channels_last: bool = True
+
+
+@dataclass
+class ResNet50EncoderConfig:
+    name: str = "resnet50"
+    weights: Optional[str] = None
+    freeze: bool = False
+    trainable_layers: int = 5
+    resolution: int = 256
+    mask_background: bool = False
+    channels_last: bool = True
+
+
+ENCODERS = {"small": SmallEncoderConfig, "resnet50": ResNet50EncoderConfig}
+
+
+def encoder_settings(cfg: Any) -> SmallEncoderConfig | ResNet50EncoderConfig:
+    """`cfg.encoder` as its typed schema (by `name`, default small); an unknown name is a ValueError."""
+    plain = _plain(cfg) or {}
+    name = str(plain.get("name") or "small")
+    if name not in ENCODERS:
+        raise ValueError(f"unknown encoder {name!r}; use one of {sorted(ENCODERS)}")
+    return settings(ENCODERS[name], plain)
+
+
+@dataclass
+class LossConfig:
+    variant: str = "none"
+    w_class: float = 1.0
+    w_disc: float = 1.0
+    w_gp: float = 10.0
+    w_cont: float = 100.0
+    w_int: float = 100.0
+    w_orient: float = 1.0
+    contact_threshold: float = 0.005
+    contact_fraction: float = 0.08
+
+
+@dataclass
+class TrainConfig:
+    """conf/train.yaml's `train:` (the optimisation)."""
+
+    epochs: int = 800
+    lr_decay_epochs: int = 400
+    lr: float = 1.0e-4
+    lr_critic: Optional[float] = None
+    betas: List[float] = field(default_factory=lambda: [0.5, 0.999])
+    batch_size: int = 100
+    n_critic: int = 5
+    max_steps_per_epoch: Optional[int] = None
+    epochs_per_run: Optional[int] = None
+    checkpoint_every: int = 10
+    critic_real_q: str = "refined"
+    t0: Any = "approach"                 # approach | center | a standoff in metres
+    device: str = "cpu"
+    threads: Optional[int] = None
+
+
+@dataclass
+class RefineConfig:
+    """The finger refinement layer (fingan.model.refinement): `refine:` of conf/train.yaml."""
+
+    offset: float = 0.005
+    t_d: float = 0.010
+    steps: int = 16
+    bisect: int = 5
+    sample_spacing: float = 0.005
+    start: str = "open"
+
+
+@dataclass
+class RefineOverrides:
+    """`refine:` of conf/sample.yaml and conf/evaluate.yaml: single-key overrides of the checkpoint's
+    refinement settings (null = the checkpoint's value)."""
+
+    offset: Optional[float] = None
+    t_d: Optional[float] = None
+    steps: Optional[int] = None
+    bisect: Optional[int] = None
+    sample_spacing: Optional[float] = None
+    start: Optional[str] = None
+
+
+@dataclass
+class ValConfig:
+    every: int = 10
+    at_start: bool = True
+    n_views: int = 8
+    grasps_per_view: int = 20
+    top_k: int = 10
+
+
+# ============================================================================================
+# evaluation: conf/method/*.yaml, conf/eval/default.yaml
+
+
+@dataclass
+class MultiFinGANMethodConfig:
+    name: str = "multifingan"
+    class_choice: Optional[str] = None
+    refine: Dict[str, Any] = field(default_factory=dict)
+    render_from: str = "checkpoint"
+    render: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class AnnealingMethodConfig:
+    name: str = "annealing"
+
+
+@dataclass
+class EvalConfig:
+    split: str = "all"
+    objects: Optional[List[str]] = None
+    max_objects: Any = None              # null | int | {split: int}
+    n_views: int = 5
+    grasps_per_view: int = 110
+    view_seed: int = 7919
+    top_k: int = 10
+    eval_batch: int = 128
+    threads: Optional[int] = None
+    resume: bool = True
+
+
+# ============================================================================================
+# physics check: conf/sim/*.yaml (fingan.sim.settings re-exports these)
+
+SIM_PROTOCOLS = ("lift_rotate", "disturbance")
+
+
+@dataclass
+class HandDrive:
+    """How the simulated BH8-280 is driven.
+
+    Force limits: Barrett quotes about 15 N of active fingertip force (20 N passive); with the fingertip
+    ~0.12 m from the proximal joint that is ~1.8 N m, and ~0.75 N m at the distal joint (5 cm to the tip).
+    The spread is worm-driven and holds its angle: a larger holding torque. `coupling` is the
+    distal/proximal ratio of the real hand's TorqueSwitch before breakaway (distal 0.84 / proximal 2.44).
+    """
+    proximal_force: float = 2.0       # N m, stall torque of each finger's proximal joint
+    distal_force: float = 0.8         # N m
+    spread_force: float = 5.0         # N m, holding torque of the spread
+    close_velocity: float = 1.5       # rad/s, proximal closing speed (the real hand: ~1 s for 140 deg)
+    distal_velocity: float = 1.5      # rad/s, distal speed after breakaway
+    coupling: float = 0.344           # distal follows coupling x proximal until the proximal stalls
+    stall_velocity: float = 0.05      # rad/s: a joint slower than this ...
+    stall_time: float = 0.05          # s: ... for this long has stalled (breakaway / closing finished)
+    base_max_force: float = 300.0     # N, the constraint that carries the palm along its path
+    lateral_friction: float = 1.0     # the hand's own coefficient; Bullet multiplies both bodies' values
+
+
+@dataclass
+class Disturbance:
+    """The DexGraspBench / D(R,O)-style test: with gravity off, push the held object with
+    `force_scale` x its weight along each of +-x, +-y, +-z of the object frame for `duration` s, each
+    direction from the same closed grasp (`saveState`/`restoreState`). A direction is resisted when the
+    object's pose in the palm frame stays within the thresholds; the grasp succeeds when all six are."""
+    force_scale: float = 1.0
+    duration: float = 0.5
+    max_translation: float = 0.02
+    max_rotation: float = 0.35
+
+
+@dataclass
+class SimSettings:
+    """All knobs of `fingan.sim` (defaults = `conf/sim/lift_rotate.yaml`)."""
+    protocol: str = "lift_rotate"
+    time_step: float = 1.0 / 240.0
+    solver_iterations: int = 50
+    gravity: float = 9.81
+    # approach: the scene is turned so the approach points down (a top-down pick: the object hangs in the
+    # fingers, the frame convention of the mesh does not matter); object_z: gravity along -z of the
+    # object frame (YCB's upright pose), the hand comes from wherever the grasp says.
+    gravity_direction: str = "approach"
+    friction: float = 0.5             # object lateral friction = the effective hand-object coefficient
+    spinning_friction: float = 0.002  # m (torsional friction length, Bullet's spinningFriction)
+    rolling_friction: float = 0.0001  # m
+    density: float = 500.0            # kg/m^3 (hollow household objects: 300-700)
+    mass_min: float = 0.01            # kg: clamp so tiny or huge meshes stay simulable
+    mass_max: float = 2.0
+    # Object collision geometry: vhacd (convex decomposition, cached on disk by mesh hash; concavities
+    # such as mug handles and bowls are kept) or hull (one convex hull: instant, but fills concavities,
+    # so fingers in a handle read as penetrating and cavities cannot be grasped).
+    collision: str = "vhacd"
+    vhacd_resolution: int = 100000
+    vhacd_max_hulls: int = 32         # VHACD depth (maximum clipping stages)
+    vhacd_concavity: float = 0.0025
+    cache_dir: Optional[str] = None   # null = fingan.paths.cache_dir() / "vhacd"
+    preshape: str = "open"            # open: spread from the grasp, fingers at 0; grasp: the grasp's q
+    # The object is held in place with this many times its weight (a constraint with that force limit)
+    # while the hand approaches and closes, standing in for the paper's table (which resists pushes);
+    # released before gravity comes on. 0 = a free-floating object that a first touch can knock away.
+    hold_scale: float = 2.0
+    approach_offset: float = 0.1      # m, the pre-grasp pose is -approach x offset from the grasp pose
+    approach_time: float = 0.5        # s
+    close_time: float = 2.0           # s, at most (closing ends earlier once every joint has stalled)
+    squeeze_time: float = 0.25        # s of squeezing after the fingers stall, gravity still off
+    settle_time: float = 0.25         # s with gravity on before lifting ("held at lift start")
+    lift_height: float = 0.2          # m, straight up (against gravity)
+    lift_time: float = 1.0
+    rotate_angle: float = math.pi / 2  # rad about the wrist (approach) axis: +angle, then -angle
+    rotate_time: float = 1.0          # s per `rotate_angle` of travel
+    hold_time: float = 0.5
+    initial_collision_depth: float = 0.005  # m of hand-object penetration (open hand, grasp pose)
+    min_contact_links: int = 2        # hand links touching the object after closing, else "missed"
+    max_translation: float = 0.04     # m, object COM displacement in the palm frame
+    max_rotation: float = 0.785       # rad, object rotation in the palm frame
+    max_speed: float = 10.0           # m/s: faster means the simulation exploded (unstable)
+    max_hand_error: float = 0.05      # m: palm this far from its commanded path = unstable
+    max_wall_s: float = 60.0          # s of wall time per grasp before it is called unstable
+    check_every: int = 4              # steps between outcome checks
+    jitter_translation: float = 0.0   # m, std of a seeded perturbation of the grasp pose (0 = none)
+    jitter_rotation: float = 0.0      # rad
+    gui: bool = False
+    n_jobs: int = 1
+    hand: HandDrive = field(default_factory=HandDrive)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+
+    def __post_init__(self) -> None:
+        if self.protocol not in SIM_PROTOCOLS:
+            raise ValueError(f"sim.protocol={self.protocol!r}: choose one of {SIM_PROTOCOLS} "
+                             "(sim=lift_rotate | sim=disturbance)")
+        if self.gravity_direction not in ("approach", "object_z"):
+            raise ValueError(f"sim.gravity_direction={self.gravity_direction!r}: use approach or object_z")
+        if self.collision not in ("vhacd", "hull"):
+            raise ValueError(f"sim.collision={self.collision!r}: use vhacd or hull")
+        if self.preshape not in ("open", "grasp"):
+            raise ValueError(f"sim.preshape={self.preshape!r}: use open or grasp")
+        if not 0 < self.time_step <= 0.02:
+            raise ValueError(f"sim.time_step={self.time_step} s is not a usable physics step (try 1/240)")
+        if isinstance(self.hand, Mapping):
+            self.hand = HandDrive(**dict(self.hand))
+        if isinstance(self.disturbance, Mapping):
+            self.disturbance = Disturbance(**dict(self.disturbance))
+
+    @classmethod
+    def from_cfg(cls, cfg: Any | None) -> "SimSettings":
+        """From `cfg.sim` (DictConfig or dict); unknown keys are an error that names them."""
+        if cfg is None:
+            return cls()
+        cfg = {k: v for k, v in dict(_plain(cfg)).items() if k != "name"}
+        known = {f.name for f in dataclasses.fields(cls)}
+        extra = sorted(set(cfg) - known)
+        if extra:
+            raise ValueError(f"unknown sim settings {extra}; known: {sorted(known)}")
+        for key, sub in (("hand", HandDrive), ("disturbance", Disturbance)):
+            if key in cfg and isinstance(cfg[key], Mapping):
+                sub_known = {f.name for f in dataclasses.fields(sub)}
+                bad = sorted(set(cfg[key]) - sub_known)
+                if bad:
+                    raise ValueError(f"unknown sim.{key} settings {bad}; known: {sorted(sub_known)}")
+                cfg[key] = sub(**cfg[key])
+        if cfg.get("friction") is None:
+            cfg.pop("friction", None)
+        return cls(**cfg)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass
+class SimConfig(SimSettings):
+    """`sim=...`: SimSettings plus the option's name."""
+
+    name: str = "lift_rotate"
+
+
+# ============================================================================================
+# report: conf/report.yaml's `report:`
+
+
+@dataclass
+class ReportOptions:
+    """The `report:` config node as a typed object (see conf/report.yaml for each key)."""
+
+    inputs: List[str] = field(default_factory=list)
+    sweep_dir: Optional[str] = None
+    sim_inputs: List[str] = field(default_factory=list)
+    out_dir: str = "reports"
+    top_k: int = 10
+    rank_by: str = "epsilon"
+    alpha: float = 0.001
+    zero_method: str = "wilcox"
+    min_pairs: int = 5
+    baseline: str = "annealing"
+    treatment: str = "multifingan"
+    ablation_method: str = "multifingan"
+    full_variant: str = "none"
+    table1_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
+                                                               "time_s", "force_closure_rate"])
+    test_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
+                                                             "time_s"])
+    ablation_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3"])
+    ablation_test_metrics: List[str] = field(default_factory=lambda: ["epsilon", "interpenetration_cm3"])
+    figures: bool = True
+    hist_bins: int = 20
+    n_picture_objects: int = 3
+    check_summary: bool = True
+
+    @classmethod
+    def from_cfg(cls, cfg: Any) -> "ReportOptions":
+        data = _plain(cfg) if isinstance(cfg, DictConfig) else dict(cfg)
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown report.* keys {unknown}; known keys: {sorted(known)}")
+        opts = cls(**data)
+        opts.inputs = [str(i) for i in (opts.inputs or [])]
+        opts.sim_inputs = [str(i) for i in (opts.sim_inputs or [])]
+        opts.validate()
+        return opts
+
+    def validate(self) -> None:
+        from .report.compare import metric
+        from .report.stats import ZERO_METHODS
+
+        if self.zero_method not in ZERO_METHODS:
+            raise ValueError(f"report.zero_method must be one of {ZERO_METHODS}, got {self.zero_method!r}")
+        if not 0 < self.alpha < 1:
+            raise ValueError(f"report.alpha must be in (0, 1), got {self.alpha}")
+        if self.top_k < 1:
+            raise ValueError(f"report.top_k must be >= 1, got {self.top_k}")
+        for name in (*self.table1_metrics, *self.test_metrics, *self.ablation_metrics, *self.ablation_test_metrics):
+            metric(name)
+
+    def command(self) -> str:
+        """The canonical command line that rebuilds this report."""
+        from .paths import display_path
+
+        parts = ["python -m fingan.report"]
+        if self.inputs:
+            parts.append("report.inputs=[" + ",".join(display_path(i) for i in self.inputs) + "]")
+        if self.sweep_dir:
+            parts.append(f"report.sweep_dir={display_path(self.sweep_dir)}")
+        if self.sim_inputs:
+            parts.append("report.sim_inputs=[" + ",".join(display_path(i) for i in self.sim_inputs) + "]")
+        parts += [f"report.out_dir={display_path(self.out_dir)}", f"report.top_k={self.top_k}",
+                  f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
+        return " ".join(parts)
+
+
+# ============================================================================================
+# tracking: conf/tracking/*.yaml
+
+
+@dataclass
+class MlflowTrackingConfig:
+    backend: str = "mlflow"
+    uri: str = "sqlite:///${oc.env:FINGAN_MLFLOW_DB,mlflow.db}"
+    artifact_location: Optional[str] = "${oc.env:FINGAN_MLFLOW_ARTIFACTS,mlartifacts}"
+    experiment: str = "fingan"
+
+
+@dataclass
+class NoTrackingConfig:
+    backend: str = "none"
+
+
+# ============================================================================================
+# registration and typed access
+
+# ConfigStore name (group `schema`) -> dataclass. The YAML file of each group option (or the
+# command config holding a typed node) names its schema as `- /schema/<name>@<package>`.
+SCHEMAS: dict[str, type] = {
+    "dataset": DatasetConfig,
+    "dataset_primitives": PrimitivesDatasetConfig,
+    "hand": HandConfig,
+    "grasp": GraspConfig,
+    "baseline": BaselineConfig,
+    "render": RenderConfig,
+    "labels": LabelsConfig,
+    "model": ModelConfig,
+    "encoder_small": SmallEncoderConfig,
+    "encoder_resnet50": ResNet50EncoderConfig,
+    "loss": LossConfig,
+    "train": TrainConfig,
+    "refine": RefineConfig,
+    "refine_overrides": RefineOverrides,
+    "val": ValConfig,
+    "method_multifingan": MultiFinGANMethodConfig,
+    "method_annealing": AnnealingMethodConfig,
+    "eval": EvalConfig,
+    "sim": SimConfig,
+    "report": ReportOptions,
+    "tracking_mlflow": MlflowTrackingConfig,
+    "tracking_none": NoTrackingConfig,
+}
+
+
+def register() -> None:
+    """Store every schema in Hydra's ConfigStore (idempotent; the package does it on import)."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    for name, node in SCHEMAS.items():
+        cs.store(group="schema", name=name, node=node, provider="fingan")
+
+
+def _plain(cfg: Any) -> Any:
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        return OmegaConf.to_container(cfg, resolve=True)
+    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+        return dataclasses.asdict(cfg)
+    return cfg
+
+
+def _clean(node: DictConfig, data: dict) -> dict:
+    """The entries of `data` that `node` (a structured config) takes: unknown keys and None where the
+    field does not allow None are left out (they take the default)."""
+    out = {}
+    for key, value in data.items():
+        if not isinstance(key, str) or key not in node:
+            continue
+        child = node._get_node(key)
+        if value is None and not child._is_optional():
+            continue
+        if isinstance(value, dict) and isinstance(child, DictConfig) and dataclasses.is_dataclass(
+                OmegaConf.get_type(child)):
+            value = _clean(child, value)
+        out[key] = value
+    return out
+
+
+@functools.lru_cache(maxsize=256)
+def _settings_cached(cls: type, blob: str) -> Any:
+    base = OmegaConf.structured(cls)
+    merged = OmegaConf.merge(base, _clean(base, json.loads(blob)))
+    return OmegaConf.to_object(merged)
+
+
+def settings(cls: type[T], cfg: Any = None) -> T:
+    """`cfg` (a DictConfig, a mapping, None or already a `cls`) as a `cls` instance: the schema's
+    defaults for what `cfg` does not set (see the module doc); a value of the wrong type raises
+    omegaconf's ValidationError naming the key."""
+    if isinstance(cfg, cls):
+        return cfg
+    plain = _plain(cfg) or {}
+    if not isinstance(plain, dict):
+        raise TypeError(f"{cls.__name__}: expected a mapping, got {type(cfg).__name__}")
+    return copy.deepcopy(_settings_cached(cls, json.dumps(plain, sort_keys=True, default=str)))
+
+
+def default_value(cls: type, key: str) -> Any:
+    """The schema default of `cls.key` (dotted keys reach into nested schemas)."""
+    obj: Any = settings(cls)
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def group_config(group: str, option: str) -> DictConfig:
+    """The composed config of one group option, e.g. `group_config("hand", "bh280_reference")`: its
+    defaults list (schema, inherited options) applied, as `cfg.<group>` of a command would hold it.
+    Works inside and outside a running Hydra app (the global Hydra state is restored)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.initialize import get_gh_backup, restore_gh_from_backup
+
+    from .paths import CONF_DIR
+
+    backup = get_gh_backup()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(overrides=[f"+{group}={option}"])
+    finally:
+        restore_gh_from_backup(backup)
+    return cfg[group]
