@@ -155,3 +155,17 @@ def test_no_schema_default_is_missing_by_accident():
                        ("HandConfig", "joint_names"), ("HandConfig", "joint_lower"), ("HandConfig", "joint_upper"),
                        ("HandConfig", "joint_map"), ("HandConfig", "links"), ("HandConfig", "fingers"),
                        ("LabelsConfig", "spread_bands"), ("LabelsConfig", "rules"), ("LabelsConfig", "preshapes")}
+
+
+def test_classifier_schema_knows_every_grasp_class():
+    from fingan.model import GRASP_CLASSES
+
+    assert schemas.ClassifierConfig().num_classes == len(GRASP_CLASSES)
+
+
+def test_settings_take_a_mapping_holding_config_nodes():
+    cfg = compose("objects").dataset
+    d = schemas.dataset_settings({**dict(cfg), "cache": False})   # values still DictConfig nodes
+    assert d.cache is False and d.sdf == schemas.SDFSettings.from_cfg(cfg.sdf) and d.name == "random_urdfs"
+    p = schemas.dataset_settings({"name": "primitives", "counts": {"box": 1}})   # loader defaults to the name
+    assert (p.loader, p.counts, p.size_range) == ("primitives", {"box": 1}, [0.04, 0.12])

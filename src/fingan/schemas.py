@@ -78,9 +78,9 @@ class DatasetConfig:
     root: Optional[str] = None          # the data folder (fingan.paths.resolve); unused by primitives
     units: str = "auto"                 # m | mm | auto
     scale: float = 1.0
-    min_extent: float = 0.005           # m (fingan.objects.mesh.DEFAULT_EXTENT_RANGE)
+    min_extent: float = 0.005           # m (= fingan.objects.mesh.DEFAULT_EXTENT_RANGE)
     max_extent: float = 1.0
-    select: Optional[List[str]] = None
+    select: Any = None                  # null | a name pattern | a list of them
     max_objects: Optional[int] = None
     n_jobs: int = 1
     surface_samples: int = 2048
@@ -97,16 +97,18 @@ class DatasetConfig:
 class PrimitivesDatasetConfig(DatasetConfig):
     """`dataset=primitives`: a procedural set (fingan.objects.primitives)."""
 
-    counts: Dict[str, int] = field(default_factory=dict)
+    # kind -> count; null = 4 of each kind. (A dict default would merge with the YAML's, not be replaced.)
+    counts: Optional[Dict[str, int]] = None
     size_range: List[float] = field(default_factory=lambda: [0.04, 0.12])
     generator_seed: int = 0
 
 
 def dataset_settings(cfg: Any) -> DatasetConfig:
     """`cfg.dataset` (or a mapping) as its typed schema (the primitives loader has its own)."""
-    plain = _plain(cfg) or {}
-    loader = plain.get("loader") or plain.get("name")
-    return settings(PrimitivesDatasetConfig if loader == "primitives" else DatasetConfig, plain)
+    plain = dict(_plain(cfg) or {})
+    plain["loader"] = plain.get("loader") or plain.get("name") or "random_urdfs"   # each defaults to the other
+    plain["name"] = plain.get("name") or plain["loader"]
+    return settings(PrimitivesDatasetConfig if plain["loader"] == "primitives" else DatasetConfig, plain)
 
 
 # ============================================================================================
@@ -390,7 +392,7 @@ def encoder_settings(cfg: Any) -> SmallEncoderConfig | ResNet50EncoderConfig:
     plain = _plain(cfg) or {}
     name = str(plain.get("name") or "small")
     if name not in ENCODERS:
-        raise ValueError(f"unknown encoder {name!r}; use one of {sorted(ENCODERS)}")
+        raise ValueError(f"unknown encoder.name {name!r}; choose encoder=resnet50 or encoder=small")
     return settings(ENCODERS[name], plain)
 
 
@@ -768,10 +770,15 @@ def register() -> None:
 
 
 def _plain(cfg: Any) -> Any:
+    """Plain containers all the way down (DictConfig nodes resolved, dataclass instances as dicts)."""
     if isinstance(cfg, (DictConfig, ListConfig)):
         return OmegaConf.to_container(cfg, resolve=True)
     if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
         return dataclasses.asdict(cfg)
+    if isinstance(cfg, Mapping):
+        return {k: _plain(v) for k, v in cfg.items()}
+    if isinstance(cfg, (list, tuple)):
+        return [_plain(v) for v in cfg]
     return cfg
 
 
@@ -780,7 +787,7 @@ def _clean(node: DictConfig, data: dict) -> dict:
     field does not allow None are left out (they take the default)."""
     out = {}
     for key, value in data.items():
-        if not isinstance(key, str) or key not in node:
+        if not isinstance(key, str) or key not in node.keys():   # (`in` is False for a MISSING value)
             continue
         child = node._get_node(key)
         if value is None and not child._is_optional():

@@ -52,6 +52,8 @@ import pandas as pd
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ..schemas import TrainConfig
+
 log = logging.getLogger(__name__)
 
 # The exact schema of grasps.parquet (docs/conventions.md, "Results").
@@ -141,7 +143,7 @@ class MultiFinGANMethod:
         self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
         extra = OmegaConf.to_container(cfg.method.refine, resolve=True) if cfg.method.get("refine") else {}
         self.refine_cfg = {**(tcfg.get("refine") or {}), **extra}
-        self.t0_mode = (tcfg.get("train") or {}).get("t0", "center")
+        self.t0_mode = (tcfg.get("train") or {}).get("t0", TrainConfig.t0)  # the default's one home
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)
         self.n = int(cfg.eval.grasps_per_view)

@@ -8,6 +8,7 @@ Multi-FinGAN code's legacy metric, the interpenetration volume (cm^3) and the co
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -15,6 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from ..schemas import GraspConfig, settings
 from .close import close_fingers
 from .contacts import Contacts, find_contacts
 from .interpenetration import interpenetration_volume
@@ -23,22 +25,9 @@ from .quality import VOLUME_MODES, epsilon_quality_batch
 
 Tensor = torch.Tensor
 
-DEFAULTS: dict[str, Any] = {
-    "friction": 0.5, "cone_edges": 8, "torque_radius": None, "contact_tolerance": 0.002,
-    "cluster_radius": 0.01, "max_contacts_per_link": 2, "quality_n_jobs": None, "volume_for": "none",
-    "close": {"stop_distance": 0.0, "distal_coupling": 0.344, "steps": 32, "bisect": 7, "sample_spacing": 0.005},
-}
-
-
 def _settings(cfg: Mapping | None) -> dict[str, Any]:
-    out = {**DEFAULTS, "close": dict(DEFAULTS["close"])}
-    if cfg is not None:
-        for k, v in dict(cfg).items():
-            if k == "close" and v is not None:
-                out["close"].update(dict(v))
-            else:
-                out[k] = v
-    return out
+    """The `grasp` config as a dict: keys it lacks take `fingan.schemas.GraspConfig`'s defaults."""
+    return dataclasses.asdict(settings(GraspConfig, cfg))
 
 
 @dataclass

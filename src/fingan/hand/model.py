@@ -13,10 +13,11 @@ level-by-level matmuls); this class adds the joint map, the hand pose and the ge
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -26,6 +27,7 @@ from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
 from ..winding import inside_mesh
 from ..paths import shared_dir
+from ..schemas import HandConfig, settings
 from .urdf import build_chain, link_geometry, union_meshes
 
 Tensor = torch.Tensor
@@ -55,11 +57,6 @@ class Finger:
     interior_mask_proximal: Tensor
     interior_mask_distal: Tensor
     contact_mask: Tensor
-
-
-def _cfg_get(cfg: Mapping, key: str, default: Any = None) -> Any:
-    v = cfg.get(key, default) if hasattr(cfg, "get") else getattr(cfg, key, default)
-    return default if v is None else v
 
 
 def resolve_urdf(urdf: str | None) -> Path:
@@ -187,27 +184,27 @@ class HandModel:
     """A hand with batched FK and per-link geometry samples (see module docstring for shapes)."""
 
     def __init__(self, cfg: Mapping, device=None, dtype=torch.float32):
-        cfg = _to_plain(cfg)
-        self.cfg = cfg
-        self.name = str(_cfg_get(cfg, "name", "hand"))
+        self.cfg = cfg = _to_plain(cfg)
+        s = settings(HandConfig, cfg)
+        self.name = s.name
         self.dtype = dtype
         self.device = torch.device(device or "cpu")
-        self.urdf_path = resolve_urdf(_cfg_get(cfg, "urdf"))
+        self.urdf_path = resolve_urdf(s.urdf)
         self.chain = build_chain(self.urdf_path, dtype=dtype, device=self.device)
-        self.base_link = str(_cfg_get(cfg, "base_link", "bh_palm"))
+        self.base_link = s.base_link
 
         # ---- joints ------------------------------------------------------------------------
-        self.joint_names = list(_cfg_get(cfg, "joint_names"))
+        self.joint_names = list(s.joint_names)
         self.dof = len(self.joint_names)
         kw = dict(dtype=dtype, device=self.device)
-        self.joint_lower = torch.tensor(_cfg_get(cfg, "joint_lower"), **kw)
-        self.joint_upper = torch.tensor(_cfg_get(cfg, "joint_upper"), **kw)
+        self.joint_lower = torch.tensor(s.joint_lower, **kw)
+        self.joint_upper = torch.tensor(s.joint_upper, **kw)
         if self.joint_lower.shape != (self.dof,) or self.joint_upper.shape != (self.dof,):
             raise ValueError(f"hand.joint_lower/joint_upper must have {self.dof} entries (one per joint_names)")
         urdf_joints = self.chain.get_joint_parameter_names()
         A = torch.zeros(len(urdf_joints), self.dof, dtype=torch.float64)
         off = torch.zeros(len(urdf_joints), dtype=torch.float64)
-        for entry in _cfg_get(cfg, "joint_map"):
+        for entry in s.joint_map:
             jname, qi, mult = entry[0], int(entry[1]), float(entry[2])
             if jname not in urdf_joints:
                 raise ValueError(f"hand.joint_map names {jname!r}, which is not a movable joint of "
@@ -221,13 +218,10 @@ class HandModel:
         self.joint_map_offset = off.to(**kw)    # (J,)
 
         # ---- geometry ----------------------------------------------------------------------
-        links_cfg = _cfg_get(cfg, "links")
-        solid_source = str(_cfg_get(cfg, "solid_source", "collision"))
-        surface_source = str(_cfg_get(cfg, "surface_source", solid_source))
-        chunk = int(_cfg_get(cfg, "surface_chunk", 16))
-        geo = _geometry(str(self.urdf_path), tuple(links_cfg) if links_cfg else None, solid_source, surface_source,
-                        int(_cfg_get(cfg, "n_surface_points", 2048)), int(_cfg_get(cfg, "n_interior_points", 3000)),
-                        chunk, int(_cfg_get(cfg, "seed", 0)))
+        solid_source = s.solid_source
+        surface_source = s.surface_source or solid_source
+        geo = _geometry(str(self.urdf_path), tuple(s.links) if s.links else None, solid_source, surface_source,
+                        s.n_surface_points, s.n_interior_points, s.surface_chunk, s.seed)
         names, solids, surf_meshes, sp, sn, sa, sl, ip, iv, il = geo
         self.link_names = list(names)
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: solids[n] for n in names}
@@ -250,16 +244,17 @@ class HandModel:
         self._surf_slices = self._slices(sl)
         self._int_slices = self._slices(il)
 
-        self.palm_center_local = t(_cfg_get(cfg, "palm_center", [0.0, 0.0, 0.0795]))
-        a = t(_cfg_get(cfg, "approach", [0.0, 0.0, 1.0]))
+        self.palm_center_local = t(s.palm_center)
+        a = t(s.approach)
         self.approach_local = a / a.norm()
 
         # ---- fingers, fingertips, virtual contacts ----------------------------------------------
-        self._build_virtual_contacts(_cfg_get(cfg, "virtual_contacts", {}))
+        self._fingers_cfg = [dataclasses.asdict(f) for f in s.fingers]
+        self._build_virtual_contacts(s.virtual_contacts)
         self.fingers: list[Finger] = []
         tips = []
-        tip_cfg = _cfg_get(cfg, "fingertip")
-        for f in _cfg_get(cfg, "fingers"):
+        tip_cfg = s.fingertip
+        for f in self._fingers_cfg:
             f = dict(f)
             kn = f.get("knuckle")
             links = tuple(x for x in (kn, f["proximal"], f["distal"]) if x)
@@ -310,7 +305,7 @@ class HandModel:
         `spec` maps a link name, or a role `palm` / `proximal` / `distal` (applied to every finger's
         link of that role), to its rows."""
         spec = _to_plain(spec) or {}
-        fingers = [dict(f) for f in _cfg_get(self.cfg, "fingers")]
+        fingers = [dict(f) for f in self._fingers_cfg]
         targets: list[tuple[str, list]] = []
         for key, rows in spec.items():
             if key == "palm":

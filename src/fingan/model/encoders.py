@@ -393,41 +393,21 @@ class SmallEncoder(nn.Module):
 # Factory
 # ----------------------------------------------------------------------------------------------
 
-def _get(cfg: Any, key: str, default: Any) -> Any:
-    if cfg is None:
-        return default
-    v = cfg.get(key, default) if hasattr(cfg, "get") else getattr(cfg, key, default)
-    return default if v is None and default is not None else v
-
-
 def build_encoder(cfg_encoder: Any) -> nn.Module:
     """`cfg.encoder` (DictConfig or dict with `name: resnet50|small`) -> encoder module.
 
-    The module has `out_dim` and `preprocess(rgb, depth, mask)`; see `conf/encoder/*.yaml` for keys.
+    The module has `out_dim` and `preprocess(rgb, depth, mask)`; see `conf/encoder/*.yaml` for keys
+    (unset keys: the defaults of `fingan.schemas.SmallEncoderConfig` / `ResNet50EncoderConfig`).
     """
-    name = str(_get(cfg_encoder, "name", "small"))
-    if name == "resnet50":
-        return ResNet50Encoder(
-            weights=_get(cfg_encoder, "weights", None),
-            freeze=bool(_get(cfg_encoder, "freeze", False)),
-            trainable_layers=int(_get(cfg_encoder, "trainable_layers", 5)),
-            resolution=int(_get(cfg_encoder, "resolution", 256)),
-            mask_background=bool(_get(cfg_encoder, "mask_background", False)),
-            channels_last=bool(_get(cfg_encoder, "channels_last", True)),
-        )
-    if name == "small":
-        return SmallEncoder(
-            resolution=int(_get(cfg_encoder, "resolution", 96)),
-            channels=tuple(int(c) for c in _get(cfg_encoder, "channels", (16, 32, 64, 128))),
-            out_dim=int(_get(cfg_encoder, "out_dim", 128)),
-            use_depth=bool(_get(cfg_encoder, "use_depth", True)),
-            head=str(_get(cfg_encoder, "head", "flatten")),
-            dropout=float(_get(cfg_encoder, "dropout", 0.0)),
-            depth_scale=float(_get(cfg_encoder, "depth_scale", 0.1)),
-            depth_clip=float(_get(cfg_encoder, "depth_clip", 1.0)),
-            depth_background=float(_get(cfg_encoder, "depth_background", 1.0)),
-            mask_background=bool(_get(cfg_encoder, "mask_background", True)),
-            channels_last=bool(_get(cfg_encoder, "channels_last", True)),
-        )
-    raise ValueError(f"unknown encoder.name {name!r}; choose encoder=resnet50 or encoder=small")
+    from ..schemas import ResNet50EncoderConfig, encoder_settings
+
+    s = encoder_settings(cfg_encoder)
+    if isinstance(s, ResNet50EncoderConfig):
+        return ResNet50Encoder(weights=s.weights, freeze=s.freeze, trainable_layers=s.trainable_layers,
+                               resolution=s.resolution, mask_background=s.mask_background,
+                               channels_last=s.channels_last)
+    return SmallEncoder(resolution=s.resolution, channels=tuple(s.channels), out_dim=s.out_dim,
+                        use_depth=s.use_depth, head=s.head, dropout=s.dropout, depth_scale=s.depth_scale,
+                        depth_clip=s.depth_clip, depth_background=s.depth_background,
+                        mask_background=s.mask_background, channels_last=s.channels_last)
 

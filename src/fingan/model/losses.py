@@ -27,6 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from ..schemas import LossConfig
 from .classifier import classification_loss
 from .wgan import critic_loss, generator_adversarial_loss, gradient_penalty
 
@@ -35,16 +36,17 @@ WEIGHT_KEYS = ("w_class", "w_disc", "w_gp", "w_cont", "w_int", "w_orient")
 
 @dataclass(frozen=True)
 class LossWeights:
-    """The paper's weights by default (1, 1, 10, 100, 100, 1); `conf/loss/*.yaml`."""
+    """The paper's weights by default (1, 1, 10, 100, 100, 1): `conf/loss/*.yaml`, whose schema
+    (`fingan.schemas.LossConfig`) holds the defaults."""
 
-    w_class: float = 1.0
-    w_disc: float = 1.0
-    w_gp: float = 10.0
-    w_cont: float = 100.0
-    w_int: float = 100.0
-    w_orient: float = 1.0
-    contact_threshold: float = 0.005
-    contact_fraction: float = 0.08
+    w_class: float = LossConfig.w_class
+    w_disc: float = LossConfig.w_disc
+    w_gp: float = LossConfig.w_gp
+    w_cont: float = LossConfig.w_cont
+    w_int: float = LossConfig.w_int
+    w_orient: float = LossConfig.w_orient
+    contact_threshold: float = LossConfig.contact_threshold
+    contact_fraction: float = LossConfig.contact_fraction
 
     @classmethod
     def from_cfg(cls, cfg: Mapping | None) -> "LossWeights":

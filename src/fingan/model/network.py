@@ -13,42 +13,37 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from .classes import GRASP_CLASSES, NUM_CLASSES
+from .classes import GRASP_CLASSES
 from .classifier import GraspTypeClassifier
 from .critic import GraspCritic
-from .encoders import _get, build_encoder
+from ..schemas import ClassifierConfig, CriticConfig, GeneratorConfig, ModelConfig, settings
+from .encoders import build_encoder
 from .generator import GeneratorOutput, GraspGenerator, sample_r0_test, sample_r0_train
 
 
 def build_classifier(cfg: Any, in_dim: int) -> GraspTypeClassifier:
     """`cfg.model.classifier` -> GraspTypeClassifier on an `in_dim` feature."""
-    return GraspTypeClassifier(
-        in_dim, num_classes=int(_get(cfg, "num_classes", NUM_CLASSES)),
-        hidden=tuple(int(h) for h in _get(cfg, "hidden", ())), dropout=float(_get(cfg, "dropout", 0.0)),
-        threshold=float(_get(cfg, "threshold", 0.5)), class_choice=str(_get(cfg, "class_choice", "random")))
+    s = settings(ClassifierConfig, cfg)
+    return GraspTypeClassifier(in_dim, num_classes=s.num_classes, hidden=tuple(s.hidden), dropout=s.dropout,
+                               threshold=s.threshold, class_choice=s.class_choice)
 
 
 def build_generator(cfg: Any, feature_dim: int, dof: int = 7) -> GraspGenerator:
     """`cfg.model.generator` -> GraspGenerator taking an `feature_dim` image feature."""
-    scale = _get(cfg, "delta_scale", {}) or {}
+    s = settings(GeneratorConfig, cfg)
     return GraspGenerator(
-        feature_dim, dof=dof, feature_proj=int(_get(cfg, "feature_proj", 128)),
-        hidden=int(_get(cfg, "hidden", 512)), n_blocks=int(_get(cfg, "n_blocks", 2)),
-        dropout=float(_get(cfg, "dropout", 0.0)), rot_input=str(_get(cfg, "rot_input", "axis_angle")),
-        rot_update=str(_get(cfg, "rot_update", "add")), joint_residual=str(_get(cfg, "joint_residual", "all")),
-        t_scale=float(_get(cfg, "t_scale", 0.1)), delta_scale_q=float(_get(scale, "q", 1.0)),
-        delta_scale_t=float(_get(scale, "t", 0.1)), delta_scale_r=float(_get(scale, "r", 1.0)),
-        out_init_scale=float(_get(cfg, "out_init_scale", 1e-3)))
+        feature_dim, dof=dof, feature_proj=s.feature_proj, hidden=s.hidden, n_blocks=s.n_blocks, dropout=s.dropout,
+        rot_input=s.rot_input, rot_update=s.rot_update, joint_residual=s.joint_residual, t_scale=s.t_scale,
+        delta_scale_q=s.delta_scale.q, delta_scale_t=s.delta_scale.t, delta_scale_r=s.delta_scale.r,
+        out_init_scale=s.out_init_scale)
 
 
 def build_critic(cfg: Any, feature_dim: int, dof: int = 7) -> GraspCritic:
     """`cfg.model.critic` -> GraspCritic (conditioned on the feature when `condition_on_image`)."""
-    cond = bool(_get(cfg, "condition_on_image", False))
+    s = settings(CriticConfig, cfg)
     return GraspCritic(
-        dof=dof, hidden=tuple(int(h) for h in _get(cfg, "hidden", (48, 32, 16))),
-        layer_norm=bool(_get(cfg, "layer_norm", True)), joints=str(_get(cfg, "joints", "all")),
-        rotation=str(_get(cfg, "rotation", "axis_angle")), t_scale=float(_get(cfg, "t_scale", 0.1)),
-        context_dim=feature_dim if cond else 0, context_proj=int(_get(cfg, "context_proj", 32)))
+        dof=dof, hidden=tuple(s.hidden), layer_norm=s.layer_norm, joints=s.joints, rotation=s.rotation,
+        t_scale=s.t_scale, context_dim=feature_dim if s.condition_on_image else 0, context_proj=s.context_proj)
 
 
 class MultiFinGAN(nn.Module):
@@ -121,11 +116,11 @@ def build_model(cfg_model: Any, cfg_encoder: Any, *, dof: int = 7) -> MultiFinGA
     """`cfg.model` (conf/model/multifingan.yaml) and `cfg.encoder` (conf/encoder/*.yaml) -> MultiFinGAN."""
     encoder = build_encoder(cfg_encoder)
     f = int(encoder.out_dim)
-    classifier_cfg = _get(cfg_model, "classifier", {})
+    s = settings(ModelConfig, cfg_model)
     return MultiFinGAN(
         encoder,
-        build_classifier(classifier_cfg, f),
-        build_generator(_get(cfg_model, "generator", {}), f, dof),
-        build_critic(_get(cfg_model, "critic", {}), f, dof),
-        r0_sigma=float(_get(_get(cfg_model, "r0", {}), "train_sigma", 0.2)),
+        build_classifier(s.classifier, f),
+        build_generator(s.generator, f, dof),
+        build_critic(s.critic, f, dof),
+        r0_sigma=s.r0.train_sigma,
     )

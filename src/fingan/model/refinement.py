@@ -24,15 +24,15 @@ The losses evaluated at (t, r, q*) reach t and r through the hand's forward kine
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping, NamedTuple
 
 import torch
 from torch import Tensor
 
 from ..grasp import close_fingers
+from ..schemas import RefineConfig, settings
 
-DEFAULT_REFINE: dict[str, Any] = {"offset": 0.005, "t_d": 0.010, "steps": 16, "bisect": 5, "sample_spacing": 0.005,
-                                  "start": "open"}
 
 
 class Refined(NamedTuple):
@@ -44,10 +44,8 @@ class Refined(NamedTuple):
 
 
 def refine_settings(cfg: Mapping | None) -> dict[str, Any]:
-    """`cfg.refine` (conf/train.yaml) merged over the defaults."""
-    out = dict(DEFAULT_REFINE)
-    if cfg is not None:
-        out.update({k: v for k, v in dict(cfg).items() if v is not None})
+    """`cfg.refine` (conf/train.yaml) over the defaults (`fingan.schemas.RefineConfig`)."""
+    out = dataclasses.asdict(settings(RefineConfig, cfg))
     if not 0 <= float(out["offset"]) < float(out["t_d"]):
         raise ValueError(f"refine: need 0 <= offset < t_d, got offset={out['offset']} t_d={out['t_d']}")
     return out

@@ -23,6 +23,7 @@ from torch import Tensor
 
 from ..geometry import invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
 from ..grasp import GraspRecord, evaluate_grasps
+from ..schemas import TrainConfig
 from .refinement import refine_fingers
 
 
@@ -96,7 +97,7 @@ def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
 @torch.no_grad()
 def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                 grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                class_choice: str | None = None, score: bool = True, t0_mode: Any = "approach") -> dict[str, Any]:
+                class_choice: str | None = None, score: bool = True, t0_mode: Any = TrainConfig.t0) -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
     `q_coarse` (V*n, 7) q_r, `q_refined` (V*n, 7) q*, `view` (V*n,) long, `timings` (s per stage)."""
@@ -147,7 +148,7 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
 
 def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                   grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                  class_choice: str | None = None, t0_mode: Any = "approach"
+                  class_choice: str | None = None, t0_mode: Any = TrainConfig.t0
                   ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
@@ -292,7 +293,7 @@ def run_sample(cfg) -> dict[str, Any]:
     n = int(cfg.n)
     rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
                                      refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"),
-                                     t0_mode=tcfg["train"].get("t0", "center"))
+                                     t0_mode=tcfg["train"].get("t0", TrainConfig.t0))
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)
     rank = rank_by_epsilon(rec, view_local)

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-from omegaconf import DictConfig, OmegaConf
 
 from fingan.paths import REPO_ROOT
 
@@ -32,6 +31,7 @@ from .core import GraspObject, build_object, load_object
 from .mesh import DEFAULT_EXTENT_RANGE, ObjectLoadError
 from .primitives import primitive_mesh, primitive_specs
 from .sdf import SDFSettings
+from ..schemas import dataset_settings
 
 log = logging.getLogger(__name__)
 
@@ -201,16 +201,9 @@ class ObjectSet:
 # Config handling
 
 
-def _get(cfg: Any, key: str, default: Any = None) -> Any:
-    if cfg is None:
-        return default
-    val = cfg.get(key, default) if hasattr(cfg, "get") else getattr(cfg, key, default)
-    return default if val is None else val
-
-
 def resolve_root(cfg: Any, loader: str) -> Path:
     """`dataset.root` as a Path (relative to the repository root, `~` expanded); clear errors."""
-    root = _get(cfg, "root")
+    root = dataset_settings(cfg).root
     if root is None or str(root) == "":
         if loader == "random_urdfs":
             import pybullet_data
@@ -232,17 +225,12 @@ def resolve_root(cfg: Any, loader: str) -> Path:
 
 def discover(cfg: Any) -> tuple[list[ObjectEntry], list[tuple[str, str, str]]]:
     """All objects of the dataset config, sorted by name, plus folders without a usable mesh."""
-    loader = str(_get(cfg, "loader", _get(cfg, "name", "random_urdfs")))
-    name = str(_get(cfg, "name", loader))
-    units = str(_get(cfg, "units", "auto"))
-    scale = float(_get(cfg, "scale", 1.0))
+    d = dataset_settings(cfg)
+    loader, name, units, scale = d.loader, d.name, d.units, d.scale
     entries: list[ObjectEntry] = []
     bad: list[tuple[str, str, str]] = []
     if loader == "primitives":
-        counts = _get(cfg, "counts")
-        counts = OmegaConf.to_container(counts) if isinstance(counts, DictConfig) else counts
-        for spec in primitive_specs(counts, tuple(_get(cfg, "size_range", (0.04, 0.12))),
-                                    int(_get(cfg, "generator_seed", 0))):
+        for spec in primitive_specs(d.counts, tuple(d.size_range), d.generator_seed):
             entries.append(ObjectEntry(spec.name, name, f"primitives://{spec.name}", "m", scale, spec))
         return sorted(entries, key=lambda e: e.name), bad
     root = resolve_root(cfg, loader)
@@ -273,7 +261,7 @@ def discover(cfg: Any) -> tuple[list[ObjectEntry], list[tuple[str, str, str]]]:
 def _matches(name: str, splits: Any, split: str, _seen: tuple[str, ...] = ()) -> bool:
     if split in _seen:
         raise ValueError(f"dataset.splits: circular reference through '@{split}'")
-    pats = _get(splits, split)
+    pats = (splits or {}).get(split)
     if pats is None:
         raise KeyError(f"dataset.splits has no split {split!r} (have: {list(splits or {})})")
     if isinstance(pats, str):
@@ -300,26 +288,20 @@ def select_names(names: list[str], splits: Any, split: str | None) -> list[str]:
 
 
 def load_options(cfg: Any) -> LoadOptions:
-    cache_dir = _get(cfg, "cache_dir")
+    d = dataset_settings(cfg)
+    cache_dir = d.cache_dir
     if cache_dir is not None:
         p = Path(os.path.expanduser(str(cache_dir)))
         cache_dir = str(p if p.is_absolute() else REPO_ROOT / p)
-    return LoadOptions(
-        sdf=SDFSettings.from_cfg(_get(cfg, "sdf")),
-        surface_samples=int(_get(cfg, "surface_samples", 2048)),
-        sample_seed=int(_get(cfg, "sample_seed", 0)),
-        cache=bool(_get(cfg, "cache", True)),
-        cache_dir=cache_dir,
-        remesh_pitch=float(_get(cfg, "remesh_pitch", 0.002)),
-        allow_remesh=bool(_get(cfg, "allow_remesh", True)),
-        extent_range=extent_range(cfg),
-    )
+    return LoadOptions(sdf=d.sdf, surface_samples=d.surface_samples, sample_seed=d.sample_seed, cache=d.cache,
+                       cache_dir=cache_dir, remesh_pitch=d.remesh_pitch, allow_remesh=d.allow_remesh,
+                       extent_range=extent_range(d))
 
 
 def extent_range(cfg: Any) -> tuple[float, float]:
     """(dataset.min_extent, dataset.max_extent) in metres, checked: 0 < min < max."""
-    lo = float(_get(cfg, "min_extent", DEFAULT_EXTENT_RANGE[0]))
-    hi = float(_get(cfg, "max_extent", DEFAULT_EXTENT_RANGE[1]))
+    d = dataset_settings(cfg)
+    lo, hi = d.min_extent, d.max_extent
     if not 0 < lo < hi:
         raise ValueError(f"dataset.min_extent and dataset.max_extent must satisfy 0 < min < max (metres), "
                          f"got {lo:g} and {hi:g}")
@@ -334,29 +316,30 @@ def load_dataset(cfg_dataset: Any, split: str | None = None, names: list[str] | 
     names or patterns (override split and `max_objects`). lazy=False loads every object now
     (with `n_jobs` processes, default `dataset.n_jobs`); otherwise objects load on access.
     """
-    entries, bad = discover(cfg_dataset)
+    d = dataset_settings(cfg_dataset)
+    entries, bad = discover(d)
     pool = [e.name for e in entries] + [b[0] for b in bad]
     if names is not None:
         pats = [str(n) for n in names]
         keep = {n for n in pool if any(fnmatch.fnmatchcase(n, p) for p in pats)}
         missing = [p for p in pats if not any(fnmatch.fnmatchcase(n, p) for n in pool)]
         if missing:
-            raise KeyError(f"dataset '{_get(cfg_dataset, 'name')}': no objects named {missing}")
+            raise KeyError(f"dataset '{d.name}': no objects named {missing}")
     else:
-        keep = set(select_names(pool, _get(cfg_dataset, "splits"), split))
-        sel = _get(cfg_dataset, "select")
+        keep = set(select_names(pool, d.splits, split))
+        sel = d.select
         if sel is not None:
             sel = [sel] if isinstance(sel, str) else list(sel)
             keep = {n for n in keep if any(fnmatch.fnmatchcase(n, str(p)) for p in sel)}
-        cap = _get(cfg_dataset, "max_objects")
+        cap = d.max_objects
         if cap is not None:
             keep = set(sorted(keep)[: int(cap)])
     entries = [e for e in entries if e.name in keep]
     bad = [b for b in bad if b[0] in keep]
     for n, p, why in bad:
         warnings.warn(f"skipping object {n} ({p}): {why}")
-    objset = ObjectSet(str(_get(cfg_dataset, "name", "dataset")), entries, load_options(cfg_dataset),
-                       skipped=bad, n_jobs=int(n_jobs if n_jobs is not None else _get(cfg_dataset, "n_jobs", 1)),
+    objset = ObjectSet(d.name, entries, load_options(d),
+                       skipped=bad, n_jobs=int(n_jobs if n_jobs is not None else d.n_jobs),
                        progress=progress)
     if not lazy:
         objset.load_all()

@@ -23,12 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..schemas import DatasetConfig
+
 log = logging.getLogger(__name__)
 
 # A max extent above this many metres makes `units: auto` assume millimetres.
 AUTO_MM_THRESHOLD = 2.0
-# (min, max) plausible max extent of a graspable object, metres (dataset.min_extent / max_extent).
-DEFAULT_EXTENT_RANGE = (0.005, 1.0)
+# (min, max) plausible max extent of a graspable object, metres: the defaults of dataset.min_extent /
+# dataset.max_extent (fingan.schemas.DatasetConfig).
+DEFAULT_EXTENT_RANGE = (DatasetConfig.min_extent, DatasetConfig.max_extent)
 MIN_VOLUME = 1e-9  # m^3 (1 mm^3): anything smaller is "zero volume"
 
 

@@ -14,6 +14,7 @@ re-evaluated in one batch, the per-iteration best energy and the wall time.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from typing import Any, Callable
 import torch
 
 from ..geometry import pose_matrix, random_rotations
+from ..schemas import BaselineConfig, settings
 from .annealing import BestUniqueKeeper, SearchSpace, SearchState, anneal
 from .eigengrasps import ORIGIN_DOF, dof_to_q, make_posture
 from .energies import make_energy, object_center
@@ -58,27 +60,6 @@ class PlanResult:
 
     def __len__(self) -> int:
         return int(self.energies.shape[0])
-
-
-def _get(cfg, key: str, default=None):
-    try:
-        v = cfg.get(key, default)
-    except AttributeError:
-        v = getattr(cfg, key, default)
-    return default if v is None else v
-
-
-def _as_dict(node) -> dict:
-    if node is None:
-        return {}
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(node, DictConfig):
-            return dict(OmegaConf.to_container(node, resolve=True))
-    except ImportError:  # pragma: no cover
-        pass
-    return dict(node)
 
 
 def _limits(hand, dtype) -> tuple[Tensor, Tensor]:
@@ -140,30 +121,28 @@ def build_search_space(hand, obj, cfg, dtype=torch.float32, joint_limits=None) -
 
     joint_limits: optional (lower (7,), upper (7,)) inside the hand's limits that the posture
     search keeps to (class-seeded labelling holds the spread in its class's band this way)."""
-    jumps = _get(cfg, "max_jump", {})
+    cfg = settings(BaselineConfig, cfg)
+    jumps = cfg.max_jump
     lo, hi = _limits(hand, dtype)
     if joint_limits is not None:
         lo = torch.maximum(lo, torch.as_tensor(joint_limits[0], dtype=dtype).flatten())
         hi = torch.minimum(hi, torch.as_tensor(joint_limits[1], dtype=dtype).flatten())
         if bool((lo > hi).any()):
             raise ValueError(f"joint_limits leave an empty range: lower {lo.tolist()} > upper {hi.tolist()}")
-    posture = make_posture(str(_get(cfg, "search", "eigengrasp")), lo, hi,
-                           eigengrasp_jump_fraction=float(_get(jumps, "eigengrasp_fraction", 0.25)),
-                           joint_jump_fraction=float(_get(jumps, "joint_fraction", 0.5)), dtype=dtype)
+    posture = make_posture(cfg.search, lo, hi, eigengrasp_jump_fraction=jumps.eigengrasp_fraction,
+                           joint_jump_fraction=jumps.joint_fraction, dtype=dtype)
     center = object_center(obj)
-    return SearchSpace(posture, translation_jump=float(_get(jumps, "translation", 0.1)),
-                       rotation_jump=float(_get(jumps, "rotation", 0.785398)), center=tuple(center.tolist()),
-                       half_width=float(obj.max_radius) + float(_get(cfg, "translation_margin", 0.25)),
-                       resample_rounds=int(_get(cfg, "resample_rounds", 10)))
+    return SearchSpace(posture, translation_jump=jumps.translation, rotation_jump=jumps.rotation,
+                       center=tuple(center.tolist()), half_width=float(obj.max_radius) + cfg.translation_margin,
+                       resample_rounds=cfg.resample_rounds)
 
 
 def build_energy(hand, obj, cfg) -> Callable:
     """The energy function of a `baseline=annealing` config (``cfg.energy`` and its parameter block)."""
-    name = str(_get(cfg, "energy", "potential_quality"))
-    params = _as_dict(_get(cfg, name, {}))
-    params["collision"] = _as_dict(_get(cfg, "collision", {}))
-    if name == "potential_quality" and "max_distance" in params:
-        params["max_distance"] = float(params["max_distance"])
+    cfg = settings(BaselineConfig, cfg)
+    name = cfg.energy
+    params = dataclasses.asdict(getattr(cfg, name)) if dataclasses.is_dataclass(getattr(cfg, name, None)) else {}
+    params["collision"] = dataclasses.asdict(cfg.collision)
     return make_energy(name, hand, obj, **params)
 
 
@@ -194,7 +173,8 @@ def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None 
     (16, 360) elementwise op 28 ms with 2 threads under load vs 10 us with 1).
     ``joint_limits`` (lower (7,), upper (7,)) narrows the posture search (see `build_search_space`).
     """
-    with torch_threads(_get(cfg_baseline, "torch_threads", None)):
+    cfg_baseline = settings(BaselineConfig, cfg_baseline)
+    with torch_threads(cfg_baseline.torch_threads):
         return _plan(hand, obj, cfg_baseline, seed=seed, initial_q=initial_q, initial_pose=initial_pose,
                      joint_limits=joint_limits)
 
@@ -205,28 +185,20 @@ def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limit
     dtype = torch.float32
     space = build_search_space(hand, obj, cfg, dtype, joint_limits)
     energy_fn = build_energy(hand, obj, cfg)
-    n_chains = int(_get(cfg, "n_chains", 64))
-    init = _get(cfg, "init", {})
+    n_chains = cfg.n_chains
+    init = cfg.init
     gen = torch.Generator().manual_seed(int(seed) * 7919 + 17)  # init stream, independent of the chains'
     state = initial_states(hand, obj, space.posture, n_chains, generator=gen,
-                           standoff=float(_get(init, "standoff", 0.05)),
-                           posture_init=str(_get(init, "posture", "origin")),
+                           standoff=init.standoff, posture_init=init.posture,
                            initial_q=initial_q, initial_pose=initial_pose, dtype=dtype,
                            device=getattr(hand, "device", None))
-    uniq = _get(cfg, "unique", {})
-    keeper = BestUniqueKeeper(int(_get(cfg, "keep_best", 360)),
-                              translation=float(_get(uniq, "translation", 0.01)),
-                              rotation=float(_get(uniq, "rotation", 0.2)),
-                              joints=float(_get(uniq, "joints", 0.2)))
-    nbr_t0 = _get(cfg, "neighbour_t0", None)
-    res = anneal(energy_fn, state, space, steps_total=int(_get(cfg, "steps", 75000)),
-                 k0=int(_get(cfg, "k0", 30000)), n_chains=n_chains, seed=int(seed),
-                 t0=float(_get(cfg, "t0", 1.0e6)), yc=float(_get(cfg, "yc", 7.0)),
-                 hc=float(_get(cfg, "hc", 7.0)), dim=int(_get(cfg, "dim", 8)),
-                 err_adj=float(_get(cfg, "err_adj", 1.0e-6)), nbr_adj=float(_get(cfg, "nbr_adj", 1.0)),
-                 neighbour_t0=None if nbr_t0 is None else float(nbr_t0),
-                 count_from_k0=bool(_get(cfg, "count_from_k0", True)),
-                 compress_schedule=bool(_get(cfg, "compress_schedule", True)), keeper=keeper)
+    uniq = cfg.unique
+    keeper = BestUniqueKeeper(cfg.keep_best, translation=uniq.translation, rotation=uniq.rotation,
+                              joints=uniq.joints)
+    res = anneal(energy_fn, state, space, steps_total=cfg.steps, k0=cfg.k0, n_chains=n_chains, seed=int(seed),
+                 t0=cfg.t0, yc=cfg.yc, hc=cfg.hc, dim=cfg.dim, err_adj=cfg.err_adj, nbr_adj=cfg.nbr_adj,
+                 neighbour_t0=cfg.neighbour_t0, count_from_k0=cfg.count_from_k0,
+                 compress_schedule=cfg.compress_schedule, keeper=keeper)
     if res.kept:
         k = res.kept
         poses = pose_matrix(k["translation"], k["rotation"])
@@ -243,7 +215,6 @@ def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limit
     return PlanResult(poses=poses, q=q, posture=posture, energies=energies, terms=terms, steps=steps,
                       chains=chains, history=res.history_best, wall_time_s=time.perf_counter() - t_start,
                       n_evaluations=res.n_evaluations, n_iterations=res.n_iterations, n_chains=res.n_chains,
-                      acceptance_rate=res.acceptance_rate, energy=str(_get(cfg, "energy", "potential_quality")),
-                      search=str(_get(cfg, "search", "eigengrasp")),
+                      acceptance_rate=res.acceptance_rate, energy=cfg.energy, search=cfg.search,
                       info=dict(anneal_wall_time_s=res.wall_time_s, history_mean=res.history_mean,
                                 temperatures=res.temperatures))

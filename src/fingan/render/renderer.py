@@ -17,6 +17,7 @@ import math
 import os
 import tempfile
 import uuid
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -215,14 +216,13 @@ class Renderer:
 
     @classmethod
     def from_config(cls, cfg: Mapping) -> "Renderer":
-        """Build from the `render` config group (conf/render/default.yaml); a DictConfig or dict."""
-        from omegaconf import DictConfig, OmegaConf
+        """Build from the `render` config group (conf/render/default.yaml); a DictConfig or dict (keys it
+        lacks: the defaults of `fingan.schemas.RenderConfig`)."""
+        from ..schemas import RenderConfig, settings
 
-        c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-        return cls(width=c.get("width", 256), height=c.get("height", 256), fov_deg=c.get("fov_deg", 45.0),
-                   near=c.get("near", 0.01), far=c.get("far", 10.0), fill=c.get("fill", 0.85),
-                   distance=c.get("distance"), color=tuple(c.get("color", (0.75, 0.75, 0.75))),
-                   light=dict(c.get("light") or {}), n_views=c.get("n_views", 100))
+        c = settings(RenderConfig, cfg)
+        return cls(width=c.width, height=c.height, fov_deg=c.fov_deg, near=c.near, far=c.far, fill=c.fill,
+                   distance=c.distance, color=tuple(c.color), light=dataclasses.asdict(c.light), n_views=c.n_views)
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:

@@ -23,7 +23,7 @@ import trimesh
 
 from ..paths import cache_dir
 from ..runtime import atomic_path
-from ..runtime import to_plain as _plain
+from ..schemas import HandConfig, settings
 
 VHACD_VERSION = 1  # bump when the way decompositions are made changes (invalidates the cache)
 
@@ -63,16 +63,14 @@ class HandSpec:
             from ..hand.model import hand_config
 
             cfg_hand = hand_config(cfg_hand)
-        c = _plain(cfg_hand)
-        urdf = resolve_urdf(c.get("urdf"))
-        jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c["joint_map"])
-        fingers = tuple((int(f["proximal_q"]), int(f["distal_q"])) for f in c["fingers"])
-        a = np.asarray(c.get("approach") or [0.0, 0.0, 1.0], dtype=float)
-        return cls(urdf_path=str(urdf), joint_names=tuple(c["joint_names"]),
-                   joint_lower=tuple(float(x) for x in c["joint_lower"]),
-                   joint_upper=tuple(float(x) for x in c["joint_upper"]),
-                   joint_map=jm, fingers=fingers, approach=tuple((a / np.linalg.norm(a)).tolist()),
-                   base_link=str(c.get("base_link") or "bh_palm"))
+        c = settings(HandConfig, cfg_hand)
+        urdf = resolve_urdf(c.urdf)
+        jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c.joint_map)
+        fingers = tuple((f.proximal_q, f.distal_q) for f in c.fingers)
+        a = np.asarray(c.approach, dtype=float)
+        return cls(urdf_path=str(urdf), joint_names=tuple(c.joint_names), joint_lower=tuple(c.joint_lower),
+                   joint_upper=tuple(c.joint_upper), joint_map=jm, fingers=fingers,
+                   approach=tuple((a / np.linalg.norm(a)).tolist()), base_link=c.base_link)
 
     @classmethod
     def from_model(cls, hand: Any) -> "HandSpec":
