@@ -21,11 +21,14 @@ defaults:
   - method: multifingan
   - eval: default
   - tracking: mlflow
+  - /schema/refine_overrides@refine   # typed: the keys of conf/train.yaml's refine
   - _self_
   - profile: default
 
 seed: 0
 checkpoint: null     # method=multifingan: a training run folder or a .pt file (python -m fingan.train)
+refine: {}           # method=multifingan: overrides of the checkpoint's refinement settings (e.g. refine.steps=32;
+                     # null = the checkpoint's), the same key as in conf/train.yaml and conf/sample.yaml
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
 
 hydra:

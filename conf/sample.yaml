@@ -5,6 +5,7 @@
 # Writes grasps.parquet (docs/conventions.md columns, method=multifingan), best_grasps.png, run.json.
 defaults:
   - grasp: default
+  - /schema/refine_overrides@refine   # typed: the keys of conf/train.yaml's refine
   - _self_
   - profile: default
 
@@ -20,6 +21,6 @@ mesh: null           #     with the object's mesh file
 mesh_units: auto
 n: 110               # grasps per view (the paper: 110)
 class_choice: null   # null = the model's (random among valid classes) | random | most_likely
-refine: {}           # overrides of the checkpoint's refinement settings (e.g. refine.steps=32)
+refine: {}           # overrides of the checkpoint's refinement settings (e.g. refine.steps=32; null = the checkpoint's)
 picture_top_k: 4     # grasps drawn in best_grasps.png
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)

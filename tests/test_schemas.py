@@ -169,3 +169,28 @@ def test_settings_take_a_mapping_holding_config_nodes():
     assert d.cache is False and d.sdf == schemas.SDFSettings.from_cfg(cfg.sdf) and d.name == "random_urdfs"
     p = schemas.dataset_settings({"name": "primitives", "counts": {"box": 1}})   # loader defaults to the name
     assert (p.loader, p.counts, p.size_range) == ("primitives", {"box": 1}, [0.04, 0.12])
+
+
+def test_refinement_settings_have_one_name():
+    from fingan.model.refinement import with_overrides
+
+    assert compose("train", ["refine.steps=32"]).refine.steps == 32          # the settings
+    for name in ("evaluate", "sample"):                                     # overrides of the checkpoint's
+        assert compose(name, ["refine.steps=32"]).refine.steps == 32
+    with pytest.raises(ConfigCompositionException):
+        compose("evaluate", ["method.refine.steps=32"])                     # the old evaluate key
+    with pytest.raises(ConfigCompositionException):
+        compose("sample", ["refine.stepz=32"])
+    ckpt = {"offset": 0.005, "steps": 16, "bisect": 5}
+    assert with_overrides(ckpt, compose("evaluate", ["profile=default"]).refine) == ckpt   # nothing set: the checkpoint's
+    assert with_overrides(ckpt, compose("sample", ["refine.steps=32"]).refine) == {**ckpt, "steps": 32}
+
+
+def test_t0_fallback_is_the_train_default():
+    import inspect
+
+    from fingan.model.sampling import sample_core, sample_grasps
+
+    assert compose("train").train.t0 == schemas.TrainConfig.t0 == "approach"
+    for fn in (sample_core, sample_grasps):
+        assert inspect.signature(fn).parameters["t0_mode"].default == schemas.TrainConfig.t0

@@ -471,7 +471,6 @@ class ValConfig:
 class MultiFinGANMethodConfig:
     name: str = "multifingan"
     class_choice: Optional[str] = None
-    refine: Dict[str, Any] = field(default_factory=dict)
     render_from: str = "checkpoint"
     render: Dict[str, Any] = field(default_factory=dict)
 

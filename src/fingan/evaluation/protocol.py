@@ -131,6 +131,7 @@ class MultiFinGANMethod:
     name = "multifingan"
 
     def __init__(self, cfg: DictConfig):
+        from ..model.refinement import with_overrides
         from ..model.training import cached_hand, load_checkpoint
 
         if not cfg.get("checkpoint"):
@@ -141,8 +142,7 @@ class MultiFinGANMethod:
         tcfg = self.ck["config"]
         self.hand = cached_hand(tcfg["hand"])
         self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
-        extra = OmegaConf.to_container(cfg.method.refine, resolve=True) if cfg.method.get("refine") else {}
-        self.refine_cfg = {**(tcfg.get("refine") or {}), **extra}
+        self.refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))  # refine.*: as in sample
         self.t0_mode = (tcfg.get("train") or {}).get("t0", TrainConfig.t0)  # the default's one home
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)

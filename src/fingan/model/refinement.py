@@ -31,7 +31,7 @@ import torch
 from torch import Tensor
 
 from ..grasp import close_fingers
-from ..schemas import RefineConfig, settings
+from ..schemas import RefineConfig, RefineOverrides, settings
 
 
 
@@ -49,6 +49,13 @@ def refine_settings(cfg: Mapping | None) -> dict[str, Any]:
     if not 0 <= float(out["offset"]) < float(out["t_d"]):
         raise ValueError(f"refine: need 0 <= offset < t_d, got offset={out['offset']} t_d={out['t_d']}")
     return out
+
+
+def with_overrides(base: Mapping | None, overrides: Mapping | None) -> dict[str, Any]:
+    """A checkpoint's `refine` settings with the command's `refine.*` overrides (conf/sample.yaml,
+    conf/evaluate.yaml: `fingan.schemas.RefineOverrides`, null = the checkpoint's value) on top."""
+    over = settings(RefineOverrides, overrides)
+    return {**dict(base or {}), **{k: v for k, v in dataclasses.asdict(over).items() if v is not None}}
 
 
 def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None = None) -> Refined:

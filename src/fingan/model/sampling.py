@@ -24,7 +24,7 @@ from torch import Tensor
 from ..geometry import invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
 from ..grasp import GraspRecord, evaluate_grasps
 from ..schemas import TrainConfig
-from .refinement import refine_fingers
+from .refinement import refine_fingers, with_overrides
 
 
 def camera_from_object(T_world_camera: Tensor) -> Tensor:
@@ -273,7 +273,6 @@ def run_sample(cfg) -> dict[str, Any]:
     n grasps per view, refined, closed, scored and ranked by epsilon -> grasps.parquet, a PNG of the
     best grasps of the first view and run.json in the run folder. Returns a summary dict."""
     import pandas as pd
-    from omegaconf import OmegaConf
 
     from ..checks import check_config
     from ..runtime import output_dir, seed_everything, write_run_record
@@ -287,8 +286,7 @@ def run_sample(cfg) -> dict[str, Any]:
     model, ck = load_checkpoint(cfg.checkpoint)
     tcfg = ck["config"]
     hand = cached_hand(tcfg["hand"])
-    refine_cfg = {**tcfg.get("refine", {}), **(OmegaConf.to_container(cfg.refine, resolve=True) if cfg.get("refine")
-                                                 else {})}
+    refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))
     obj, views, view_ids, dataset = _load_views(cfg, ck)
     n = int(cfg.n)
     rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
