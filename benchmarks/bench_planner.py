@@ -21,7 +21,7 @@ import torch
 from fingan.hand import load_hand
 from fingan.paths import shared_dir
 from fingan.schemas import group_config
-from fingan.planner.planning import plan_grasps
+from fingan.baseline.planning import plan_grasps
 from fingan.runtime import atomic_write_text
 
 YCB = ("005_tomato_soup_can", "006_mustard_bottle")

@@ -57,7 +57,7 @@ def part_a(hand: HandSpec) -> list[dict]:
 def plan_top(objs, k: int, plan_steps: int) -> pd.DataFrame:
     from fingan.geometry import pose_to_translation_axis_angle
     from fingan.hand import load_hand
-    from fingan.planner.planning import plan_grasps
+    from fingan.baseline.planning import plan_grasps
 
     hand = load_hand("bh280")
     base = group_config("baseline", "annealing")

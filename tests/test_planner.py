@@ -13,11 +13,11 @@ from omegaconf import OmegaConf
 
 from fingan.geometry import axis_angle_to_matrix, pose_matrix, random_rotations, rotation_angle
 from fingan.schemas import group_config
-from fingan.planner import annealing as A
-from fingan.planner import energies as En
-from fingan.planner.eigengrasps import (DISTAL_RATIO, ORIGIN_DOF, EigengraspPosture, JointPosture,
+from fingan.baseline import annealing as A
+from fingan.baseline import energies as En
+from fingan.baseline.eigengrasps import (DISTAL_RATIO, ORIGIN_DOF, EigengraspPosture, JointPosture,
                                         make_posture)
-from fingan.planner.planning import initial_states, plan_grasps
+from fingan.baseline.planning import initial_states, plan_grasps
 
 
 

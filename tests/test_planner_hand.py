@@ -11,7 +11,7 @@ from fingan.hand import load_hand
 from fingan.objects import build_object
 from fingan.objects.sdf import SDFSettings
 from fingan.schemas import group_config
-from fingan.planner.planning import plan_grasps
+from fingan.baseline.planning import plan_grasps
 
 
 
@@ -43,7 +43,7 @@ def test_hand_contacts_with_real_hand_improves_and_stays_legal(hand, box):
     assert float(d.min()) >= -0.002 - 1e-4
     assert torch.all(res.q >= hand.joint_lower - 1e-6) and torch.all(res.q <= hand.joint_upper + 1e-6)
     # the eigengrasp coupling holds for every candidate: distal = ratio * proximal
-    from fingan.planner.eigengrasps import DISTAL_RATIO
+    from fingan.baseline.eigengrasps import DISTAL_RATIO
 
     assert torch.allclose(res.q[:, 4:], DISTAL_RATIO * res.q[:, 1:4], atol=1e-5)
 

@@ -1,4 +1,4 @@
-# GraspIt!-style simulated-annealing planner (src/fingan/planner/, `plan_grasps`).
+# GraspIt!-style simulated-annealing planner (src/fingan/baseline/, `plan_grasps`; the group and the package share the name).
 # GraspIt ANNEAL_DEFAULT: T(k) = t0 * exp(-c * k^(1/dim)), c = yc (neighbour) / hc (acceptance),
 # acceptance exp(err_adj * (E_old - E_new) / T), step y * max_jump with Ingber's y in [-1, 1].
 defaults:

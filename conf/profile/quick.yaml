@@ -2,7 +2,7 @@
 # Minutes on a laptop CPU: each command shrinks its own budgets here.
 profile_name: quick
 
-# --- planner / plan / generate (fingan.planner, fingan.plan, fingan.generate) -----------------
+# --- planner / plan / generate (fingan.baseline, fingan.plan, fingan.generate) -----------------
 baseline:
   steps: 30800          # k0 + 800 evaluations: 16 chains x 50 steps (paper: 75000 = 45000 evaluations)
   n_chains: 16

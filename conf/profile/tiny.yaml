@@ -2,7 +2,7 @@
 # Seconds: the in-process tests.
 profile_name: tiny
 
-# --- planner / plan / generate (fingan.planner, fingan.plan, fingan.generate) -----------------
+# --- planner / plan / generate (fingan.baseline, fingan.plan, fingan.generate) -----------------
 baseline:
   steps: 30032          # k0 + 32 evaluations: 8 chains x 4
   n_chains: 8

@@ -1,6 +1,6 @@
 """`python -m fingan.plan dataset=... object=<name>`: the annealing baseline on one object.
 
-Plans (`fingan.planner.plan_grasps`), closes and scores every candidate
+Plans (`fingan.baseline.plan_grasps`), closes and scores every candidate
 (`fingan.data.candidates.plan_and_score`), and writes to the run folder
 - ``candidates.parquet``: one row per candidate, ranked by epsilon after closing (0 = best):
   pose_t, pose_r (axis-angle), q (closed), q_open, epsilon, volume, legacy_epsilon,

@@ -1,6 +1,6 @@
 """Planner candidates, closed and scored: the step shared by `fingan.plan` and `fingan.generate`.
 
-`plan_and_score` runs the annealing planner (`fingan.planner.plan_grasps`, open-hand states),
+`plan_and_score` runs the annealing planner (`fingan.baseline.plan_grasps`, open-hand states),
 closes the hand on every candidate and scores it (`fingan.grasp.evaluate_grasps`), and ranks
 the candidates by Ferrari–Canny epsilon after closing (descending; ties, e.g. the many
 epsilon = 0 grasps, broken by the planner's energy, ascending).  `candidate_rows` turns the
@@ -94,7 +94,7 @@ def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: 
     (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  With no candidate (every state collided) the
     result is empty (K = 0).
     """
-    from ..planner import plan_grasps
+    from ..baseline import plan_grasps
 
     t0 = time.perf_counter()
     plan = plan_grasps(hand, obj, cfg_baseline, seed=int(seed), initial_q=initial_q, initial_pose=initial_pose,

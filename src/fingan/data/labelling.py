@@ -166,7 +166,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
 
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
     """
-    from ..planner import plan_grasps
+    from ..baseline import plan_grasps
     from .candidates import rank_by_epsilon, surface_facing_poses
 
     names = list(GRASP_CLASSES) if classes is None else [str(c) for c in classes]

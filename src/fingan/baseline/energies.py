@@ -290,7 +290,7 @@ ENERGIES = {"hand_contacts": hand_contacts_energy, "potential_quality": potentia
 
 def make_energy(name: str, hand, obj, **params) -> Callable[[Tensor, Tensor], dict]:
     """energy name ("hand_contacts" | "potential_quality") + keyword parameters ->
-    ``fn(pose (B,4,4), q (B,7)) -> dict`` for `fingan.planner.annealing.anneal`."""
+    ``fn(pose (B,4,4), q (B,7)) -> dict`` for `fingan.baseline.annealing.anneal`."""
     if name not in ENERGIES:
         raise ValueError(f"unknown annealing energy {name!r}: use one of {sorted(ENERGIES)} (baseline.energy)")
     fn = ENERGIES[name]
