@@ -12,7 +12,7 @@ import os
 import pandas as pd
 import pytest
 
-from fingan.pipeline import STAGE_FILE, forwarded
+from fingan.pipeline import STAGE_FILE, forwarded, stage_keys
 
 
 def test_overrides_go_to_the_stages_that_have_them():
@@ -24,6 +24,30 @@ def test_overrides_go_to_the_stages_that_have_them():
                                       "+grasp.extra=1", "tracking=none"]
     assert "loss=no_int" not in forwarded(ov, "evaluate") and "baseline.steps=40000" in forwarded(ov, "evaluate")
     assert forwarded(ov, "report") == ["seed=3"]
+
+
+def test_stage_keys_come_from_the_stage_configs():
+    # the table the pipeline used to spell out: built from conf/<stage>.yaml it is the same
+    assert stage_keys() == {
+        "generate": {"dataset", "hand", "grasp", "baseline", "labels", "render", "seed", "tracking"},
+        "train": {"dataset", "hand", "grasp", "loss", "model", "encoder", "seed", "tracking"},
+        "evaluate": {"dataset", "hand", "grasp", "baseline", "render", "seed", "tracking"},
+        "report": {"seed"},
+    }
+
+
+def test_a_group_added_to_a_stage_config_is_routed_there(monkeypatch):
+    import fingan.schemas
+
+    real = fingan.schemas.config_groups
+    monkeypatch.setattr(fingan.schemas, "config_groups",
+                        lambda name: real(name) + (["sim"] if name == "evaluate" else []))
+    stage_keys.cache_clear()
+    try:
+        assert forwarded(["sim=disturbance", "loss=no_int"], "evaluate") == ["sim=disturbance"]
+        assert forwarded(["sim=disturbance"], "train") == []
+    finally:
+        stage_keys.cache_clear()
 
 
 def test_pipeline_config_defaults_to_the_quick_profile():

@@ -1,9 +1,10 @@
 """`make run` == `python -m fingan.pipeline [overrides]`: generate, train, evaluate both methods, report.
 
 Each stage is a subprocess (`python -m fingan.<stage> ...`, its own Hydra run folder under
-`pipeline.out_dir`) with consistent overrides: the pipeline's own overrides of the shared groups
-(dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed, tracking) go to every
-stage whose config has that group, `profile=<profile_name>` to all, plus `pipeline.overrides.<stage>`.
+`pipeline.out_dir`) with consistent overrides: the pipeline's own overrides of a config group
+(dataset, hand, grasp, baseline, loss, model, encoder, render, labels, tracking) and of seed go to
+every stage whose composed config has that group (`stage_keys`), `profile=<profile_name>` to all,
+plus `pipeline.overrides.<stage>`.
 
 Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command)
 is skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
@@ -18,6 +19,7 @@ None = this Hydra job's).
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -34,13 +36,10 @@ from .paths import CONF_DIR
 
 log = logging.getLogger(__name__)
 
-# Which top-level keys (config groups) each stage's config has: an override goes where it applies.
-STAGE_KEYS: dict[str, set[str]] = {
-    "generate": {"dataset", "hand", "grasp", "baseline", "labels", "render", "seed", "tracking"},
-    "train": {"dataset", "hand", "grasp", "loss", "model", "encoder", "seed", "tracking"},
-    "evaluate": {"dataset", "hand", "grasp", "baseline", "render", "seed", "tracking"},
-    "report": {"seed"},
-}
+STAGES = ("generate", "train", "evaluate", "report")
+# Groups the pipeline sets itself instead of forwarding: profile= (to every stage), method= and
+# eval.split (per evaluation; other eval.* through pipeline.overrides.evaluate).
+PIPELINE_SET = frozenset({"profile", "method", "eval"})
 STAGE_FILE = "pipeline_stage.json"
 
 
@@ -50,9 +49,19 @@ def _key(override: str) -> str:
     return k.split("/", 1)[0].split(".", 1)[0]
 
 
+@functools.cache
+def stage_keys() -> dict[str, frozenset[str]]:
+    """Which top-level keys each stage takes from the pipeline's overrides: the config groups of its
+    composed config (`conf/<stage>.yaml`: dataset, hand, grasp, baseline, ...) but PIPELINE_SET, and
+    `seed`. An override goes to every stage whose config has that group."""
+    from .schemas import config_groups
+
+    return {stage: frozenset((set(config_groups(stage)) - PIPELINE_SET) | {"seed"}) for stage in STAGES}
+
+
 def forwarded(overrides: list[str], stage: str) -> list[str]:
-    """The pipeline overrides that apply to `stage` (see STAGE_KEYS), order kept."""
-    keys = STAGE_KEYS[stage]
+    """The pipeline overrides that apply to `stage` (see `stage_keys`), order kept."""
+    keys = stage_keys()[stage]
     return [o for o in overrides if _key(o) in keys]
 
 
@@ -147,12 +156,12 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     report_dir = Path(str(p.report_dir)).expanduser()
     report_dir = (report_dir if report_dir.is_absolute() else Path.cwd() / report_dir).resolve()
     stages = [str(s) for s in p.stages]
-    unknown = [s for s in stages if s not in STAGE_KEYS]
+    unknown = [s for s in stages if s not in STAGES]
     if unknown:
-        raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGE_KEYS)}")
+        raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGES)}")
     profile = [f"profile={cfg.profile_name}"]
     tracking = [f"tracking={cfg.tracking.backend}"] if not any(_key(o) == "tracking" for o in overrides) else []
-    extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGE_KEYS}
+    extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGES}
     runner = Stages(cfg, out)
     failed: list[str] = []
 

@@ -825,10 +825,10 @@ def default_value(cls: type, key: str) -> Any:
     return obj
 
 
-def group_config(group: str, option: str) -> DictConfig:
-    """The composed config of one group option, e.g. `group_config("hand", "bh280_reference")`: its
-    defaults list (schema, inherited options) applied, as `cfg.<group>` of a command would hold it.
-    Works inside and outside a running Hydra app (the global Hydra state is restored)."""
+def compose_config(config_name: str | None = None, overrides: list[str] | None = None, *,
+                   return_hydra_config: bool = False) -> DictConfig:
+    """Compose `conf/<config_name>.yaml` (None: an empty primary config) with `overrides`, inside or
+    outside a running Hydra app: the global Hydra state is restored afterwards."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.initialize import get_gh_backup, restore_gh_from_backup
@@ -839,7 +839,20 @@ def group_config(group: str, option: str) -> DictConfig:
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(overrides=[f"+{group}={option}"])
+            return compose(config_name=config_name, overrides=list(overrides or []),
+                           return_hydra_config=return_hydra_config)
     finally:
         restore_gh_from_backup(backup)
-    return cfg[group]
+
+
+def group_config(group: str, option: str) -> DictConfig:
+    """The composed config of one group option, e.g. `group_config("hand", "bh280_reference")`: its
+    defaults list (schema, inherited options) applied, as `cfg.<group>` of a command would hold it."""
+    return compose_config(overrides=[f"+{group}={option}"])[group]
+
+
+def config_groups(config_name: str) -> list[str]:
+    """The config groups a command's composed config selects (Hydra's `hydra.runtime.choices`, its own
+    `hydra/...` groups left out), e.g. config_groups("plan") -> [..., "dataset", "hand"]."""
+    cfg = compose_config(config_name, return_hydra_config=True)
+    return [g for g in cfg.hydra.runtime.choices if not str(g).startswith("hydra/")]
