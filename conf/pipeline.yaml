@@ -30,7 +30,7 @@ pipeline:
   methods: [multifingan, annealing]
   eval_split: all          # train | unseen | all
   extra_datasets: []       # conf/dataset/ names also evaluated with both methods (the trained model), e.g. [egad]
-  dataset_roots:           # their data folders (relative: the repository root); FINGAN_SHARED moves them all
+  dataset_roots:           # their data folders (fingan.paths.resolve); FINGAN_SHARED moves them all
     ycb: ${oc.env:FINGAN_SHARED,../shared}/datasets/ycb
     egad: ${oc.env:FINGAN_SHARED,../shared}/datasets/egad
   report_dir: reports      # relative to the working directory

@@ -12,7 +12,7 @@ defaults:
   - override method: annealing
   - _self_
 
-shared_root: ${oc.env:FINGAN_SHARED,../shared}   # relative paths are taken from the repository root
+shared_root: ${oc.env:FINGAN_SHARED,../shared}   # paths resolve by fingan.paths.resolve (docs/conventions.md)
 dataset_roots:
   ycb: ${shared_root}/datasets/ycb
   egad: ${shared_root}/datasets/egad

@@ -5,7 +5,7 @@ defaults:
 
 name: resnet50
 # Local torchvision-format state dict (e.g. resnet50-0676ba61.pth); null = random init.
-# Relative paths resolve against the working directory, then the repository root.
+# A path resolves by fingan.paths.resolve (working directory, repository, shared data folder).
 weights: null
 freeze: false            # true = trainable_layers 0 (feature extractor only)
 trainable_layers: 5      # trainable stages from the top: layer4, layer3, layer2, layer1, conv1

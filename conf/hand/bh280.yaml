@@ -5,8 +5,8 @@ defaults:
   - _self_
 
 name: bh280
-# URDF file: null = the project's generated BH8-280; a relative path is tried from the working
-# directory, then against fingan.paths.shared_dir() (FINGAN_SHARED, default ../shared).
+# URDF file: null = the project's generated BH8-280; a path resolves by fingan.paths.resolve (the
+# working directory, the repository, then the shared data folder: FINGAN_SHARED, default ../shared).
 urdf: null
 base_link: bh_palm            # the palm frame: +z palm normal, palm surface at z = 0.0795
 # The 7-DoF joint vector q (docs/conventions.md) and its limits.

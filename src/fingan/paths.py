@@ -27,6 +27,41 @@ def cache_dir() -> Path:
     return Path(env).expanduser().resolve() if env else REPO_ROOT / "data" / "cache"
 
 
+SHARED_PREFIX = "../shared/"
+
+
+def resolve(path: str | os.PathLike, *, must_exist: bool = True, what: str = "path") -> Path:
+    """The one rule for a path named in a config or on the command line (docs/conventions.md, "Paths"):
+
+    - `~` is expanded; an absolute path is taken as it is;
+    - `../shared/<rest>` is `<rest>` in the shared data folder (`shared_dir()`, so FINGAN_SHARED moves
+      it: the inverse of `display_path`), when that exists;
+    - a relative path is looked up in the working directory, then the repository root, then the shared
+      data folder; the first place where it exists wins;
+    - a path that exists in none of them raises FileNotFoundError naming every place tried
+      (`what` says what it is), or, with `must_exist=False` (a folder to be created, or an input whose
+      caller explains its absence), is taken relative to the repository root.
+
+    Returns an absolute, resolved Path. Outputs that are not looked up (Hydra's run folders,
+    `pipeline.out_dir`, `report.out_dir`) stay relative to the working directory.
+    """
+    p = Path(os.path.expanduser(str(path)))
+    if p.is_absolute():
+        if must_exist and not p.exists():
+            raise FileNotFoundError(f"{what} {path} does not exist")
+        return p.resolve()
+    candidates = [Path.cwd() / p, REPO_ROOT / p, shared_dir() / p]
+    posix = p.as_posix()
+    if posix.startswith(SHARED_PREFIX):
+        candidates.insert(0, shared_dir() / posix[len(SHARED_PREFIX):])
+    for c in candidates:
+        if c.exists():
+            return c.resolve()
+    if must_exist:
+        raise FileNotFoundError(f"{what} {path} not found (tried {', '.join(str(c) for c in candidates)})")
+    return (REPO_ROOT / p).resolve()
+
+
 def display_path(path: str | os.PathLike) -> str:
     """A path as a published report names it, so that another user can rerun it: relative to the
     repository root when it lies inside it, `../shared/...` under the shared data folder (its place

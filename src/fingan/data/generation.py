@@ -67,13 +67,12 @@ def generation_hash(cfg: DictConfig) -> str:
 
 
 def cache_root(cfg: DictConfig) -> Path:
-    from ..paths import REPO_ROOT, cache_dir
+    from ..paths import cache_dir, resolve
 
     d = cfg.generate.get("cache_dir", None)
     if d is None:
         return cache_dir() / "datasets"
-    p = Path(os.path.expanduser(str(d)))
-    return p if p.is_absolute() else REPO_ROOT / p
+    return resolve(d, must_exist=False)
 
 
 def dataset_folder(cfg: DictConfig) -> Path:

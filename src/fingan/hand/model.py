@@ -26,7 +26,7 @@ import trimesh
 from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
 from ..winding import inside_mesh
-from ..paths import shared_dir
+from ..paths import resolve
 from ..schemas import HandConfig, settings
 from .urdf import build_chain, link_geometry, union_meshes
 
@@ -60,23 +60,17 @@ class Finger:
 
 
 def resolve_urdf(urdf: str | None) -> Path:
-    """The URDF file a hand config names: None -> the project's BH8-280; relative paths are tried
-    as given (from the working directory) and then against `fingan.paths.shared_dir()`."""
+    """The URDF file a hand config names: None -> the project's BH8-280; a path by
+    `fingan.paths.resolve` (working dir, repository, shared data folder)."""
     if urdf is None:
         from .bh280 import bh280_urdf_path
 
         return bh280_urdf_path()
-    p = Path(str(urdf)).expanduser()
-    if p.is_absolute():
-        cands = [p]
-    else:
-        cands = [p, shared_dir() / p]
-    for c in cands:
-        if c.exists():
-            return c.resolve()
-    raise FileNotFoundError(
-        f"hand URDF {urdf!r} not found (tried {', '.join(map(str, cands))}); set hand.urdf to an existing "
-        "file, or FINGAN_SHARED to the shared data folder")
+    try:
+        return resolve(urdf, what="hand URDF")
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{exc}; set hand.urdf to an existing file, or FINGAN_SHARED to the shared "
+                                "data folder") from None
 
 
 def _farthest_point_subsample(pts: np.ndarray, k: int) -> np.ndarray:

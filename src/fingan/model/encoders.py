@@ -168,16 +168,16 @@ class ResNet50(nn.Module):
 
 
 def _resolve_weights_path(path: str | Path, config_key: str) -> Path:
-    from ..paths import REPO_ROOT
+    from ..paths import resolve
 
-    p = Path(str(path)).expanduser()
-    candidates = [p] if p.is_absolute() else [Path.cwd() / p, REPO_ROOT / p]
-    for c in candidates:
-        if c.is_file():
-            return c
-    tried = ", ".join(str(c) for c in candidates)
-    raise FileNotFoundError(f"{config_key}={path!s}: no such file (looked at {tried}). To fix: "
-                            f"{RESNET50_WEIGHTS_HINT}.")
+    try:
+        p = resolve(path, what=config_key)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{config_key}={path!s}: no such file ({exc}). To fix: {RESNET50_WEIGHTS_HINT}.") \
+            from None
+    if not p.is_file():
+        raise FileNotFoundError(f"{config_key}={path!s}: {p} is not a file. To fix: {RESNET50_WEIGHTS_HINT}.")
+    return p
 
 
 def load_resnet50_weights(model: ResNet50, path: str | Path, *, config_key: str = "encoder.weights") -> Path:

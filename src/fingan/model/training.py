@@ -47,7 +47,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..grasp import MultiObjectField
-from ..paths import REPO_ROOT, cache_dir
+from ..paths import cache_dir, resolve
 from ..runtime import atomic_torch_save, seed_everything, write_run_record
 from .classes import GRASP_CLASSES
 from .classifier import multilabel_metrics
@@ -67,10 +67,7 @@ CHECKPOINT_VERSION = 1
 # ----------------------------------------------------------------------------------------------
 
 def _resolve_path(p: str | Path) -> Path:
-    p = Path(str(p)).expanduser()
-    if p.is_absolute() or p.exists():
-        return p.resolve()
-    return (REPO_ROOT / p).resolve()
+    return resolve(p, must_exist=False)  # fingan.paths.resolve; a missing path is reported by the caller
 
 
 def resolve_dataset_root(cfg: DictConfig) -> Path:

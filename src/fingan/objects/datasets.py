@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import fnmatch
 import logging
-import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 
-from fingan.paths import REPO_ROOT
+from fingan.paths import resolve
 
 from .core import GraspObject, build_object, load_object
 from .mesh import DEFAULT_EXTENT_RANGE, ObjectLoadError
@@ -202,7 +201,7 @@ class ObjectSet:
 
 
 def resolve_root(cfg: Any, loader: str) -> Path:
-    """`dataset.root` as a Path (relative to the repository root, `~` expanded); clear errors."""
+    """`dataset.root` as a Path (`fingan.paths.resolve`: working dir, repository, shared data); clear errors."""
     root = dataset_settings(cfg).root
     if root is None or str(root) == "":
         if loader == "random_urdfs":
@@ -214,9 +213,7 @@ def resolve_root(cfg: Any, loader: str) -> Path:
                 "egad": "the folder holding egad_eval_set/*.obj, e.g. dataset.root=../shared/datasets/egad"}
         raise FileNotFoundError(f"dataset '{loader}' needs its data folder: set dataset.root=... "
                                 f"({hint.get(loader, 'the dataset folder')})")
-    path = Path(os.path.expanduser(str(root)))
-    if not path.is_absolute():
-        path = (REPO_ROOT / path).resolve()
+    path = resolve(root, must_exist=False)
     if not path.is_dir():
         raise FileNotFoundError(f"dataset.root={root} does not exist (resolved to {path}); "
                                 f"set dataset.root=... to the {loader} data folder")
@@ -289,10 +286,7 @@ def select_names(names: list[str], splits: Any, split: str | None) -> list[str]:
 
 def load_options(cfg: Any) -> LoadOptions:
     d = dataset_settings(cfg)
-    cache_dir = d.cache_dir
-    if cache_dir is not None:
-        p = Path(os.path.expanduser(str(cache_dir)))
-        cache_dir = str(p if p.is_absolute() else REPO_ROOT / p)
+    cache_dir = None if d.cache_dir is None else str(resolve(d.cache_dir, must_exist=False))
     return LoadOptions(sdf=d.sdf, surface_samples=d.surface_samples, sample_seed=d.sample_seed, cache=d.cache,
                        cache_dir=cache_dir, remesh_pitch=d.remesh_pitch, allow_remesh=d.allow_remesh,
                        extent_range=extent_range(d))

@@ -18,7 +18,7 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig
 
-from ..paths import display_path
+from ..paths import display_path, resolve
 from ..schemas import ReportOptions
 from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, seed_everything, write_run_record
 from . import figures, tables
@@ -184,7 +184,7 @@ def run_report(cfg: DictConfig) -> ReportResult:
     seed_everything(int(cfg.get("seed", 0)))
     opts = ReportOptions.from_cfg(cfg.report)
     files = find_grasp_files(opts.inputs, opts.sweep_dir)
-    root = Path(opts.sweep_dir).expanduser().resolve() if opts.sweep_dir and not opts.inputs else None
+    root = resolve(opts.sweep_dir, must_exist=False) if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)
     from .inputs import run_folders
 

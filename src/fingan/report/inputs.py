@@ -19,6 +19,8 @@ from typing import Iterable
 import numpy as np
 import pandas as pd
 
+from ..paths import resolve
+
 GRASPS_FILE = "grasps.parquet"
 SIM_FILE = "grasps_sim.parquet"  # written by `python -m fingan.simulate`
 
@@ -49,7 +51,7 @@ class RunInfo:
 def _files_named(item, filename: str, key: str, hint: str) -> list[Path]:
     """The `filename` files one input names (resolved): the file itself, the one directly in a
     run folder, or every one under a folder."""
-    path = Path(str(item)).expanduser()
+    path = resolve(item, must_exist=False)
     if path.is_file():
         return [path.resolve()]
     if (path / filename).is_file():
@@ -69,7 +71,7 @@ def find_grasp_files(inputs: Iterable[str | os.PathLike] = (), sweep_dir: str | 
     for item in inputs or ():
         found.update(_files_named(item, GRASPS_FILE, "report input", "pass evaluation run folders (report.inputs)"))
     if sweep_dir:
-        root = Path(str(sweep_dir)).expanduser()
+        root = resolve(sweep_dir, must_exist=False)
         if not root.is_dir():
             raise FileNotFoundError(f"report.sweep_dir {root} is not a folder")
         found.update(_files_named(root, GRASPS_FILE, "report.sweep_dir",

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import trimesh
 
-from ..paths import cache_dir
+from ..paths import cache_dir, resolve
 from ..runtime import atomic_path
 from ..schemas import HandConfig, settings
 
@@ -169,7 +169,7 @@ def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, 
     """The cached VHACD decomposition of `obj` (an OBJ with one convex part per `o` group), made with
     `pybullet.vhacd` on a miss. `p` is the pybullet module. The cache file appears atomically, so
     concurrent workers never read a half-written decomposition (at worst both compute it)."""
-    root = Path(cache) if cache else cache_dir() / "vhacd"
+    root = resolve(cache, must_exist=False) if cache else cache_dir() / "vhacd"
     out = root / f"{vhacd_key(obj, resolution, depth, concavity)}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out

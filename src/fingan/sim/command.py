@@ -15,13 +15,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig
 
+from ..paths import resolve
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
 from .batch import error_rows, require_columns, simulate_table, success_table
@@ -84,7 +84,7 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     seed_everything(int(cfg.seed))
     if not cfg.get("input"):
         raise ValueError("no input: pass input=path/to/grasps.parquet")
-    path = Path(str(cfg.input)).expanduser()
+    path = resolve(cfg.input, must_exist=False)
     if path.is_dir():
         path = path / "grasps.parquet"
     if not path.is_file():
