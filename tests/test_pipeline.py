@@ -50,6 +50,26 @@ def test_a_group_added_to_a_stage_config_is_routed_there(monkeypatch):
         stage_keys.cache_clear()
 
 
+def test_a_stage_is_skipped_by_the_jobs_record_of_its_arguments(tmp_path):
+    """The pipeline's stage record is a fingan.jobs record: done with the same arguments -> skipped,
+    other arguments -> run again (here /bin/false, so it fails and is recorded as failed)."""
+    from fingan.jobs import is_done, read_job, write_job
+    from fingan.pipeline import Stages
+    from fingan.runtime import compose
+
+    cfg = compose("pipeline", ["pipeline.python=/bin/false"])
+    runner = Stages(cfg, tmp_path)
+    run_dir = tmp_path / "report"
+    run_dir.mkdir()
+    write_job(run_dir, {"stage": "report", "status": "done", "args": ["seed=1"], "seconds": 1.0}, STAGE_FILE)
+    rec = runner.run("report", "report", ["seed=1"], run_dir)
+    assert rec["skipped"] and rec["status"] == "done"
+    rec = runner.run("report", "report", ["seed=2"], run_dir)
+    assert not rec["skipped"] and rec["status"] == "failed"
+    assert read_job(run_dir, STAGE_FILE)["args"] == ["seed=2"]
+    assert not is_done(read_job(run_dir, STAGE_FILE), "args", ["seed=2"])
+
+
 def test_pipeline_config_defaults_to_the_quick_profile():
     from fingan.runtime import compose
 

@@ -6,6 +6,9 @@ Every entry point runs its work through `run_job`. It
   with a fixed `hydra.sweep.dir` only runs what is missing or changed);
 - in a multirun, records a failing job's traceback in `job.json` (status "failed") and returns
   instead of raising, so one bad job never sinks the others; in a single run it re-raises.
+
+`read_job` / `write_job` / `is_done` are the one skip-if-done mechanism: `fingan.pipeline` keeps its
+record of each stage (`pipeline_stage.json`, keyed by the stage's arguments) with them too.
 """
 
 from __future__ import annotations
@@ -43,8 +46,12 @@ def _is_multirun() -> bool:
         return False
 
 
-def read_job(out_dir: Path) -> dict[str, Any] | None:
-    path = Path(out_dir) / "job.json"
+JOB_FILE = "job.json"
+
+
+def read_job(out_dir: Path, filename: str = JOB_FILE) -> dict[str, Any] | None:
+    """The job record in `out_dir` (None when absent or unreadable)."""
+    path = Path(out_dir) / filename
     if not path.exists():
         return None
     try:
@@ -53,13 +60,23 @@ def read_job(out_dir: Path) -> dict[str, Any] | None:
         return None
 
 
+def write_job(out_dir: Path, record: dict[str, Any], filename: str = JOB_FILE) -> None:
+    """Write a job record atomically."""
+    atomic_write_text(Path(out_dir) / filename, json.dumps(record, indent=2, default=str))
+
+
+def is_done(record: dict[str, Any] | None, key: str, value: Any) -> bool:
+    """Whether `record` says its job finished with `record[key] == value` (the same config / arguments)."""
+    return bool(record) and record.get("status") == "done" and record.get(key) == value
+
+
 def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str) -> Any:
     """Run `fn()` as the job `name` writing to `out_dir`, with skip-if-done and failure isolation."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     h = config_hash(cfg)
     prev = read_job(out_dir)
-    if prev and prev.get("status") == "done" and prev.get("config_hash") == h and cfg.get("skip_done", True):
+    if is_done(prev, "config_hash", h) and cfg.get("skip_done", True):
         log.info("%s: already done with the same config in %s, skipping", name, out_dir)
         return prev.get("result")
     start = time.time()
@@ -69,13 +86,13 @@ def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str)
     except Exception as exc:  # noqa: BLE001 - the point is to record any failure
         record.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(),
                       seconds=time.time() - start)
-        atomic_write_text(out_dir / "job.json", json.dumps(record, indent=2, default=str))
+        write_job(out_dir, record)
         if _is_multirun():
             log.error("%s failed (recorded in %s/job.json): %s", name, out_dir, exc)
             return None
         raise
     record.update(status="done", seconds=time.time() - start, result=_jsonable(result))
-    atomic_write_text(out_dir / "job.json", json.dumps(record, indent=2, default=str))
+    write_job(out_dir, record)
     return result
 
 

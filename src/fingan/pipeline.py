@@ -6,8 +6,8 @@ Each stage is a subprocess (`python -m fingan.<stage> ...`, its own Hydra run fo
 every stage whose composed config has that group (`stage_keys`), `profile=<profile_name>` to all,
 plus `pipeline.overrides.<stage>`.
 
-Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command)
-is skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
+Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command,
+kept with `fingan.jobs`' record functions, the skip-if-done of every job) is skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
 ``train/checkpoints/last.pt`` and evaluation reuses its finished objects. The report always runs
 (cheap, deterministic). With `pipeline.keep_going` a failed stage is recorded and the stages that do
 not depend on it still run (the annealing evaluations do not need training); the command exits
@@ -32,6 +32,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
+from .jobs import is_done, read_job, write_job
 from .paths import CONF_DIR
 
 log = logging.getLogger(__name__)
@@ -88,15 +89,8 @@ class Stages:
         """Run `python -m fingan.<stage> args hydra.run.dir=run_dir` unless done with the same args."""
         run_dir.mkdir(parents=True, exist_ok=True)
         cmd = [self.python, "-m", f"fingan.{stage}", *args, f"hydra.run.dir={_quote(run_dir)}"]
-        rec_path = run_dir / STAGE_FILE
-        prev = None
-        if rec_path.is_file():
-            try:
-                prev = json.loads(rec_path.read_text())
-            except json.JSONDecodeError:
-                prev = None
-        if (not always and stage not in self.force and prev and prev.get("status") == "done"
-                and prev.get("args") == args):
+        prev = read_job(run_dir, STAGE_FILE)
+        if not always and stage not in self.force and is_done(prev, "args", args):
             log.info("stage %s: finished before with the same arguments, skipping (%s)", name, run_dir)
             rec = {**prev, "skipped": True}
             self.records.append(rec)
@@ -118,9 +112,7 @@ class Stages:
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
         rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
                "command": " ".join(cmd), "run_dir": str(run_dir), "log": str(log_path), "skipped": False}
-        from .runtime import atomic_write_text
-
-        atomic_write_text(rec_path, json.dumps(rec, indent=2))
+        write_job(run_dir, rec, STAGE_FILE)
         self.records.append(rec)
         print(f"=== stage {name}: {status} in {seconds:.0f} s", flush=True)
         if rc != 0 and not self.cfg.pipeline.get("keep_going", True):
@@ -189,18 +181,15 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
         else:
             args = [*extra["train"], *forwarded(overrides, "train"), *profile, *tracking, "progress=false",
                     *([f"data.root={_quote(data_root)}"] if data_root else [])]
-            from .jobs import read_job
-
             job = read_job(checkpoint) or {}
             if (checkpoint / "checkpoints" / "last.pt").is_file() and job.get("status") != "done":
-                prev = checkpoint / STAGE_FILE
-                if prev.is_file() and json.loads(prev.read_text()).get("args") == args:
+                if (read_job(checkpoint, STAGE_FILE) or {}).get("args") == args:
                     args = [*args, "resume=true"]  # an interrupted training of the same run goes on
             trained = ok(runner.run("train", "train", args, checkpoint))
             if trained and "resume=true" in args:  # record the plain arguments, so the next run skips
-                rec = json.loads((checkpoint / STAGE_FILE).read_text())
+                rec = read_job(checkpoint, STAGE_FILE)
                 rec["args"] = [a for a in args if a != "resume=true"]
-                (checkpoint / STAGE_FILE).write_text(json.dumps(rec, indent=2))
+                write_job(checkpoint, rec, STAGE_FILE)
     # 3. evaluate ------------------------------------------------------------------------------
     eval_dirs: list[Path] = []
     if "evaluate" in stages:
