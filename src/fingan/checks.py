@@ -5,8 +5,8 @@ naming the key, its value and the allowed range.
 `RULES` holds one rule per key, grouped by what reads the keys ("train", "baseline", "sample");
 each command's run function calls `check_config(cfg, group, ...)` before doing any work. The
 entry modules turn a `ConfigValueError` into that sentence on stderr and exit status 2
-(`exit_on_config_error`) instead of a traceback. When the configs become typed schemas, these
-rules become their field validators.
+(`exit_on_config_error`) instead of a traceback. Keys and types are the schemas' business
+(`fingan.schemas`, checked at composition); these rules check the ranges.
 """
 
 from __future__ import annotations
