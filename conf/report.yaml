@@ -4,6 +4,7 @@
 # committed reports/ is only written when named: report.out_dir=reports (make run's pipeline does).
 defaults:
   - profile: default
+  - /schema/report@report   # typed: fingan.schemas.ReportOptions
   - _self_
 
 seed: 0

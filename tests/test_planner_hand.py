@@ -10,8 +10,8 @@ from omegaconf import OmegaConf
 from fingan.hand import load_hand
 from fingan.objects import build_object
 from fingan.objects.sdf import SDFSettings
-from fingan.paths import CONF_DIR
-from fingan.planner.planning import plan_grasps
+from fingan.schemas import group_config
+from fingan.baseline.planning import plan_grasps
 
 
 
@@ -28,7 +28,7 @@ def box():
 
 
 def _cfg(**over):
-    cfg = OmegaConf.load(CONF_DIR / "baseline" / "annealing.yaml")
+    cfg = group_config("baseline", "annealing")
     for k, v in {"steps": 30000 + 32 * 41, "n_chains": 32, "keep_best": 50, **over}.items():
         OmegaConf.update(cfg, k, v)
     return cfg
@@ -43,7 +43,7 @@ def test_hand_contacts_with_real_hand_improves_and_stays_legal(hand, box):
     assert float(d.min()) >= -0.002 - 1e-4
     assert torch.all(res.q >= hand.joint_lower - 1e-6) and torch.all(res.q <= hand.joint_upper + 1e-6)
     # the eigengrasp coupling holds for every candidate: distal = ratio * proximal
-    from fingan.planner.eigengrasps import DISTAL_RATIO
+    from fingan.baseline.eigengrasps import DISTAL_RATIO
 
     assert torch.allclose(res.q[:, 4:], DISTAL_RATIO * res.q[:, 1:4], atol=1e-5)
 

@@ -1,13 +1,15 @@
 """`make run` == `python -m fingan.pipeline [overrides]`: generate, train, evaluate both methods, report.
 
 Each stage is a subprocess (`python -m fingan.<stage> ...`, its own Hydra run folder under
-`pipeline.out_dir`) with consistent overrides: the pipeline's own overrides of the shared groups
-(dataset, hand, grasp, baseline, loss, model, encoder, render, labels, seed, tracking) go to every
-stage whose config has that group, `profile=<profile_name>` to all, plus `pipeline.overrides.<stage>`.
+`pipeline.out_dir`) with consistent overrides: the pipeline's own overrides of a config group
+(dataset, hand, grasp, baseline, loss, model, encoder, render, labels, tracking) and of seed go to
+every stage whose composed config has that group (`stage_keys`), `profile=<profile_name>` to all,
+plus `pipeline.overrides.<stage>`.
 
 Resumable: a finished stage (``<stage dir>/pipeline_stage.json`` status done with the same command,
-and, where the stage is a `fingan.jobs` job, its ``job.json`` outputs and inputs still intact) is
-skipped on a re-run; inside a stage, generation reuses its cached objects, training resumes from
+kept with `fingan.jobs`' record functions, and, where the stage is a `fingan.jobs` job, its
+``job.json`` outputs and inputs still intact) is skipped on a re-run; inside a stage, generation
+reuses its cached objects, training resumes from
 ``train/checkpoints/last.pt`` and evaluation reuses its finished objects. The report always runs
 (cheap, deterministic). With `pipeline.keep_going` a failed stage is recorded and the stages that do
 not depend on it still run (the annealing evaluations do not need training); the command exits
@@ -19,6 +21,7 @@ None = this Hydra job's).
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -31,17 +34,15 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
+from .jobs import is_done, read_job, write_job
 from .paths import CONF_DIR
 
 log = logging.getLogger(__name__)
 
-# Which top-level keys (config groups) each stage's config has: an override goes where it applies.
-STAGE_KEYS: dict[str, set[str]] = {
-    "generate": {"dataset", "hand", "grasp", "baseline", "labels", "render", "seed", "tracking"},
-    "train": {"dataset", "hand", "grasp", "loss", "model", "encoder", "seed", "tracking"},
-    "evaluate": {"dataset", "hand", "grasp", "baseline", "render", "seed", "tracking"},
-    "report": {"seed"},
-}
+STAGES = ("generate", "train", "evaluate", "report")
+# Groups the pipeline sets itself instead of forwarding: profile= (to every stage), method= and
+# eval.split (per evaluation; other eval.* through pipeline.overrides.evaluate).
+PIPELINE_SET = frozenset({"profile", "method", "eval"})
 STAGE_FILE = "pipeline_stage.json"
 
 
@@ -51,9 +52,19 @@ def _key(override: str) -> str:
     return k.split("/", 1)[0].split(".", 1)[0]
 
 
+@functools.cache
+def stage_keys() -> dict[str, frozenset[str]]:
+    """Which top-level keys each stage takes from the pipeline's overrides: the config groups of its
+    composed config (`conf/<stage>.yaml`: dataset, hand, grasp, baseline, ...) but PIPELINE_SET, and
+    `seed`. An override goes to every stage whose config has that group."""
+    from .schemas import config_groups
+
+    return {stage: frozenset((set(config_groups(stage)) - PIPELINE_SET) | {"seed"}) for stage in STAGES}
+
+
 def forwarded(overrides: list[str], stage: str) -> list[str]:
-    """The pipeline overrides that apply to `stage` (see STAGE_KEYS), order kept."""
-    keys = STAGE_KEYS[stage]
+    """The pipeline overrides that apply to `stage` (see `stage_keys`), order kept."""
+    keys = stage_keys()[stage]
     return [o for o in overrides if _key(o) in keys]
 
 
@@ -80,15 +91,8 @@ class Stages:
         """Run `python -m fingan.<stage> args hydra.run.dir=run_dir` unless done with the same args."""
         run_dir.mkdir(parents=True, exist_ok=True)
         cmd = [self.python, "-m", f"fingan.{stage}", *args, f"hydra.run.dir={_quote(run_dir)}"]
-        rec_path = run_dir / STAGE_FILE
-        prev = None
-        if rec_path.is_file():
-            try:
-                prev = json.loads(rec_path.read_text())
-            except json.JSONDecodeError:
-                prev = None
-        if (not always and stage not in self.force and prev and prev.get("status") == "done"
-                and prev.get("args") == args):
+        prev = read_job(run_dir, STAGE_FILE)
+        if not always and stage not in self.force and is_done(prev, "args", args):
             why = _broken_job(run_dir)
             if why is None:
                 log.info("stage %s: finished before with the same arguments, skipping (%s)", name, run_dir)
@@ -113,9 +117,7 @@ class Stages:
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
         rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
                "command": " ".join(cmd), "run_dir": str(run_dir), "log": str(log_path), "skipped": False}
-        from .runtime import atomic_write_text
-
-        atomic_write_text(rec_path, json.dumps(rec, indent=2))
+        write_job(run_dir, rec, STAGE_FILE)
         self.records.append(rec)
         print(f"=== stage {name}: {status} in {seconds:.0f} s", flush=True)
         if rc != 0 and not self.cfg.pipeline.get("keep_going", True):
@@ -162,12 +164,12 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     report_dir = Path(str(p.report_dir)).expanduser()
     report_dir = (report_dir if report_dir.is_absolute() else Path.cwd() / report_dir).resolve()
     stages = [str(s) for s in p.stages]
-    unknown = [s for s in stages if s not in STAGE_KEYS]
+    unknown = [s for s in stages if s not in STAGES]
     if unknown:
-        raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGE_KEYS)}")
+        raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGES)}")
     profile = [f"profile={cfg.profile_name}"]
     tracking = [f"tracking={cfg.tracking.backend}"] if not any(_key(o) == "tracking" for o in overrides) else []
-    extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGE_KEYS}
+    extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGES}
     runner = Stages(cfg, out)
     failed: list[str] = []
 
@@ -195,18 +197,15 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
         else:
             args = [*extra["train"], *forwarded(overrides, "train"), *profile, *tracking, "progress=false",
                     *([f"data.root={_quote(data_root)}"] if data_root else [])]
-            from .jobs import read_job
-
             job = read_job(checkpoint) or {}
             if (checkpoint / "checkpoints" / "last.pt").is_file() and job.get("status") != "done":
-                prev = checkpoint / STAGE_FILE
-                if prev.is_file() and json.loads(prev.read_text()).get("args") == args:
+                if (read_job(checkpoint, STAGE_FILE) or {}).get("args") == args:
                     args = [*args, "resume=true"]  # an interrupted training of the same run goes on
             trained = ok(runner.run("train", "train", args, checkpoint))
             if trained and "resume=true" in args:  # record the plain arguments, so the next run skips
-                rec = json.loads((checkpoint / STAGE_FILE).read_text())
+                rec = read_job(checkpoint, STAGE_FILE)
                 rec["args"] = [a for a in args if a != "resume=true"]
-                (checkpoint / STAGE_FILE).write_text(json.dumps(rec, indent=2))
+                write_job(checkpoint, rec, STAGE_FILE)
     # 3. evaluate ------------------------------------------------------------------------------
     eval_dirs: list[Path] = []
     if "evaluate" in stages:

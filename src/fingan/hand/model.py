@@ -13,10 +13,11 @@ level-by-level matmuls); this class adds the joint map, the hand pose and the ge
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -25,7 +26,8 @@ import trimesh
 from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
 from ..winding import inside_mesh
-from ..paths import shared_dir
+from ..paths import resolve
+from ..schemas import HandConfig, settings
 from .urdf import build_chain, link_geometry, union_meshes
 
 Tensor = torch.Tensor
@@ -57,29 +59,18 @@ class Finger:
     contact_mask: Tensor
 
 
-def _cfg_get(cfg: Mapping, key: str, default: Any = None) -> Any:
-    v = cfg.get(key, default) if hasattr(cfg, "get") else getattr(cfg, key, default)
-    return default if v is None else v
-
-
 def resolve_urdf(urdf: str | None) -> Path:
-    """The URDF file a hand config names: None -> the project's BH8-280; relative paths are tried
-    as given (from the working directory) and then against `fingan.paths.shared_dir()`."""
+    """The URDF file a hand config names: None -> the project's BH8-280; a path by
+    `fingan.paths.resolve` (working dir, repository, shared data folder)."""
     if urdf is None:
         from .bh280 import bh280_urdf_path
 
         return bh280_urdf_path()
-    p = Path(str(urdf)).expanduser()
-    if p.is_absolute():
-        cands = [p]
-    else:
-        cands = [p, shared_dir() / p]
-    for c in cands:
-        if c.exists():
-            return c.resolve()
-    raise FileNotFoundError(
-        f"hand URDF {urdf!r} not found (tried {', '.join(map(str, cands))}); set hand.urdf to an existing "
-        "file, or FINGAN_SHARED to the shared data folder")
+    try:
+        return resolve(urdf, what="hand URDF")
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{exc}; set hand.urdf to an existing file, or FINGAN_SHARED to the shared "
+                                "data folder") from None
 
 
 def _farthest_point_subsample(pts: np.ndarray, k: int) -> np.ndarray:
@@ -187,27 +178,27 @@ class HandModel:
     """A hand with batched FK and per-link geometry samples (see module docstring for shapes)."""
 
     def __init__(self, cfg: Mapping, device=None, dtype=torch.float32):
-        cfg = _to_plain(cfg)
-        self.cfg = cfg
-        self.name = str(_cfg_get(cfg, "name", "hand"))
+        self.cfg = cfg = _to_plain(cfg)
+        s = settings(HandConfig, cfg)
+        self.name = s.name
         self.dtype = dtype
         self.device = torch.device(device or "cpu")
-        self.urdf_path = resolve_urdf(_cfg_get(cfg, "urdf"))
+        self.urdf_path = resolve_urdf(s.urdf)
         self.chain = build_chain(self.urdf_path, dtype=dtype, device=self.device)
-        self.base_link = str(_cfg_get(cfg, "base_link", "bh_palm"))
+        self.base_link = s.base_link
 
         # ---- joints ------------------------------------------------------------------------
-        self.joint_names = list(_cfg_get(cfg, "joint_names"))
+        self.joint_names = list(s.joint_names)
         self.dof = len(self.joint_names)
         kw = dict(dtype=dtype, device=self.device)
-        self.joint_lower = torch.tensor(_cfg_get(cfg, "joint_lower"), **kw)
-        self.joint_upper = torch.tensor(_cfg_get(cfg, "joint_upper"), **kw)
+        self.joint_lower = torch.tensor(s.joint_lower, **kw)
+        self.joint_upper = torch.tensor(s.joint_upper, **kw)
         if self.joint_lower.shape != (self.dof,) or self.joint_upper.shape != (self.dof,):
             raise ValueError(f"hand.joint_lower/joint_upper must have {self.dof} entries (one per joint_names)")
         urdf_joints = self.chain.get_joint_parameter_names()
         A = torch.zeros(len(urdf_joints), self.dof, dtype=torch.float64)
         off = torch.zeros(len(urdf_joints), dtype=torch.float64)
-        for entry in _cfg_get(cfg, "joint_map"):
+        for entry in s.joint_map:
             jname, qi, mult = entry[0], int(entry[1]), float(entry[2])
             if jname not in urdf_joints:
                 raise ValueError(f"hand.joint_map names {jname!r}, which is not a movable joint of "
@@ -221,13 +212,10 @@ class HandModel:
         self.joint_map_offset = off.to(**kw)    # (J,)
 
         # ---- geometry ----------------------------------------------------------------------
-        links_cfg = _cfg_get(cfg, "links")
-        solid_source = str(_cfg_get(cfg, "solid_source", "collision"))
-        surface_source = str(_cfg_get(cfg, "surface_source", solid_source))
-        chunk = int(_cfg_get(cfg, "surface_chunk", 16))
-        geo = _geometry(str(self.urdf_path), tuple(links_cfg) if links_cfg else None, solid_source, surface_source,
-                        int(_cfg_get(cfg, "n_surface_points", 2048)), int(_cfg_get(cfg, "n_interior_points", 3000)),
-                        chunk, int(_cfg_get(cfg, "seed", 0)))
+        solid_source = s.solid_source
+        surface_source = s.surface_source or solid_source
+        geo = _geometry(str(self.urdf_path), tuple(s.links) if s.links else None, solid_source, surface_source,
+                        s.n_surface_points, s.n_interior_points, s.surface_chunk, s.seed)
         names, solids, surf_meshes, sp, sn, sa, sl, ip, iv, il = geo
         self.link_names = list(names)
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: solids[n] for n in names}
@@ -250,16 +238,17 @@ class HandModel:
         self._surf_slices = self._slices(sl)
         self._int_slices = self._slices(il)
 
-        self.palm_center_local = t(_cfg_get(cfg, "palm_center", [0.0, 0.0, 0.0795]))
-        a = t(_cfg_get(cfg, "approach", [0.0, 0.0, 1.0]))
+        self.palm_center_local = t(s.palm_center)
+        a = t(s.approach)
         self.approach_local = a / a.norm()
 
         # ---- fingers, fingertips, virtual contacts ----------------------------------------------
-        self._build_virtual_contacts(_cfg_get(cfg, "virtual_contacts", {}))
+        self._fingers_cfg = [dataclasses.asdict(f) for f in s.fingers]
+        self._build_virtual_contacts(s.virtual_contacts)
         self.fingers: list[Finger] = []
         tips = []
-        tip_cfg = _cfg_get(cfg, "fingertip")
-        for f in _cfg_get(cfg, "fingers"):
+        tip_cfg = s.fingertip
+        for f in self._fingers_cfg:
             f = dict(f)
             kn = f.get("knuckle")
             links = tuple(x for x in (kn, f["proximal"], f["distal"]) if x)
@@ -310,7 +299,7 @@ class HandModel:
         `spec` maps a link name, or a role `palm` / `proximal` / `distal` (applied to every finger's
         link of that role), to its rows."""
         spec = _to_plain(spec) or {}
-        fingers = [dict(f) for f in _cfg_get(self.cfg, "fingers")]
+        fingers = [dict(f) for f in self._fingers_cfg]
         targets: list[tuple[str, list]] = []
         for key, rows in spec.items():
             if key == "palm":
@@ -436,18 +425,21 @@ class HandModel:
                 f"contacts={len(self.virtual_contact_link)}, dtype={self.dtype})")
 
 
+def hand_config(name: str):
+    """The composed `conf/hand/<name>.yaml` (its defaults list applied: bh280_reference inherits bh280)."""
+    from ..paths import CONF_DIR
+    from ..schemas import group_config
+
+    if not (CONF_DIR / "hand" / f"{name}.yaml").exists():
+        raise FileNotFoundError(f"no hand config {CONF_DIR / 'hand' / f'{name}.yaml'}; available: "
+                                f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
+    return group_config("hand", name)
+
+
 def load_hand(cfg_hand: Mapping | str, device=None, dtype=torch.float32) -> HandModel:
     """Build the HandModel of a hand config (`cfg.hand`), or of `conf/hand/<name>.yaml` when given a name."""
     if isinstance(cfg_hand, str):
-        from omegaconf import OmegaConf
-
-        from ..paths import CONF_DIR
-
-        path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
-        if not path.exists():
-            raise FileNotFoundError(f"no hand config {path}; available: "
-                                    f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
-        cfg_hand = OmegaConf.load(path)
+        cfg_hand = hand_config(cfg_hand)
     return HandModel(cfg_hand, device=device, dtype=dtype)
 
 

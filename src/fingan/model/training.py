@@ -53,7 +53,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..grasp import MultiObjectField
-from ..paths import REPO_ROOT, cache_dir
+from ..paths import REPO_ROOT, cache_dir, resolve
 from ..runtime import (atomic_torch_save, file_sha256, read_sha256_sidecar, remove_stale_temporaries, seed_everything,
                        sha256_sidecar, write_run_record, write_sha256_sidecar)
 from .classes import GRASP_CLASSES
@@ -84,10 +84,7 @@ class CheckpointError(ValueError):
 # ----------------------------------------------------------------------------------------------
 
 def _resolve_path(p: str | Path) -> Path:
-    p = Path(str(p)).expanduser()
-    if p.is_absolute() or p.exists():
-        return p.resolve()
-    return (REPO_ROOT / p).resolve()
+    return resolve(p, must_exist=False)  # fingan.paths.resolve; a missing path is reported by the caller
 
 
 def resolve_dataset_root(cfg: DictConfig) -> Path:

@@ -21,9 +21,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import trimesh
 
-from ..paths import cache_dir
+from ..paths import cache_dir, resolve
 from ..runtime import atomic_path
-from ..runtime import to_plain as _plain
+from ..schemas import HandConfig, settings
 
 VHACD_VERSION = 1  # bump when the way decompositions are made changes (invalidates the cache)
 
@@ -60,24 +60,17 @@ class HandSpec:
         from ..hand import resolve_urdf
 
         if isinstance(cfg_hand, str):
-            from omegaconf import OmegaConf
+            from ..hand.model import hand_config
 
-            from ..paths import CONF_DIR
-
-            path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
-            if not path.exists():
-                raise FileNotFoundError(f"no hand config {path}")
-            cfg_hand = OmegaConf.load(path)
-        c = _plain(cfg_hand)
-        urdf = resolve_urdf(c.get("urdf"))
-        jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c["joint_map"])
-        fingers = tuple((int(f["proximal_q"]), int(f["distal_q"])) for f in c["fingers"])
-        a = np.asarray(c.get("approach") or [0.0, 0.0, 1.0], dtype=float)
-        return cls(urdf_path=str(urdf), joint_names=tuple(c["joint_names"]),
-                   joint_lower=tuple(float(x) for x in c["joint_lower"]),
-                   joint_upper=tuple(float(x) for x in c["joint_upper"]),
-                   joint_map=jm, fingers=fingers, approach=tuple((a / np.linalg.norm(a)).tolist()),
-                   base_link=str(c.get("base_link") or "bh_palm"))
+            cfg_hand = hand_config(cfg_hand)
+        c = settings(HandConfig, cfg_hand)
+        urdf = resolve_urdf(c.urdf)
+        jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c.joint_map)
+        fingers = tuple((f.proximal_q, f.distal_q) for f in c.fingers)
+        a = np.asarray(c.approach, dtype=float)
+        return cls(urdf_path=str(urdf), joint_names=tuple(c.joint_names), joint_lower=tuple(c.joint_lower),
+                   joint_upper=tuple(c.joint_upper), joint_map=jm, fingers=fingers,
+                   approach=tuple((a / np.linalg.norm(a)).tolist()), base_link=c.base_link)
 
     @classmethod
     def from_model(cls, hand: Any) -> "HandSpec":
@@ -176,7 +169,7 @@ def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, 
     """The cached VHACD decomposition of `obj` (an OBJ with one convex part per `o` group), made with
     `pybullet.vhacd` on a miss. `p` is the pybullet module. The cache file appears atomically, so
     concurrent workers never read a half-written decomposition (at worst both compute it)."""
-    root = Path(cache) if cache else cache_dir() / "vhacd"
+    root = resolve(cache, must_exist=False) if cache else cache_dir() / "vhacd"
     out = root / f"{vhacd_key(obj, resolution, depth, concavity)}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out
