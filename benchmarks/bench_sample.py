@@ -32,7 +32,7 @@ TARGET_S = 0.5
 def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint: str | None = None) -> dict:
     from fingan.model import build_model
     from fingan.model.sampling import sample_grasps
-    from fingan.model.training import cached_hand
+    from fingan.hand import cached_hand
     from fingan.objects import PrimitiveSpec, build_object, primitive_mesh
     from fingan.render import Renderer
     from fingan.runtime import atomic_write_text, compose
@@ -48,7 +48,7 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
     views = {"rgb": rs.rgb[0], "depth": rs.depth[0], "mask": rs.mask[0], "T_world_camera": rs.T_world_camera[0]}
     torch.manual_seed(0)
     if checkpoint:  # a trained model places the hand outside the object: cheaper close and overlap
-        from fingan.model.training import load_checkpoint
+        from fingan.model.checkpoint import load_checkpoint
 
         model, ck = load_checkpoint(checkpoint)
         hand = cached_hand(ck["config"]["hand"])

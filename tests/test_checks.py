@@ -53,7 +53,7 @@ def test_annealing_baseline_refuses_zero_chains(tmp_path):
 
 @pytest.mark.parametrize("n", [0, -3])
 def test_sample_refuses_non_positive_n(n):
-    from fingan.model.sampling import run_sample
+    from fingan.sample import run_sample
 
     with pytest.raises(ConfigValueError, match=f"^n must be a positive integer, got {n}$"):
         run_sample(compose("sample", [f"n={n}", "checkpoint=/nonexistent"]))

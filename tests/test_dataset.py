@@ -28,7 +28,7 @@ def root(tmp_path_factory):
 
 def test_items_shapes_and_dtypes(root):
     ds = GraspDataset(root, split=None, views="all")
-    assert len(ds) == sum(e["n_views"] * e["n_grasps"] for e in ds.objects)
+    assert len(ds) == sum(e["n_views"] * e["n_grasps"] for e in ds.entries)
     item = ds[0]
     H = W = 64
     want = {"rgb": ((H, W, 3), torch.uint8), "depth": ((H, W), torch.float32), "mask": ((H, W), torch.bool),
@@ -51,7 +51,7 @@ def test_views_split_disjoint_and_complete(root):
     seen = lambda d: {(int(d[i]["object_index"]), int(d[i]["view_index"])) for i in range(len(d))}  # noqa: E731
     s_tr, s_va = seen(tr), seen(va)
     assert not (s_tr & s_va)
-    V = tr.objects[0]["n_views"]
+    V = tr.entries[0]["n_views"]
     assert {v for _, v in s_va} == set(range(V - va.val_views, V))
 
 
@@ -60,20 +60,20 @@ def test_grasp_poses_round_trip(root):
     for i in range(len(ds)):
         o, v, g = ds.locate(i)
         item = ds[i]
-        with np.load(root / ds.objects[o]["file"]) as z:
+        with np.load(root / ds.entries[o]["file"]) as z:
             assert np.array_equal(item["grasp_pose"].numpy(), z["grasp_pose"][g])
             assert np.array_equal(item["q"].numpy(), z["grasp_q"][g])
             assert np.array_equal(item["rgb"].numpy(), z["rgb"][v])
             assert np.allclose(item["center"].numpy(), z["center_of_mass"])
         R = item["grasp_pose"][:3, :3].double()
         assert torch.allclose(R @ R.T, torch.eye(3, dtype=torch.float64), atol=1e-5)
-        assert ds.object_names[int(item["object_index"])] == ds.objects[o]["name"]
+        assert ds.object_names[int(item["object_index"])] == ds.entries[o]["name"]
 
 
 def test_splits_select_objects(root):
     tr = GraspDataset(root, split="train", views="all")
     un = GraspDataset(root, split="unseen", views="all")
     assert set(tr.object_names).isdisjoint(un.object_names)
-    assert all(e["split"] == "train" for e in tr.objects)
+    assert all(e["split"] == "train" for e in tr.entries)
     with pytest.raises(ValueError):
         GraspDataset(root, views="test")

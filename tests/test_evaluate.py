@@ -161,7 +161,8 @@ def tiny_checkpoint(tmp_path_factory):
         from test_train import write_synthetic_dataset
     except ImportError as exc:  # pragma: no cover - the trainer's tests define the tiny dataset
         pytest.skip(f"tests/test_train.py's synthetic dataset writer is unavailable: {exc}")
-    from fingan.model.training import cached_hand, run_train
+    from fingan.hand import cached_hand
+    from fingan.model.training import run_train
 
     base = tmp_path_factory.mktemp("mf")
     root = base / "ds"

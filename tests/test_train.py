@@ -89,7 +89,7 @@ def write_synthetic_dataset(root, hand) -> dict:
         if (c_all == c).any():
             means[c] = q_all[c_all == c].mean(0)
     manifest = {"format_version": 1, "config_hash": "test", "classes": list(GRASP_CLASSES),
-                "config": {"dataset": ds_plain, "val_views": VAL_VIEWS}, "class_joint_means": means.tolist(),
+                "val_views": VAL_VIEWS, "config": {"dataset": ds_plain}, "class_joint_means": means.tolist(),
                 "objects": entries}
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest
@@ -97,7 +97,7 @@ def write_synthetic_dataset(root, hand) -> dict:
 
 @pytest.fixture(scope="module")
 def hand():
-    from fingan.model.training import cached_hand
+    from fingan.hand import cached_hand
     from fingan.runtime import compose
 
     return cached_hand(compose("train", ["profile=tiny"]).hand)  # the instance the trainer reuses
@@ -118,11 +118,11 @@ def _cfg(root, out, *extra):
 
 
 def test_reader_reads_the_format(dataset_root):
-    from fingan.model.training import load_grasp_data, resolve_dataset_root
+    from fingan.data import GraspDataset, resolve_dataset_root
 
     cfg = _cfg(dataset_root, dataset_root.parent / "unused")
     assert resolve_dataset_root(cfg) == dataset_root.resolve()
-    d = load_grasp_data(dataset_root, cfg.dataset)
+    d = GraspDataset(dataset_root, dataset_cfg=cfg.dataset)
     assert d.object_names == sorted(OBJECTS)
     assert len(d.rgb) == len(OBJECTS) * N_VIEWS and int(d.view_val.sum()) == len(OBJECTS) * VAL_VIEWS
     # the held-out views are the last ones of every object
@@ -132,9 +132,9 @@ def test_reader_reads_the_format(dataset_root):
 
 def test_camera_frame_round_trip(dataset_root):
     from fingan.model.sampling import grasp_to_camera, grasp_to_object
-    from fingan.model.training import load_grasp_data
+    from fingan.data import GraspDataset
 
-    d = load_grasp_data(dataset_root, _cfg(dataset_root, dataset_root.parent / "x").dataset)
+    d = GraspDataset(dataset_root, dataset_cfg=_cfg(dataset_root, dataset_root.parent / "x").dataset)
     T_wc = d.T_world_camera[d.view_object[:1].repeat(4) * 0]  # four copies of view 0
     pose = d.grasp_pose[:4]
     t, r = grasp_to_camera(T_wc, pose)
@@ -147,7 +147,8 @@ def test_camera_frame_round_trip(dataset_root):
 
 
 def test_tiny_training_checkpoints_and_resumes_exactly(dataset_root, tmp_path):
-    from fingan.model.training import load_checkpoint, run_train
+    from fingan.model.checkpoint import load_checkpoint
+    from fingan.model.training import run_train
 
     full = run_train(_cfg(dataset_root, tmp_path / "full"))
     ck_full = tmp_path / "full" / "checkpoints" / "last.pt"
@@ -199,7 +200,7 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path, capsys):
 
     from fingan.model.training import run_train
     from fingan.runtime import compose
-    from fingan.model.sampling import run_sample
+    from fingan.sample import run_sample
 
     run_train(_cfg(dataset_root, tmp_path / "run", "val.every=0", "train.epochs=1"))
     cfg = compose("sample", ["profile=tiny", f"checkpoint={tmp_path / 'run'}", "object=box_00", "n=5",
@@ -269,7 +270,7 @@ def test_training_refuses_a_dataset_file_that_differs_from_its_manifest(dataset_
 
 
 def test_checkpoint_has_a_checksum_and_tampered_weights_are_refused(trained, tmp_path):
-    from fingan.model.training import CheckpointError, load_checkpoint
+    from fingan.model.checkpoint import CheckpointError, load_checkpoint
     from fingan.runtime import file_sha256
 
     run = _copy_run(trained, tmp_path / "run")
@@ -290,7 +291,7 @@ def test_checkpoint_has_a_checksum_and_tampered_weights_are_refused(trained, tmp
 
 
 def test_a_checkpoint_carrying_pickled_code_is_refused(trained, tmp_path):
-    from fingan.model.training import CheckpointError, load_checkpoint
+    from fingan.model.checkpoint import CheckpointError, load_checkpoint
     from fingan.runtime import write_sha256_sidecar
 
     good = torch.load(trained / "checkpoints" / "last.pt", weights_only=True)
@@ -311,7 +312,8 @@ def test_a_checkpoint_carrying_pickled_code_is_refused(trained, tmp_path):
 
 
 def test_checkpoint_of_another_model_config_is_one_sentence(dataset_root, trained, tmp_path):
-    from fingan.model.training import CheckpointError, load_checkpoint, run_train
+    from fingan.model.checkpoint import CheckpointError, load_checkpoint
+    from fingan.model.training import run_train
     from fingan.runtime import write_sha256_sidecar
 
     run = _copy_run(trained, tmp_path / "run")
@@ -329,7 +331,8 @@ def test_checkpoint_of_another_model_config_is_one_sentence(dataset_root, traine
 
 
 def test_resume_with_another_loss_is_refused_unless_forced(dataset_root, trained, tmp_path):
-    from fingan.model.training import CheckpointError, run_train
+    from fingan.model.checkpoint import CheckpointError
+    from fingan.model.training import run_train
 
     run = _copy_run(trained, tmp_path / "run")
     # a save that a SIGKILL interrupted left its temporary behind
@@ -346,7 +349,8 @@ def test_resume_with_another_loss_is_refused_unless_forced(dataset_root, trained
 
 
 def test_a_done_training_whose_checkpoint_is_gone_is_redone(dataset_root, trained, tmp_path, caplog):
-    from fingan.model.training import load_checkpoint, run_train
+    from fingan.model.checkpoint import load_checkpoint
+    from fingan.model.training import run_train
 
     run = _copy_run(trained, tmp_path / "run")
     job = json.loads((run / "job.json").read_text())

@@ -1,20 +1,156 @@
 """`python -m fingan.sample checkpoint=<train run> object=<name>` (or `image=<npz> mesh=<file>`)
 
-Thin Hydra entry around `fingan.model.sampling.run_sample` (see there and conf/sample.yaml)."""
+Samples n grasps per view with a trained Multi-FinGAN (`fingan.model.sampling.sample_grasps`:
+encode, classify, generate, refine, close and score), ranks them by epsilon per view and writes
+grasps.parquet (docs/conventions.md columns, method=multifingan), best_grasps.png and run.json to
+the run folder (conf/sample.yaml). `run_sample(cfg)` is the plain function tests call.
+"""
 
 from __future__ import annotations
 
-import hydra
-from omegaconf import DictConfig
+from pathlib import Path
+from typing import Any
 
-from .checks import exit_on_config_error
+import hydra
+import numpy as np
+import pandas as pd
+import torch
+from torch import Tensor
+from omegaconf import DictConfig, OmegaConf
+
+from .checks import check_config, exit_on_config_error
+from .data.dataset import GraspDataset, _resolve_path, read_manifest
+from .grasp import GraspRecord
+from .hand import cached_hand
+from .model.checkpoint import load_checkpoint
+from .model.classes import GRASP_CLASSES
+from .model.sampling import rank_by_epsilon, sample_grasps
+from .objects import load_object
 from .paths import CONF_DIR
+from .runtime import output_dir, seed_everything, write_run_record
+
+
+def _load_views(cfg, ck: dict) -> tuple[Any, dict[str, Any], list[int], str]:
+    """(object, views, view indices, dataset name) from `object=` (the checkpoint's dataset) or
+    `image=` + `mesh=`."""
+    if cfg.get("image"):
+        if not cfg.get("mesh"):
+            raise ValueError("image=<npz> needs mesh=<object mesh file> (the grasps are refined and scored on it)")
+        with np.load(_resolve_path(cfg.image)) as z:
+            missing = [k for k in ("rgb", "T_world_camera") if k not in z]
+            if missing:
+                raise ValueError(f"{cfg.image}: missing arrays {missing} (need rgb, depth, mask, K, T_world_camera)")
+            views = {k: z[k] for k in ("rgb", "depth", "mask", "K", "T_world_camera") if k in z}
+        obj = load_object(_resolve_path(cfg.mesh), units=str(cfg.get("mesh_units", "auto")))
+        n_views = 1 if np.asarray(views["rgb"]).ndim == 3 else len(views["rgb"])
+        return obj, views, list(range(n_views)), "custom"
+    if not cfg.get("object"):
+        raise ValueError("give object=<name> (an object of the checkpoint's dataset) or image=<npz> mesh=<file>")
+    root = Path(cfg.data.root) if cfg.get("data") and cfg.data.get("root") else Path(ck["data_root"])
+    ds_cfg = ck.get("dataset_config") or ck["config"]["dataset"]
+    manifest = read_manifest(root)
+    name = str(cfg.object)
+    entry = manifest["objects"].get(name)
+    if entry is None or entry.get("status") != "done":
+        raise KeyError(f"object {name!r} is not a finished object of {root} "
+                       f"(have: {sorted(n for n, e in manifest['objects'].items() if e.get('status') == 'done')})")
+    d = GraspDataset(root, split=entry.get("split"), dataset_cfg=ds_cfg, val_views=ck["config"]["data"].get("val_views"))
+    o = d.object_names.index(name)
+    sel = cfg.get("views", "val")
+    if sel in ("val", "train"):
+        idx = d.views_of(o, sel == "val")
+    elif sel == "all":
+        idx = (d.view_object == o).nonzero().squeeze(-1)
+    else:
+        local = torch.as_tensor([int(i) for i in sel])
+        idx = ((d.view_object == o).nonzero().squeeze(-1))[local]
+    if cfg.get("max_views"):
+        idx = idx[: int(cfg.max_views)]
+    views = {"rgb": d.rgb[idx], "depth": d.depth[idx], "mask": d.mask[idx], "T_world_camera": d.T_world_camera[idx]}
+    return d.objects[o], views, d.view_local[idx].tolist(), str(manifest.get("config", {}).get("dataset", {})
+                                                                    .get("name", ds_cfg.get("name", "dataset")))
+
+
+def save_best_picture(hand, obj, record: GraspRecord, rank: Tensor, view: Tensor, path, *, k: int = 4) -> None:
+    """PNG of the k best grasps of the first view: the object mesh and the closed hand."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from .hand.draw import draw_hand, hand_triangles, set_equal_axes
+
+    rows = [int(i) for i in torch.nonzero((view == view.min()) & (rank < k)).squeeze(-1)]
+    rows.sort(key=lambda i: int(rank[i]))
+    fig = plt.figure(figsize=(3.6 * max(1, len(rows)), 3.8))
+    verts, faces = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
+    for j, i in enumerate(rows):
+        ax = fig.add_subplot(1, max(1, len(rows)), j + 1, projection="3d")
+        ax.add_collection3d(Poly3DCollection(verts[faces], facecolors=(0.6, 0.65, 0.75, 0.5), edgecolors="none"))
+        draw_hand(ax, hand, record.pose[i:i + 1], record.q_closed[i:i + 1], alpha=0.9)
+        pts = np.concatenate([verts] + [v for _, v, _ in hand_triangles(hand, record.pose[i:i + 1],
+                                                                           record.q_closed[i:i + 1])])
+        set_equal_axes(ax, pts)
+        ax.set_axis_off()
+        ax.set_title(f"rank {int(rank[i])}: eps {float(record.epsilon[i]):.3f}\n"
+                     f"int {float(record.interpenetration_cm3[i]):.2f} cm3, {int(record.n_contacts[i])} contacts",
+                     fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_sample(cfg) -> dict[str, Any]:
+    """`python -m fingan.sample checkpoint=<run or .pt> object=<name> | image=<npz> mesh=<file>`:
+    n grasps per view, refined, closed, scored and ranked by epsilon -> grasps.parquet, a PNG of the
+    best grasps of the first view and run.json in the run folder. Returns a summary dict."""
+    check_config(cfg, "sample")
+    seed_everything(int(cfg.seed))
+    if not cfg.get("checkpoint"):
+        raise ValueError("checkpoint=<training run folder or checkpoints/last.pt> is required")
+    model, ck = load_checkpoint(cfg.checkpoint)
+    tcfg = ck["config"]
+    hand = cached_hand(tcfg["hand"])
+    refine_cfg = {**tcfg.get("refine", {}), **(OmegaConf.to_container(cfg.refine, resolve=True) if cfg.get("refine")
+                                                 else {})}
+    obj, views, view_ids, dataset = _load_views(cfg, ck)
+    n = int(cfg.n)
+    rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
+                                     refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"),
+                                     t0_mode=tcfg["train"].get("t0", "center"))
+    V = len(view_ids)
+    view_local = torch.arange(V).repeat_interleave(n)
+    rank = rank_by_epsilon(rec, view_local)
+    rows = rec.rows()
+    df = pd.DataFrame({
+        "method": "multifingan", "dataset": dataset, "object": obj.name,
+        "view": np.asarray(view_ids)[view_local.numpy()], "rank": rank.numpy(),
+        **{k: rows[k] for k in ("epsilon", "volume", "legacy_epsilon", "interpenetration_cm3", "n_contacts")},
+        "class": [GRASP_CLASSES[int(c)] for c in classes],
+        "pose_t": rows["pose_t"], "pose_r": rows["pose_r"], "q": rows["q"], "q_open": rows["q_open"],
+        # sampling is batched over the views: each grasp's share of the whole call
+        "time_s": tm["total_s"] / max(1, V), "friction": rows["friction"],
+    }).sort_values(["view", "rank"]).reset_index(drop=True)
+    out = output_dir(cfg)
+    df.to_parquet(out / "grasps.parquet", index=False)
+    save_best_picture(hand, obj, rec, rank, view_local, out / "best_grasps.png", k=int(cfg.get("picture_top_k", 4)))
+    top = df[df["rank"] < 10]
+    summary = {"n_grasps": int(len(df)), "n_views": V, "object": obj.name, "checkpoint": ck["path"],
+               "epsilon_top10": float(top["epsilon"].mean()),
+               "interpenetration_top10_cm3": float(top["interpenetration_cm3"].mean()),
+               "n_contacts_top10": float(top["n_contacts"].mean()),
+               "force_closure": float((df["epsilon"] > 0).mean()), "timings": tm}
+    write_run_record(cfg, out, summary)
+    print(f"sample {dataset}/{obj.name}: {len(df)} grasps over {V} view(s), top-10 mean eps "
+          f"{summary['epsilon_top10']:.4f}, force-closure {summary['force_closure']:.2f} -> "
+          f"{out}/ (grasps.parquet, best_grasps.png, run.json)")
+    summary["output_dir"] = str(out)
+    return summary
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="sample")
 def main(cfg: DictConfig) -> None:
-    from .model.sampling import run_sample
-
     with exit_on_config_error():
         run_sample(cfg)
 

@@ -63,7 +63,7 @@ def evaluation_inputs(cfg: DictConfig) -> list[Path]:
     (fingan.jobs.run_job redoes a finished evaluation when it changed)."""
     if str(cfg.method.name) != "multifingan" or not cfg.get("checkpoint"):
         return []
-    from ..model.training import checkpoint_file
+    from ..model.checkpoint import checkpoint_file
 
     return [checkpoint_file(cfg.checkpoint)]
 
@@ -108,7 +108,7 @@ class AnnealingMethod:
     name = "annealing"
 
     def __init__(self, cfg: DictConfig):
-        from ..model.training import cached_hand
+        from ..hand import cached_hand
 
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
@@ -142,7 +142,8 @@ class MultiFinGANMethod:
     name = "multifingan"
 
     def __init__(self, cfg: DictConfig):
-        from ..model.training import cached_hand, load_checkpoint
+        from ..hand import cached_hand
+        from ..model.checkpoint import load_checkpoint
 
         if not cfg.get("checkpoint"):
             raise ValueError("method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "

@@ -14,6 +14,7 @@ level-by-level matmuls); this class adds the joint map, the hand pose and the ge
 from __future__ import annotations
 
 import functools
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -456,7 +457,6 @@ def hand_description_sha256(cfg_hand: Mapping) -> str:
     of every mesh file the URDF names (in document order), so an edited URDF or link mesh changes it
     although the config does not (the generated-dataset cache key, docs/conventions.md)."""
     import hashlib
-    import json
     import xml.etree.ElementTree as ET
 
     from .urdf import clean_urdf_text, resolve_mesh_path
@@ -470,3 +470,19 @@ def hand_description_sha256(cfg_hand: Mapping) -> str:
         if el.get("filename"):
             h.update(resolve_mesh_path(el.get("filename"), urdf.parent).read_bytes())
     return h.hexdigest()
+
+
+_HANDS: dict[str, HandModel] = {}
+
+
+def cached_hand(cfg_hand: Any) -> HandModel:
+    """`load_hand(cfg_hand)`, one instance per distinct config in this process: the grasp analysis
+    caches its per-hand geometry (finger sweep samples, contact samples, cell tables) by hand
+    instance, so reusing it saves seconds per run in sweeps and tests."""
+    from omegaconf import DictConfig, OmegaConf
+
+    plain = OmegaConf.to_container(cfg_hand, resolve=True) if isinstance(cfg_hand, DictConfig) else cfg_hand
+    key = json.dumps(plain, sort_keys=True, default=str)
+    if key not in _HANDS:
+        _HANDS[key] = load_hand(cfg_hand)
+    return _HANDS[key]

@@ -1,10 +1,12 @@
 """Training Multi-FinGAN: data, the WGAN-GP loop, checkpoints (exact resume), validation.
 
 `run_train(cfg)` (conf/train.yaml, `python -m fingan.train`) is the command; `train(cfg, out_dir)`
-the loop; `load_checkpoint(path)` rebuilds a trained model for sampling and evaluation.
+the loop; `fingan.model.checkpoint.load_checkpoint(path)` rebuilds a trained model for sampling and
+evaluation.
 
-Data: a generated dataset folder (docs/conventions.md, "Generated dataset"), `data.root` or,
-when null, the newest `data/cache/datasets/<dataset.name>-*` (`data.config_hash` picks one).
+Data: a generated dataset folder (docs/conventions.md, "Generated dataset"; read by
+`fingan.data.GraspDataset`), `data.root` or, when null, the newest
+`data/cache/datasets/<dataset.name>-*` (`data.config_hash` picks one).
 An item is one training grasp with one random training view of its object; an epoch is one
 pass over the training grasps (in `train.batch_size` batches, capped by `max_steps_per_epoch`).
 
@@ -39,12 +41,10 @@ code from it; `<name>.sha256` beside each one is written after it and checked on
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import random
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -52,11 +52,13 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ..data.dataset import GraspDataset, _resolve_path, resolve_dataset_root
 from ..grasp import MultiObjectField
-from ..paths import REPO_ROOT, cache_dir
-from ..runtime import (atomic_torch_save, file_sha256, read_sha256_sidecar, remove_stale_temporaries, seed_everything,
-                       sha256_sidecar, write_run_record, write_sha256_sidecar)
-from .classes import GRASP_CLASSES
+from ..hand import cached_hand
+from ..runtime import (atomic_torch_save, remove_stale_temporaries, seed_everything, sha256_sidecar, write_run_record,
+                       write_sha256_sidecar)
+from .checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, config_differences, load_weights,
+                         read_checkpoint)
 from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
 from .network import MultiFinGAN, build_model
@@ -66,185 +68,11 @@ from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initi
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_VERSION = 2
-CHECKPOINT_FORMAT = "fingan-checkpoint"
 # What a finished training job must still hold to be skipped (fingan.jobs.run_job checksums).
 TRAIN_OUTPUTS: tuple[str, ...] = ("checkpoints/last.pt", "checkpoints/last.pt.sha256")
 # Config groups whose difference refuses a resume (resume_force=true overrides) / only warns.
 RESUME_REFUSED = ("model", "encoder", "loss")
 RESUME_WARNED = ("refine", "hand")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used: damaged, foreign, pickled code, another model or loss."""
-
-
-# ----------------------------------------------------------------------------------------------
-# Dataset
-# ----------------------------------------------------------------------------------------------
-
-def _resolve_path(p: str | Path) -> Path:
-    p = Path(str(p)).expanduser()
-    if p.is_absolute() or p.exists():
-        return p.resolve()
-    return (REPO_ROOT / p).resolve()
-
-
-def resolve_dataset_root(cfg: DictConfig) -> Path:
-    """The dataset folder: `cfg.data.root`, else the newest cache folder of `cfg.dataset.name`
-    (restricted to `cfg.data.config_hash` when given) under <cache>/datasets/."""
-    data = cfg.get("data") or {}
-    if data.get("root"):
-        root = _resolve_path(data["root"])
-        if not (root / "manifest.json").is_file():
-            raise FileNotFoundError(f"data.root={root} holds no manifest.json: point it at a folder written by "
-                                    "`python -m fingan.generate`")
-        return root
-    base = cache_dir() / "datasets"
-    name = str(cfg.dataset.name)
-    want = data.get("config_hash")
-    cands = [p for p in base.glob(f"{name}-*") if (p / "manifest.json").is_file()]
-    if want:
-        cands = [p for p in cands if p.name.endswith(str(want))]
-    if not cands:
-        raise FileNotFoundError(
-            f"no generated dataset for dataset={name} under {base}"
-            + (f" with hash {want}" if want else "")
-            + f": run `python -m fingan.generate dataset={name} ...` first, or set data.root=<dataset folder>")
-    return max(cands, key=lambda p: (p / "manifest.json").stat().st_mtime)
-
-
-def _find_key(d: Any, key: str) -> Any:
-    """First value of `key` anywhere in a nested dict (None when absent)."""
-    if isinstance(d, dict):
-        if key in d:
-            return d[key]
-        for v in d.values():
-            r = _find_key(v, key)
-            if r is not None:
-                return r
-    return None
-
-
-@dataclass
-class GraspData:
-    """Everything the loop needs from a generated dataset, in memory (O objects, V views, G grasps).
-
-    object_names (O,), objects (O GraspObjects: mesh, SDF), rgb (V, H, W, 3) uint8, depth (V, H, W),
-    mask (V, H, W), T_world_camera (V, 4, 4), view_object (V,) long, view_local (V,) index within its
-    object, view_val (V,) bool held-out view, grasp_pose (G, 4, 4) T_object_palm, grasp_q (G, 7),
-    grasp_class (G,), grasp_object (G,), feasible (O, 7) float multi-hot, center (O, 3) object frame,
-    class_joint_means (7, 7), root, manifest.
-    """
-
-    root: Path
-    manifest: dict
-    object_names: list[str]
-    objects: list
-    rgb: np.ndarray
-    depth: np.ndarray
-    mask: np.ndarray
-    T_world_camera: torch.Tensor
-    view_object: torch.Tensor
-    view_local: torch.Tensor
-    view_val: torch.Tensor
-    grasp_pose: torch.Tensor
-    grasp_q: torch.Tensor
-    grasp_class: torch.Tensor
-    grasp_object: torch.Tensor
-    feasible: torch.Tensor
-    center: torch.Tensor
-    class_joint_means: torch.Tensor
-
-    @property
-    def grids(self) -> list:
-        return [o.sdf for o in self.objects]
-
-    def views_of(self, obj: int, val: bool) -> torch.Tensor:
-        return ((self.view_object == obj) & (self.view_val == val)).nonzero().squeeze(-1)
-
-
-def load_grasp_data(root: Path, dataset_cfg: Any, *, split: str = "train", val_views: int | None = None,
-                    max_objects: int | None = None) -> GraspData:
-    """Read the objects of `split` (status done) from a generated dataset folder.
-
-    dataset_cfg: the dataset config the objects are loaded with (mesh + SDF); the manifest's own
-    `config.dataset` is preferred when present, so the SDFs match what was generated.
-    val_views: held-out views per object (None: the manifest config's `val_views`, else 1).
-    """
-    from ..objects import load_dataset
-
-    manifest = json.loads((root / "manifest.json").read_text())
-    if int(manifest.get("format_version", 1)) != 1:
-        raise ValueError(f"{root}/manifest.json has format_version {manifest.get('format_version')}; this "
-                         "trainer reads version 1 (regenerate the dataset)")
-    if list(manifest.get("classes", GRASP_CLASSES)) != list(GRASP_CLASSES):
-        raise ValueError(f"{root}: manifest classes {manifest.get('classes')} differ from {GRASP_CLASSES}")
-    entries = manifest.get("objects", {})
-    names = sorted(n for n, e in entries.items()
-                   if e.get("status") == "done" and (split is None or e.get("split") == split) and e.get("n_grasps", 1))
-    if max_objects:
-        names = names[: int(max_objects)]
-    if not names:
-        raise ValueError(f"{root}: no finished objects in split {split!r} (manifest statuses: "
-                         f"{sorted({e.get('status') for e in entries.values()})})")
-    if val_views is None:  # fingan.generate stores it at the top and in config.generate
-        val_views = manifest.get("val_views", _find_key(manifest.get("config", {}), "val_views"))
-    val_views = 1 if val_views is None else int(val_views)
-    ds_cfg = (manifest.get("config") or {}).get("dataset") or dataset_cfg
-    objset = load_dataset(ds_cfg, names=names)
-    from ..data.generation import verify_objects
-
-    verify_objects(root, manifest, names, objset)  # before anything is read: sha256 of every npz, meshes
-    objects = [objset.get(n) for n in names]
-    rgb, depth, mask, T, vo, vl, vv = [], [], [], [], [], [], []
-    gp, gq, gc, go, feas, cen = [], [], [], [], [], []
-    for i, n in enumerate(names):
-        path = root / entries[n].get("file", f"objects/{n}.npz")
-        with np.load(path) as z:
-            V = z["rgb"].shape[0]
-            if V <= val_views:
-                raise ValueError(f"{path}: {V} views but {val_views} held out for validation; need more views")
-            rgb.append(z["rgb"]), depth.append(z["depth"]), mask.append(z["mask"].astype(bool))
-            T.append(z["T_world_camera"].astype(np.float32))
-            vo.append(np.full(V, i)), vl.append(np.arange(V)), vv.append(np.arange(V) >= V - val_views)
-            G = z["grasp_pose"].shape[0]
-            gp.append(z["grasp_pose"].astype(np.float32)), gq.append(z["grasp_q"].astype(np.float32))
-            gc.append(z["grasp_class"].astype(np.int64)), go.append(np.full(G, i))
-            feas.append(z["feasible"].astype(np.float32))
-            cen.append(z["center_of_mass"].astype(np.float32))
-    if sum(len(x) for x in gp) == 0:
-        raise ValueError(f"{root}: the selected objects have no grasps")
-    cjm = torch.as_tensor(np.asarray(manifest["class_joint_means"], dtype=np.float32))
-    t = torch.as_tensor
-    return GraspData(
-        root=root, manifest=manifest, object_names=names, objects=objects,
-        rgb=np.concatenate(rgb), depth=np.concatenate(depth), mask=np.concatenate(mask),
-        T_world_camera=t(np.concatenate(T)), view_object=t(np.concatenate(vo)).long(),
-        view_local=t(np.concatenate(vl)).long(), view_val=t(np.concatenate(vv)).bool(),
-        grasp_pose=t(np.concatenate(gp)), grasp_q=t(np.concatenate(gq)), grasp_class=t(np.concatenate(gc)),
-        grasp_object=t(np.concatenate(go)).long(), feasible=t(np.stack(feas)), center=t(np.stack(cen)),
-        class_joint_means=cjm)
-
-
-# ----------------------------------------------------------------------------------------------
-# Trainer
-# ----------------------------------------------------------------------------------------------
-
-_HANDS: dict[str, Any] = {}
-
-
-def cached_hand(cfg_hand: Any):
-    """`fingan.hand.load_hand(cfg_hand)`, one instance per distinct config in this process: the
-    grasp analysis caches its per-hand geometry (finger sweep samples, contact samples, cell
-    tables) by hand instance, so reusing it saves seconds per run in sweeps and tests."""
-    from ..hand import load_hand
-
-    plain = OmegaConf.to_container(cfg_hand, resolve=True) if isinstance(cfg_hand, DictConfig) else cfg_hand
-    key = json.dumps(plain, sort_keys=True, default=str)
-    if key not in _HANDS:
-        _HANDS[key] = load_hand(cfg_hand)
-    return _HANDS[key]
 
 
 def _lr_factor(epoch: int, epochs: int, decay_epochs: int) -> float:
@@ -258,16 +86,16 @@ def _lr_factor(epoch: int, epochs: int, decay_epochs: int) -> float:
 class Trainer:
     """State of one training run; `fit()` runs the remaining epochs."""
 
-    def __init__(self, cfg: DictConfig, out_dir: Path, *, data: GraspData | None = None, hand=None):
+    def __init__(self, cfg: DictConfig, out_dir: Path, *, data: GraspDataset | None = None, hand=None):
         self.cfg, self.out_dir = cfg, Path(out_dir)
         self.tc = cfg.train
         self.device = torch.device(str(self.tc.get("device", "cpu")))
         seed_everything(int(cfg.seed))
         self.gen = torch.Generator().manual_seed(int(cfg.seed) + 1)
         self.root = resolve_dataset_root(cfg) if data is None else data.root
-        self.data = data or load_grasp_data(self.root, cfg.dataset, split=str(cfg.data.get("split", "train")),
-                                            val_views=cfg.data.get("val_views"),
-                                            max_objects=cfg.data.get("max_objects"))
+        self.data = data or GraspDataset(self.root, split=str(cfg.data.get("split", "train")), views="train",
+                                         dataset_cfg=cfg.dataset, val_views=cfg.data.get("val_views"),
+                                         max_objects=cfg.data.get("max_objects"))
         self.hand = hand or cached_hand(cfg.hand)
         self.weights = LossWeights.from_cfg(cfg.loss)
         self.refine_cfg = OmegaConf.to_container(cfg.refine, resolve=True)
@@ -373,7 +201,7 @@ class Trainer:
             raise CheckpointError(f"cannot resume {path}: it was trained with a different `{key}` config "
                                   f"({'; '.join(diff)}) and {why}; resume with the checkpoint's `{key}`, train in a "
                                   "new run folder, or set resume_force=true")
-        _load_weights(self.model, ck["model"], path)
+        load_weights(self.model, ck["model"], path)
         self.opt_g.load_state_dict(ck["opt_g"]), self.opt_d.load_state_dict(ck["opt_d"])
         self.sched_g.load_state_dict(ck["sched_g"]), self.sched_d.load_state_dict(ck["sched_d"])
         self.epoch, self.step, self.history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
@@ -557,99 +385,9 @@ class Trainer:
         return last
 
 
-# ----------------------------------------------------------------------------------------------
-# Checkpoints for sampling / evaluation
-# ----------------------------------------------------------------------------------------------
-
-def config_differences(old: Any, new: Any, prefix: str) -> list[str]:
-    """'key: <old> there, <new> here' for every dotted key where two plain configs differ (old: the
-    checkpoint's)."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        out = []
-        for k in sorted(set(old) | set(new), key=str):
-            out += config_differences(old.get(k, "<absent>"), new.get(k, "<absent>"), f"{prefix}.{k}")
-        return out
-    return [] if old == new else [f"{prefix}: {old!r} there, {new!r} here"]
-
-
 def _as_tuples(x: Any) -> Any:
     """random.setstate wants the nested tuples getstate gave (a checkpoint may hold lists)."""
     return tuple(_as_tuples(v) for v in x) if isinstance(x, (list, tuple)) else x
-
-
-def _load_weights(model: torch.nn.Module, state: dict, path: Path) -> None:
-    """model.load_state_dict(state), a mismatch as one sentence instead of a state-dict traceback."""
-    try:
-        model.load_state_dict(state)
-    except RuntimeError as exc:
-        lines = [ln.strip() for ln in str(exc).splitlines()[1:] if ln.strip()]
-        raise CheckpointError(f"the weights in {path} do not fit the model its config builds ({len(lines)} "
-                              f"problem(s), first: {lines[0] if lines else exc}): the checkpoint comes from another "
-                              "model config or version of the model code; retrain with `python -m fingan.train`, or "
-                              "use the code and config it was trained with") from None
-
-
-def read_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> dict[str, Any]:
-    """The checkpoint dict of `path`, checked: its `.sha256` must match (a missing one is warned
-    about), it is loaded with `torch.load(weights_only=True)` (a file carrying pickled objects is
-    refused, so no code from it runs) and must be format 2. Raises CheckpointError (one sentence
-    naming the file and the fix)."""
-    import pickle
-
-    path = Path(path)
-    retrain = "retrain with `python -m fingan.train`"
-    want, have = read_sha256_sidecar(path), file_sha256(path)
-    if want is None:
-        log.warning("checkpoint %s has no checksum file %s beside it: loading it unverified", path,
-                    sha256_sidecar(path).name)
-    elif have != want:
-        raise CheckpointError(f"checkpoint {path} does not match its checksum {sha256_sidecar(path).name} (changed or "
-                              f"damaged after it was saved): restore the file or {retrain}")
-    try:
-        ck = torch.load(path, map_location=device, weights_only=True)
-    except pickle.UnpicklingError as exc:
-        import re
-
-        wanted = re.search(r"GLOBAL ([\w.]+)", str(exc))
-        raise CheckpointError(f"refusing to load {path}: it holds pickled Python objects besides tensors and plain "
-                              f"data ({'it asks for ' + wanted.group(1) if wanted else 'torch: ' + str(exc)[:80]}), "
-                              "and fingan never runs code from a file; it is a checkpoint of an older fingan, "
-                              f"format 1, or a crafted file: {retrain}") from None
-    except Exception as exc:  # noqa: BLE001 - truncated zip, not a torch file, ...
-        raise CheckpointError(f"cannot read checkpoint {path} ({type(exc).__name__}: {str(exc)[:160]}): the file is "
-                              f"damaged or not a torch file; restore it or {retrain}") from None
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT or ck.get("version") != CHECKPOINT_VERSION:
-        found = ck.get("version") if isinstance(ck, dict) else type(ck).__name__
-        raise CheckpointError(f"{path} is not a fingan checkpoint of format {CHECKPOINT_VERSION} (found version "
-                              f"{found}): {retrain}")
-    ck["sha256"] = have
-    return ck
-
-
-def checkpoint_file(path: str | Path) -> Path:
-    """The checkpoint file `checkpoint=` names: a .pt file, or a training run folder
-    (<run>/checkpoints/last.pt, else <folder>/last.pt); it may not exist."""
-    path = _resolve_path(path)
-    if path.is_dir():
-        path = path / "checkpoints" / "last.pt" if (path / "checkpoints" / "last.pt").exists() else path / "last.pt"
-    return path
-
-
-def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> tuple[MultiFinGAN, dict]:
-    """A trained model from a checkpoint (`checkpoints/last.pt` of a training run), in eval mode,
-    and the checkpoint dict (config, data_root, object_names, dataset_config, v_cont, history...),
-    checked by `read_checkpoint` (sha256, tensors and plain data only)."""
-    path = checkpoint_file(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} not found: pass checkpoint=<run folder or .pt file> of "
-                                "`python -m fingan.train`")
-    ck = read_checkpoint(path, device=device)
-    cfg = ck["config"]
-    model = build_model(cfg["model"], cfg["encoder"]).to(device)
-    _load_weights(model, ck["model"], path)
-    model.eval()
-    ck["path"] = str(path)
-    return model, ck
 
 
 # ----------------------------------------------------------------------------------------------
