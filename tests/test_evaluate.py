@@ -1,6 +1,7 @@
 """The evaluation protocol in process (tiny profile): the grasps.parquet schema, ranks per view,
 summary.csv against an independent recomputation and the report's own aggregation, failure
-isolation and per-object resume; Multi-FinGAN from a tiny checkpoint of the trainer."""
+isolation and per-object resume; Multi-FinGAN from a tiny checkpoint of the trainer.
+(fingan.results' ranking and summary on hand-made rows: tests/test_results.py.)"""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fingan.evaluation import GRASP_COLUMNS, SUMMARY_COLUMNS, rank_per_view, run_evaluate, summarize
+from fingan.evaluation import run_evaluate
+from fingan.results import GRASP_COLUMNS, SUMMARY_COLUMNS
 from fingan.runtime import compose
 
 
@@ -74,25 +76,6 @@ def _check_outputs(out, *, method: str, top_k: int):
     run = json.loads((out / "run.json").read_text())
     assert run["metrics"]["n_objects"] == len(s) and run["metrics"]["n_grasps"] == len(df)
     return df, s, run
-
-
-def test_rank_and_summary_on_hand_made_rows():
-    df = pd.DataFrame({
-        "method": "m", "variant": "", "dataset": "d", "split": "train", "object": ["a"] * 5 + ["b"] * 2,
-        "view": [0, 0, 0, 1, 1, 0, 0],
-        "epsilon": [0.1, 0.3, 0.0, 0.3, 0.2, 0.0, 0.0],
-        "interpenetration_cm3": [0.0, 1.0, 0.0, 0.5, 0.0, 2.0, 1.0],
-        "legacy_epsilon": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0], "n_contacts": [1, 2, 3, 4, 5, 6, 7],
-        "time_s": [1.0, 1.0, 1.0, 3.0, 3.0, 2.0, 2.0]})
-    df["rank"] = rank_per_view(df).to_numpy()
-    assert df["rank"].tolist() == [1, 0, 2, 0, 1, 1, 0]   # ties (b: eps 0) by interpenetration
-    s = summarize(df, top_k=2).set_index("object")
-    # a: best two across views are the two eps=0.3 grasps (view 0 rank 0 first, then view 1)
-    assert s.loc["a", "epsilon"] == pytest.approx(0.3)
-    assert s.loc["a", "legacy_epsilon"] == pytest.approx(3.0)
-    assert s.loc["a", "time_s"] == pytest.approx(2.0)          # mean over views of the view time
-    assert s.loc["a", "force_closure_rate"] == 1.0 and s.loc["b", "force_closure_rate"] == 0.0
-    assert s.loc["a", "n_views"] == 2 and s.loc["a", "n_grasps"] == 5 and s.loc["b", "n_topk"] == 2
 
 
 def test_annealing_evaluation_failure_isolation_resume_and_schema(tmp_path, monkeypatch):

@@ -10,14 +10,14 @@ import torch
 
 os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
 
-from fingan.data.candidates import rank_by_epsilon  # noqa: E402
+from fingan.results import rank_order  # noqa: E402
 from fingan.runtime import compose  # noqa: E402
 
 
-def test_rank_by_epsilon_orders_epsilon_then_energy():
+def test_candidates_rank_by_epsilon_then_energy():
     eps = torch.tensor([0.0, 0.2, 0.0, 0.5, 0.2])
     energy = torch.tensor([3.0, 1.0, -1.0, 0.0, -2.0])
-    order = rank_by_epsilon(eps, energy)
+    order = rank_order(eps, energy)
     assert order.tolist() == [3, 4, 1, 2, 0]
 
 

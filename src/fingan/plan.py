@@ -2,10 +2,11 @@
 
 Plans (`fingan.planner.plan_grasps`), closes and scores every candidate
 (`fingan.data.candidates.plan_and_score`), and writes to the run folder
-- ``candidates.parquet``: one row per candidate, ranked by epsilon after closing (0 = best):
-  pose_t, pose_r (axis-angle), q (closed), q_open, epsilon, volume, legacy_epsilon,
-  interpenetration_cm3, n_contacts, energy, time_s / plan_time_s / score_time_s, method
-  ("annealing"), dataset, object, rank, view (-1: the planner sees no image), friction, class (null);
+- ``candidates.parquet``: one row per candidate, ranked by epsilon after closing (0 = best), the
+  results columns in `fingan.results.COLUMNS` order (`candidate_table`): method ("annealing"),
+  dataset, object, view (-1: the planner sees no image), rank, epsilon, volume, legacy_epsilon,
+  interpenetration_cm3, n_contacts, class (null), pose_t, pose_r (axis-angle), q (closed), q_open,
+  time_s, friction; then energy, planner_step, planner_chain, plan_time_s, score_time_s;
 - ``best_grasps.png``: the `draw_best` best grasps with the object mesh;
 - ``run.json`` with the summary metrics (also printed).
 `run_plan(cfg)` is the plain function (tests call it with `fingan.runtime.compose("plan", ...)`).
@@ -19,9 +20,11 @@ from typing import Any
 
 import hydra
 import numpy as np
+import pandas as pd
 from omegaconf import DictConfig
 
 from .paths import CONF_DIR
+from . import results
 
 log = logging.getLogger(__name__)
 
@@ -43,19 +46,22 @@ def _pick_object(cfg: DictConfig):
     return objs.load(0)
 
 
-def summarize(rows: dict[str, Any], top_k: int) -> dict[str, Any]:
-    """Summary metrics of ranked candidate rows: counts, force-closure counts, top_k means."""
-    eps = np.asarray(rows["epsilon"], dtype=np.float64)
-    inter = np.asarray(rows["interpenetration_cm3"], dtype=np.float64)
-    k = min(int(top_k), len(eps))
+def candidate_metrics(df: pd.DataFrame, top_k: int) -> dict[str, Any]:
+    """Summary metrics of a ranked candidates table: counts, force-closure counts, the means of the
+    `top_k` best (`fingan.results.top_k` by rank)."""
+    eps = df["epsilon"].to_numpy(dtype=np.float64)
+    top = results.top_k(df, top_k, [], by="rank", ties=()) if len(df) and top_k >= 1 else df.iloc[:0]
+    k = len(top)
+    top_eps = top["epsilon"].to_numpy(dtype=np.float64)
+    top_inter = top["interpenetration_cm3"].to_numpy(dtype=np.float64)
     return {
         "n_candidates": int(len(eps)),
         "n_force_closure": int((eps > 0).sum()),
         "topk": k,
-        "topk_force_closure": bool((eps[:k] > 0).any()) if k else False,
-        "topk_mean_epsilon": float(eps[:k].mean()) if k else float("nan"),
-        "topk_mean_interpenetration_cm3": float(inter[:k].mean()) if k else float("nan"),
-        "best_epsilon": float(eps[0]) if len(eps) else float("nan"),
+        "topk_force_closure": bool((top_eps > 0).any()) if k else False,
+        "topk_mean_epsilon": float(top_eps.mean()) if k else float("nan"),
+        "topk_mean_interpenetration_cm3": float(top_inter.mean()) if k else float("nan"),
+        "best_epsilon": float(top_eps[0]) if k else float("nan"),
     }
 
 
@@ -114,11 +120,10 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
     """Plan, close and score on one object; write candidates.parquet, best_grasps.png, run.json.
 
     Returns the summary metrics plus `output_dir`, `parquet` and `png` paths."""
-    import pandas as pd
     import torch
 
     from .checks import check_config
-    from .data.candidates import candidate_rows, plan_and_score
+    from .data.candidates import candidate_table, plan_and_score
     from .hand import load_hand
     from .runtime import atomic_path, output_dir, seed_everything, write_run_record
     from .tracking import Tracker
@@ -132,15 +137,14 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
     with Tracker(cfg.get("tracking"), cfg, run_name=f"plan-{obj.name}") as tracker:
         sc = plan_and_score(hand, obj, cfg.baseline, cfg.grasp, seed=int(cfg.seed),
                             eval_batch=cfg.get("eval_batch", 128))
-        rows = candidate_rows(sc, method=str(cfg.baseline.get("name", "annealing")), dataset=str(obj.dataset),
-                              obj=obj.name)
-        df = pd.DataFrame(rows)
+        df = candidate_table(sc, method=str(cfg.baseline.get("name", "annealing")), dataset=str(obj.dataset),
+                             obj=obj.name)
         parquet = out / "candidates.parquet"
         with atomic_path(parquet) as tmp:
             df.to_parquet(tmp, index=False)
         png = draw_best_grasps(out / "best_grasps.png", hand, obj, sc.record, int(cfg.get("draw_best", 3)),
                                title=f"{obj.dataset}/{obj.name}: best grasps by epsilon")
-        metrics = summarize(rows, int(cfg.top_k))
+        metrics = candidate_metrics(df, int(cfg.top_k))
         metrics.update(object=obj.name, dataset=str(obj.dataset), plan_s=sc.plan_s, score_s=sc.score_s,
                        seconds=sc.seconds, n_evaluations=int(sc.plan.n_evaluations),
                        acceptance_rate=float(sc.plan.acceptance_rate),

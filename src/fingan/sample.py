@@ -13,7 +13,6 @@ from typing import Any
 
 import hydra
 import numpy as np
-import pandas as pd
 import torch
 from torch import Tensor
 from omegaconf import DictConfig, OmegaConf
@@ -24,9 +23,10 @@ from .grasp import GraspRecord
 from .hand import cached_hand
 from .model.checkpoint import load_checkpoint
 from .model.classes import GRASP_CLASSES
-from .model.sampling import rank_by_epsilon, sample_grasps
+from .model.sampling import sample_grasps
 from .objects import load_object
 from .paths import CONF_DIR
+from .results import grasp_table, record_ranks, top_k
 from .runtime import output_dir, seed_everything, write_run_record
 
 
@@ -121,21 +121,16 @@ def run_sample(cfg) -> dict[str, Any]:
                                      t0_mode=tcfg["train"].get("t0", "center"))
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)
-    rank = rank_by_epsilon(rec, view_local)
-    rows = rec.rows()
-    df = pd.DataFrame({
-        "method": "multifingan", "dataset": dataset, "object": obj.name,
-        "view": np.asarray(view_ids)[view_local.numpy()], "rank": rank.numpy(),
-        **{k: rows[k] for k in ("epsilon", "volume", "legacy_epsilon", "interpenetration_cm3", "n_contacts")},
-        "class": [GRASP_CLASSES[int(c)] for c in classes],
-        "pose_t": rows["pose_t"], "pose_r": rows["pose_r"], "q": rows["q"], "q_open": rows["q_open"],
-        # sampling is batched over the views: each grasp's share of the whole call
-        "time_s": tm["total_s"] / max(1, V), "friction": rows["friction"],
-    }).sort_values(["view", "rank"]).reset_index(drop=True)
+    rank = record_ranks(rec, view_local)
+    df = grasp_table(rec, method="multifingan", dataset=dataset, object=obj.name,
+                     view=np.asarray(view_ids)[view_local.numpy()], rank=rank.numpy(),
+                     **{"class": [GRASP_CLASSES[int(c)] for c in classes]},
+                     # sampling is batched over the views: each grasp's share of the whole call
+                     time_s=tm["total_s"] / max(1, V)).sort_values(["view", "rank"]).reset_index(drop=True)
     out = output_dir(cfg)
     df.to_parquet(out / "grasps.parquet", index=False)
     save_best_picture(hand, obj, rec, rank, view_local, out / "best_grasps.png", k=int(cfg.get("picture_top_k", 4)))
-    top = df[df["rank"] < 10]
+    top = top_k(df, 10, ["view"], by="rank", ties=())  # the 10 best of every view
     summary = {"n_grasps": int(len(df)), "n_views": V, "object": obj.name, "checkpoint": ck["path"],
                "epsilon_top10": float(top["epsilon"].mean()),
                "interpenetration_top10_cm3": float(top["interpenetration_cm3"].mean()),

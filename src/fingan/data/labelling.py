@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from ..geometry import invert_pose, transform_points
+from ..results import rank_order
 from .classes import GRASP_CLASSES, NUM_CLASSES
 from .labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 
@@ -167,7 +168,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
     """
     from ..planner import plan_grasps
-    from .candidates import rank_by_epsilon, surface_facing_poses
+    from .candidates import surface_facing_poses
 
     names = list(GRASP_CLASSES) if classes is None else [str(c) for c in classes]
     unknown = [c for c in names if c not in GRASP_CLASSES]
@@ -199,7 +200,8 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
                           min_epsilon=min_epsilon, max_interpenetration_cm3=max_interpenetration_cm3)
         rule, fc, ok = sg["rule"], sg["force_closure"], sg["keep"]
         # Epsilon order (descending), ties by the planner's energy.
-        order = rank_by_epsilon(sg["epsilon"], plan.energies) if len(plan) else torch.zeros(0, dtype=torch.long)
+        order = (torch.as_tensor(rank_order(sg["epsilon"], plan.energies)) if len(plan)
+                 else torch.zeros(0, dtype=torch.long))
         ok_sorted = order[ok[order]]
         rec = sg
         idx = ok_sorted

@@ -22,11 +22,12 @@ first object (two grasps closed and scored, or sampled) that pays the process's 
 Every row of a view carries that
 view's time; the per-object time is the mean over its views.
 
-Ranking: within each (object, view), epsilon descending, ties by interpenetration ascending,
-then the producer's order (the planner's energy); ``rank`` 0 = best. All evaluated grasps are
-kept in ``grasps.parquet``; ``summary.csv`` holds per object the means over its `eval.top_k`
-(paper: 10) best grasps by epsilon across all its views (the report's `per_object_means`
-computes the same numbers from the rows), the per-object time and the force-closure rate
+Ranking, columns and summary are `fingan.results`': within each (object, view), epsilon
+descending, ties by interpenetration ascending, then the producer's order (the planner's
+energy); ``rank`` 0 = best. All evaluated grasps are kept in ``grasps.parquet``
+(`GRASP_COLUMNS`); ``summary.csv`` holds per object the means over its `eval.top_k` (paper: 10)
+best grasps by epsilon across all its views (the report's `per_object_means` computes the same
+numbers from the rows with the same `summarize`), the per-object time and the force-closure rate
 (fraction of those top-k grasps with epsilon > 0).
 
 A failing object is recorded (``run.json`` metrics ``failed``) and skipped. Finished objects are
@@ -47,10 +48,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-import numpy as np
 import pandas as pd
 import torch
 from omegaconf import DictConfig, OmegaConf
+
+from ..results import GRASP_COLUMNS, empty_table, grasp_table, rank_per_view, summarize
 
 log = logging.getLogger(__name__)
 
@@ -66,18 +68,6 @@ def evaluation_inputs(cfg: DictConfig) -> list[Path]:
     from ..model.checkpoint import checkpoint_file
 
     return [checkpoint_file(cfg.checkpoint)]
-
-# The exact schema of grasps.parquet (docs/conventions.md, "Results").
-GRASP_COLUMNS: tuple[str, ...] = (
-    "method", "variant", "dataset", "split", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
-    "interpenetration_cm3", "n_contacts", "class", "pose_t", "pose_r", "q", "time_s", "friction",
-)
-SUMMARY_KEY: tuple[str, ...] = ("method", "variant", "dataset", "split", "object")
-SUMMARY_COLUMNS: tuple[str, ...] = SUMMARY_KEY + (
-    "n_views", "n_grasps", "n_topk", "epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "time_s",
-    "force_closure_rate",
-)
-TOPK_MEANS = ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts")
 
 
 def object_seed(seed: int, name: str) -> int:
@@ -299,67 +289,14 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
 
 
 # ----------------------------------------------------------------------------------------------
-# Rows, ranks and the summary
+# Rows
 # ----------------------------------------------------------------------------------------------
 
-def _empty_frame() -> pd.DataFrame:
-    dtypes = {"view": np.int64, "rank": np.int64, "n_contacts": np.int64}
-    return pd.DataFrame({c: pd.Series([], dtype=dtypes.get(c, object if c in (
-        "method", "variant", "dataset", "split", "object", "class", "pose_t", "pose_r", "q") else np.float64))
-        for c in GRASP_COLUMNS})
-
-
 def view_frame(vr: ViewResult, *, method: str, variant: str, dataset: str, split: str, obj: str) -> pd.DataFrame:
-    """One (object, view)'s grasps as rows of the grasps.parquet schema (rank still -1)."""
-    K = len(vr.record)
-    if K == 0:
-        return _empty_frame()
-    rows = vr.record.rows()
-    return pd.DataFrame({
-        "method": [method] * K, "variant": [variant] * K, "dataset": [dataset] * K, "split": [split] * K,
-        "object": [obj] * K, "view": np.full(K, int(vr.view), dtype=np.int64), "rank": np.full(K, -1, np.int64),
-        "epsilon": rows["epsilon"], "volume": rows["volume"], "legacy_epsilon": rows["legacy_epsilon"],
-        "interpenetration_cm3": rows["interpenetration_cm3"], "n_contacts": rows["n_contacts"].astype(np.int64),
-        "class": [str(c) for c in vr.classes], "pose_t": rows["pose_t"], "pose_r": rows["pose_r"], "q": rows["q"],
-        "time_s": np.full(K, float(vr.time_s)), "friction": np.asarray(rows["friction"], dtype=np.float64),
-    })[list(GRASP_COLUMNS)]
-
-
-def rank_per_view(df: pd.DataFrame) -> pd.Series:
-    """(N,) int64 rank of every row within its (method, variant, dataset, split, object, view), 0 = best:
-    epsilon descending (NaN last), ties by interpenetration ascending, then row order."""
-    if len(df) == 0:
-        return pd.Series([], dtype=np.int64, index=df.index)
-    key = [*SUMMARY_KEY, "view"]
-    work = df[key].copy()
-    work["_neg"] = -df["epsilon"].astype(float)
-    work["_int"] = df["interpenetration_cm3"].astype(float)
-    work["_row"] = np.arange(len(df))
-    work = work.sort_values([*key, "_neg", "_int", "_row"], na_position="last", kind="stable")
-    rank = work.groupby(key, sort=False).cumcount().astype(np.int64)
-    return rank.reindex(df.index)
-
-
-def summarize(df: pd.DataFrame, top_k: int = 10) -> pd.DataFrame:
-    """Per object (SUMMARY_KEY): means over its `top_k` best grasps by epsilon across all views
-    (ties: rank, view, row order, as the report) of epsilon, legacy_epsilon,
-    interpenetration_cm3, n_contacts; force_closure_rate = fraction of those with epsilon > 0;
-    time_s = mean over its views of the view's sampling time; n_views, n_grasps, n_topk."""
-    if top_k < 1:
-        raise ValueError(f"eval.top_k must be >= 1, got {top_k}")
-    key = list(SUMMARY_KEY)
-    if len(df) == 0:
-        return pd.DataFrame({c: [] for c in SUMMARY_COLUMNS})
-    work = df.assign(_neg=-df["epsilon"].astype(float), _row=np.arange(len(df)))
-    work = work.sort_values([*key, "_neg", "rank", "view", "_row"], na_position="last", kind="stable")
-    top = work.groupby(key, sort=False).head(int(top_k))
-    top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float), n_contacts=top["n_contacts"].astype(float))
-    out = top.groupby(key, sort=True).agg(**{m: (m, "mean") for m in (*TOPK_MEANS, "force_closure_rate")},
-                                          n_topk=("epsilon", "size"))
-    out["time_s"] = df.groupby([*key, "view"], sort=True)["time_s"].mean().groupby(key, sort=True).mean()
-    out["n_views"] = df.groupby(key, sort=True)["view"].nunique()
-    out["n_grasps"] = df.groupby(key, sort=True).size()
-    return out.reset_index()[list(SUMMARY_COLUMNS)]
+    """One (object, view)'s grasps as rows of the grasps.parquet schema (GRASP_COLUMNS; rank still -1)."""
+    return grasp_table(vr.record, GRASP_COLUMNS, method=method, variant=variant, dataset=dataset, split=split,
+                       object=obj, view=int(vr.view), rank=-1, time_s=float(vr.time_s),
+                       **{"class": [str(c) for c in vr.classes]})
 
 
 # ----------------------------------------------------------------------------------------------
@@ -492,8 +429,10 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                          info["seconds"], float(eps.max()) if len(eps) else float("nan"))
 
         frames = [f for f in frames if len(f)]
-        grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else _empty_frame()
+        grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else empty_table()
         grasps = grasps.sort_values(["split", "object", "view", "rank"], kind="stable").reset_index(drop=True)
+        if top_k < 1:
+            raise ValueError(f"eval.top_k must be >= 1, got {top_k}")
         summary = summarize(grasps, top_k)
         gpath, spath = out / "grasps.parquet", out / "summary.csv"
         with atomic_path(gpath) as tmp:

@@ -12,6 +12,7 @@ surface (p - d * n), its normal the object's outward unit normal (normalised SDF
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import torch
 
@@ -42,6 +43,12 @@ class Contacts:
 
     def __getitem__(self, idx) -> "Contacts":
         return Contacts(self.points[idx], self.normals[idx], self.link[idx], self.depth[idx], self.mask[idx])
+
+    @staticmethod
+    def concat(parts: "Sequence[Contacts]") -> "Contacts":
+        """The contacts of several batches, one after the other (same C)."""
+        return Contacts(*(torch.cat([getattr(p, f) for p in parts]) for f in ("points", "normals", "link", "depth",
+                                                                             "mask")))
 
 
 

@@ -86,6 +86,24 @@ class GraspRecord:
             "friction": np.full(len(self), self.friction),
         }
 
+    def select(self, idx: Tensor) -> "GraspRecord":
+        """The grasps `idx` (an index or mask tensor), in that order."""
+        return GraspRecord(pose=self.pose[idx], q=self.q[idx], q_closed=self.q_closed[idx], contacts=self.contacts[idx],
+                           epsilon=self.epsilon[idx], volume=self.volume[idx], legacy_epsilon=self.legacy_epsilon[idx],
+                           interpenetration_cm3=self.interpenetration_cm3[idx], n_contacts=self.n_contacts[idx],
+                           friction=self.friction, timings=dict(self.timings))
+
+    @staticmethod
+    def concat(parts: "list[GraspRecord]") -> "GraspRecord":
+        """The grasps of several records of one object, one after the other; timings summed."""
+        cat = lambda name: torch.cat([getattr(p, name) for p in parts])  # noqa: E731
+        timings = {k: sum(p.timings.get(k, 0.0) for p in parts) for k in parts[0].timings}
+        return GraspRecord(pose=cat("pose"), q=cat("q"), q_closed=cat("q_closed"),
+                           contacts=Contacts.concat([p.contacts for p in parts]), epsilon=cat("epsilon"),
+                           volume=cat("volume"), legacy_epsilon=cat("legacy_epsilon"),
+                           interpenetration_cm3=cat("interpenetration_cm3"), n_contacts=cat("n_contacts"),
+                           friction=parts[0].friction, timings=timings)
+
 
 @torch.no_grad()
 def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = None, *,

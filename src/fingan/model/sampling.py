@@ -164,23 +164,3 @@ def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed
     out = sample_core(model, hand, obj, views, n, seed, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg,
                       class_choice=class_choice, t0_mode=t0_mode)
     return out["record"], out["classes"], out["timings"]
-
-
-def rank_by_epsilon(record: GraspRecord, view: Tensor) -> Tensor:
-    """(B,) long rank within each view (0 = best, as everywhere in fingan): epsilon descending, then interpenetration ascending."""
-    eps = record.epsilon.double().numpy()
-    inter = record.interpenetration_cm3.double().numpy()
-    vv = view.numpy()
-    order = np.lexsort((inter, -eps, vv))  # last key is primary: view, then -eps, then inter
-    rank = np.empty(len(eps), dtype=np.int64)
-    sorted_views = vv[order]
-    starts = np.r_[0, np.flatnonzero(np.diff(sorted_views)) + 1]
-    pos = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
-    rank[order] = pos
-    return torch.as_tensor(rank)
-
-
-def topk_mean(values: Tensor, view: Tensor, rank: Tensor, k: int = 10) -> float:
-    """Mean of `values` over the rows ranked <= k in each view (the paper's top-10 statistic)."""
-    sel = rank < k
-    return float(values[sel].double().mean()) if bool(sel.any()) else float("nan")

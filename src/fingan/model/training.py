@@ -55,6 +55,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..data.dataset import GraspDataset, _resolve_path, resolve_dataset_root
 from ..grasp import MultiObjectField
 from ..hand import cached_hand
+from ..results import record_ranks
 from ..runtime import (atomic_torch_save, remove_stale_temporaries, seed_everything, sha256_sidecar, write_run_record,
                        write_sha256_sidecar)
 from .checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, config_differences, load_weights,
@@ -63,8 +64,7 @@ from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
 from .network import MultiFinGAN, build_model
 from .refinement import refine_fingers
-from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initial_translation, rank_by_epsilon,
-                       sample_core, t0_standoff)
+from .sampling import center_in_camera, grasp_to_camera, grasp_to_object, initial_translation, sample_core, t0_standoff
 
 log = logging.getLogger(__name__)
 
@@ -323,7 +323,7 @@ class Trainer:
             pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
             dist = obj.sdf.query(pts)[0]
             cdist.append(float(contact_loss(dist, self.v_cont)) * 1000)
-            rank = rank_by_epsilon(rec, torch.zeros(len(rec), dtype=torch.long))
+            rank = record_ranks(rec, torch.zeros(len(rec), dtype=torch.long))
             eps_top.append(float(rec.epsilon[rank < k].mean()))
             eps_all.append(float(rec.epsilon.mean()))
             fc.append(float((rec.epsilon > 0).float().mean()))

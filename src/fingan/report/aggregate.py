@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .. import results
+
 KEY = ["method", "variant", "dataset", "split", "mu", "object"]
 TOPK_METRICS = ["epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "force_closure_rate"]
 OBJECT_METRICS = TOPK_METRICS + ["time_s"]
@@ -50,21 +52,22 @@ def row_labels(df: pd.DataFrame, labels: dict[tuple[str, str, str], str]) -> lis
     return [labels[key] for key in zip(df["dataset"], df["split"], df["mu"])]
 
 
-def select_top_k(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon") -> pd.DataFrame:
-    """The `top_k` best grasps of every (run, method, variant, dataset, split, object), best first.
-
-    Ranked by `rank_by` descending (NaN last); ties broken by the stored `rank`, then `view`, then
-    row order, so the choice is deterministic. Adds `topk_rank` (0 = best)."""
+def _check_ranking(df: pd.DataFrame, top_k: int, rank_by: str) -> None:
     if top_k < 1:
         raise ValueError(f"report.top_k must be >= 1, got {top_k}")
-    df = _normalized(df)
     if rank_by not in df.columns:
         raise ValueError(f"report.rank_by={rank_by!r} is not a results column; use epsilon or legacy_epsilon")
-    work = df.assign(_row=np.arange(len(df)), _score=-df[rank_by].astype(float))
-    work = work.sort_values(["run", *KEY, "_score", "rank", "view", "_row"], na_position="last", kind="stable")
-    top = work.groupby(["run", *KEY], sort=False).head(top_k).copy()
+
+
+def select_top_k(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon") -> pd.DataFrame:
+    """The `top_k` best grasps of every (run, method, variant, dataset, split, object), best first
+    (`fingan.results.top_k`: `rank_by` descending, NaN last; ties by the stored `rank`, then `view`,
+    then row order). Adds `topk_rank` (0 = best)."""
+    df = _normalized(df)
+    _check_ranking(df, top_k, rank_by)
+    top = results.top_k(df, top_k, ["run", *KEY], rank_by).copy()
     top["topk_rank"] = top.groupby(["run", *KEY], sort=False).cumcount()
-    return top.drop(columns=["_row", "_score"]).reset_index(drop=True)
+    return top.reset_index(drop=True)
 
 
 def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon") -> pd.DataFrame:
@@ -72,16 +75,11 @@ def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon"
     sampling time `time_s`, `n_topk` (grasps averaged, < top_k when an object had fewer),
     `n_grasps`, `n_runs` (runs averaged, e.g. seeds) and `label` (the dataset's column label).
 
-    force_closure_rate = fraction of the top-k grasps with ε > 0. Sorted by KEY."""
+    Per run the summary.csv numbers (`fingan.results.summarize`: force_closure_rate = fraction of the
+    top-k grasps with ε > 0), then the mean over runs. Sorted by KEY."""
     df = _normalized(df)
-    top = select_top_k(df, top_k, rank_by)
-    top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float))
-    per_run = top.groupby(["run", *KEY], sort=True).agg(
-        **{m: (m, "mean") for m in TOPK_METRICS}, n_topk=("epsilon", "size"))
-    view_time = df.groupby(["run", *KEY, "view"], sort=True)["time_s"].mean()
-    per_run["time_s"] = view_time.groupby(["run", *KEY], sort=True).mean()
-    per_run["n_grasps"] = df.groupby(["run", *KEY], sort=True).size()
-    per_run = per_run.reset_index()
+    _check_ranking(df, top_k, rank_by)
+    per_run = results.summarize(df, top_k, ["run", *KEY], rank_by)
     out = per_run.groupby(KEY, sort=True).agg(
         **{m: (m, "mean") for m in OBJECT_METRICS}, n_topk=("n_topk", "min"),
         n_grasps=("n_grasps", "sum"), n_runs=("run", "nunique")).reset_index()

@@ -18,10 +18,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 from omegaconf import DictConfig
 
+from .. import results
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
 from .batch import error_rows, require_columns, simulate_table, success_table
@@ -40,15 +40,8 @@ def select_top_k(df: pd.DataFrame, top_k: int | None, rank_by: str = "rank") -> 
     if rank_by not in df.columns:
         raise ValueError(f"rank_by={rank_by!r} is not a column of the grasp table ({sorted(df.columns)})")
     keys = [c for c in ("run", "method", "variant", "dataset", "object") if c in df.columns]
-    score = df[rank_by].astype(float)
-    if rank_by == "rank":
-        score = score.where(score >= 0, np.inf)
-    else:
-        score = -score
-    work = df.assign(_score=score.fillna(np.inf), _row=np.arange(len(df)))
-    work = work.sort_values(keys + ["_score", "_row"], kind="stable")
-    top = work.groupby(keys, sort=False).head(int(top_k)).sort_values("_row")
-    return top.drop(columns=["_score", "_row"]).reset_index(drop=True)
+    top = results.top_k(df.reset_index(drop=True), int(top_k), keys, rank_by, ties=())
+    return top.sort_index().reset_index(drop=True)
 
 
 def resolve_objects(cfg_dataset: Any, names: list[str]) -> dict[str, SimObject | str]:
