@@ -93,7 +93,7 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
     n_contacts (B,), rule / force_closure / keep (B,) bool.
     """
     from ..grasp import close_fingers, find_contacts, interpenetration_volume
-    from ..grasp.evaluate import _settings
+    from ..grasp.scoring import _settings
     from ..grasp.quality import epsilon_quality_batch
 
     s = _settings(cfg_grasp)

@@ -6,7 +6,7 @@ released Multi-FinGAN evaluation called epsilon is kept as `legacy_epsilon` for 
 
 from .close import close_fingers, finger_geometry
 from .contacts import Contacts, find_contacts
-from .evaluate import GraspRecord, evaluate_grasps
+from .scoring import GraspRecord, evaluate_grasps
 from .fields import MultiObjectField, SingleObjectField, as_field
 from .interpenetration import interpenetration_volume
 from .legacy import legacy_epsilon, legacy_epsilon_batch
