@@ -29,9 +29,9 @@ def _time(fn, repeats: int = 5) -> float:
     fn()  # warm-up (allocator, oneDNN kernels)
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.perf_counter() - start)
     return best
 
 
@@ -64,12 +64,12 @@ def main(threads: int | None = None) -> list[dict]:
         with torch.no_grad():
             rows.append(dict(case=f"{enc_name}: encode one view", batch=1, seconds=_time(lambda: model.encode(one))))
             feat = model.encode(one)
-            t0 = torch.zeros(1, 3)
+            t_init = torch.zeros(1, 3)
 
             def heads_110():
                 logits = model.classifier(feat).expand(110, -1)
                 classes = model.classifier.choose(logits)
-                return model.generate(feat.expand(110, -1), classes, t0.expand(110, -1), sample_r0_test(110))
+                return model.generate(feat.expand(110, -1), classes, t_init.expand(110, -1), sample_r0_test(110))
 
             rows.append(dict(case=f"{enc_name}: classify+generate 110", batch=110, seconds=_time(heads_110)))
         model.train()

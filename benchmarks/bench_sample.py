@@ -83,7 +83,7 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
               "threads": torch.get_num_threads(), "machine": platform.machine(), "cpus": os.cpu_count(),
               "target_s": TARGET_S, "within_target": ok, "median_s": med, "runs": runs,
               "refine": refine, "checkpoint": checkpoint,
-              "note": ("trained model" if checkpoint else "untrained model (palm-facing approach t0 at the object's max radius)") + "; timings on a shared 2-core CPU are inflated by contention"}
+              "note": ("trained model" if checkpoint else "untrained model (palm-facing approach t_init at the object's max radius)") + "; timings on a shared 2-core CPU are inflated by contention"}
     atomic_write_text(RESULTS, json.dumps(result, indent=2))
     return result
 

@@ -143,7 +143,7 @@ def test_stored_grasps_satisfy_their_class_rules(shared_cache):
         total += G
     assert total > 0, "the tiny profile should keep at least one grasp"
     means = np.asarray(man["class_joint_means"])
-    from fingan.data.labels import preshape_q
+    from fingan.data.class_rules import preshape_q
 
     for c, cname in enumerate(GRASP_CLASSES):
         qs = [q[k == c] for q, k in train_q if (k == c).any()]

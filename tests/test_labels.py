@@ -5,7 +5,7 @@ import torch
 from omegaconf import OmegaConf
 
 from fingan.data.classes import CLASS_INDEX, GRASP_CLASSES
-from fingan.data.labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
+from fingan.data.class_rules import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 from fingan.paths import CONF_DIR
 
 LABELS = OmegaConf.load(CONF_DIR / "labels" / "default.yaml")

@@ -153,7 +153,7 @@ def test_paper_weights_and_each_ablation_zeroes_exactly_its_loss():
         assert diff == [f"w_{term}"] and c[f"w_{term}"] == 0.0
 
 
-def test_approach_t0_faces_the_centre_at_the_standoff(hand):
+def test_approach_t_init_faces_the_centre_at_the_standoff(hand):
     from fingan.geometry import matrix_to_axis_angle, random_rotations
     from fingan.model.sampling import initial_translation
 
@@ -161,8 +161,8 @@ def test_approach_t0_faces_the_centre_at_the_standoff(hand):
     r0 = matrix_to_axis_angle(random_rotations(B, generator=torch.Generator().manual_seed(0)))
     c = torch.randn(B, 3) * 0.1
     standoff = torch.linspace(0.03, 0.08, B)
-    t0 = initial_translation(hand, c, r0, standoff)
-    pose = pose_matrix(t0, r0)
+    t_init = initial_translation(hand, c, r0, standoff)
+    pose = pose_matrix(t_init, r0)
     assert float(orientation_loss(hand, pose, c)) == pytest.approx(0.0, abs=1e-5)
     assert torch.allclose((hand.palm_center(pose) - c).norm(dim=-1), standoff, atol=1e-6)
-    assert torch.equal(initial_translation(hand, c, r0, None), c)  # the paper's t0
+    assert torch.equal(initial_translation(hand, c, r0, None), c)  # the paper's t_init

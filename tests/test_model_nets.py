@@ -342,41 +342,41 @@ def _gen_inputs(B, F, dtype=torch.float32, seed=0, max_angle=math.pi - 0.2):
     g = torch.Generator().manual_seed(seed)
     feature = torch.rand(B, F, generator=g, dtype=dtype)
     q_c = torch.rand(B, 7, generator=g, dtype=dtype)
-    t0 = 0.05 * torch.randn(B, 3, generator=g, dtype=dtype)
+    t_init = 0.05 * torch.randn(B, 3, generator=g, dtype=dtype)
     d = torch.randn(B, 3, generator=g, dtype=dtype)
     r0 = d / d.norm(dim=-1, keepdim=True) * torch.rand(B, 1, generator=g, dtype=dtype) * max_angle
-    return feature, q_c, t0, r0
+    return feature, q_c, t_init, r0
 
 
 def test_untrained_generator_returns_its_inputs_batch_100():
     cfg = OmegaConf.load(CONF_DIR / "model" / "multifingan.yaml")
     from fingan.model import build_generator
     gen = build_generator(cfg.generator, 128)
-    feature, q_c, t0, r0 = _gen_inputs(100, 128)
-    out = gen(feature, q_c, t0, r0)
+    feature, q_c, t_init, r0 = _gen_inputs(100, 128)
+    out = gen(feature, q_c, t_init, r0)
     assert out.q.shape == (100, 7) and out.t.shape == (100, 3) and out.r.shape == (100, 3)
     assert (out.q - q_c).abs().max() < 0.05       # rad
-    assert (out.t - t0).abs().max() < 0.005       # m
+    assert (out.t - t_init).abs().max() < 0.005       # m
     assert (out.r - r0).abs().max() < 0.05        # rad
     assert (out.dq != 0).any()                    # near zero, not dead
-    assert torch.allclose(out.q, q_c + out.dq) and torch.allclose(out.t, t0 + out.dt)
+    assert torch.allclose(out.q, q_c + out.dq) and torch.allclose(out.t, t_init + out.dt)
     assert torch.allclose(out.r, r0 + out.dr)      # no wrapping needed below pi
     assert (out.r.norm(dim=-1) <= math.pi + 1e-5).all()
     # near pi the residual pushes past it: r stays a valid axis-angle of the same rotation
     r_edge = r0 / r0.norm(dim=-1, keepdim=True) * (math.pi - 1e-4)
-    out = gen(feature, q_c, t0, r_edge)
+    out = gen(feature, q_c, t_init, r_edge)
     assert (out.r.norm(dim=-1) <= math.pi + 1e-5).all()
     assert _rot_close(out.r, r_edge + out.dr, atol=1e-5)
 
 
 def test_generator_options_spread_only_compose_and_6d():
-    feature, q_c, t0, r0 = _gen_inputs(100, 32)
+    feature, q_c, t_init, r0 = _gen_inputs(100, 32)
     gen = GraspGenerator(32, hidden=64, n_blocks=1, joint_residual="spread", out_init_scale=0.3)
-    out = gen(feature, q_c, t0, r0)
+    out = gen(feature, q_c, t_init, r0)
     assert (out.dq[:, 1:] == 0).all() and (out.dq[:, 0] != 0).all()
     gen = GraspGenerator(32, hidden=64, n_blocks=1, rot_update="compose", rot_input="matrix6d",
                          out_init_scale=0.3)
-    out = gen(feature, q_c, t0, r0)
+    out = gen(feature, q_c, t_init, r0)
     assert (out.r.norm(dim=-1) <= math.pi + 1e-5).all()
     assert torch.allclose(axis_angle_to_matrix(out.r),
                           axis_angle_to_matrix(out.dr) @ axis_angle_to_matrix(r0), atol=1e-5)
@@ -389,10 +389,10 @@ def test_generator_gradcheck_float64_small():
     gen = GraspGenerator(6, feature_proj=5, hidden=8, n_blocks=1, out_init_scale=0.5,
                          delta_scale_t=1.0).double()
     # r0 in both regimes: below pi (identity wrap) and far enough past it that r0 + dr wraps
-    feature, q_c, t0, r0 = _gen_inputs(4, 6, dtype=torch.float64, seed=1)
+    feature, q_c, t_init, r0 = _gen_inputs(4, 6, dtype=torch.float64, seed=1)
     r0 = r0.clone()
     r0[2:] = r0[2:] / r0[2:].norm(dim=-1, keepdim=True) * 4.0
-    inputs = tuple(x.clone().requires_grad_(True) for x in (feature, q_c, t0, r0))
+    inputs = tuple(x.clone().requires_grad_(True) for x in (feature, q_c, t_init, r0))
 
     def f(*args):
         out = gen(*args)
@@ -403,7 +403,7 @@ def test_generator_gradcheck_float64_small():
     names = [n for n, _ in gen.named_parameters()]
 
     def g(*ps):
-        out = torch.func.functional_call(gen, dict(zip(names, ps)), (feature, q_c, t0, r0))
+        out = torch.func.functional_call(gen, dict(zip(names, ps)), (feature, q_c, t_init, r0))
         return torch.cat([out.q, out.t, out.r], -1)
 
     params = tuple(p.detach().clone().requires_grad_(True) for p in gen.parameters())
@@ -449,13 +449,13 @@ def test_gradient_penalty_matches_hand_computation_for_quadratic_critic():
 def test_critic_shapes_losses_and_penalty_backprop():
     critic = GraspCritic()
     g = torch.Generator().manual_seed(0)
-    q, t, r, t0 = (torch.randn(100, k, generator=g) for k in (7, 3, 3, 3))
-    x = critic.grasp_features(q, t, r, t0)
-    assert x.shape == (100, 13) and torch.allclose(x[:, 7:10], (t - t0) / 0.1)
+    q, t, r, t_init = (torch.randn(100, k, generator=g) for k in (7, 3, 3, 3))
+    x = critic.grasp_features(q, t, r, t_init)
+    assert x.shape == (100, 13) and torch.allclose(x[:, 7:10], (t - t_init) / 0.1)
     assert critic(x).shape == (100,)
-    assert torch.allclose(critic.score(q, t, r, t0), critic(x))
-    assert GraspCritic(joints="spread").grasp_features(q, t, r, t0).shape == (100, 7)
-    assert GraspCritic(rotation="matrix6d").grasp_features(q, t, r, t0).shape == (100, 16)
+    assert torch.allclose(critic.score(q, t, r, t_init), critic(x))
+    assert GraspCritic(joints="spread").grasp_features(q, t, r, t_init).shape == (100, 7)
+    assert GraspCritic(rotation="matrix6d").grasp_features(q, t, r, t_init).shape == (100, 16)
     fake = x + 0.5
     gp = gradient_penalty(critic, x, fake, generator=torch.Generator().manual_seed(0))
     assert gp.item() > 0
@@ -485,13 +485,13 @@ def test_build_model_from_configs_and_sample():
     model = build_model(cfg_model, cfg_enc).eval()
     assert isinstance(model, MultiFinGAN) and model.r0_sigma == 0.2
     images = model.encoder.preprocess(np.zeros((2, 32, 32, 3), np.uint8), np.ones((2, 32, 32)), None)
-    t0 = torch.tensor([[0.0, 0.0, 0.05], [0.01, 0.0, 0.0]])
+    t_init = torch.tensor([[0.0, 0.0, 0.05], [0.01, 0.0, 0.0]])
     with pytest.raises(RuntimeError, match="set_class_joints"):
-        model.sample(images, t0, 110)
+        model.sample(images, t_init, 110)
     q_c = torch.linspace(0, 1, 49).reshape(7, 7)
     model.set_class_joints(q_c)
     with torch.no_grad():
-        s = model.sample(images, t0, 110, generator=torch.Generator().manual_seed(0))
+        s = model.sample(images, t_init, 110, generator=torch.Generator().manual_seed(0))
     assert s["q"].shape == (220, 7) and s["t"].shape == (220, 3) and s["r"].shape == (220, 3)
     assert s["logits"].shape == (2, 7) and s["classes"].shape == (220,)
     valid = torch.sigmoid(s["logits"]) > 0.5
@@ -500,7 +500,7 @@ def test_build_model_from_configs_and_sample():
         allowed = valid[i].nonzero().flatten().tolist() or [int(s["logits"][i].argmax())]
         assert set(cls.tolist()) <= set(allowed)
     assert (s["q"] - q_c[s["classes"]]).abs().max() < 0.05
-    assert (s["t"] - t0.repeat_interleave(110, 0)).abs().max() < 0.005
+    assert (s["t"] - t_init.repeat_interleave(110, 0)).abs().max() < 0.005
     assert "class_joints" in model.state_dict()
     # conditioned critic from config; resnet50 encoder builds with 2048-d features
     cfg_model.critic.condition_on_image = True

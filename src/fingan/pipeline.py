@@ -98,7 +98,7 @@ class Stages:
             log.warning("stage %s: finished before, but %s: running it again", name, why)
         print(f"\n=== pipeline stage {name}: {' '.join(cmd[1:])}", flush=True)
         env = {**os.environ, "HYDRA_FULL_ERROR": "1"}
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         log_path = run_dir / "stage.log"
         with open(log_path, "w") as fh:
             proc = subprocess.Popen(cmd, cwd=os.getcwd(), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -108,7 +108,7 @@ class Stages:
                 fh.write(line)
                 sys.stdout.write(line)
             rc = proc.wait()
-        seconds = time.perf_counter() - t0
+        seconds = time.perf_counter() - start
         status = "done" if rc == 0 else "failed"
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
         rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,

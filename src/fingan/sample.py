@@ -118,7 +118,7 @@ def run_sample(cfg) -> dict[str, Any]:
     n = int(cfg.n)
     rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
                                      refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"),
-                                     t0_mode=tcfg["train"].get("t0", "center"))
+                                     t_init_mode=tcfg["train"].get("t0", "center"))
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)
     rank = record_ranks(rec, view_local)

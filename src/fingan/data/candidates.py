@@ -68,11 +68,11 @@ def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: 
     (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  With no candidate (every state collided) the
     result is empty (K = 0).
     """
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     plan = plan_grasps(hand, obj, cfg_baseline, seed=int(seed), initial_q=initial_q, initial_pose=initial_pose,
                        joint_limits=joint_limits)
-    plan_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    plan_s = time.perf_counter() - start
+    start = time.perf_counter()
     if len(plan) == 0:
         record = evaluate_grasps(hand, obj, torch.eye(4).expand(0, 4, 4), torch.zeros(0, 7), cfg_grasp)
         order = torch.zeros(0, dtype=torch.long)
@@ -80,7 +80,7 @@ def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: 
         record = evaluate_in_batches(hand, obj, plan.poses, plan.q, cfg_grasp, eval_batch)
         order = torch.as_tensor(rank_order(record.epsilon, plan.energies))
         record = record.select(order)
-    score_s = time.perf_counter() - t0
+    score_s = time.perf_counter() - start
     energies = plan.energies[order].double() if len(plan) else torch.zeros(0, dtype=torch.float64)
     return ScoredCandidates(plan=plan, record=record, order=order, energies=energies, plan_s=plan_s, score_s=score_s)
 

@@ -313,7 +313,7 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
     from ..objects import ObjectLoadError, load_dataset
 
     cfg = OmegaConf.create(cfg_data)
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     entry: dict[str, Any] = {"status": "failed", "reason": None, "split": split, "file": None, "sha256": None,
                              "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
                              "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
@@ -344,7 +344,7 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
     except Exception as exc:  # noqa: BLE001 - one bad object must not sink the others
         entry.update(status="failed", reason=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
     finally:
-        entry["seconds"] = time.perf_counter() - t0
+        entry["seconds"] = time.perf_counter() - start
         entry["timing"] = timing
     return entry
 

@@ -33,7 +33,7 @@ import torch
 from ..geometry import invert_pose, transform_points
 from ..results import rank_order
 from .classes import GRASP_CLASSES, NUM_CLASSES
-from .labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
+from .class_rules import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 
 Tensor = torch.Tensor
 
@@ -182,7 +182,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
     stats: dict[str, dict[str, Any]] = {}
     for name in names:
         c = GRASP_CLASSES.index(name)
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         q0 = preshape_q(cfg_labels, name)
         limits = None
         if spread == "band":
@@ -216,7 +216,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
         parts["nc"].append(rec["n_contacts"][idx].long())
         stats[name] = {"tried": len(plan), "rule": int(rule.sum()), "force_closure": int(fc.sum()),
                        "rule_and_fc": int((rule & fc).sum()), "kept": int(len(idx)),
-                       "seconds": time.perf_counter() - t0}
+                       "seconds": time.perf_counter() - start}
     cat = lambda k, shape, dt: torch.cat(parts[k]) if parts[k] else torch.zeros(shape, dtype=dt)  # noqa: E731
     cls = cat("cls", (0,), torch.long)
     feasible = torch.bincount(cls, minlength=NUM_CLASSES) > 0

@@ -145,7 +145,7 @@ class MultiFinGANMethod:
         self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
         extra = OmegaConf.to_container(cfg.method.refine, resolve=True) if cfg.method.get("refine") else {}
         self.refine_cfg = {**(tcfg.get("refine") or {}), **extra}
-        self.t0_mode = (tcfg.get("train") or {}).get("t0", "center")
+        self.t_init_mode = (tcfg.get("train") or {}).get("t0", "center")
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)
         self.n = int(cfg.eval.grasps_per_view)
@@ -189,7 +189,7 @@ class MultiFinGANMethod:
             t = time.perf_counter()
             rec, classes, tm = sample_grasps(self.model, self.hand, obj, one, self.n, int(seed) + v,
                                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                                             class_choice=self.cfg.method.get("class_choice"), t0_mode=self.t0_mode)
+                                             class_choice=self.cfg.method.get("class_choice"), t_init_mode=self.t_init_mode)
             dt = time.perf_counter() - t
             out.append(ViewResult(view=v, record=rec, classes=[GRASP_CLASSES[int(c)] for c in classes], time_s=dt,
                                   timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
@@ -206,7 +206,7 @@ class MultiFinGANMethod:
         one = {"rgb": views.rgb[0], "depth": views.depth[0], "mask": views.mask[0],
                "T_world_camera": views.T_world_camera[0]}
         sample_grasps(self.model, self.hand, obj, one, 2, 0, grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                      t0_mode=self.t0_mode)
+                      t_init_mode=self.t_init_mode)
 
     def describe(self) -> dict[str, Any]:
         return {"method": self.name, "checkpoint": self.ck.get("path"), "variant": self.variant,

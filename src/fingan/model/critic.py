@@ -1,10 +1,10 @@
 """Wasserstein critic on grasps (q, t, r), optionally conditioned on the image feature.
 
-The critic sees a grasp vector built by `GraspCritic.grasp_features(q, t, r, t0)`:
+The critic sees a grasp vector built by `GraspCritic.grasp_features(q, t, r, t_init)`:
 `[q (7, or the spread q[:, :1] with joints="spread" as in the released code),
-(t - t0) / t_scale (3), r (3 axis-angle, or 6 with rotation="matrix6d")]`, so real and generated
+(t - t_init) / t_scale (3), r (3 axis-angle, or 6 with rotation="matrix6d")]`, so real and generated
 grasps share one layout and the gradient penalty is taken in that space. Translations are taken
-relative to t0 (the object centre) so the critic judges the offset, not where the object sits.
+relative to t_init (the object centre) so the critic judges the offset, not where the object sits.
 No BatchNorm (it breaks the per-sample gradient penalty); LayerNorm as in the released critic.
 """
 
@@ -51,10 +51,10 @@ class GraspCritic(nn.Module):
         layers.append(nn.Linear(d, 1))
         self.net = nn.Sequential(*layers)
 
-    def grasp_features(self, q: Tensor, t: Tensor, r: Tensor, t0: Tensor | None = None) -> Tensor:
-        """q (B, 7) rad, t (B, 3) m, r (B, 3) axis-angle, t0 (B, 3) m object centre -> (B, in_dim)."""
+    def grasp_features(self, q: Tensor, t: Tensor, r: Tensor, t_init: Tensor | None = None) -> Tensor:
+        """q (B, 7) rad, t (B, 3) m, r (B, 3) axis-angle, t_init (B, 3) m object centre -> (B, in_dim)."""
         qq = q if self.joints == "all" else q[..., :1]
-        tt = (t if t0 is None else t - t0) / self.t_scale
+        tt = (t if t_init is None else t - t_init) / self.t_scale
         rr = rotation_6d(r) if self.rotation == "matrix6d" else r
         return torch.cat([qq, tt, rr], dim=-1)
 
@@ -67,7 +67,7 @@ class GraspCritic(nn.Module):
             x = torch.cat([x, torch.relu(self.context_fc(context))], dim=-1)
         return self.net(x).squeeze(-1)
 
-    def score(self, q: Tensor, t: Tensor, r: Tensor, t0: Tensor | None = None,
+    def score(self, q: Tensor, t: Tensor, r: Tensor, t_init: Tensor | None = None,
               context: Tensor | None = None) -> Tensor:
-        """Convenience: `forward(grasp_features(q, t, r, t0), context)` -> (B,)."""
-        return self.forward(self.grasp_features(q, t, r, t0), context)
+        """Convenience: `forward(grasp_features(q, t, r, t_init), context)` -> (B,)."""
+        return self.forward(self.grasp_features(q, t, r, t_init), context)

@@ -1,10 +1,10 @@
 """The coarse grasp generator: a residual fully connected net predicting residuals to a prior grasp.
 
-Inputs (B rows): the class's mean joint vector `q_c` (B, 7) rad, the initial translation `t0`
+Inputs (B rows): the class's mean joint vector `q_c` (B, 7) rad, the initial translation `t_init`
 (B, 3) m = the object centre in the object frame the data uses, the initial rotation `r0` (B, 3)
 axis-angle, and the image feature `E(I)` (B, F). Outputs `dq` (B, 7), `dt` (B, 3), `dr` (B, 3) and
 
-    q_r = q_c + dq,   t = t0 + dt,   r = wrap(r0 + dr)   (rot_update="add", the paper)
+    q_r = q_c + dq,   t = t_init + dt,   r = wrap(r0 + dr)   (rot_update="add", the paper)
                                      r = log(exp(dr) exp(r0))   (rot_update="compose")
 
 "Normalised axis-angle": r0 + dr is any 3-vector; `wrap_axis_angle` maps it to the same rotation
@@ -14,7 +14,7 @@ wrapping happens (|r| <= pi) and needs no matrix round trip. `q_r` is not clampe
 limits here: that is the refinement layer's / hand model's job, and the losses see the raw value.
 
 The last layer starts near zero (uniform in +-out_init_scale), so an untrained generator returns
-~ (q_c, t0, r0): training starts from the class prior and the sampled approach rotation.
+~ (q_c, t_init, r0): training starts from the class prior and the sampled approach rotation.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class ResidualBlock(nn.Module):
 
 
 class GraspGenerator(nn.Module):
-    """Residual MLP: cat(relu(W_f E(I)), q_c, t0 / t_scale, rot(r0)) -> hidden -> n_blocks -> 13.
+    """Residual MLP: cat(relu(W_f E(I)), q_c, t_init / t_scale, rot(r0)) -> hidden -> n_blocks -> 13.
 
     The 13 outputs are (dq 7, dt 3, dr 3) in network units, multiplied by `delta_scale_q` (rad),
     `delta_scale_t` (m) and `delta_scale_r` (rad). `joint_residual="spread"` learns only the spread
@@ -127,15 +127,15 @@ class GraspGenerator(nn.Module):
             scale[1:self.dof] = 0.0  # spread is q[0] (docs/conventions.md)
         self.register_buffer("out_scale", scale)
 
-    def forward(self, feature: Tensor, q_c: Tensor, t0: Tensor, r0: Tensor) -> GeneratorOutput:
-        """feature (B, F), q_c (B, 7) rad, t0 (B, 3) m, r0 (B, 3) axis-angle -> GeneratorOutput."""
+    def forward(self, feature: Tensor, q_c: Tensor, t_init: Tensor, r0: Tensor) -> GeneratorOutput:
+        """feature (B, F), q_c (B, 7) rad, t_init (B, 3) m, r0 (B, 3) axis-angle -> GeneratorOutput."""
         f = torch.relu(self.feature_fc(feature)) if self.feature_fc is not None else feature
         rot = rotation_6d(r0) if self.rot_input == "matrix6d" else r0
-        h = torch.relu(self.fc_in(torch.cat([f, q_c, t0 / self.t_scale, rot], dim=-1)))
+        h = torch.relu(self.fc_in(torch.cat([f, q_c, t_init / self.t_scale, rot], dim=-1)))
         out = self.fc_out(self.blocks(h)) * self.out_scale.to(h.dtype)
         dq, dt, dr = out.split([self.dof, 3, 3], dim=-1)
         if self.rot_update == "compose":
             r = matrix_to_axis_angle(axis_angle_to_matrix(dr) @ axis_angle_to_matrix(r0))
         else:
             r = wrap_axis_angle(r0 + dr)
-        return GeneratorOutput(q=q_c + dq, t=t0 + dt, r=r, dq=dq, dt=dt, dr=dr)
+        return GeneratorOutput(q=q_c + dq, t=t_init + dt, r=r, dq=dq, dt=dt, dr=dr)

@@ -90,19 +90,19 @@ class MultiFinGAN(nn.Module):
         """Preprocessed images (B, C, S, S) (`encoder.preprocess`) -> (B, F) feature."""
         return self.encoder(images)
 
-    def generate(self, feature: Tensor, classes: Tensor, t0: Tensor, r0: Tensor) -> GeneratorOutput:
-        """feature (B, F), classes (B,), t0 (B, 3), r0 (B, 3) -> coarse grasp (q_r, t, r)."""
-        return self.generator(feature, self.class_prior(classes), t0, r0)
+    def generate(self, feature: Tensor, classes: Tensor, t_init: Tensor, r0: Tensor) -> GeneratorOutput:
+        """feature (B, F), classes (B,), t_init (B, 3), r0 (B, 3) -> coarse grasp (q_r, t, r)."""
+        return self.generator(feature, self.class_prior(classes), t_init, r0)
 
     def training_r0(self, r_gt: Tensor, *, generator: torch.Generator | None = None) -> Tensor:
         """(B, 3) ground-truth axis-angle -> noisy r0 (std `r0_sigma`)."""
         return sample_r0_train(r_gt, self.r0_sigma, generator=generator)
 
-    def sample(self, images: Tensor, t0: Tensor, n: int, *, generator: torch.Generator | None = None,
+    def sample(self, images: Tensor, t_init: Tensor, n: int, *, generator: torch.Generator | None = None,
                class_choice: str | None = None) -> dict[str, Tensor]:
         """Test-time sampling: n grasps per image with uniform random r0 and a drawn valid class.
 
-        images (B, C, S, S) preprocessed, t0 (B, 3) object centres -> dict with `feature` (B, F),
+        images (B, C, S, S) preprocessed, t_init (B, 3) object centres -> dict with `feature` (B, F),
         `logits` (B, 7), `classes` (B*n,), `r0` (B*n, 3) and `q`, `t`, `r` (B*n, ...) rows grouped
         per image (image i owns rows i*n .. i*n+n-1). Call `model.eval()` first (BatchNorm in the
         encoder) and wrap in `torch.no_grad()` when no gradient is needed.
@@ -112,7 +112,7 @@ class MultiFinGAN(nn.Module):
         rep_logits = logits.repeat_interleave(n, 0)
         classes = self.classifier.choose(rep_logits, generator=generator, mode=class_choice)
         r0 = sample_r0_test(rep_logits.shape[0], generator=generator, dtype=feature.dtype, device=feature.device)
-        out = self.generate(feature.repeat_interleave(n, 0), classes, t0.repeat_interleave(n, 0), r0)
+        out = self.generate(feature.repeat_interleave(n, 0), classes, t_init.repeat_interleave(n, 0), r0)
         return {"feature": feature, "logits": logits, "classes": classes, "r0": r0,
                 "q": out.q, "t": out.t, "r": out.r}
 

@@ -3,7 +3,7 @@
 Frames (the same as training, `fingan.model.training`): the network works in the camera frame of
 the view (OpenCV axes), because the image only determines the grasp relative to the camera.
 With world = object frame (docs/conventions.md), T_camera_object = inv(T_world_camera); the
-generator gets t0 = the object centre in the camera frame and a uniform random r0, and its
+generator gets t_init = the object centre in the camera frame and a uniform random r0, and its
 camera-frame grasp (t, r) maps back to the object frame as T_object_palm = T_world_camera @
 T_camera_palm, where the refinement layer, the close-hand primitive and the scores work.
 
@@ -43,14 +43,14 @@ def grasp_to_object(T_world_camera: Tensor, t_cam: Tensor, r_cam: Tensor) -> Ten
 
 
 def center_in_camera(T_world_camera: Tensor, center: Tensor) -> Tensor:
-    """Object centres (B, 3) object frame -> (B, 3) camera frame (the generator's t0)."""
+    """Object centres (B, 3) object frame -> (B, 3) camera frame (the generator's t_init)."""
     return transform_points(invert_pose(T_world_camera), center[:, None])[:, 0]
 
 
 def initial_translation(hand, t_center: Tensor, r0: Tensor, standoff: Tensor | float | None) -> Tensor:
-    """The generator's t0 (B, 3): the object centre (`standoff=None`, the paper), or the hand
+    """The generator's t_init (B, 3): the object centre (`standoff=None`, the paper), or the hand
     position that puts the palm centre `standoff` m (B,) from the centre on the approach ray of r0,
-    palm facing it: t0 = c - R(r0) (palm_center_local + standoff * approach_local).
+    palm facing it: t_init = c - R(r0) (palm_center_local + standoff * approach_local).
 
     Why: with the palm frame's origin at the object centre the palm faces away from it (L_orient
     at its maximum 2, a stationary point) and the hand sits inside the object; backing off along
@@ -66,9 +66,9 @@ def initial_translation(hand, t_center: Tensor, r0: Tensor, standoff: Tensor | f
     return t_center - (R @ local[..., None]).squeeze(-1)
 
 
-def t0_standoff(mode: Any, max_radius: Tensor) -> Tensor | None:
-    """`train.t0` setting -> the per-grasp standoff (B,) m or None: "center" (the paper's t0),
-    "approach" (palm centre at the object's max radius), or a number of metres."""
+def initial_standoff(mode: Any, max_radius: Tensor) -> Tensor | None:
+    """`train.t0` setting (how t_init is built) -> the per-grasp standoff (B,) m or None: "center"
+    (the paper's), "approach" (palm centre at the object's max radius), or a number of metres."""
     if mode is None or str(mode) == "center":
         return None
     if str(mode) == "approach":
@@ -95,7 +95,7 @@ def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
 @torch.no_grad()
 def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                 grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                class_choice: str | None = None, score: bool = True, t0_mode: Any = "approach") -> dict[str, Any]:
+                class_choice: str | None = None, score: bool = True, t_init_mode: Any = "approach") -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
     `q_coarse` (V*n, 7) q_r, `q_refined` (V*n, 7) q*, `view` (V*n,) long, `timings` (s per stage)."""
@@ -121,9 +121,9 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
         from .generator import sample_r0_test
 
         r0 = sample_r0_test(V * n, generator=gen, dtype=feature.dtype).to(dev)
-        standoff = t0_standoff(t0_mode, torch.full((V * n,), float(obj.max_radius), device=dev))
-        t0 = initial_translation(hand, center_in_camera(T_wc, center), r0, standoff)
-        out = model.generate(feature.repeat_interleave(n, 0), classes, t0, r0)
+        standoff = initial_standoff(t_init_mode, torch.full((V * n,), float(obj.max_radius), device=dev))
+        t_init = initial_translation(hand, center_in_camera(T_wc, center), r0, standoff)
+        out = model.generate(feature.repeat_interleave(n, 0), classes, t_init, r0)
         pose = grasp_to_object(T_wc, out.t, out.r)
         tm["generate_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -146,7 +146,7 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
 
 def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
                   grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                  class_choice: str | None = None, t0_mode: Any = "approach"
+                  class_choice: str | None = None, t_init_mode: Any = "approach"
                   ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
@@ -158,9 +158,9 @@ def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed
     (the checkpoint's `refine`); class_choice: None (the classifier's), random or most_likely.
     Returns (record over V*n grasps, rows grouped per view: view i owns rows i*n .. i*n+n-1;
     classes (V*n,) long; timings (s) per stage: encode, classify, generate, refine, score
-    (with the score's own split) and total). t0_mode: how the generator's t0 was built in
+    (with the score's own split) and total). t_init_mode: how the generator's t_init was built in
     training (the checkpoint's `train.t0`: "approach", "center" or a standoff in metres).
     """
     out = sample_core(model, hand, obj, views, n, seed, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg,
-                      class_choice=class_choice, t0_mode=t0_mode)
+                      class_choice=class_choice, t_init_mode=t_init_mode)
     return out["record"], out["classes"], out["timings"]

@@ -10,7 +10,7 @@ Data: a generated dataset folder (docs/conventions.md, "Generated dataset"; read
 An item is one training grasp with one random training view of its object; an epoch is one
 pass over the training grasps (in `train.batch_size` batches, capped by `max_steps_per_epoch`).
 
-Initial translation (`train.t0`): "center" is the paper's t0 = the object centre; the default
+Initial translation t_init (config `train.t0`): "center" is the paper's, t_init = the object centre; the default
 "approach" backs the hand off along r0's approach direction until the palm centre is the
 object's max radius from the centre (`fingan.model.sampling.initial_translation`): with the
 palm frame at the centre the palm faces away from it (L_orient = 2, a stationary point) and the
@@ -18,10 +18,10 @@ hand starts inside the object.
 
 Frames: the image fixes a grasp only relative to the camera, so the networks work in the camera
 frame of the item's view: T_camera_palm = inv(T_world_camera) @ T_object_palm (world = object
-frame), t0 = the object centre in the camera frame, r0 = the camera-frame ground truth plus
+frame), t_init = the object centre in the camera frame, r0 = the camera-frame ground truth plus
 Gaussian noise (`model.r0.train_sigma`). The generated (t, r) map back to the object frame
 (T_world_camera @ T_camera_palm) for the refinement layer, the SDF losses and the scores; the
-critic compares camera-frame grasps (q, t - t0, r).
+critic compares camera-frame grasps (q, t - t_init, r).
 
 Iteration (the released code's schedule): every iteration draws a batch, runs the generator and
 the refinement layer once, updates the critic (L_critic + w_gp L_gp) on the detached refined
@@ -64,7 +64,8 @@ from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
 from .network import MultiFinGAN, build_model
 from .refinement import refine_fingers
-from .sampling import center_in_camera, grasp_to_camera, grasp_to_object, initial_translation, sample_core, t0_standoff
+from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initial_standoff, initial_translation,
+                       sample_core)
 
 log = logging.getLogger(__name__)
 
@@ -234,18 +235,18 @@ class Trainer:
         b = {k: v.to(dev) for k, v in self._batch(g).items()}
         g_step = (self.step + 1) % int(self.tc.n_critic) == 0
         r0 = m.training_r0(b["r_gt"], generator=self.gen)
-        t0 = initial_translation(self.hand, b["t_center"], r0, t0_standoff(self.tc.get("t0"), b["radius"]))
-        b["t0"] = t0
+        t_init = initial_translation(self.hand, b["t_center"], r0, initial_standoff(self.tc.get("t0"), b["radius"]))
+        b["t_init"] = t_init
         cond = m.critic.context_fc is not None
         with torch.set_grad_enabled(g_step):
             feature = m.encode(b["img"])
             logits = m.classifier(feature)
-            out = m.generate(feature, b["cls"], b["t0"], r0)
+            out = m.generate(feature, b["cls"], b["t_init"], r0)
             pose = grasp_to_object(b["T_wc"], out.t, out.r)
             field = MultiObjectField(self.data.grids, b["obj"])
             ref = refine_fingers(self.hand, field, pose, out.q, self.refine_cfg)
-            fake = m.critic.grasp_features(ref.q, out.t, out.r, b["t0"])
-        real = m.critic.grasp_features(self.q_real[g].to(dev), b["t_gt"], b["r_gt"], b["t0"])
+            fake = m.critic.grasp_features(ref.q, out.t, out.r, b["t_init"])
+        real = m.critic.grasp_features(self.q_real[g].to(dev), b["t_gt"], b["r_gt"], b["t_init"])
         ctx = feature.detach() if cond else None
         cl = critic_losses(self.weights, m.critic, real, fake.detach(), generator=self.gen, context=ctx)
         self.opt_d.zero_grad(set_to_none=True)
@@ -318,7 +319,7 @@ class Trainer:
             obj = d.objects[o]
             views = {"rgb": d.rgb[v], "depth": d.depth[v], "mask": d.mask[v], "T_world_camera": d.T_world_camera[v]}
             res = sample_core(m, self.hand, obj, views, int(vc.grasps_per_view), seed=int(self.cfg.seed) + 1000 * j + v,
-                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg, t0_mode=self.tc.get("t0"))
+                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg, t_init_mode=self.tc.get("t0"))
             rec = res["record"]
             pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
             dist = obj.sdf.query(pts)[0]
@@ -360,9 +361,9 @@ class Trainer:
                 tracker.log_metrics({k.replace("/", "_"): v for k, v in m0.items()}, step=0)
         try:
             while self.epoch < stop:
-                t0 = time.perf_counter()
+                t_epoch = time.perf_counter()
                 metrics = self.run_epoch()
-                metrics["epoch_s"] = time.perf_counter() - t0
+                metrics["epoch_s"] = time.perf_counter() - t_epoch
                 final = self.epoch == E
                 if val_every > 0 and (self.epoch % val_every == 0 or final):
                     t1 = time.perf_counter()

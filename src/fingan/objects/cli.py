@@ -54,7 +54,7 @@ def run_objects(cfg: DictConfig) -> dict[str, Any]:
     seed_everything(int(cfg.get("seed", 0)))
     out = output_dir(cfg)
     names = list(cfg.names) if cfg.get("names") else None
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     objset = load_dataset(cfg.dataset, split=cfg.get("split"), names=names, lazy=True,
                           progress=bool(cfg.get("progress", True)))
     objset.load_all()
@@ -80,7 +80,7 @@ def run_objects(cfg: DictConfig) -> dict[str, Any]:
                            "display.max_colwidth", 80):
         print(show.to_string(index=False))
     print(f"\n{cfg.dataset.name}: {n_ok} objects ok, {n_skip} skipped "
-          f"({time.perf_counter() - t0:.1f} s); manifest: {manifest}")
+          f"({time.perf_counter() - start:.1f} s); manifest: {manifest}")
     write_run_record(cfg, Path(out), {"n_ok": n_ok, "n_skipped": n_skip,
-                                      "time_s": time.perf_counter() - t0})
+                                      "time_s": time.perf_counter() - start})
     return {"manifest": manifest, "rows": rows, "n_ok": n_ok, "n_skipped": n_skip, "out_dir": out}

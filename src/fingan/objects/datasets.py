@@ -81,18 +81,18 @@ def load_entry(entry: ObjectEntry, opts: LoadOptions) -> GraspObject:
 
 def _timed_load(entry: ObjectEntry, opts: LoadOptions) -> tuple[GraspObject | None, str | None, float]:
     """(object, None, seconds) or (None, reason, seconds); never raises (joblib workers)."""
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             obj = load_entry(entry, opts)
         obj.info["warnings"] = [str(w.message) for w in caught]
-        obj.info["load_s"] = time.perf_counter() - t0
-        return obj, None, time.perf_counter() - t0
+        obj.info["load_s"] = time.perf_counter() - start
+        return obj, None, time.perf_counter() - start
     except ObjectLoadError as exc:
-        return None, str(exc), time.perf_counter() - t0
+        return None, str(exc), time.perf_counter() - start
     except Exception as exc:  # anything else about one object must not end the run
-        return None, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+        return None, f"{type(exc).__name__}: {exc}", time.perf_counter() - start
 
 
 class ObjectSet:

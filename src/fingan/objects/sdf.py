@@ -548,7 +548,7 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
     from scipy import ndimage
 
     s = settings or SDFSettings()
-    t0 = time.perf_counter()
+    t_start = time.perf_counter()
     verts = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     origin, pitch, shape = _grid_for(np.stack([verts.min(0), verts.max(0)]), s)
@@ -589,8 +589,8 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
                          for i in range(3)], axis=-1)
     t1 = time.perf_counter()
     info = {"nodes": int(np.prod(shape)), "band_nodes": int(band.sum()), "sign": "winding_number",
-            "time_band_s": t_band - t0, "time_far_s": t_far - t_band, "time_sign_s": t_sign - t_far,
-            "time_total_s": t1 - t0, "cache": "built"}
+            "time_band_s": t_band - t_start, "time_far_s": t_far - t_band, "time_sign_s": t_sign - t_far,
+            "time_total_s": t1 - t_start, "cache": "built"}
     return SDFGrid(values, grad, origin, pitch, key=sdf_cache_key(verts, faces, s), settings=s,
                    build_info=info)
 

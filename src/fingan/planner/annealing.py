@@ -76,7 +76,8 @@ NBR_ADJ = 1.0
 
 
 def temperature(k, t0: float = T0, c: float = YC, dim: int = DIM):
-    """Ingber's schedule ``t0 * exp(-c * k**(1/dim))``; k float/int or tensor (any shape)."""
+    """Ingber's schedule ``t0 * exp(-c * k**(1/dim))`` (t0: the initial temperature, GraspIt's T0);
+    k float/int or tensor (any shape)."""
     if isinstance(k, Tensor):
         return t0 * torch.exp(-c * k.to(torch.float64) ** (1.0 / dim))
     return t0 * math.exp(-c * float(k) ** (1.0 / dim))

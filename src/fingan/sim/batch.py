@@ -62,13 +62,13 @@ def _simulate_chunk(hand: HandSpec, obj: SimObject, rows: Sequence[tuple[int, An
     """Worker task: the grasps (index, pose_t, pose_r, q) of one object."""
     out = []
     for index, t, r, q in rows:
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         try:
             res = simulate_grasp(hand, obj, _vector(t, 3, "pose_t"), _vector(r, 3, "pose_r"),
                                  _vector(q, hand.dof, "q"), settings, seed=seed, index=index)
         except Exception as exc:  # noqa: BLE001 - malformed rows become error outcomes
             res = SimResult(False, ERROR, settings.protocol, f"{type(exc).__name__}: {exc}",
-                            time_s=time.perf_counter() - t0)
+                            time_s=time.perf_counter() - start)
         out.append((index, res))
     return out
 

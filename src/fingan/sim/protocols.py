@@ -89,8 +89,8 @@ def _smooth(u: float) -> float:
 class _Runner:
     """Steps a GraspScene through the phases, watching for the end conditions."""
 
-    def __init__(self, scene: GraspScene, settings: SimSettings, t0: float):
-        self.scene, self.s, self.t0 = scene, settings, t0
+    def __init__(self, scene: GraspScene, settings: SimSettings, started: float):
+        self.scene, self.s, self.started = scene, settings, started
         self.steps = 0
         self.ref: np.ndarray | None = None      # object pose in the palm frame once closed
         self.palm_target = matrix_to_pb(scene.palm_pose())   # (position, xyzw) commanded now
@@ -125,7 +125,7 @@ class _Runner:
         err = float(np.linalg.norm(sc.palm_pose()[:3, 3] - np.asarray(self.palm_target[0])))
         if not math.isfinite(err) or err > s.max_hand_error:
             raise _Stop(UNSTABLE, f"palm {err:.3f} m off its commanded path")
-        if time.perf_counter() - self.t0 > s.max_wall_s:
+        if time.perf_counter() - self.started > s.max_wall_s:
             raise _Stop(UNSTABLE, f"wall-time budget of {s.max_wall_s:g} s exceeded")
 
     def run(self, duration: float, palm_path=None, push: np.ndarray | None = None,
@@ -199,7 +199,7 @@ class _Runner:
 
 
 def _outcome(runner: _Runner | None, scene: GraspScene | None, settings: SimSettings, reason: str,
-             detail: str, t0: float, **kw) -> SimResult:
+             detail: str, started: float, **kw) -> SimResult:
     tr, rot = runner.last if runner is not None else (math.nan, math.nan)
     steps = runner.steps if runner is not None else 0
     n_links, q = 0, ()
@@ -212,7 +212,7 @@ def _outcome(runner: _Runner | None, scene: GraspScene | None, settings: SimSett
     kw.setdefault("translation", tr)
     kw.setdefault("rotation", rot)
     return SimResult(success=reason == SUCCESS, reason=reason, protocol=settings.protocol, detail=detail,
-                     time_s=time.perf_counter() - t0, sim_time_s=steps * settings.time_step, steps=steps,
+                     time_s=time.perf_counter() - started, sim_time_s=steps * settings.time_step, steps=steps,
                      n_contact_links=n_links, mass=scene.mass if scene is not None else math.nan,
                      final_q=q, **kw)
 
@@ -240,7 +240,7 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
     limits by more than JOINT_LIMIT_TOLERANCE) comes back with reason "error".
     `seed` and `index` seed the optional pose jitter (`jitter_translation` / `jitter_rotation`)."""
     s = settings or SimSettings()
-    t0 = time.perf_counter()
+    started = time.perf_counter()
     scene = runner = None
     penetration = math.nan
     try:
@@ -285,7 +285,7 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         scene.attach_base()
         if s.hold_scale > 0:
             scene.hold_object(s.hold_scale * scene.mass * s.gravity)
-        runner = _Runner(scene, s, t0)
+        runner = _Runner(scene, s, started)
         dof = hand.dof
         hd = s.hand
         runner.q_target = preshape.copy()
@@ -312,15 +312,15 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         runner.ref = runner.relative()
         runner.last = (0.0, 0.0)
         if s.protocol == "lift_rotate":
-            return _lift_rotate(runner, scene, s, t0, penetration)
-        return _disturbance(runner, scene, s, t0, penetration)
+            return _lift_rotate(runner, scene, s, started, penetration)
+        return _disturbance(runner, scene, s, started, penetration)
     except _Stop as stop:
-        return _outcome(runner, scene, s, stop.reason, stop.detail, t0, penetration=penetration)
+        return _outcome(runner, scene, s, stop.reason, stop.detail, started, penetration=penetration)
     except Exception as exc:  # noqa: BLE001 - one bad grasp must not sink the batch
-        return _outcome(runner, scene, s, ERROR, f"{type(exc).__name__}: {exc}", t0, penetration=penetration)
+        return _outcome(runner, scene, s, ERROR, f"{type(exc).__name__}: {exc}", started, penetration=penetration)
 
 
-def _lift_rotate(runner: _Runner, scene: GraspScene, s: SimSettings, t0: float, penetration: float) -> SimResult:
+def _lift_rotate(runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float) -> SimResult:
     scene.set_gravity(True)
     p = scene.p
     g_pos, g_orn = runner.palm_target
@@ -342,10 +342,10 @@ def _lift_rotate(runner: _Runner, scene: GraspScene, s: SimSettings, t0: float, 
     runner.run(s.hold_time, held=(*held, DROPPED_ROTATION))
     if not scene.contact_links():
         raise _Stop(DROPPED_ROTATION, "no contact with the hand at the end")
-    return _outcome(runner, scene, s, SUCCESS, "", t0, penetration=penetration)
+    return _outcome(runner, scene, s, SUCCESS, "", started, penetration=penetration)
 
 
-def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, t0: float, penetration: float) -> SimResult:
+def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float) -> SimResult:
     d = s.disturbance
     state = scene.save()
     magnitude = d.force_scale * scene.mass * s.gravity
@@ -367,5 +367,5 @@ def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, t0: float, 
         worst_t, worst_r = max(worst_t, runner.last[0]), max(worst_r, runner.last[1])
     reason = SUCCESS if all(resisted) else DISTURBANCE
     detail = f"lost along {','.join(lost)}" if lost else ""
-    return _outcome(runner, scene, s, reason, detail, t0, penetration=penetration, resisted=tuple(resisted),
+    return _outcome(runner, scene, s, reason, detail, started, penetration=penetration, resisted=tuple(resisted),
                     translation=worst_t, rotation=worst_r)
