@@ -13,6 +13,7 @@ order of `COLUMNS`, a producer's own extras after them (`grasp_table`).
 - Summary (`summarize`): per key, the means over the top-k grasps by epsilon across all views of
   `TOPK_MEANS` and the force-closure rate (the fraction of them with epsilon > 0), the sampling
   time (the mean over views of each view's time), and the counts `SUMMARY_COLUMNS` name.
+- Simulated rows (`error_rows`): the rows `python -m fingan.simulate` could not simulate.
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ SUMMARY_COLUMNS: tuple[str, ...] = SUMMARY_KEY + SUMMARY_METRICS
 # The columns `GraspRecord.rows()` gives.
 RECORD_COLUMNS: tuple[str, ...] = ("epsilon", "volume", "legacy_epsilon", "interpenetration_cm3", "n_contacts",
                                    "pose_t", "pose_r", "q", "q_open", "friction")
+
+# `sim_reason` of a row that could not be simulated (`python -m fingan.simulate`, its `sim_error` column).
+SIM_ERROR_REASON = "error"
 
 _STRING_COLUMNS = ("method", "variant", "dataset", "split", "object", "class", "pose_t", "pose_r", "q", "q_open")
 _INT_COLUMNS = ("view", "rank", "n_contacts")
@@ -163,3 +167,17 @@ def summarize(df: pd.DataFrame, k: int = 10, keys: Sequence[str] = SUMMARY_KEY, 
     out["n_views"] = df.groupby(keys, sort=True)["view"].nunique()
     out["n_grasps"] = df.groupby(keys, sort=True).size()
     return out.reset_index()[[*keys, *SUMMARY_METRICS]]
+
+
+# ----------------------------------------------------------------------------------------------
+# Simulated rows
+# ----------------------------------------------------------------------------------------------
+
+def error_rows(df: pd.DataFrame) -> pd.Series:
+    """(rows,) bool: the rows that could not be simulated (`sim_error`; files written before that
+    column existed: `sim_reason` "error"). They are no outcome: no success rate counts them."""
+    if "sim_error" in df.columns:
+        return df["sim_error"].fillna(False).astype(bool)
+    if "sim_reason" in df.columns:
+        return df["sim_reason"].astype(str) == SIM_ERROR_REASON
+    return pd.Series(False, index=df.index)

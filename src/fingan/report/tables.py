@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from ..results import error_rows
 from .compare import METRICS, PairedTest, metric
 from .stats import ZERO_METHOD_DOC, wilson_interval
 
@@ -258,8 +259,6 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
     """Table III: simulated grasp success per dataset × method (× variant, × protocol) with a 95% Wilson
     interval, over every grasp with a `sim_success` value; rows that could not be simulated (`sim_error`)
     are counted in `errors` and left out of grasps, successes and the rate. One line when there are none."""
-    from ..sim.batch import error_rows
-
     columns = ["dataset", "method", "protocol", "objects", "grasps", "errors", "successes", "success rate",
                "95% Wilson CI", "top failure reason"]
     table = Table("table3", "Table III: grasp success in simulation", columns)

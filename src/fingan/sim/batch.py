@@ -21,6 +21,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from ..results import error_rows
 from .assets import HandSpec, SimObject, vhacd_file
 from .protocols import SimResult, simulate_grasp
 from .settings import DIRECTION_COLUMNS, ERROR, SimSettings
@@ -38,16 +39,6 @@ def require_columns(df: pd.DataFrame, source: str = "the grasp table") -> None:
     if missing:
         raise ValueError(f"{source} lacks columns {missing}; it needs {', '.join(GRASP_COLUMNS)} "
                          "(a grasps.parquet from evaluation or planning)")
-
-
-def error_rows(df: pd.DataFrame) -> pd.Series:
-    """(rows,) bool: the rows that could not be simulated (`sim_error`; files written before that
-    column existed: `sim_reason` "error")."""
-    if "sim_error" in df.columns:
-        return df["sim_error"].fillna(False).astype(bool)
-    if "sim_reason" in df.columns:
-        return df["sim_reason"].astype(str) == ERROR
-    return pd.Series(False, index=df.index)
 
 
 def _vector(x: Any, n: int, what: str) -> np.ndarray:

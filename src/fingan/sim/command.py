@@ -24,7 +24,7 @@ from omegaconf import DictConfig
 from .. import results
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
-from .batch import error_rows, require_columns, simulate_table, success_table
+from .batch import require_columns, simulate_table, success_table
 from .settings import SimSettings
 
 log = logging.getLogger(__name__)
@@ -109,7 +109,7 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
         result.to_parquet(tmp, index=False)
     with atomic_path(out / "success.csv") as tmp:
         table.to_csv(tmp, index=False)
-    errors = error_rows(result)
+    errors = results.error_rows(result)
     n = int((~errors).sum())  # simulated rows: the denominator of the success rate
     k = int(result.loc[~errors, "sim_success"].sum()) if n else 0
     metrics = {"input": str(path), "rows_in": n_in, "grasps": len(result), "simulated": n,

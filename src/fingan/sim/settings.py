@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from ..results import SIM_ERROR_REASON
+
 PROTOCOLS = ("lift_rotate", "disturbance")
 # Outcome reasons (column `sim_reason`).
 SUCCESS = "success"
@@ -21,7 +23,7 @@ DROPPED_ROTATION = "dropped_rotation"  # left the hand while rotating about the 
 INITIAL_COLLISION = "initial_collision"  # open hand already penetrates the object at the grasp pose
 DISTURBANCE = "disturbance"            # held, but lost under one of the six disturbance forces
 UNSTABLE = "unstable"                  # NaN, object flung away, hand torn off its path, wall-time budget
-ERROR = "error"                        # the grasp or its object could not be simulated (bad input)
+ERROR = SIM_ERROR_REASON               # the grasp or its object could not be simulated (bad input)
 REASONS = (SUCCESS, MISSED, SLIPPED_LIFT, DROPPED_ROTATION, INITIAL_COLLISION, DISTURBANCE, UNSTABLE, ERROR)
 # Disturbance directions, in the object frame at the moment the grasp closed.
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
