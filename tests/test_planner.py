@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -432,16 +430,14 @@ def test_potential_quality_energy_cases():
     assert int(out["n_active"]) == 0 and float(out["total"]) == 1.0
 
 
-def test_potential_quality_grasp_backend_is_imported_at_call_time(monkeypatch):
+def test_potential_quality_grasp_backend_scores_with_the_grasp_quality(monkeypatch):
     calls = {}
 
     def fake_batch(points, normals, *, mask, friction, torque_radius, center, cone_edges, n_jobs, volume):
         calls["shape"] = tuple(points.shape), int(mask.sum()), friction, torque_radius
         return torch.full((points.shape[0],), 0.123), None
 
-    mod = types.ModuleType("fingan.grasp.quality")
-    mod.epsilon_quality_batch = fake_batch
-    monkeypatch.setitem(sys.modules, "fingan.grasp.quality", mod)
+    monkeypatch.setattr(En, "epsilon_quality_batch", fake_batch)
     obj = SphereObject((0.0, 0.0, 0.0), 0.05)
     tri = [[math.cos(a), math.sin(a), 0.0] for a in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
     out = En.potential_quality_energy(_contacts_on_sphere(obj, tri), obj, torch.eye(4)[None], torch.zeros(1, 7),

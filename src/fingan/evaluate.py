@@ -10,15 +10,14 @@ import hydra
 from omegaconf import DictConfig
 
 from .checks import exit_on_config_error
+from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
+from .jobs import run_job
 from .paths import CONF_DIR
+from .runtime import output_dir
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
-    from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
-    from .jobs import run_job
-    from .runtime import output_dir
-
     out = output_dir(cfg)
     with exit_on_config_error():
         run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate", outputs=EVALUATE_OUTPUTS,

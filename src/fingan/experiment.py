@@ -19,16 +19,16 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, open_dict
 
+from .checks import exit_on_config_error
+from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
+from .jobs import read_job, run_job
+from .model.training import TRAIN_OUTPUTS, train
 from .paths import CONF_DIR
+from .runtime import output_dir
 
 
 def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str, Any]:
     """Train into `<out>/train` then evaluate into `<out>/evaluate`; returns both stages' metrics."""
-    from .evaluation import EVALUATE_OUTPUTS, evaluation_inputs, run_evaluate
-    from .jobs import read_job, run_job
-    from .model.training import TRAIN_OUTPUTS, train
-    from .runtime import output_dir
-
     out = Path(out_dir) if out_dir is not None else output_dir(cfg)
     train_dir = out / "train"
     tcfg = cfg.copy()
@@ -58,12 +58,6 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="experiment")
 def main(cfg: DictConfig) -> None:
-    from .checks import exit_on_config_error
-    from .evaluation import EVALUATE_OUTPUTS
-    from .jobs import run_job
-    from .model.training import TRAIN_OUTPUTS
-    from .runtime import output_dir
-
     out = output_dir(cfg)
     outputs = [f"train/{p}" for p in TRAIN_OUTPUTS] + [f"evaluate/{p}" for p in EVALUATE_OUTPUTS]
     with exit_on_config_error():

@@ -9,13 +9,12 @@ import hydra
 from omegaconf import DictConfig
 
 from .checks import exit_on_config_error
+from .data.generation import run_generate
 from .paths import CONF_DIR
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="generate")
 def main(cfg: DictConfig) -> None:
-    from .data.generation import run_generate
-
     with exit_on_config_error():
         run_generate(cfg)
 

@@ -29,9 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from .jobs import done_job_problem, read_job
 from .paths import CONF_DIR
+from .runtime import atomic_write_text, write_run_record
 
 log = logging.getLogger(__name__)
 
@@ -113,8 +116,6 @@ class Stages:
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
         rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
                "command": " ".join(cmd), "run_dir": str(run_dir), "log": str(log_path), "skipped": False}
-        from .runtime import atomic_write_text
-
         atomic_write_text(rec_path, json.dumps(rec, indent=2))
         self.records.append(rec)
         print(f"=== stage {name}: {status} in {seconds:.0f} s", flush=True)
@@ -126,8 +127,6 @@ class Stages:
 def _broken_job(run_dir: Path) -> str | None:
     """Why a stage that recorded itself done cannot be skipped (its job.json's outputs or inputs
     are missing or changed), or None (also for stages that are no `fingan.jobs` job)."""
-    from .jobs import done_job_problem, read_job
-
     job = read_job(run_dir)
     if job is None or job.get("status") != "done":
         return None
@@ -142,14 +141,10 @@ def _run_json(run_dir: Path) -> dict[str, Any]:
 def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, Any]:
     """Run the stages of `cfg.pipeline.stages` (module doc); returns the stage records, the report
     folder and the total wall time (also in `<out_dir>/run.json`)."""
-    from .runtime import write_run_record
-
     t_start = time.perf_counter()
     if overrides is None:
         overrides = []
         try:
-            from hydra.core.hydra_config import HydraConfig
-
             if HydraConfig.initialized():
                 overrides = list(HydraConfig.get().overrides.task)
         except Exception:
@@ -195,8 +190,6 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
         else:
             args = [*extra["train"], *forwarded(overrides, "train"), *profile, *tracking, "progress=false",
                     *([f"data.root={_quote(data_root)}"] if data_root else [])]
-            from .jobs import read_job
-
             job = read_job(checkpoint) or {}
             if (checkpoint / "checkpoints" / "last.pt").is_file() and job.get("status") != "done":
                 prev = checkpoint / STAGE_FILE

@@ -21,17 +21,24 @@ from typing import Any
 import hydra
 import numpy as np
 import pandas as pd
+import torch
 from omegaconf import DictConfig
 
 from .paths import CONF_DIR
 from . import results
+from .checks import check_config, exit_on_config_error
+from .data.candidates import candidate_table, plan_and_score
+from .hand import load_hand
+from .hand.draw import draw_hand
+from .jobs import run_job
+from .objects import load_dataset
+from .runtime import atomic_path, output_dir, seed_everything, write_run_record
+from .tracking import Tracker
 
 log = logging.getLogger(__name__)
 
 
 def _pick_object(cfg: DictConfig):
-    from .objects import load_dataset
-
     split = cfg.get("split", None)
     name = cfg.get("object", None)
     if name is None:
@@ -72,8 +79,6 @@ def draw_best_grasps(path: Path, hand, obj, record, n: int = 3, *, title: str = 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    from .hand.draw import draw_hand
 
     n = max(1, min(int(n), len(record))) if len(record) else 1
     fig = plt.figure(figsize=(4.2 * n, 4.4))
@@ -120,14 +125,6 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
     """Plan, close and score on one object; write candidates.parquet, best_grasps.png, run.json.
 
     Returns the summary metrics plus `output_dir`, `parquet` and `png` paths."""
-    import torch
-
-    from .checks import check_config
-    from .data.candidates import candidate_table, plan_and_score
-    from .hand import load_hand
-    from .runtime import atomic_path, output_dir, seed_everything, write_run_record
-    from .tracking import Tracker
-
     check_config(cfg, "baseline")
     seed_everything(int(cfg.seed))
     out = output_dir(cfg)
@@ -164,10 +161,6 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="plan")
 def main(cfg: DictConfig) -> None:
-    from .checks import exit_on_config_error
-    from .jobs import run_job
-    from .runtime import output_dir
-
     with exit_on_config_error():
         run_job(cfg, output_dir(cfg), lambda: run_plan(cfg), name="plan", outputs=("candidates.parquet",))
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
+import logging
 import os
 import random
 import re
+import shutil
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from contextlib import contextmanager
@@ -17,7 +21,10 @@ from typing import Any, Iterator
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from hydra import compose as hydra_compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from .paths import CONF_DIR, REPO_ROOT
 
@@ -27,8 +34,6 @@ PROCESS_START = time.time()
 
 def to_plain(cfg: Any) -> Any:
     """A DictConfig / ListConfig as plain (resolved) Python containers; anything else unchanged."""
-    from omegaconf import DictConfig, ListConfig
-
     if isinstance(cfg, (DictConfig, ListConfig)):
         return OmegaConf.to_container(cfg, resolve=True)
     return cfg
@@ -57,8 +62,6 @@ def git_revision() -> str:
 def output_dir(cfg: DictConfig | None = None) -> Path:
     """The current run's output folder: Hydra's run dir when under @hydra.main, else `cfg.output_dir`."""
     try:
-        from hydra.core.hydra_config import HydraConfig
-
         if HydraConfig.initialized():
             return Path(HydraConfig.get().runtime.output_dir)
     except Exception:
@@ -125,8 +128,6 @@ def remove_stale_temporaries(folder: str | os.PathLike, *, min_age_s: float | No
         except OSError:  # gone meanwhile, or not ours to delete
             continue
     if removed:
-        import logging
-
         logging.getLogger(__name__).info("removed %d stale temporary file(s) in %s: %s", len(removed), folder,
                                          ", ".join(p.name for p in removed))
     return removed
@@ -187,9 +188,6 @@ def process_temp_dir(kind: str) -> Path:
     cache whose results must be files (e.g. VHACD decompositions read by PyBullet) goes when the
     real cache cannot be written."""
     if kind not in _PROCESS_TEMP:
-        import atexit
-        import shutil
-
         path = Path(tempfile.mkdtemp(prefix=f"fingan-{kind}-"))
         atexit.register(shutil.rmtree, path, ignore_errors=True)
         _PROCESS_TEMP[kind] = path
@@ -224,8 +222,6 @@ def exit_with_parent(parent_pid: int, interval_s: float = 1.0) -> None:
     gone, even when it was SIGKILLed; loky's workers would otherwise finish their task and then idle
     for minutes. `parent_pid` is normally the worker's parent, gone when the worker is re-parented
     (also when that happened before this initializer ran); otherwise it is polled for existence."""
-    import threading
-
     def alive() -> bool:
         try:
             os.kill(parent_pid, 0)
@@ -247,10 +243,6 @@ def exit_with_parent(parent_pid: int, interval_s: float = 1.0) -> None:
 
 def compose(config_name: str, overrides: list[str] | None = None) -> DictConfig:
     """Compose a config in process (tests, notebooks) exactly as the command line would."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=overrides or [], return_hydra_config=False)

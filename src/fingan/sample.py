@@ -21,6 +21,7 @@ from .checks import check_config, exit_on_config_error
 from .data.dataset import GraspDataset, _resolve_path, read_manifest
 from .grasp import GraspRecord
 from .hand import cached_hand
+from .hand.draw import draw_hand, hand_triangles, set_equal_axes
 from .model.checkpoint import load_checkpoint
 from .model.classes import GRASP_CLASSES
 from .model.sampling import sample_grasps
@@ -78,8 +79,6 @@ def save_best_picture(hand, obj, record: GraspRecord, rank: Tensor, view: Tensor
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    from .hand.draw import draw_hand, hand_triangles, set_equal_axes
 
     rows = [int(i) for i in torch.nonzero((view == view.min()) & (rank < k)).squeeze(-1)]
     rows.sort(key=lambda i: int(rank[i]))

@@ -17,7 +17,12 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from .grasp import evaluate_grasps
+from .hand import load_hand
+from .hand.draw import save_grasps_picture, save_hand_picture
+from .objects import load_dataset
 from .paths import CONF_DIR
+from .runtime import output_dir, seed_everything, write_run_record
 
 log = logging.getLogger(__name__)
 
@@ -36,12 +41,6 @@ def facing_pose(center: torch.Tensor, approach: torch.Tensor, distance: float) -
 
 
 def run_show(cfg: DictConfig) -> dict:
-    from .grasp import evaluate_grasps
-    from .hand import load_hand
-    from .hand.draw import save_grasps_picture, save_hand_picture
-    from .objects import load_dataset
-    from .runtime import output_dir, seed_everything, write_run_record
-
     seed_everything(int(cfg.seed))
     out = output_dir(cfg)
     hand = load_hand(cfg.hand)

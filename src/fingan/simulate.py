@@ -8,12 +8,11 @@ import hydra
 from omegaconf import DictConfig
 
 from .paths import CONF_DIR
+from .sim.command import run_simulate
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="simulate")
 def main(cfg: DictConfig) -> None:
-    from .sim.command import run_simulate
-
     run_simulate(cfg)
 
 

@@ -10,6 +10,7 @@ import logging
 from pathlib import Path
 from typing import Any, Mapping
 
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from .runtime import git_revision
@@ -91,8 +92,6 @@ class Tracker:
 def run_name_from_overrides() -> str:
     """The command-line overrides of this Hydra job as a run name (e.g. 'loss=no_int,seed=1')."""
     try:
-        from hydra.core.hydra_config import HydraConfig
-
         if HydraConfig.initialized():
             ov = HydraConfig.get().overrides.task
             return ",".join(ov) if ov else "default"

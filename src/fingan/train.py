@@ -8,13 +8,12 @@ import hydra
 from omegaconf import DictConfig
 
 from .checks import exit_on_config_error
+from .model.training import run_train
 from .paths import CONF_DIR
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
 def main(cfg: DictConfig) -> None:
-    from .model.training import run_train
-
     with exit_on_config_error():
         run_train(cfg)
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 
+import igl
 import numpy as np
 import torch
 
@@ -42,8 +43,6 @@ def winding_number(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) 
     bits). Approximation error is far below the 0.5 threshold except within float noise of the
     surface, where the near field is summed exactly.
     """
-    import igl
-
     v, f, p = _mesh_arrays(vertices, faces, points)
     if len(p) == 0:
         return np.zeros(0)
@@ -52,8 +51,6 @@ def winding_number(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) 
 
 def winding_number_exact(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Exact generalised winding number (direct sum over every face) -> (P,) float64."""
-    import igl
-
     v, f, p = _mesh_arrays(vertices, faces, points)
     if len(p) == 0:
         return np.zeros(0)

@@ -26,6 +26,7 @@ import io
 import json
 import logging
 import os
+import shlex
 import time
 import traceback
 import zlib
@@ -33,10 +34,23 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from joblib import Parallel, delayed, parallel_config
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
+from ..checks import check_config
+from ..hand import hand_description_sha256, load_hand
+from ..objects import ObjectLoadError, load_dataset
+from ..objects.core import read_urdf_mesh
 from ..objects.mesh import DEFAULT_EXTENT_RANGE
+from ..paths import REPO_ROOT, cache_dir
+from ..render import Renderer
+from ..runtime import (atomic_path, atomic_write_text, exit_with_parent, file_sha256, git_revision, output_dir,
+                       remove_stale_temporaries, seed_everything, write_run_record)
 from .classes import GRASP_CLASSES, NUM_CLASSES
+from .labelling import class_joint_means, label_object
 
 log = logging.getLogger(__name__)
 
@@ -62,8 +76,6 @@ def content_config(cfg: DictConfig) -> dict[str, Any]:
         if key in out["dataset"] and float(out["dataset"][key]) == default:
             del out["dataset"][key]
     out["format_version"] = FORMAT_VERSION
-    from ..hand import hand_description_sha256
-
     out["hand_sha256"] = hand_description_sha256(cfg.hand)
     return out
 
@@ -75,8 +87,6 @@ def generation_hash(cfg: DictConfig) -> str:
 
 
 def cache_root(cfg: DictConfig) -> Path:
-    from ..paths import REPO_ROOT, cache_dir
-
     d = cfg.generate.get("cache_dir", None)
     if d is None:
         return cache_dir() / "datasets"
@@ -89,12 +99,6 @@ def dataset_folder(cfg: DictConfig) -> Path:
     return cache_root(cfg) / f"{cfg.dataset.name}-{generation_hash(cfg)}"
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    from ..runtime import file_sha256 as sha
-
-    return sha(path)
-
-
 def object_source_files(entry) -> list[Path]:
     """The files an object (an `ObjectEntry`) is built from: its mesh file, or a URDF and the mesh
     it names, plus an OBJ's material libraries and their texture images (the renders use them);
@@ -104,8 +108,6 @@ def object_source_files(entry) -> list[Path]:
     path = Path(str(entry.path))
     files = [path]
     if path.suffix.lower() == ".urdf":
-        from ..objects.core import read_urdf_mesh
-
         path = read_urdf_mesh(path)[0]
         files.append(path)
     if path.suffix.lower() == ".obj" and path.is_file():
@@ -183,8 +185,6 @@ def verify_objects(root: Path, manifest: dict, names: list[str], objset=None) ->
     """Check the npz of every object in `names` against the sha256 its manifest records, and its
     source files against the recorded ``source_sha256`` when there is one; raises ValueError naming
     the file and the command that rebuilds it. `objset`: the ObjectSet of `names` when loaded."""
-    from ..objects import load_dataset
-
     root = Path(root)
     entries = manifest.get("objects", {})
     fix = rebuild_advice(root, manifest)
@@ -221,8 +221,6 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 def write_manifest(folder: Path, manifest: dict) -> None:
-    from ..runtime import atomic_write_text
-
     atomic_write_text(Path(folder) / "manifest.json", json.dumps(manifest, indent=1, sort_keys=False, default=str))
 
 
@@ -232,8 +230,6 @@ _WORKER: dict[str, Any] = {}
 
 
 def _hand(cfg: DictConfig):
-    from ..hand import load_hand
-
     key = json.dumps(OmegaConf.to_container(cfg.hand, resolve=True), sort_keys=True)
     if _WORKER.get("hand_key") != key:
         _WORKER["hand"], _WORKER["hand_key"] = load_hand(cfg.hand), key
@@ -247,8 +243,6 @@ def _view_seed(seed: int, name: str) -> int:
 def render_object(obj, cfg_render: DictConfig, seed: int):
     """`RenderSet` of `obj` (render.n_views views): the source OBJ with its texture when there is
     one (scaled to metres), else the watertight mesh; world frame = object frame."""
-    from ..render import Renderer
-
     path = Path(str(obj.path)) if obj.path else None
     source, scale = obj.mesh, 1.0
     if path is not None and path.suffix.lower() == ".obj" and path.is_file():
@@ -259,8 +253,6 @@ def render_object(obj, cfg_render: DictConfig, seed: int):
 
 def _label(hand, obj, cfg: DictConfig):
     """Class-seeded planner grasps of `obj` (`fingan.data.labelling.label_object` with cfg.generate)."""
-    from .labelling import label_object
-
     g = cfg.generate
     return label_object(hand, obj, cfg.baseline, cfg.grasp, cfg.labels, seed=int(cfg.seed),
                         classes=g.get("classes", None), spread=str(g.get("spread", "band")),
@@ -294,8 +286,6 @@ def object_arrays(obj, views, grasps) -> dict[str, np.ndarray]:
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> str:
     """Write `arrays` compressed to `path` atomically; returns the file's sha256."""
-    from ..runtime import atomic_path
-
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:  # a file object: numpy would append ".npz" to a tmp name
             np.savez_compressed(f, **arrays)
@@ -306,12 +296,8 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
     """Build one object's npz (worker entry point; `cfg_data` is the plain composed config).
 
     Returns its manifest entry (status done / skipped (unusable object) / failed + reason)."""
-    import torch
-
     torch.set_num_threads(1)  # small tensor ops: extra threads on a busy CPU cost ~1000x
     os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
-    from ..objects import ObjectLoadError, load_dataset
-
     cfg = OmegaConf.create(cfg_data)
     start = time.perf_counter()
     entry: dict[str, Any] = {"status": "failed", "reason": None, "split": split, "file": None, "sha256": None,
@@ -354,8 +340,6 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
 def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str, Any]], list[tuple[str, str, str]]]:
     """[(name, split, ObjectEntry)] to build and [(name, split, reason)] skipped at discovery, per
     `generate.splits` and the per-split caps `generate.max_objects` (null: the dataset's)."""
-    from ..objects import load_dataset
-
     todo, skipped, seen = [], [], set()
     caps = cfg.generate.get("max_objects", None) or {}
     for split in cfg.generate.splits:
@@ -377,8 +361,6 @@ def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str, Any]], list[t
 
 def compute_class_means(folder: Path, manifest: dict, cfg_labels) -> np.ndarray:
     """(7, 7) class mean closed q over the TRAIN split's stored grasps (preshape if none)."""
-    from .labelling import class_joint_means
-
     qs, cs = [], []
     for e in manifest["objects"].values():
         if e.get("split") == "train" and e.get("n_grasps", 0) > 0 and entry_is_valid(folder, e):
@@ -391,17 +373,11 @@ def compute_class_means(folder: Path, manifest: dict, cfg_labels) -> np.ndarray:
 def _bar(iterable, total: int, enabled: bool, desc: str):
     if not enabled:
         return iterable
-    from tqdm import tqdm
-
     return tqdm(iterable, total=total, desc=desc, unit="obj")
 
 
 def run_generate(cfg: DictConfig) -> dict[str, Any]:
     """Generate (or resume) the dataset of `cfg`; returns a summary with `folder` and counts."""
-    from ..checks import check_config
-    from ..hand import hand_description_sha256
-    from ..runtime import git_revision, output_dir, remove_stale_temporaries, seed_everything, write_run_record
-
     check_config(cfg, "baseline")  # class-seeded planner runs
     seed_everything(int(cfg.seed))
     t_start = time.perf_counter()
@@ -482,10 +458,6 @@ def _named(cfg_data, name, split, folder):
 def _command_line() -> str | None:
     """`python -m fingan.generate <this run's overrides>` under Hydra (None in process)."""
     try:
-        import shlex
-
-        from hydra.core.hydra_config import HydraConfig
-
         if HydraConfig.initialized():
             task = [o for o in HydraConfig.get().overrides.task if not o.split("=", 1)[0].startswith("hydra.")]
             return shlex.join(["python", "-m", "fingan.generate", *task])
@@ -497,10 +469,6 @@ def _command_line() -> str | None:
 def parallel_unordered(fn, arg_tuples: list[tuple], n_jobs: int):
     """`fn(*args)` for every args tuple on `n_jobs` joblib (loky) worker processes that stop with
     this process (`fingan.runtime.exit_with_parent`); yields the results as they finish."""
-    from joblib import Parallel, delayed, parallel_config
-
-    from ..runtime import exit_with_parent
-
     with parallel_config(backend="loky", initializer=exit_with_parent, initargs=(os.getpid(),)):
         return Parallel(n_jobs=n_jobs, return_as="generator_unordered")(delayed(fn)(*a) for a in arg_tuples)
 

@@ -31,7 +31,12 @@ import numpy as np
 import torch
 
 from ..geometry import invert_pose, transform_points
+from ..grasp import close_fingers, find_contacts, interpenetration_volume
+from ..grasp.quality import epsilon_quality_batch
+from ..grasp.scoring import _settings
+from ..planner import plan_grasps
 from ..results import rank_order
+from .candidates import surface_facing_poses
 from .classes import GRASP_CLASSES, NUM_CLASSES
 from .class_rules import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 
@@ -71,8 +76,6 @@ def contact_class_mask(hand, pose: Tensor, q_closed: Tensor, contacts, cfg_label
 def recheck_class_mask(hand, obj, pose: Tensor, q_closed: Tensor, cfg_labels, cfg_grasp) -> Tensor:
     """(B, 7) class-rule mask recomputed from stored arrays: contacts of (pose, q_closed) found
     again with the grasp config's contact settings (no closing), then the rules."""
-    from ..grasp import find_contacts
-
     g = dict(cfg_grasp or {})
     c = find_contacts(hand, obj.sdf, pose.to(hand.dtype), q_closed.to(hand.dtype),
                       tolerance=float(g.get("contact_tolerance", 0.002)),
@@ -92,10 +95,6 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
     others get NaN.  Returns q_closed (B,7), epsilon (B,), interpenetration_cm3 (B,),
     n_contacts (B,), rule / force_closure / keep (B,) bool.
     """
-    from ..grasp import close_fingers, find_contacts, interpenetration_volume
-    from ..grasp.scoring import _settings
-    from ..grasp.quality import epsilon_quality_batch
-
     s = _settings(cfg_grasp)
     B = pose.shape[0]
     pose = pose.to(hand.dtype)
@@ -167,9 +166,6 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
 
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
     """
-    from ..planner import plan_grasps
-    from .candidates import surface_facing_poses
-
     names = list(GRASP_CLASSES) if classes is None else [str(c) for c in classes]
     unknown = [c for c in names if c not in GRASP_CLASSES]
     if unknown:

@@ -52,7 +52,21 @@ import pandas as pd
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ..checks import check_config
+from ..data.candidates import plan_and_score
+from ..data.generation import render_object
+from ..geometry import pose_matrix
+from ..grasp import evaluate_grasps
+from ..hand import cached_hand
+from ..jobs import config_hash
+from ..model.checkpoint import checkpoint_file, load_checkpoint
+from ..model.classes import GRASP_CLASSES
+from ..model.sampling import sample_grasps
+from ..objects import ObjectLoadError, load_dataset, select_names
 from ..results import GRASP_COLUMNS, empty_table, grasp_table, rank_per_view, summarize
+from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
+                       write_run_record)
+from ..tracking import Tracker, run_name_from_overrides
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +79,6 @@ def evaluation_inputs(cfg: DictConfig) -> list[Path]:
     (fingan.jobs.run_job redoes a finished evaluation when it changed)."""
     if str(cfg.method.name) != "multifingan" or not cfg.get("checkpoint"):
         return []
-    from ..model.checkpoint import checkpoint_file
-
     return [checkpoint_file(cfg.checkpoint)]
 
 
@@ -98,15 +110,11 @@ class AnnealingMethod:
     name = "annealing"
 
     def __init__(self, cfg: DictConfig):
-        from ..hand import cached_hand
-
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
         self.variant = ""
 
     def run(self, obj, seed: int) -> list[ViewResult]:
-        from ..data.candidates import plan_and_score
-
         t = time.perf_counter()
         sc = plan_and_score(self.hand, obj, self.cfg.baseline, self.cfg.grasp, seed=int(seed),
                             eval_batch=self.cfg.eval.get("eval_batch", 128))
@@ -132,9 +140,6 @@ class MultiFinGANMethod:
     name = "multifingan"
 
     def __init__(self, cfg: DictConfig):
-        from ..hand import cached_hand
-        from ..model.checkpoint import load_checkpoint
-
         if not cfg.get("checkpoint"):
             raise ValueError("method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "
                              "(train one with `python -m fingan.train`), or use method=annealing")
@@ -175,10 +180,6 @@ class MultiFinGANMethod:
         return s
 
     def run(self, obj, seed: int) -> list[ViewResult]:
-        from ..data.generation import render_object
-        from ..model.classes import GRASP_CLASSES
-        from ..model.sampling import sample_grasps
-
         rcfg = self.render_cfg.copy()
         rcfg.n_views = self.n_views
         views = render_object(obj, rcfg, self.view_seed(obj.name))
@@ -197,9 +198,6 @@ class MultiFinGANMethod:
 
     def warmup(self, obj) -> None:
         """Untimed: sample two grasps from a canonical view (see AnnealingMethod.warmup)."""
-        from ..data.generation import render_object
-        from ..model.sampling import sample_grasps
-
         rcfg = self.render_cfg.copy()
         rcfg.n_views = 1
         views = render_object(obj, rcfg, None)
@@ -216,9 +214,6 @@ class MultiFinGANMethod:
 
 
 def _warm_scores(hand, obj, cfg_grasp) -> None:
-    from ..geometry import pose_matrix
-    from ..grasp import evaluate_grasps
-
     c = obj.center_of_mass.detach().cpu().float()
     t = torch.stack([c + torch.tensor([0.0, 0.0, -(float(obj.max_radius) + 0.09)]),
                      c + torch.tensor([0.0, 0.0, float(obj.max_radius) + 0.09])])
@@ -255,8 +250,6 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
     "all" (each split in turn; an object is listed under the first split that holds it).
     max_objects: None (the dataset's own cap), an int, or {split: int}; names: explicit object
     names or patterns (then the caps do not apply)."""
-    from ..objects import load_dataset, select_names
-
     splits_cfg = cfg_dataset.get("splits") or {}
     keys = [str(k) for k in splits_cfg.keys()]
     if split in (None, "all"):
@@ -338,13 +331,6 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     """`python -m fingan.evaluate`: evaluate `cfg.method` on `cfg.dataset` (split `cfg.eval.split`)
     and write grasps.parquet, summary.csv and run.json to `out_dir` (default: the run folder,
     `fingan.runtime.output_dir`); log them to MLflow (`tracking`). Returns the run.json metrics."""
-    from ..checks import check_config
-    from ..jobs import config_hash
-    from ..objects import ObjectLoadError
-    from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
-                           write_run_record)
-    from ..tracking import Tracker, run_name_from_overrides
-
     if str(cfg.method.name) == AnnealingMethod.name:
         check_config(cfg, "baseline")
     seed_everything(int(cfg.seed))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle
 from ..objects.native import native_grouped_min, native_posed_min
@@ -91,8 +92,6 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
     cache = hand_cache(hand)
     if key in cache:
         return cache[key]
-    from scipy.spatial import cKDTree
-
     dtype = hand.dtype
     names = hand.link_names
     F = len(hand.fingers)

@@ -14,8 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import numpy as np
 import torch
 
+from .close import _even_samples
 from .fields import DistanceField, as_field, hand_cache
 
 Tensor = torch.Tensor
@@ -54,8 +56,6 @@ class Contacts:
 
 def _group(points: "np.ndarray", size: float):
     """Split points (N, 3) into cubic groups of side `size`: list of index arrays."""
-    import numpy as np
-
     keys = np.floor(points / size).astype(np.int64)
     _, inv = np.unique(keys, axis=0, return_inverse=True)
     return [np.flatnonzero(inv.reshape(-1) == g) for g in range(inv.max() + 1)]
@@ -71,10 +71,6 @@ def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: 
     cache = hand_cache(hand)
     if key in cache:
         return cache[key]
-    import numpy as np
-
-    from .close import _even_samples
-
     per_link = []
     for name in hand.link_names:
         pts = _even_samples(hand.link_meshes[name], spacing, seed)

@@ -23,12 +23,17 @@ the torch code below is its twin for other fields.
 
 from __future__ import annotations
 
+import hashlib
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ..objects.native import native_subcell_shares
+from ..objects.sdf import SDFSettings, get_sdf
+from ..paths import cache_dir
+from ..runtime import atomic_torch_save, cache_write_failed, remove_stale_temporaries
 from .fields import DistanceField, as_field, hand_cache, per_grid
 
 Tensor = torch.Tensor
@@ -56,10 +61,6 @@ class _CellTable:
 
 def cell_table_file(hand, *, cell: float = 0.005, sub: int = 4):
     """The disk cache of `cell_table`: `<cache>/hand/cells-<hash of the link meshes and settings>.pt`."""
-    import hashlib
-
-    from ..paths import cache_dir
-
     digest = hashlib.sha256(f"cells-v3 {cell} {sub}".encode())
     for n in hand.link_names:
         digest.update(n.encode())
@@ -79,11 +80,6 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     cache = hand_cache(hand)
     if key in cache:
         return cache[key]
-    import warnings
-
-    from ..objects.sdf import SDFSettings, get_sdf
-    from ..runtime import atomic_torch_save, cache_write_failed, remove_stale_temporaries
-
     disk = cell_table_file(hand, cell=cell, sub=sub)
     remove_stale_temporaries(disk.parent, min_age_s=3600)  # shared by concurrent processes
     cached = None

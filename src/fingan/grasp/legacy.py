@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy.optimize import nnls
 
 __all__ = ["legacy_epsilon", "legacy_epsilon_batch", "min_norm_point"]
 
@@ -37,8 +38,6 @@ def min_norm_point(points: Any) -> tuple[np.ndarray, np.ndarray]:
     scale t = sum(mu) gives t^2||x||^2 + (t - 1)^2 = ||x||^2 / (1 + ||x||^2), increasing in
     ||x||), and sum(mu) = 1 / (1 + ||x||^2) > 0 always.
     """
-    from scipy.optimize import nnls
-
     P = np.asarray(points.detach().cpu().numpy() if isinstance(points, torch.Tensor) else points, np.float64)
     if P.ndim != 2 or P.shape[0] == 0:
         raise ValueError(f"points must be a non-empty (K, d) array; got shape {P.shape}")

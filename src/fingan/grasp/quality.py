@@ -49,6 +49,10 @@ from typing import Any
 
 import numpy as np
 import torch
+from joblib.externals.loky import get_reusable_executor
+from scipy.spatial import ConvexHull, QhullError
+
+from ..runtime import exit_with_parent
 
 __all__ = [
     "DEFAULT_CONE_EDGES",
@@ -198,8 +202,6 @@ def hull_quality(wrenches: Any, *, check_rank: bool = True) -> tuple[float, floa
     0 unless the origin is strictly inside (distance > EPSILON_TOL); volume = hull volume.
     Degenerate sets (K < 7, affine rank < 6) or qhull errors give (0.0, 0.0).
     """
-    from scipy.spatial import ConvexHull, QhullError
-
     w = np.asarray(wrenches, dtype=np.float64).reshape(-1, 6)
     if w.shape[0] < 7:
         return 0.0, 0.0
@@ -237,8 +239,6 @@ class _GrowingHull:
                 return
             except TypeError:  # another scipy's signature
                 pass
-        from scipy.spatial import ConvexHull
-
         self._raw, self._hull = None, ConvexHull(pts, qhull_options=_QHULL_OPTIONS, incremental=True)
 
     def equations(self) -> np.ndarray:
@@ -262,8 +262,6 @@ def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *
     nearest facets of the current hull, the wrench farthest beyond the facet's plane.  Equals ``hull_quality(wrenches)[0]`` up to
     rounding; a degenerate set or any qhull failure gives what :func:`hull_quality` gives.
     """
-    from scipy.spatial import QhullError
-
     w = np.asarray(wrenches, dtype=np.float64).reshape(-1, 6)
     K = w.shape[0]
     if K < 7:
@@ -467,8 +465,6 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
     an equal share of the estimated cost (greedy, largest first).  The caller computing its own
     share, rather than sleeping on a pool of `jobs` workers, is what makes two processes pay on two
     cores (1.6x against 1.3x measured)."""
-    from joblib.externals.loky import get_reusable_executor
-
     loads = np.zeros(jobs)
     shares: list[list[int]] = [[] for _ in range(jobs)]
     for i in np.argsort(-cost):
@@ -490,8 +486,6 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
 
 def _stop_with_this_process() -> dict:
     """Executor arguments that end the hull workers when this process dies (even by SIGKILL)."""
-    from ..runtime import exit_with_parent
-
     return {"initializer": exit_with_parent, "initargs": (os.getpid(),)}
 
 
@@ -511,8 +505,6 @@ def wait_for_hull_worker() -> None:
 def _warm_worker() -> bool:
     """True when the reusable hull worker is running; otherwise start it in the background (it
     boots on the other core while this process goes on) and return False."""
-    from joblib.externals.loky import get_reusable_executor
-
     if _POOL["warmup"] is None:
         _start_worker(get_reusable_executor(max_workers=1, **_stop_with_this_process()))
         return False

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from ..geometry import matrix_to_axis_angle
 from .close import close_fingers
 from .contacts import Contacts, find_contacts
 from .interpenetration import interpenetration_volume
@@ -70,8 +71,6 @@ class GraspRecord:
 
     def rows(self) -> dict[str, Any]:
         """Columns for a results table (one entry per grasp)."""
-        from ..geometry import matrix_to_axis_angle
-
         r = matrix_to_axis_angle(self.pose[:, :3, :3].double()).float()
         return {
             "epsilon": self.epsilon.numpy().astype(np.float64),

@@ -14,7 +14,9 @@ level-by-level matmuls); this class adds the joint map, the hand pose and the ge
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -22,12 +24,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 import trimesh
+from omegaconf import DictConfig, OmegaConf
 
 from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
 from ..winding import inside_mesh
-from ..paths import shared_dir
-from .urdf import build_chain, link_geometry, union_meshes
+from ..paths import CONF_DIR, shared_dir
+from .bh280 import bh280_urdf_path
+from .urdf import build_chain, clean_urdf_text, link_geometry, resolve_mesh_path, union_meshes
 
 Tensor = torch.Tensor
 Pose = Tensor | tuple[Tensor, Tensor]
@@ -67,8 +71,6 @@ def resolve_urdf(urdf: str | None) -> Path:
     """The URDF file a hand config names: None -> the project's BH8-280; relative paths are tried
     as given (from the working directory) and then against `fingan.paths.shared_dir()`."""
     if urdf is None:
-        from .bh280 import bh280_urdf_path
-
         return bh280_urdf_path()
     p = Path(str(urdf)).expanduser()
     if p.is_absolute():
@@ -440,10 +442,6 @@ class HandModel:
 def load_hand(cfg_hand: Mapping | str, device=None, dtype=torch.float32) -> HandModel:
     """Build the HandModel of a hand config (`cfg.hand`), or of `conf/hand/<name>.yaml` when given a name."""
     if isinstance(cfg_hand, str):
-        from omegaconf import OmegaConf
-
-        from ..paths import CONF_DIR
-
         path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
         if not path.exists():
             raise FileNotFoundError(f"no hand config {path}; available: "
@@ -456,11 +454,6 @@ def hand_description_sha256(cfg_hand: Mapping) -> str:
     """Hex sha256 of everything a hand is built from: its config, its URDF file's bytes and those
     of every mesh file the URDF names (in document order), so an edited URDF or link mesh changes it
     although the config does not (the generated-dataset cache key, docs/conventions.md)."""
-    import hashlib
-    import xml.etree.ElementTree as ET
-
-    from .urdf import clean_urdf_text, resolve_mesh_path
-
     plain = dict(_to_plain(cfg_hand))
     h = hashlib.sha256(json.dumps(plain, sort_keys=True, default=str).encode())
     urdf = resolve_urdf(plain.get("urdf"))
@@ -479,8 +472,6 @@ def cached_hand(cfg_hand: Any) -> HandModel:
     """`load_hand(cfg_hand)`, one instance per distinct config in this process: the grasp analysis
     caches its per-hand geometry (finger sweep samples, contact samples, cell tables) by hand
     instance, so reusing it saves seconds per run in sweeps and tests."""
-    from omegaconf import DictConfig, OmegaConf
-
     plain = OmegaConf.to_container(cfg_hand, resolve=True) if isinstance(cfg_hand, DictConfig) else cfg_hand
     key = json.dumps(plain, sort_keys=True, default=str)
     if key not in _HANDS:

@@ -13,6 +13,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+import pytorch_kinematics as pk
+import torch
 import trimesh
 
 _PREFIXED_TAG = re.compile(r"<\s*/?\s*[A-Za-z_][\w.-]*:[^>]*>")
@@ -137,9 +139,6 @@ def link_geometry(urdf_path: str | Path, tag: str = "collision", *, convex_meshe
 
 def build_chain(urdf_path: str | Path, dtype=None, device=None):
     """pytorch-kinematics chain of the URDF (namespaced tags stripped, parser chatter silenced)."""
-    import pytorch_kinematics as pk
-    import torch
-
     text = clean_urdf_text(Path(urdf_path).read_text())
     # urdf_parser_py prints every unknown tag (transmissions, colours) to stderr; they are harmless.
     with contextlib.redirect_stderr(io.StringIO()):

@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..paths import REPO_ROOT
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 RESNET50_LAYERS = (3, 4, 6, 3)
@@ -168,8 +170,6 @@ class ResNet50(nn.Module):
 
 
 def _resolve_weights_path(path: str | Path, config_key: str) -> Path:
-    from ..paths import REPO_ROOT
-
     p = Path(str(path)).expanduser()
     candidates = [p] if p.is_absolute() else [Path.cwd() / p, REPO_ROOT / p]
     for c in candidates:

@@ -29,7 +29,7 @@ from typing import Any, Mapping, NamedTuple
 import torch
 from torch import Tensor
 
-from ..grasp import close_fingers
+from ..grasp import as_field, close_fingers
 
 DEFAULT_REFINE: dict[str, Any] = {"offset": 0.005, "t_d": 0.010, "steps": 16, "bisect": 5, "sample_spacing": 0.005,
                                   "start": "open"}
@@ -92,8 +92,6 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
 def finger_clearance(hand, field, pose: Tensor, q: Tensor) -> Tensor:
     """(B, F) smallest signed distance of each finger's moving surface samples (proximal and
     distal links) to the object, metres; `field.query(points, batch_index)` as in `refine_fingers`."""
-    from ..grasp import as_field
-
     fld = as_field(field)
     pts, _ = hand.surface_points(pose, q)
     B = pts.shape[0]

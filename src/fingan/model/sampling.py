@@ -20,8 +20,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..geometry import invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
+from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
 from ..grasp import GraspRecord, evaluate_grasps
+from .generator import sample_r0_test
 from .refinement import refine_fingers
 
 
@@ -58,8 +59,6 @@ def initial_translation(hand, t_center: Tensor, r0: Tensor, standoff: Tensor | f
     """
     if standoff is None:
         return t_center
-    from ..geometry import axis_angle_to_matrix
-
     R = axis_angle_to_matrix(r0)
     s = torch.as_tensor(standoff, dtype=t_center.dtype, device=t_center.device).expand(t_center.shape[0])
     local = hand.palm_center_local.to(t_center) + s[:, None] * hand.approach_local.to(t_center)
@@ -118,8 +117,6 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
         t = time.perf_counter()
         T_wc = v["T_world_camera"].to(dev).repeat_interleave(n, 0)
         center = obj.center_of_mass.to(dev, torch.float32)[None].expand(V * n, 3)
-        from .generator import sample_r0_test
-
         r0 = sample_r0_test(V * n, generator=gen, dtype=feature.dtype).to(dev)
         standoff = initial_standoff(t_init_mode, torch.full((V * n,), float(obj.max_radius), device=dev))
         t_init = initial_translation(hand, center_in_camera(T_wc, center), r0, standoff)

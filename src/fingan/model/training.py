@@ -51,13 +51,17 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
+from ..checks import check_config
 from ..data.dataset import GraspDataset, _resolve_path, resolve_dataset_root
 from ..grasp import MultiObjectField
 from ..hand import cached_hand
+from ..jobs import run_job
 from ..results import record_ranks
-from ..runtime import (atomic_torch_save, remove_stale_temporaries, seed_everything, sha256_sidecar, write_run_record,
-                       write_sha256_sidecar)
+from ..runtime import (atomic_torch_save, output_dir, remove_stale_temporaries, seed_everything, sha256_sidecar,
+                       write_run_record, write_sha256_sidecar)
+from ..tracking import Tracker, run_name_from_overrides
 from .checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, config_differences, load_weights,
                          read_checkpoint)
 from .classifier import multilabel_metrics
@@ -337,8 +341,6 @@ class Trainer:
 
     # -- the loop -----------------------------------------------------------------------------
     def fit(self, tracker=None) -> dict[str, float]:
-        from tqdm import tqdm
-
         if self.v_cont is None:
             self.compute_v_cont()
         ck_dir = self.out_dir / "checkpoints"
@@ -413,9 +415,6 @@ def _resume_path(cfg: DictConfig, out_dir: Path) -> Path | None:
 
 def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Train (or resume) in `out_dir`; returns the last epoch's metrics (also in run.json)."""
-    from ..checks import check_config
-    from ..tracking import Tracker, run_name_from_overrides
-
     check_config(cfg, "train")
     torch.set_num_threads(int(cfg.train.get("threads") or torch.get_num_threads()))
     remove_stale_temporaries(Path(out_dir) / "checkpoints")  # a save a SIGKILL interrupted
@@ -442,8 +441,5 @@ def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
 
 def run_train(cfg: DictConfig) -> dict[str, Any]:
     """`python -m fingan.train`: `train` wrapped in `fingan.jobs.run_job` (skip-if-done, failure isolation)."""
-    from ..jobs import run_job
-    from ..runtime import output_dir
-
     out = output_dir(cfg)
     return run_job(cfg, out, lambda: train(cfg, out), name="train", outputs=TRAIN_OUTPUTS)

@@ -6,6 +6,7 @@ Contract (docs/conventions.md): `GraspObject`, `SDFGrid.query(points) -> (distan
 `load_dataset(cfg.dataset, split=...) -> ObjectSet` (objects + skipped with reasons).
 """
 
+from .cli import run_objects
 from .core import GraspObject, build_object, load_object, read_urdf_mesh
 from .datasets import LoadOptions, ObjectEntry, ObjectSet, discover, load_dataset, select_names
 from .mesh import ObjectLoadError, RepairReport, make_watertight, resolve_units
@@ -21,10 +22,3 @@ __all__ = [
     "run_objects",
 ]
 
-
-def __getattr__(name):  # the command is imported lazily (pandas, tqdm)
-    if name == "run_objects":
-        from .cli import run_objects
-
-        return run_objects
-    raise AttributeError(name)

@@ -3,13 +3,12 @@
 import hydra
 from omegaconf import DictConfig
 
+from fingan.objects.cli import run_objects
 from fingan.paths import CONF_DIR
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="objects")
 def main(cfg: DictConfig) -> None:
-    from fingan.objects.cli import run_objects
-
     run_objects(cfg)
 
 

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 from omegaconf import DictConfig
 
 from fingan.runtime import output_dir, seed_everything, write_run_record
@@ -49,8 +50,6 @@ def run_objects(cfg: DictConfig) -> dict[str, Any]:
 
     Returns {"manifest": path, "rows": list of dicts, "n_ok", "n_skipped", "out_dir"}.
     """
-    import pandas as pd
-
     seed_everything(int(cfg.get("seed", 0)))
     out = output_dir(cfg)
     names = list(cfg.names) if cfg.get("names") else None

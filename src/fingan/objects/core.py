@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import logging
 import os
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+import trimesh
 
 from .mesh import DEFAULT_EXTENT_RANGE, MIN_VOLUME, ObjectLoadError, make_watertight, read_mesh_arrays, resolve_units
 from .sdf import SDFGrid, SDFSettings, get_sdf
@@ -69,8 +71,6 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
                  remesh_pitch: float = 0.002, allow_remesh: bool = True,
                  extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> GraspObject:
     """A GraspObject from raw vertex/face arrays (any units; see `load_object`)."""
-    import trimesh
-
     label = path or name
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -143,8 +143,6 @@ def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: st
 
 def read_urdf_mesh(urdf: str | os.PathLike) -> tuple[Path, float]:
     """(mesh file, uniform scale) of a one-mesh URDF (collision geometry, else visual)."""
-    import xml.etree.ElementTree as ET
-
     urdf = Path(urdf)
     try:
         root = ET.parse(urdf).getroot()

@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from joblib import Parallel, delayed
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
 from fingan.paths import REPO_ROOT
 
@@ -152,8 +154,6 @@ class ObjectSet:
         """Load every entry (joblib across `n_jobs` processes when > 1), skipping bad ones."""
         todo = [i for i in range(len(self.entries)) if i not in self._loaded and i not in self._failed]
         if todo and self.n_jobs != 1:
-            from joblib import Parallel, delayed
-
             results = Parallel(n_jobs=self.n_jobs, return_as="generator")(
                 delayed(_timed_load)(self.entries[i], self.opts) for i in todo)
             for i, res in zip(todo, self._bar(results, len(todo))):
@@ -166,8 +166,6 @@ class ObjectSet:
     def _bar(self, it, total):
         if not self.progress:
             return it
-        from tqdm import tqdm
-
         return tqdm(it, total=total, desc=f"objects[{self.dataset}]", unit="obj")
 
     @property

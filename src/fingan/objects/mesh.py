@@ -22,6 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import trimesh
+from scipy import ndimage
+from trimesh.grouping import group_rows
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +55,6 @@ def read_mesh_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
     Multi-part files (scenes) are concatenated. Raises ObjectLoadError for unreadable/empty files.
     """
-    import trimesh
-
     path = Path(path)
     if not path.is_file():
         raise ObjectLoadError(f"mesh file not found: {path}")
@@ -123,8 +124,6 @@ def check_extent(extent: float, extent_range: tuple[float, float], *, label: str
 
 def merge_by_position(vertices: np.ndarray, faces: np.ndarray):
     """A trimesh whose vertices are merged by position only (UV/normal splits ignored)."""
-    import trimesh
-
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     # No visuals are attached, so this merges purely on (rounded) position.
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
@@ -133,8 +132,6 @@ def merge_by_position(vertices: np.ndarray, faces: np.ndarray):
 
 def _clean(mesh) -> int:
     """Drop degenerate faces, cancel face/reversed-face fins, dedupe; return faces removed."""
-    from trimesh.grouping import group_rows
-
     n0 = len(mesh.faces)
     mesh.update_faces(mesh.nondegenerate_faces())
     faces = mesh.faces
@@ -170,9 +167,6 @@ def _ok(mesh) -> bool:
 def voxel_remesh(mesh, pitch: float):
     """Watertight manifold approximation of any triangle soup (see module docstring)."""
     import manifold3d
-    import trimesh
-    from scipy import ndimage
-
     vox = mesh.voxelized(pitch)  # surface voxels (subdivision-based)
     surf = np.pad(vox.matrix, 3)
     # Close one-voxel gaps, fill enclosed cells, then undo the dilation.
@@ -225,8 +219,6 @@ def make_watertight(vertices: np.ndarray, faces: np.ndarray, *, remesh_pitch: fl
 
     Raises ObjectLoadError when nothing in the repair ladder yields a closed mesh.
     """
-    import trimesh
-
     mesh = merge_by_position(vertices, faces)
     rep = RepairReport(watertight_before=bool(mesh.is_watertight))
     if not _ok(mesh):

@@ -31,6 +31,9 @@ from pathlib import Path
 
 import torch
 
+from ..paths import cache_dir
+from ..runtime import atomic_path, cache_write_failed, process_temp_dir
+
 __all__ = ["native_available", "native_distance", "native_grouped_min", "native_posed_min", "native_subcell_shares"]
 
 _SOURCE = Path(__file__).with_name("trilinear.c")
@@ -44,8 +47,6 @@ _LOCK = threading.Lock()
 
 
 def _build(cc: str, out: Path) -> None:
-    from ..runtime import atomic_path
-
     with atomic_path(out) as tmp:  # a half-written library never sits under the final name
         res = subprocess.run([cc, *_FLAGS, str(_SOURCE), "-o", str(tmp), "-lm"], capture_output=True, text=True,
                              timeout=120)
@@ -61,8 +62,6 @@ def _load():
             return _STATE["lib"]
         _STATE["tried"] = True
         try:
-            from ..paths import cache_dir
-
             cc = os.environ.get("CC") or "cc"
             if shutil.which(cc) is None:
                 raise RuntimeError(f"no C compiler ({cc!r} not found; set CC)")
@@ -72,8 +71,6 @@ def _load():
                 try:
                     _build(cc, out)
                 except OSError as exc:  # read-only FINGAN_CACHE: build into a folder of this process
-                    from ..runtime import cache_write_failed, process_temp_dir
-
                     cache_write_failed("native kernel", out, exc, in_memory=False)
                     out = process_temp_dir("native") / out.name
                     _build(cc, out)

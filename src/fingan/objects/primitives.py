@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 
 KINDS = ("box", "cylinder", "sphere", "capsule")
 
@@ -54,8 +55,6 @@ def primitive_specs(counts: dict[str, int] | None = None, size_range=(0.04, 0.12
 
 def primitive_mesh(spec: PrimitiveSpec):
     """The trimesh of a spec, centred at the origin, axis along z, metres."""
-    import trimesh
-
     if spec.kind == "box":
         return trimesh.creation.box(extents=spec.dims)
     if spec.kind == "sphere":

@@ -33,6 +33,7 @@ import hashlib
 import json
 import logging
 import os
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +41,10 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy import ndimage
 
+from ..paths import cache_dir as default_cache_dir
+from ..runtime import atomic_path, cache_write_failed, remove_stale_temporaries
 from ..winding import inside_mesh, winding_number_exact, INSIDE_THRESHOLD
 from .native import native_distance
 
@@ -359,8 +363,6 @@ class SDFGrid:
     # -- persistence --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write atomically to `path` (.npz)."""
-        from fingan.runtime import atomic_path
-
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, values=self.values, gradient=self.gradient, origin=self.origin,
@@ -543,10 +545,6 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
 
     vertices (V, 3) float, faces (F, 3) int. Deterministic: two builds of the same mesh and settings are bitwise equal.
     """
-    import time
-
-    from scipy import ndimage
-
     s = settings or SDFSettings()
     t_start = time.perf_counter()
     verts = np.ascontiguousarray(vertices, dtype=np.float64)
@@ -602,16 +600,12 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
     Cache file: `<cache_dir or fingan.paths.cache_dir()/sdf>/<key>.npz`, key = hash of the mesh
     content and the settings. A corrupt file is reported, rebuilt and overwritten.
     """
-    from fingan.paths import cache_dir as default_cache_dir
-
     s = settings or SDFSettings()
     key = sdf_cache_key(vertices, faces, s)
     path = None
     if use_cache:
         root = Path(cache_dir) if cache_dir else default_cache_dir() / "sdf"
         path = root / f"{key}.npz"
-        from fingan.runtime import remove_stale_temporaries
-
         remove_stale_temporaries(root, min_age_s=3600)  # once per process; the cache is shared
         if path.exists():
             try:
@@ -623,8 +617,6 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
         try:
             grid.save(path)
         except OSError as exc:  # a read-only cache must not stop the run: the grid stays in memory
-            from fingan.runtime import cache_write_failed
-
             cache_write_failed("SDF", path, exc)
     return grid
 

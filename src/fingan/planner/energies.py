@@ -43,6 +43,9 @@ from typing import Callable
 
 import numpy as np
 import torch
+from scipy.spatial import ConvexHull, QhullError
+
+from ..grasp.quality import epsilon_quality_batch
 
 Tensor = torch.Tensor
 
@@ -196,8 +199,6 @@ def friction_cone_wrenches(points: Tensor, inward_normals: Tensor, *, friction: 
 def hull_epsilon(wrenches: np.ndarray) -> float:
     """Epsilon of one wrench set (W, D): distance from the origin to the nearest facet of the
     convex hull, or -1 when the origin is not strictly inside or the hull is degenerate."""
-    from scipy.spatial import ConvexHull, QhullError
-
     W, D = wrenches.shape
     if W <= D:
         return -1.0
@@ -228,8 +229,6 @@ def hull_epsilon_batch(wrenches: Tensor, valid: Tensor) -> Tensor:
 
 def _grasp_epsilon_batch(points: Tensor, outward_normals: Tensor, mask: Tensor, *, friction: float,
                          torque_radius: float, center, cone_edges: int) -> Tensor:
-    from ..grasp.quality import epsilon_quality_batch  # at call time, only for backend="grasp"
-
     # serial and epsilon-only is what pays inside an annealing step
     eps, _ = epsilon_quality_batch(points.detach().cpu(), outward_normals.detach().cpu(), mask=mask, friction=friction,
                                    torque_radius=torque_radius, center=center, cone_edges=cone_edges, n_jobs=1,

@@ -23,7 +23,9 @@ from typing import Any, Mapping
 
 import numpy as np
 import trimesh
+from omegaconf import DictConfig, OmegaConf
 
+from ..runtime import atomic_path
 from .camera import (
     depth_buffer_to_metres,
     distance_for_fill,
@@ -92,8 +94,6 @@ class RenderSet:
 
     def save_npz(self, path: str | os.PathLike) -> Path:
         """Write all arrays to one compressed .npz, atomically (a crash leaves no half file)."""
-        from fingan.runtime import atomic_path
-
         path = Path(path)
         arrays = dict(
             rgb=self.rgb, depth=self.depth, mask=self.mask, K=self.K,
@@ -216,8 +216,6 @@ class Renderer:
     @classmethod
     def from_config(cls, cfg: Mapping) -> "Renderer":
         """Build from the `render` config group (conf/render/default.yaml); a DictConfig or dict."""
-        from omegaconf import DictConfig, OmegaConf
-
         c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
         return cls(width=c.get("width", 256), height=c.get("height", 256), fov_deg=c.get("fov_deg", 45.0),
                    near=c.get("near", 0.01), far=c.get("far", 10.0), fill=c.get("fill", 0.85),

@@ -12,12 +12,14 @@ is part of the per-object key, and when the inputs mix μ the dataset labels car
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .. import results
+from .inputs import load_frame, normalize_variant
 
 KEY = ["method", "variant", "dataset", "split", "mu", "object"]
 TOPK_METRICS = ["epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "force_closure_rate"]
@@ -28,8 +30,6 @@ def _normalized(df: pd.DataFrame) -> pd.DataFrame:
     """Fill optional columns (split, variant, run, ...) unless the frame came through load_frame already."""
     if {"run", "variant", "split", "rank", "mu"} <= set(df.columns):
         return df
-    from .inputs import load_frame
-
     return load_frame(df)
 
 
@@ -89,8 +89,6 @@ def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon"
 
 def summary_top_k(run_dir: Path) -> int | None:
     """The `eval.top_k` an evaluation run's summary.csv was made with (its run.json), None when unknown."""
-    import json
-
     try:
         record = json.loads((Path(run_dir) / "run.json").read_text())
     except (OSError, ValueError):
@@ -114,8 +112,6 @@ def check_summaries(df: pd.DataFrame, summary_files: list[Path], *, top_k: int =
     of top_k (rank_by), one line per file; otherwise one line per disagreeing value. Only objects
     present in both and the columns ε / interpenetration are compared (the evaluation may average time
     differently). A missing or unreadable file is skipped."""
-    from .inputs import normalize_variant
-
     df = _normalized(df)
     folders = {Path(d).resolve(): run for run, d in (run_dirs or {}).items()}
     notes: list[str] = []

@@ -23,7 +23,8 @@ from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, 
 from . import figures, tables
 from .aggregate import check_summaries, dataset_labels, per_object_means, row_labels, select_top_k
 from .compare import PairedTest, metric, run_tests
-from .inputs import RunInfo, find_grasp_files, find_sim_files, load_frame, load_results, read_parquet_or_reason
+from .inputs import (RunInfo, find_grasp_files, find_sim_files, load_frame, load_results, read_parquet_or_reason,
+                     run_folders)
 from .readme import render_readme
 from .stats import ZERO_METHODS
 
@@ -256,8 +257,6 @@ def run_report(cfg: DictConfig) -> ReportResult:
     files = find_grasp_files(opts.inputs, opts.sweep_dir)
     root = Path(opts.sweep_dir).expanduser().resolve() if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)
-    from .inputs import run_folders
-
     skipped_dirs = {run_folders(files, root)[r.run] for r in runs if r.skipped}
     summaries = [f.parent / "summary.csv" for f in files
                  if (f.parent / "summary.csv").is_file() and f.parent not in skipped_dirs]

@@ -8,6 +8,7 @@ matplotlib's default style (a user's matplotlibrc cannot change the bytes), with
 from __future__ import annotations
 
 import importlib
+import json
 import logging
 from pathlib import Path
 from typing import Callable
@@ -16,10 +17,14 @@ import matplotlib
 import matplotlib.style
 import numpy as np
 import pandas as pd
+import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .tables import label_name, method_name, order_methods
+from ..geometry import pose_matrix
+from ..hand import load_hand
+from ..objects import load_dataset
+from .tables import label_name, method_name, order_labels, order_methods
 
 log = logging.getLogger(__name__)
 
@@ -57,8 +62,6 @@ def figure3(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str, 
     top-k grasps per object, one colour per method, shared bin edges per panel. Returns the files."""
     files = []
     full = top[top["variant"] == full_variant]
-    from .tables import order_labels
-
     for label in order_labels(full["label"]):
         here = full[full["label"] == label]
         methods = order_methods(here["method"], [baseline, treatment])
@@ -90,17 +93,9 @@ def find_drawer(run_dirs: dict | None = None) -> GraspDrawer | None:
         return None
     if not run_dirs:
         return None
-    import json
-
-    import torch
-
     cache: dict = {}
 
     def drawer(ax, row) -> None:
-        from ..geometry import pose_matrix
-        from ..hand import load_hand
-        from ..objects import load_dataset
-
         run = str(row["run"])
         if run not in cache:
             cfg = json.loads((Path(run_dirs[run]) / "run.json").read_text())["config"]
@@ -124,8 +119,6 @@ def best_grasp_pictures(top: pd.DataFrame, out_dir: Path, *, baseline: str, trea
     `n_objects` objects (by name) that every method has. `draw(ax, row)` renders one grasp on a 3-D
     Axes; default `fingan.hand.draw.draw_grasp`. Returns (files, note); without a drawer, or when it
     fails, no file is written and the note says why (the report goes on)."""
-    from .tables import order_labels
-
     draw = draw or find_drawer(run_dirs)
     if draw is None:
         return [], ("Pictures of the best grasps skipped: no drawer (the evaluation run folders with their "

@@ -18,6 +18,7 @@ from typing import Iterable
 
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
 GRASPS_FILE = "grasps.parquet"
 SIM_FILE = "grasps_sim.parquet"  # written by `python -m fingan.simulate`
@@ -111,8 +112,6 @@ def _read_provenance(run_dir: Path) -> tuple[str, tuple[str, ...], str]:
             overrides = tuple(str(o) for o in recorded)
     hydra_overrides = run_dir / ".hydra" / "overrides.yaml"
     if not overrides and hydra_overrides.is_file():
-        from omegaconf import OmegaConf
-
         loaded = OmegaConf.to_container(OmegaConf.load(hydra_overrides))
         if isinstance(loaded, list):
             overrides = tuple(str(o) for o in loaded)

@@ -9,6 +9,7 @@ disturbance test, one fresh scene per grasp, parallel over grasps.
 
 from .assets import HandSpec, SimObject, vhacd_file, write_obj
 from .batch import OUTCOME_COLUMNS, simulate_table, success_table
+from .command import run_simulate, select_top_k
 from .protocols import SimResult, grasp_matrix, simulate_grasp
 from .scene import GraspScene, get_client
 from .settings import DIRECTIONS, REASONS, Disturbance, HandDrive, SimSettings
@@ -17,10 +18,3 @@ __all__ = ["HandSpec", "SimObject", "vhacd_file", "write_obj", "OUTCOME_COLUMNS"
            "success_table", "SimResult", "grasp_matrix", "simulate_grasp", "GraspScene", "get_client",
            "DIRECTIONS", "REASONS", "Disturbance", "HandDrive", "SimSettings", "run_simulate", "select_top_k"]
 
-
-def __getattr__(name):  # the command pulls in pandas I/O, the objects package and Hydra plumbing
-    if name in ("run_simulate", "select_top_k"):
-        from . import command
-
-        return getattr(command, name)
-    raise AttributeError(name)

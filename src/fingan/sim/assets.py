@@ -20,9 +20,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 import trimesh
+from omegaconf import OmegaConf
 
-from ..paths import cache_dir
-from ..runtime import atomic_path
+from ..hand import resolve_urdf
+from ..paths import CONF_DIR, cache_dir
+from ..runtime import atomic_path, cache_write_failed, process_temp_dir
 from ..runtime import to_plain as _plain
 
 VHACD_VERSION = 1  # bump when the way decompositions are made changes (invalidates the cache)
@@ -57,13 +59,7 @@ class HandSpec:
     @classmethod
     def from_cfg(cls, cfg_hand: Mapping | str) -> "HandSpec":
         """From a hand config (`cfg.hand`) or the name of one in `conf/hand/`."""
-        from ..hand import resolve_urdf
-
         if isinstance(cfg_hand, str):
-            from omegaconf import OmegaConf
-
-            from ..paths import CONF_DIR
-
             path = CONF_DIR / "hand" / f"{cfg_hand}.yaml"
             if not path.exists():
                 raise FileNotFoundError(f"no hand config {path}")
@@ -185,8 +181,6 @@ def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, 
         if not os.access(root, os.W_OK):
             raise PermissionError(f"no write permission on {root}")
     except OSError as exc:  # read-only FINGAN_CACHE: decompositions go to a folder of this process
-        from ..runtime import cache_write_failed, process_temp_dir
-
         cache_write_failed("VHACD", root, exc, in_memory=False)
         out = process_temp_dir("vhacd") / out.name
         if out.is_file() and out.stat().st_size > 0:

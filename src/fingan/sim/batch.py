@@ -20,10 +20,14 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from joblib import Parallel, delayed
+from tqdm import tqdm
 
+from ..report.stats import wilson_interval
 from ..results import error_rows
 from .assets import HandSpec, SimObject, vhacd_file
 from .protocols import SimResult, simulate_grasp
+from .scene import pybullet_module
 from .settings import DIRECTION_COLUMNS, ERROR, SimSettings
 
 OUTCOME_COLUMNS = ("sim_success", "sim_error", "sim_reason", "sim_detail", "sim_protocol", "sim_time_s", "sim_duration_s",
@@ -69,8 +73,6 @@ def _prepare_collision(obj: SimObject, settings: SimSettings) -> str | None:
     if settings.collision != "vhacd":
         return None
     try:
-        from .scene import pybullet_module
-
         vhacd_file(obj, pybullet_module(), resolution=settings.vhacd_resolution, depth=settings.vhacd_max_hulls,
                    concavity=settings.vhacd_concavity, cache=settings.cache_dir)
         return None
@@ -126,8 +128,6 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
         else:
             usable[name] = obj
 
-    from joblib import Parallel, delayed
-
     par = Parallel(n_jobs=n_jobs, return_as="generator") if n_jobs != 1 else None
     # Decompositions first (one task per object), so chunks of one object never race to build it.
     if s.collision == "vhacd" and usable:
@@ -150,8 +150,6 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
             tasks.append((usable[name], rows))
     bar = None
     if progress and n_todo:
-        from tqdm import tqdm
-
         bar = tqdm(total=n_todo, desc=f"sim[{s.protocol}]", unit="grasp")
     outs = (par(delayed(_simulate_chunk)(hand, obj, rows, s, seed) for obj, rows in tasks) if par is not None
             else (_simulate_chunk(hand, obj, rows, s, seed) for obj, rows in tasks))
@@ -174,8 +172,6 @@ def success_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     """Per dataset, method (and variant when present) and protocol: objects, n (simulated rows), successes,
     rate, the Wilson interval (ci_low, ci_high), `errors` (rows that could not be simulated: not in n),
     mean wall time per simulated grasp, and the failure reasons with counts."""
-    from ..report.stats import wilson_interval
-
     if "sim_success" not in df.columns:
         raise ValueError("no sim_success column: run simulate_table first")
     work = df.copy()

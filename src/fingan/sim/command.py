@@ -22,6 +22,7 @@ import pandas as pd
 from omegaconf import DictConfig
 
 from .. import results
+from ..objects import discover, load_dataset
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
 from .batch import require_columns, simulate_table, success_table
@@ -46,8 +47,6 @@ def select_top_k(df: pd.DataFrame, top_k: int | None, rank_by: str = "rank") -> 
 
 def resolve_objects(cfg_dataset: Any, names: list[str]) -> dict[str, SimObject | str]:
     """name -> SimObject for every name the dataset config can load, -> the reason otherwise."""
-    from ..objects import discover, load_dataset
-
     out: dict[str, SimObject | str] = {}
     try:
         entries, bad = discover(cfg_dataset)

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from omegaconf import DictConfig, OmegaConf
+
 from ..results import SIM_ERROR_REASON
 
 PROTOCOLS = ("lift_rotate", "disturbance")
@@ -140,13 +142,8 @@ class SimSettings:
         """From `cfg.sim` (DictConfig or dict); unknown keys are an error that names them."""
         if cfg is None:
             return cls()
-        try:
-            from omegaconf import DictConfig, OmegaConf
-
-            if isinstance(cfg, DictConfig):
-                cfg = OmegaConf.to_container(cfg, resolve=True)
-        except ImportError:  # pragma: no cover
-            pass
+        if isinstance(cfg, DictConfig):
+            cfg = OmegaConf.to_container(cfg, resolve=True)
         cfg = {k: v for k, v in dict(cfg).items() if k != "name"}
         known = {f.name for f in dataclasses.fields(cls)}
         extra = sorted(set(cfg) - known)
