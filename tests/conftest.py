@@ -21,3 +21,17 @@ def shared():
     if not root.is_dir():
         pytest.skip(f"shared data not found at {root} (set FINGAN_SHARED)")
     return root
+
+
+@pytest.fixture(scope="session")
+def synthetic_dataset(tmp_path_factory):
+    """The tiny synthetic dataset of tests/synthetic_dataset.py (the trainer's and the evaluation's
+    tests share it; they copy it before changing it), with the hand instance the trainer reuses."""
+    from synthetic_dataset import write_synthetic_dataset
+
+    from fingan.hand import cached_hand
+    from fingan.runtime import compose
+
+    root = tmp_path_factory.mktemp("ds") / "primitives-test"
+    write_synthetic_dataset(root, cached_hand(compose("train", ["profile=tiny"]).hand))
+    return root

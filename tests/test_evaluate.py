@@ -138,20 +138,14 @@ def test_multifingan_needs_a_checkpoint(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory):
-    """A two-step training run of the trainer's tiny profile on the trainer tests' synthetic dataset."""
-    try:
-        from test_train import write_synthetic_dataset
-    except ImportError as exc:  # pragma: no cover - the trainer's tests define the tiny dataset
-        pytest.skip(f"tests/test_train.py's synthetic dataset writer is unavailable: {exc}")
-    from fingan.hand import cached_hand
+def tiny_checkpoint(tmp_path_factory, synthetic_dataset):
+    """A two-step training run of the trainer's tiny profile on the synthetic dataset (conftest)."""
     from fingan.model.training import run_train
 
     base = tmp_path_factory.mktemp("mf")
-    root = base / "ds"
-    write_synthetic_dataset(root, cached_hand(compose("train", ["profile=tiny"]).hand))
-    run_train(compose("train", ["profile=tiny", "tracking=none", "dataset=primitives", f"data.root={root}",
-                                f"output_dir={base / 'train'}", "progress=false", "val.every=0", "loss=no_int"]))
+    run_train(compose("train", ["profile=tiny", "tracking=none", "dataset=primitives",
+                                f"data.root={synthetic_dataset}", f"output_dir={base / 'train'}", "progress=false",
+                                "val.every=0", "loss=no_int"]))
     return base / "train"
 
 
@@ -166,13 +160,43 @@ def test_multifingan_evaluation_schema_views_and_variant(tiny_checkpoint, tmp_pa
     from fingan.model.classes import GRASP_CLASSES
 
     assert set(df["class"]) <= set(GRASP_CLASSES)
-    # the evaluation views are fresh renders, not the dataset's stored views
-    assert m["render_from"] in ("config",) or m["render_from"].endswith("manifest.json")
+    # the synthetic dataset's manifest records no render settings: the views come from this config's
+    assert m["render_from"] == "config" and m["render"]["width"] == int(cfg.render.width)
     from fingan.evaluation import MultiFinGANMethod, object_seed
 
     meth = MultiFinGANMethod(cfg)
     assert meth.view_seed("box_00") == object_seed(int(cfg.eval.view_seed), "box_00")
     assert meth.view_seed("box_00") != object_seed(0, "box_00")  # the generator's lattice (seed 0)
+
+
+def test_multifingan_renders_with_the_training_data_settings(tiny_checkpoint, tmp_path):
+    """The evaluation renders fresh views with the render settings the checkpoint's training data
+    recorded in its manifest, and says so; without them it falls back to `render` and says that."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from fingan.evaluation import MultiFinGANMethod
+
+    cfg = _cfg("method=multifingan", f"checkpoint={tiny_checkpoint}")
+    meth = MultiFinGANMethod(cfg)
+    root = tmp_path / "ds"
+    shutil.copytree(meth.ck["data_root"], root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    assert "render" not in manifest["config"]
+    meth.ck["data_root"] = str(root)
+    assert meth._render_settings()[2] == "config"  # nothing recorded: the fallback is named
+    manifest["config"]["render"] = {**OmegaConf.to_container(cfg.render, resolve=True), "width": 48, "height": 40}
+    manifest["config"]["seed"] = 7
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    render, seed, source = meth._render_settings()
+    assert source == str(root / "manifest.json") and seed == 7
+    assert (render.width, render.height) == (48, 40)
+    # a config that asks for its own render settings gets them, named as such
+    own = MultiFinGANMethod(_cfg("method=multifingan", f"checkpoint={tiny_checkpoint}", "method.render_from=config"))
+    own.ck["data_root"] = str(root)
+    render, seed, source = own._render_settings()
+    assert source == "config" and seed is None and render.width == int(cfg.render.width)
 
 
 def test_a_done_evaluation_whose_parquet_was_truncated_is_redone(tmp_path, caplog):

@@ -1,9 +1,5 @@
-"""Training and sampling end to end on a tiny synthetic dataset in the generated-dataset format.
-
-The dataset (docs/conventions.md, "Generated dataset") is written here from two primitives with
-3 rendered 64 px views each (the last one held out) and hand-made side grasps closed by the real
-close-hand primitive, so these tests do not depend on `fingan.generate`.
-"""
+"""Training and sampling end to end on a tiny synthetic dataset in the generated-dataset format
+(tests/synthetic_dataset.py, written once per session by conftest's `synthetic_dataset` fixture)."""
 
 from __future__ import annotations
 
@@ -16,98 +12,14 @@ import numpy as np
 import pytest
 import torch
 
-from fingan.model import GRASP_CLASSES, NUM_CLASSES
+from synthetic_dataset import N_VIEWS, OBJECTS, VAL_VIEWS  # noqa: E402
 
-N_VIEWS, VAL_VIEWS = 3, 1
-OBJECTS = ("box_00", "cylinder_00")
-
-
-def _approach_pose(center: np.ndarray, direction: np.ndarray, standoff: float, roll: float) -> np.ndarray:
-    """T_object_palm with the palm normal pointing at `center` from `direction`, the palm surface
-    `standoff` m from the centre, rolled by `roll` about the approach axis."""
-    z = -direction / np.linalg.norm(direction)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    c, s = np.cos(roll), np.sin(roll)
-    x, y = c * x + s * y, -s * x + c * y
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z], 1)
-    T[:3, 3] = center - z * (standoff + 0.0795)  # palm surface at z = 0.0795 in the palm frame
-    return T
-
-
-def write_synthetic_dataset(root, hand) -> dict:
-    """Write manifest.json + objects/<name>.npz (format version 1) for OBJECTS; returns the manifest."""
-    from fingan.grasp import close_fingers
-    from fingan.objects import load_dataset
-    from fingan.render import Renderer
-    from fingan.runtime import compose, file_sha256
-
-    ds_cfg = compose("train", ["dataset=primitives"]).dataset
-    from omegaconf import OmegaConf
-
-    ds_plain = OmegaConf.to_container(ds_cfg, resolve=True)
-    objset = load_dataset(ds_cfg, names=list(OBJECTS))
-    (root / "objects").mkdir(parents=True, exist_ok=True)
-    entries, all_q, all_c = {}, [], []
-    with Renderer(width=64, height=64) as rend:
-        for name in OBJECTS:
-            obj = objset.get(name)
-            com = obj.center_of_mass.numpy().astype(np.float64)
-            half = obj.extents / 2
-            poses, qs_open = [], []
-            for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1)):
-                d = np.zeros(3)
-                d[axis] = sign
-                for roll, spread in ((0.0, 0.0), (np.pi / 2, 1.0)):
-                    poses.append(_approach_pose(com, d, half[axis] + 0.002, roll))
-                    qs_open.append([spread, 0, 0, 0, 0, 0, 0])
-            pose = torch.tensor(np.array(poses), dtype=torch.float32)
-            q_open = torch.tensor(qs_open, dtype=torch.float32)
-            q = close_fingers(hand, obj, pose, q_open, steps=8, bisect=4)
-            cls = np.where(q_open[:, 0].numpy() > 0.5, 3, 1).astype(np.int64)  # power_sphere / medium_wrap
-            rs = rend.render_views(obj.mesh, N_VIEWS, seed=0)
-            feas = np.zeros(NUM_CLASSES, dtype=bool)
-            feas[np.unique(cls)] = True
-            G = len(pose)
-            np.savez(root / "objects" / f"{name}.npz", rgb=rs.rgb, depth=rs.depth.astype(np.float32), mask=rs.mask,
-                     K=rs.K.astype(np.float32), T_world_camera=rs.T_world_camera.astype(np.float32),
-                     grasp_pose=pose.numpy(), grasp_q=q.numpy(), grasp_q_open=q_open.numpy(), grasp_class=cls,
-                     grasp_epsilon=np.full(G, 0.1, np.float32), grasp_interpenetration_cm3=np.zeros(G, np.float32),
-                     grasp_n_contacts=np.full(G, 4), feasible=feas, center_of_mass=com.astype(np.float32),
-                     max_radius=np.float32(obj.max_radius), extents=obj.extents.astype(np.float32))
-            entries[name] = {"status": "done", "reason": None, "split": "train", "file": f"objects/{name}.npz",
-                             "sha256": file_sha256(root / "objects" / f"{name}.npz"), "n_views": N_VIEWS, "n_grasps": G,
-                             "class_counts": {GRASP_CLASSES[c]: int((cls == c).sum()) for c in np.unique(cls)},
-                             "feasible": feas.tolist(), "seconds": 0.0}
-            all_q.append(q.numpy()), all_c.append(cls)
-    q_all, c_all = np.concatenate(all_q), np.concatenate(all_c)
-    means = np.zeros((NUM_CLASSES, 7), dtype=np.float64)
-    for c in range(NUM_CLASSES):
-        if (c_all == c).any():
-            means[c] = q_all[c_all == c].mean(0)
-    manifest = {"format_version": 1, "config_hash": "test", "classes": list(GRASP_CLASSES),
-                "val_views": VAL_VIEWS, "config": {"dataset": ds_plain}, "class_joint_means": means.tolist(),
-                "objects": entries}
-    (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
-    return manifest
+from fingan.model import GRASP_CLASSES, NUM_CLASSES  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def hand():
-    from fingan.hand import cached_hand
-    from fingan.runtime import compose
-
-    return cached_hand(compose("train", ["profile=tiny"]).hand)  # the instance the trainer reuses
-
-
-@pytest.fixture(scope="module")
-def dataset_root(tmp_path_factory, hand):
-    root = tmp_path_factory.mktemp("ds") / "primitives-test"
-    write_synthetic_dataset(root, hand)
-    return root
+def dataset_root(synthetic_dataset):
+    return synthetic_dataset
 
 
 def _cfg(root, out, *extra):
@@ -172,9 +84,30 @@ def test_tiny_training_checkpoints_and_resumes_exactly(dataset_root, tmp_path):
     for k in a["opt_g"]["state"]:
         assert torch.equal(a["opt_g"]["state"][k]["exp_avg"], b["opt_g"]["state"][k]["exp_avg"])
     assert torch.equal(a["rng"]["loop"], b["rng"]["loop"])
-    # something was learnt: the parameters moved from their initial values
     model, ck = load_checkpoint(tmp_path / "full")
     assert ck["epoch"] == 2 and not model.training
+    for k, v in model.state_dict().items():  # the loaded model is the saved one
+        assert torch.equal(v, a["model"][k]), k
+
+
+def test_training_moves_every_trained_parameter_from_its_initial_value(dataset_root, tmp_path):
+    from fingan.model.training import Trainer
+
+    tr = Trainer(_cfg(dataset_root, tmp_path / "run", "val.every=0"), tmp_path / "run")
+    initial = {k: v.detach().clone() for k, v in tr.model.named_parameters()}
+    trained = {id(p) for group in (*tr.opt_g.param_groups, *tr.opt_d.param_groups) for p in group["params"]}
+    tr.fit()
+    assert tr.epoch == 2 and tr.step == 2
+    moved = {k for k, v in tr.model.named_parameters() if not torch.equal(v.detach(), initial[k])}
+    optimised = {k for k, v in tr.model.named_parameters() if id(v) in trained}
+    # something was learnt: every part the optimisers own moved, and nothing else did
+    for part in ("encoder", "classifier", "generator", "critic"):
+        assert any(k.startswith(part + ".") for k in moved), part
+    assert moved <= optimised
+    # the only exceptions: critic biases that shift real and generated scores alike (no gradient in
+    # the Wasserstein difference)
+    assert all(k.startswith("critic.") and k.endswith(".bias") for k in optimised - moved), sorted(optimised - moved)
+    assert len(optimised - moved) <= 2
 
 
 def test_critic_real_joints_are_refined_like_the_generated_ones(dataset_root, tmp_path):

@@ -158,14 +158,18 @@ class MultiFinGANMethod:
             raise ValueError(f"eval.n_views={self.n_views} and eval.grasps_per_view={self.n} must be >= 1")
 
     def _render_settings(self) -> tuple[DictConfig, int | None, str]:
-        """The render config of the checkpoint's training data (so images match what the encoder
-        saw), else this config's `render`; `method.render` entries override single keys."""
+        """(render config, the training data's seed or None, source): the render config the
+        checkpoint's training data recorded in its manifest (so images match what the encoder saw;
+        source = the manifest's path), else this config's `render` (source "config");
+        `method.render` entries override single keys."""
         manifest = Path(str(self.ck.get("data_root", ""))) / "manifest.json"
         base, seed, source = None, None, "config"
         if self.cfg.method.get("render_from", "checkpoint") == "checkpoint" and manifest.is_file():
             try:
                 mcfg = json.loads(manifest.read_text()).get("config") or {}
-                base, seed, source = mcfg.get("render"), mcfg.get("seed"), str(manifest)
+                base, seed = mcfg.get("render"), mcfg.get("seed")
+                if base is not None:  # a manifest without render settings: this config's, named so below
+                    source = str(manifest)
             except (OSError, json.JSONDecodeError):
                 base = None
         if base is None:
