@@ -108,7 +108,8 @@ def test_grasp_record_select_and_concat():
     assert both.timings == {"close_s": 2.0, "epsilon_s": 4.0}
     for name in ("pose", "q", "q_closed", "epsilon", "volume", "legacy_epsilon", "interpenetration_cm3",
                  "n_contacts"):
-        assert torch.equal(getattr(both, name).nan_to_num(-1), torch.cat([getattr(a, name), getattr(b, name)]).nan_to_num(-1)), name
+        want = torch.cat([getattr(a, name), getattr(b, name)])
+        assert torch.equal(getattr(both, name).nan_to_num(-1), want.nan_to_num(-1)), name
     idx = torch.tensor([4, 0, 3])
     sel = both.select(idx)
     for name in ("pose", "q", "epsilon", "n_contacts"):

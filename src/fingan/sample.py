@@ -55,7 +55,8 @@ def _load_views(cfg, ck: dict) -> tuple[Any, dict[str, Any], list[int], str]:
     if entry is None or entry.get("status") != "done":
         raise KeyError(f"object {name!r} is not a finished object of {root} "
                        f"(have: {sorted(n for n, e in manifest['objects'].items() if e.get('status') == 'done')})")
-    d = GraspDataset(root, split=entry.get("split"), dataset_cfg=ds_cfg, val_views=ck["config"]["data"].get("val_views"))
+    d = GraspDataset(root, split=entry.get("split"), dataset_cfg=ds_cfg,
+                     val_views=ck["config"]["data"].get("val_views"))
     o = d.object_names.index(name)
     sel = cfg.get("views", "val")
     if sel in ("val", "train"):

@@ -104,9 +104,10 @@ class GraspDataset(Dataset):
     max_objects: keep the first (by name) objects only.
 
     Attributes: root, manifest, split, views, val_views, classes, object_names (O,), entries (the
-    manifest entries, same order, plus `name`), objects (O GraspObjects: mesh, SDF), grids (their SDFs); per view: rgb (V, H, W, 3) uint8, depth (V, H, W), mask (V, H, W),
-    T_world_camera (V, 4, 4), view_object (V,) long, view_local (V,) index within its object,
-    view_val (V,) bool held out; per grasp: grasp_pose (G, 4, 4) T_object_palm, grasp_q (G, 7),
+    manifest entries, same order, plus `name`), objects (O GraspObjects: mesh, SDF), grids (their
+    SDFs); per view: rgb (V, H, W, 3) uint8, depth (V, H, W), mask (V, H, W), T_world_camera
+    (V, 4, 4), view_object (V,) long, view_local (V,) index within its object, view_val (V,) bool
+    held out; per grasp: grasp_pose (G, 4, 4) T_object_palm, grasp_q (G, 7),
     grasp_class (G,), grasp_object (G,); per object: K (O, 3, 3), feasible (O, 7) float multi-hot,
     center (O, 3) object frame; class_joint_means (7, 7).
     """

@@ -194,7 +194,8 @@ class MultiFinGANMethod:
             t = time.perf_counter()
             rec, classes, tm = sample_grasps(self.model, self.hand, obj, one, self.n, int(seed) + v,
                                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                                             class_choice=self.cfg.method.get("class_choice"), t_init_mode=self.t_init_mode)
+                                             class_choice=self.cfg.method.get("class_choice"),
+                                             t_init_mode=self.t_init_mode)
             dt = time.perf_counter() - t
             out.append(ViewResult(view=v, record=rec, classes=[GRASP_CLASSES[int(c)] for c in classes], time_s=dt,
                                   timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
