@@ -13,7 +13,6 @@ import platform
 import time
 from pathlib import Path
 
-import numpy as np
 import trimesh
 
 from fingan.paths import shared_dir

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from fingan.data.classes import CLASS_INDEX, GRASP_CLASSES
-from fingan.data.labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
+from fingan.data.class_rules import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 from fingan.schemas import group_config
 
 LABELS = group_config("labels", "default")

@@ -32,10 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from .jobs import is_done, read_job, write_job
+from .jobs import done_job_problem, is_done, read_job, write_job
 from .paths import CONF_DIR
+from .runtime import write_run_record
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +104,7 @@ class Stages:
             log.warning("stage %s: finished before, but %s: running it again", name, why)
         print(f"\n=== pipeline stage {name}: {' '.join(cmd[1:])}", flush=True)
         env = {**os.environ, "HYDRA_FULL_ERROR": "1"}
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         log_path = run_dir / "stage.log"
         with open(log_path, "w") as fh:
             proc = subprocess.Popen(cmd, cwd=os.getcwd(), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -112,7 +114,7 @@ class Stages:
                 fh.write(line)
                 sys.stdout.write(line)
             rc = proc.wait()
-        seconds = time.perf_counter() - t0
+        seconds = time.perf_counter() - start
         status = "done" if rc == 0 else "failed"
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
         rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
@@ -128,8 +130,6 @@ class Stages:
 def _broken_job(run_dir: Path) -> str | None:
     """Why a stage that recorded itself done cannot be skipped (its job.json's outputs or inputs
     are missing or changed), or None (also for stages that are no `fingan.jobs` job)."""
-    from .jobs import done_job_problem, read_job
-
     job = read_job(run_dir)
     if job is None or job.get("status") != "done":
         return None
@@ -144,14 +144,10 @@ def _run_json(run_dir: Path) -> dict[str, Any]:
 def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, Any]:
     """Run the stages of `cfg.pipeline.stages` (module doc); returns the stage records, the report
     folder and the total wall time (also in `<out_dir>/run.json`)."""
-    from .runtime import write_run_record
-
     t_start = time.perf_counter()
     if overrides is None:
         overrides = []
         try:
-            from hydra.core.hydra_config import HydraConfig
-
             if HydraConfig.initialized():
                 overrides = list(HydraConfig.get().overrides.task)
         except Exception:

@@ -31,8 +31,14 @@ import numpy as np
 import torch
 
 from ..geometry import invert_pose, transform_points
+from ..grasp import close_fingers, find_contacts, interpenetration_volume
+from ..grasp.quality import epsilon_quality_batch
+from ..grasp.scoring import _settings
+from ..baseline import plan_grasps
+from ..results import rank_order
+from .candidates import surface_facing_poses
 from .classes import GRASP_CLASSES, NUM_CLASSES
-from .labels import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
+from .class_rules import DISTAL, PALM, PROXIMAL, class_rule_mask, preshape_q, summarize_contacts
 
 Tensor = torch.Tensor
 
@@ -70,8 +76,6 @@ def contact_class_mask(hand, pose: Tensor, q_closed: Tensor, contacts, cfg_label
 def recheck_class_mask(hand, obj, pose: Tensor, q_closed: Tensor, cfg_labels, cfg_grasp) -> Tensor:
     """(B, 7) class-rule mask recomputed from stored arrays: contacts of (pose, q_closed) found
     again with the grasp config's contact settings (no closing), then the rules."""
-    from ..grasp import find_contacts
-
     g = dict(cfg_grasp or {})
     c = find_contacts(hand, obj.sdf, pose.to(hand.dtype), q_closed.to(hand.dtype),
                       tolerance=float(g.get("contact_tolerance", 0.002)),
@@ -91,10 +95,6 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
     others get NaN.  Returns q_closed (B,7), epsilon (B,), interpenetration_cm3 (B,),
     n_contacts (B,), rule / force_closure / keep (B,) bool.
     """
-    from ..grasp import close_fingers, find_contacts, interpenetration_volume
-    from ..grasp.evaluate import _settings
-    from ..grasp.quality import epsilon_quality_batch
-
     s = _settings(cfg_grasp)
     B = pose.shape[0]
     pose = pose.to(hand.dtype)
@@ -166,9 +166,6 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
 
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
     """
-    from ..baseline import plan_grasps
-    from .candidates import rank_by_epsilon, surface_facing_poses
-
     names = list(GRASP_CLASSES) if classes is None else [str(c) for c in classes]
     unknown = [c for c in names if c not in GRASP_CLASSES]
     if unknown:
@@ -181,7 +178,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
     stats: dict[str, dict[str, Any]] = {}
     for name in names:
         c = GRASP_CLASSES.index(name)
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         q0 = preshape_q(cfg_labels, name)
         limits = None
         if spread == "band":
@@ -199,7 +196,8 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
                           min_epsilon=min_epsilon, max_interpenetration_cm3=max_interpenetration_cm3)
         rule, fc, ok = sg["rule"], sg["force_closure"], sg["keep"]
         # Epsilon order (descending), ties by the planner's energy.
-        order = rank_by_epsilon(sg["epsilon"], plan.energies) if len(plan) else torch.zeros(0, dtype=torch.long)
+        order = (torch.as_tensor(rank_order(sg["epsilon"], plan.energies)) if len(plan)
+                 else torch.zeros(0, dtype=torch.long))
         ok_sorted = order[ok[order]]
         rec = sg
         idx = ok_sorted
@@ -214,7 +212,7 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
         parts["nc"].append(rec["n_contacts"][idx].long())
         stats[name] = {"tried": len(plan), "rule": int(rule.sum()), "force_closure": int(fc.sum()),
                        "rule_and_fc": int((rule & fc).sum()), "kept": int(len(idx)),
-                       "seconds": time.perf_counter() - t0}
+                       "seconds": time.perf_counter() - start}
     cat = lambda k, shape, dt: torch.cat(parts[k]) if parts[k] else torch.zeros(shape, dtype=dt)  # noqa: E731
     cls = cat("cls", (0,), torch.long)
     feasible = torch.bincount(cls, minlength=NUM_CLASSES) > 0

@@ -22,11 +22,12 @@ first object (two grasps closed and scored, or sampled) that pays the process's 
 Every row of a view carries that
 view's time; the per-object time is the mean over its views.
 
-Ranking: within each (object, view), epsilon descending, ties by interpenetration ascending,
-then the producer's order (the planner's energy); ``rank`` 0 = best. All evaluated grasps are
-kept in ``grasps.parquet``; ``summary.csv`` holds per object the means over its `eval.top_k`
-(paper: 10) best grasps by epsilon across all its views (the report's `per_object_means`
-computes the same numbers from the rows), the per-object time and the force-closure rate
+Ranking, columns and summary are `fingan.results`': within each (object, view), epsilon
+descending, ties by interpenetration ascending, then the producer's order (the planner's
+energy); ``rank`` 0 = best. All evaluated grasps are kept in ``grasps.parquet``
+(`GRASP_COLUMNS`); ``summary.csv`` holds per object the means over its `eval.top_k` (paper: 10)
+best grasps by epsilon across all its views (the report's `per_object_means` computes the same
+numbers from the rows with the same `summarize`), the per-object time and the force-closure rate
 (fraction of those top-k grasps with epsilon > 0).
 
 A failing object is recorded (``run.json`` metrics ``failed``) and skipped. Finished objects are
@@ -47,12 +48,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-import numpy as np
 import pandas as pd
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ..checks import check_config
+from ..data.candidates import plan_and_score
+from ..data.generation import render_object
+from ..geometry import pose_matrix
+from ..grasp import evaluate_grasps
+from ..hand import cached_hand
+from ..jobs import config_hash
+from ..model.checkpoint import checkpoint_file, load_checkpoint
+from ..model.classes import GRASP_CLASSES
+from ..model.refinement import with_overrides
+from ..model.sampling import sample_grasps
+from ..objects import ObjectLoadError, load_dataset, select_names
+from ..results import GRASP_COLUMNS, empty_table, grasp_table, rank_per_view, summarize
+from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
+                       write_run_record)
 from ..schemas import TrainConfig
+from ..tracking import Tracker, run_name_from_overrides
 
 log = logging.getLogger(__name__)
 
@@ -65,21 +81,7 @@ def evaluation_inputs(cfg: DictConfig) -> list[Path]:
     (fingan.jobs.run_job redoes a finished evaluation when it changed)."""
     if str(cfg.method.name) != "multifingan" or not cfg.get("checkpoint"):
         return []
-    from ..model.training import checkpoint_file
-
     return [checkpoint_file(cfg.checkpoint)]
-
-# The exact schema of grasps.parquet (docs/conventions.md, "Results").
-GRASP_COLUMNS: tuple[str, ...] = (
-    "method", "variant", "dataset", "split", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
-    "interpenetration_cm3", "n_contacts", "class", "pose_t", "pose_r", "q", "time_s", "friction",
-)
-SUMMARY_KEY: tuple[str, ...] = ("method", "variant", "dataset", "split", "object")
-SUMMARY_COLUMNS: tuple[str, ...] = SUMMARY_KEY + (
-    "n_views", "n_grasps", "n_topk", "epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "time_s",
-    "force_closure_rate",
-)
-TOPK_MEANS = ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts")
 
 
 def object_seed(seed: int, name: str) -> int:
@@ -110,15 +112,11 @@ class AnnealingMethod:
     name = "annealing"
 
     def __init__(self, cfg: DictConfig):
-        from ..model.training import cached_hand
-
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
         self.variant = ""
 
     def run(self, obj, seed: int) -> list[ViewResult]:
-        from ..data.candidates import plan_and_score
-
         t = time.perf_counter()
         sc = plan_and_score(self.hand, obj, self.cfg.baseline, self.cfg.grasp, seed=int(seed),
                             eval_batch=self.cfg.eval.get("eval_batch", 128))
@@ -144,9 +142,6 @@ class MultiFinGANMethod:
     name = "multifingan"
 
     def __init__(self, cfg: DictConfig):
-        from ..model.refinement import with_overrides
-        from ..model.training import cached_hand, load_checkpoint
-
         if not cfg.get("checkpoint"):
             raise ValueError("method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "
                              "(train one with `python -m fingan.train`), or use method=annealing")
@@ -156,7 +151,7 @@ class MultiFinGANMethod:
         self.hand = cached_hand(tcfg["hand"])
         self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
         self.refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))  # refine.*: as in sample
-        self.t0_mode = (tcfg.get("train") or {}).get("t0", TrainConfig.t0)  # the default's one home
+        self.t_init_mode = (tcfg.get("train") or {}).get("t0", TrainConfig.t0)  # the default's one home
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)
         self.n = int(cfg.eval.grasps_per_view)
@@ -164,14 +159,18 @@ class MultiFinGANMethod:
             raise ValueError(f"eval.n_views={self.n_views} and eval.grasps_per_view={self.n} must be >= 1")
 
     def _render_settings(self) -> tuple[DictConfig, int | None, str]:
-        """The render config of the checkpoint's training data (so images match what the encoder
-        saw), else this config's `render`; `method.render` entries override single keys."""
+        """(render config, the training data's seed or None, source): the render config the
+        checkpoint's training data recorded in its manifest (so images match what the encoder saw;
+        source = the manifest's path), else this config's `render` (source "config");
+        `method.render` entries override single keys."""
         manifest = Path(str(self.ck.get("data_root", ""))) / "manifest.json"
         base, seed, source = None, None, "config"
         if self.cfg.method.get("render_from", "checkpoint") == "checkpoint" and manifest.is_file():
             try:
                 mcfg = json.loads(manifest.read_text()).get("config") or {}
-                base, seed, source = mcfg.get("render"), mcfg.get("seed"), str(manifest)
+                base, seed = mcfg.get("render"), mcfg.get("seed")
+                if base is not None:  # a manifest without render settings: this config's, named so below
+                    source = str(manifest)
             except (OSError, json.JSONDecodeError):
                 base = None
         if base is None:
@@ -186,10 +185,6 @@ class MultiFinGANMethod:
         return s
 
     def run(self, obj, seed: int) -> list[ViewResult]:
-        from ..data.generation import render_object
-        from ..model.classes import GRASP_CLASSES
-        from ..model.sampling import sample_grasps
-
         rcfg = self.render_cfg.copy()
         rcfg.n_views = self.n_views
         views = render_object(obj, rcfg, self.view_seed(obj.name))
@@ -200,7 +195,8 @@ class MultiFinGANMethod:
             t = time.perf_counter()
             rec, classes, tm = sample_grasps(self.model, self.hand, obj, one, self.n, int(seed) + v,
                                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                                             class_choice=self.cfg.method.get("class_choice"), t0_mode=self.t0_mode)
+                                             class_choice=self.cfg.method.get("class_choice"),
+                                             t_init_mode=self.t_init_mode)
             dt = time.perf_counter() - t
             out.append(ViewResult(view=v, record=rec, classes=[GRASP_CLASSES[int(c)] for c in classes], time_s=dt,
                                   timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
@@ -208,16 +204,13 @@ class MultiFinGANMethod:
 
     def warmup(self, obj) -> None:
         """Untimed: sample two grasps from a canonical view (see AnnealingMethod.warmup)."""
-        from ..data.generation import render_object
-        from ..model.sampling import sample_grasps
-
         rcfg = self.render_cfg.copy()
         rcfg.n_views = 1
         views = render_object(obj, rcfg, None)
         one = {"rgb": views.rgb[0], "depth": views.depth[0], "mask": views.mask[0],
                "T_world_camera": views.T_world_camera[0]}
         sample_grasps(self.model, self.hand, obj, one, 2, 0, grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                      t0_mode=self.t0_mode)
+                      t_init_mode=self.t_init_mode)
 
     def describe(self) -> dict[str, Any]:
         return {"method": self.name, "checkpoint": self.ck.get("path"), "variant": self.variant,
@@ -227,9 +220,6 @@ class MultiFinGANMethod:
 
 
 def _warm_scores(hand, obj, cfg_grasp) -> None:
-    from ..geometry import pose_matrix
-    from ..grasp import evaluate_grasps
-
     c = obj.center_of_mass.detach().cpu().float()
     t = torch.stack([c + torch.tensor([0.0, 0.0, -(float(obj.max_radius) + 0.09)]),
                      c + torch.tensor([0.0, 0.0, float(obj.max_radius) + 0.09])])
@@ -266,8 +256,6 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
     "all" (each split in turn; an object is listed under the first split that holds it).
     max_objects: None (the dataset's own cap), an int, or {split: int}; names: explicit object
     names or patterns (then the caps do not apply)."""
-    from ..objects import load_dataset, select_names
-
     splits_cfg = cfg_dataset.get("splits") or {}
     keys = [str(k) for k in splits_cfg.keys()]
     if split in (None, "all"):
@@ -300,67 +288,14 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
 
 
 # ----------------------------------------------------------------------------------------------
-# Rows, ranks and the summary
+# Rows
 # ----------------------------------------------------------------------------------------------
 
-def _empty_frame() -> pd.DataFrame:
-    dtypes = {"view": np.int64, "rank": np.int64, "n_contacts": np.int64}
-    return pd.DataFrame({c: pd.Series([], dtype=dtypes.get(c, object if c in (
-        "method", "variant", "dataset", "split", "object", "class", "pose_t", "pose_r", "q") else np.float64))
-        for c in GRASP_COLUMNS})
-
-
 def view_frame(vr: ViewResult, *, method: str, variant: str, dataset: str, split: str, obj: str) -> pd.DataFrame:
-    """One (object, view)'s grasps as rows of the grasps.parquet schema (rank still -1)."""
-    K = len(vr.record)
-    if K == 0:
-        return _empty_frame()
-    rows = vr.record.rows()
-    return pd.DataFrame({
-        "method": [method] * K, "variant": [variant] * K, "dataset": [dataset] * K, "split": [split] * K,
-        "object": [obj] * K, "view": np.full(K, int(vr.view), dtype=np.int64), "rank": np.full(K, -1, np.int64),
-        "epsilon": rows["epsilon"], "volume": rows["volume"], "legacy_epsilon": rows["legacy_epsilon"],
-        "interpenetration_cm3": rows["interpenetration_cm3"], "n_contacts": rows["n_contacts"].astype(np.int64),
-        "class": [str(c) for c in vr.classes], "pose_t": rows["pose_t"], "pose_r": rows["pose_r"], "q": rows["q"],
-        "time_s": np.full(K, float(vr.time_s)), "friction": np.asarray(rows["friction"], dtype=np.float64),
-    })[list(GRASP_COLUMNS)]
-
-
-def rank_per_view(df: pd.DataFrame) -> pd.Series:
-    """(N,) int64 rank of every row within its (method, variant, dataset, split, object, view), 0 = best:
-    epsilon descending (NaN last), ties by interpenetration ascending, then row order."""
-    if len(df) == 0:
-        return pd.Series([], dtype=np.int64, index=df.index)
-    key = [*SUMMARY_KEY, "view"]
-    work = df[key].copy()
-    work["_neg"] = -df["epsilon"].astype(float)
-    work["_int"] = df["interpenetration_cm3"].astype(float)
-    work["_row"] = np.arange(len(df))
-    work = work.sort_values([*key, "_neg", "_int", "_row"], na_position="last", kind="stable")
-    rank = work.groupby(key, sort=False).cumcount().astype(np.int64)
-    return rank.reindex(df.index)
-
-
-def summarize(df: pd.DataFrame, top_k: int = 10) -> pd.DataFrame:
-    """Per object (SUMMARY_KEY): means over its `top_k` best grasps by epsilon across all views
-    (ties: rank, view, row order, as the report) of epsilon, legacy_epsilon,
-    interpenetration_cm3, n_contacts; force_closure_rate = fraction of those with epsilon > 0;
-    time_s = mean over its views of the view's sampling time; n_views, n_grasps, n_topk."""
-    if top_k < 1:
-        raise ValueError(f"eval.top_k must be >= 1, got {top_k}")
-    key = list(SUMMARY_KEY)
-    if len(df) == 0:
-        return pd.DataFrame({c: [] for c in SUMMARY_COLUMNS})
-    work = df.assign(_neg=-df["epsilon"].astype(float), _row=np.arange(len(df)))
-    work = work.sort_values([*key, "_neg", "rank", "view", "_row"], na_position="last", kind="stable")
-    top = work.groupby(key, sort=False).head(int(top_k))
-    top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float), n_contacts=top["n_contacts"].astype(float))
-    out = top.groupby(key, sort=True).agg(**{m: (m, "mean") for m in (*TOPK_MEANS, "force_closure_rate")},
-                                          n_topk=("epsilon", "size"))
-    out["time_s"] = df.groupby([*key, "view"], sort=True)["time_s"].mean().groupby(key, sort=True).mean()
-    out["n_views"] = df.groupby(key, sort=True)["view"].nunique()
-    out["n_grasps"] = df.groupby(key, sort=True).size()
-    return out.reset_index()[list(SUMMARY_COLUMNS)]
+    """One (object, view)'s grasps as rows of the grasps.parquet schema (GRASP_COLUMNS; rank still -1)."""
+    return grasp_table(vr.record, GRASP_COLUMNS, method=method, variant=variant, dataset=dataset, split=split,
+                       object=obj, view=int(vr.view), rank=-1, time_s=float(vr.time_s),
+                       **{"class": [str(c) for c in vr.classes]})
 
 
 # ----------------------------------------------------------------------------------------------
@@ -402,13 +337,6 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     """`python -m fingan.evaluate`: evaluate `cfg.method` on `cfg.dataset` (split `cfg.eval.split`)
     and write grasps.parquet, summary.csv and run.json to `out_dir` (default: the run folder,
     `fingan.runtime.output_dir`); log them to MLflow (`tracking`). Returns the run.json metrics."""
-    from ..checks import check_config
-    from ..jobs import config_hash
-    from ..objects import ObjectLoadError
-    from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
-                           write_run_record)
-    from ..tracking import Tracker, run_name_from_overrides
-
     if str(cfg.method.name) == AnnealingMethod.name:
         check_config(cfg, "baseline")
     seed_everything(int(cfg.seed))
@@ -493,8 +421,10 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                          info["seconds"], float(eps.max()) if len(eps) else float("nan"))
 
         frames = [f for f in frames if len(f)]
-        grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else _empty_frame()
+        grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else empty_table()
         grasps = grasps.sort_values(["split", "object", "view", "rank"], kind="stable").reset_index(drop=True)
+        if top_k < 1:
+            raise ValueError(f"eval.top_k must be >= 1, got {top_k}")
         summary = summarize(grasps, top_k)
         gpath, spath = out / "grasps.parquet", out / "summary.csv"
         with atomic_path(gpath) as tmp:

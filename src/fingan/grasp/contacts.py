@@ -12,9 +12,12 @@ surface (p - d * n), its normal the object's outward unit normal (normalised SDF
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
+import numpy as np
 import torch
 
+from .close import _even_samples
 from .fields import DistanceField, as_field, hand_cache
 
 Tensor = torch.Tensor
@@ -43,12 +46,16 @@ class Contacts:
     def __getitem__(self, idx) -> "Contacts":
         return Contacts(self.points[idx], self.normals[idx], self.link[idx], self.depth[idx], self.mask[idx])
 
+    @staticmethod
+    def concat(parts: "Sequence[Contacts]") -> "Contacts":
+        """The contacts of several batches, one after the other (same C)."""
+        return Contacts(*(torch.cat([getattr(p, f) for p in parts]) for f in ("points", "normals", "link", "depth",
+                                                                             "mask")))
+
 
 
 def _group(points: "np.ndarray", size: float):
     """Split points (N, 3) into cubic groups of side `size`: list of index arrays."""
-    import numpy as np
-
     keys = np.floor(points / size).astype(np.int64)
     _, inv = np.unique(keys, axis=0, return_inverse=True)
     return [np.flatnonzero(inv.reshape(-1) == g) for g in range(inv.max() + 1)]
@@ -64,10 +71,6 @@ def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: 
     cache = hand_cache(hand)
     if key in cache:
         return cache[key]
-    import numpy as np
-
-    from .close import _even_samples
-
     per_link = []
     for name in hand.link_names:
         pts = _even_samples(hand.link_meshes[name], spacing, seed)

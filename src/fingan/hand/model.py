@@ -15,20 +15,25 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import json
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
 import trimesh
+from omegaconf import DictConfig, OmegaConf
 
 from ..geometry import pose_matrix
 from ..runtime import to_plain as _to_plain
 from ..winding import inside_mesh
-from ..paths import resolve
-from ..schemas import HandConfig, settings
-from .urdf import build_chain, link_geometry, union_meshes
+from ..paths import CONF_DIR, resolve
+from ..schemas import HandConfig, group_config, settings
+from .bh280 import bh280_urdf_path
+from .urdf import build_chain, clean_urdf_text, link_geometry, resolve_mesh_path, union_meshes
 
 Tensor = torch.Tensor
 Pose = Tensor | tuple[Tensor, Tensor]
@@ -63,8 +68,6 @@ def resolve_urdf(urdf: str | None) -> Path:
     """The URDF file a hand config names: None -> the project's BH8-280; a path by
     `fingan.paths.resolve` (working dir, repository, shared data folder)."""
     if urdf is None:
-        from .bh280 import bh280_urdf_path
-
         return bh280_urdf_path()
     try:
         return resolve(urdf, what="hand URDF")
@@ -427,9 +430,6 @@ class HandModel:
 
 def hand_config(name: str):
     """The composed `conf/hand/<name>.yaml` (its defaults list applied: bh280_reference inherits bh280)."""
-    from ..paths import CONF_DIR
-    from ..schemas import group_config
-
     if not (CONF_DIR / "hand" / f"{name}.yaml").exists():
         raise FileNotFoundError(f"no hand config {CONF_DIR / 'hand' / f'{name}.yaml'}; available: "
                                 f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
@@ -447,12 +447,6 @@ def hand_description_sha256(cfg_hand: Mapping) -> str:
     """Hex sha256 of everything a hand is built from: its config, its URDF file's bytes and those
     of every mesh file the URDF names (in document order), so an edited URDF or link mesh changes it
     although the config does not (the generated-dataset cache key, docs/conventions.md)."""
-    import hashlib
-    import json
-    import xml.etree.ElementTree as ET
-
-    from .urdf import clean_urdf_text, resolve_mesh_path
-
     plain = dict(_to_plain(cfg_hand))
     h = hashlib.sha256(json.dumps(plain, sort_keys=True, default=str).encode())
     urdf = resolve_urdf(plain.get("urdf"))
@@ -462,3 +456,17 @@ def hand_description_sha256(cfg_hand: Mapping) -> str:
         if el.get("filename"):
             h.update(resolve_mesh_path(el.get("filename"), urdf.parent).read_bytes())
     return h.hexdigest()
+
+
+_HANDS: dict[str, HandModel] = {}
+
+
+def cached_hand(cfg_hand: Any) -> HandModel:
+    """`load_hand(cfg_hand)`, one instance per distinct config in this process: the grasp analysis
+    caches its per-hand geometry (finger sweep samples, contact samples, cell tables) by hand
+    instance, so reusing it saves seconds per run in sweeps and tests."""
+    plain = OmegaConf.to_container(cfg_hand, resolve=True) if isinstance(cfg_hand, DictConfig) else cfg_hand
+    key = json.dumps(plain, sort_keys=True, default=str)
+    if key not in _HANDS:
+        _HANDS[key] = load_hand(cfg_hand)
+    return _HANDS[key]

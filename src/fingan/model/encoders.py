@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..paths import resolve
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 RESNET50_LAYERS = (3, 4, 6, 3)
@@ -168,8 +170,6 @@ class ResNet50(nn.Module):
 
 
 def _resolve_weights_path(path: str | Path, config_key: str) -> Path:
-    from ..paths import resolve
-
     try:
         p = resolve(path, what=config_key)
     except FileNotFoundError as exc:

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from joblib import Parallel, delayed
+from tqdm import tqdm
 
 from fingan.paths import resolve
 
@@ -80,18 +82,18 @@ def load_entry(entry: ObjectEntry, opts: LoadOptions) -> GraspObject:
 
 def _timed_load(entry: ObjectEntry, opts: LoadOptions) -> tuple[GraspObject | None, str | None, float]:
     """(object, None, seconds) or (None, reason, seconds); never raises (joblib workers)."""
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             obj = load_entry(entry, opts)
         obj.info["warnings"] = [str(w.message) for w in caught]
-        obj.info["load_s"] = time.perf_counter() - t0
-        return obj, None, time.perf_counter() - t0
+        obj.info["load_s"] = time.perf_counter() - start
+        return obj, None, time.perf_counter() - start
     except ObjectLoadError as exc:
-        return None, str(exc), time.perf_counter() - t0
+        return None, str(exc), time.perf_counter() - start
     except Exception as exc:  # anything else about one object must not end the run
-        return None, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+        return None, f"{type(exc).__name__}: {exc}", time.perf_counter() - start
 
 
 class ObjectSet:
@@ -151,8 +153,6 @@ class ObjectSet:
         """Load every entry (joblib across `n_jobs` processes when > 1), skipping bad ones."""
         todo = [i for i in range(len(self.entries)) if i not in self._loaded and i not in self._failed]
         if todo and self.n_jobs != 1:
-            from joblib import Parallel, delayed
-
             results = Parallel(n_jobs=self.n_jobs, return_as="generator")(
                 delayed(_timed_load)(self.entries[i], self.opts) for i in todo)
             for i, res in zip(todo, self._bar(results, len(todo))):
@@ -165,8 +165,6 @@ class ObjectSet:
     def _bar(self, it, total):
         if not self.progress:
             return it
-        from tqdm import tqdm
-
         return tqdm(it, total=total, desc=f"objects[{self.dataset}]", unit="obj")
 
     @property

@@ -25,6 +25,8 @@ from typing import Any, Mapping
 import numpy as np
 import trimesh
 
+from ..runtime import atomic_path
+from ..schemas import RenderConfig, settings
 from .camera import (
     depth_buffer_to_metres,
     distance_for_fill,
@@ -93,8 +95,6 @@ class RenderSet:
 
     def save_npz(self, path: str | os.PathLike) -> Path:
         """Write all arrays to one compressed .npz, atomically (a crash leaves no half file)."""
-        from fingan.runtime import atomic_path
-
         path = Path(path)
         arrays = dict(
             rgb=self.rgb, depth=self.depth, mask=self.mask, K=self.K,
@@ -218,8 +218,6 @@ class Renderer:
     def from_config(cls, cfg: Mapping) -> "Renderer":
         """Build from the `render` config group (conf/render/default.yaml); a DictConfig or dict (keys it
         lacks: the defaults of `fingan.schemas.RenderConfig`)."""
-        from ..schemas import RenderConfig, settings
-
         c = settings(RenderConfig, cfg)
         return cls(width=c.width, height=c.height, fov_deg=c.fov_deg, near=c.near, far=c.far, fill=c.fill,
                    distance=c.distance, color=tuple(c.color), light=dataclasses.asdict(c.light), n_views=c.n_views)

@@ -20,9 +20,14 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from joblib import Parallel, delayed
+from tqdm import tqdm
 
+from ..report.stats import wilson_interval
+from ..results import error_rows
 from .assets import HandSpec, SimObject, vhacd_file
 from .protocols import SimResult, simulate_grasp
+from .scene import pybullet_module
 from .settings import DIRECTION_COLUMNS, ERROR, SimSettings
 
 OUTCOME_COLUMNS = ("sim_success", "sim_error", "sim_reason", "sim_detail", "sim_protocol", "sim_time_s", "sim_duration_s",
@@ -40,16 +45,6 @@ def require_columns(df: pd.DataFrame, source: str = "the grasp table") -> None:
                          "(a grasps.parquet from evaluation or planning)")
 
 
-def error_rows(df: pd.DataFrame) -> pd.Series:
-    """(rows,) bool: the rows that could not be simulated (`sim_error`; files written before that
-    column existed: `sim_reason` "error")."""
-    if "sim_error" in df.columns:
-        return df["sim_error"].fillna(False).astype(bool)
-    if "sim_reason" in df.columns:
-        return df["sim_reason"].astype(str) == ERROR
-    return pd.Series(False, index=df.index)
-
-
 def _vector(x: Any, n: int, what: str) -> np.ndarray:
     v = np.asarray(x, dtype=np.float64).reshape(-1)
     if v.shape != (n,):
@@ -62,13 +57,13 @@ def _simulate_chunk(hand: HandSpec, obj: SimObject, rows: Sequence[tuple[int, An
     """Worker task: the grasps (index, pose_t, pose_r, q) of one object."""
     out = []
     for index, t, r, q in rows:
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         try:
             res = simulate_grasp(hand, obj, _vector(t, 3, "pose_t"), _vector(r, 3, "pose_r"),
                                  _vector(q, hand.dof, "q"), settings, seed=seed, index=index)
         except Exception as exc:  # noqa: BLE001 - malformed rows become error outcomes
             res = SimResult(False, ERROR, settings.protocol, f"{type(exc).__name__}: {exc}",
-                            time_s=time.perf_counter() - t0)
+                            time_s=time.perf_counter() - start)
         out.append((index, res))
     return out
 
@@ -78,8 +73,6 @@ def _prepare_collision(obj: SimObject, settings: SimSettings) -> str | None:
     if settings.collision != "vhacd":
         return None
     try:
-        from .scene import pybullet_module
-
         vhacd_file(obj, pybullet_module(), resolution=settings.vhacd_resolution, depth=settings.vhacd_max_hulls,
                    concavity=settings.vhacd_concavity, cache=settings.cache_dir)
         return None
@@ -135,8 +128,6 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
         else:
             usable[name] = obj
 
-    from joblib import Parallel, delayed
-
     par = Parallel(n_jobs=n_jobs, return_as="generator") if n_jobs != 1 else None
     # Decompositions first (one task per object), so chunks of one object never race to build it.
     if s.collision == "vhacd" and usable:
@@ -159,8 +150,6 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
             tasks.append((usable[name], rows))
     bar = None
     if progress and n_todo:
-        from tqdm import tqdm
-
         bar = tqdm(total=n_todo, desc=f"sim[{s.protocol}]", unit="grasp")
     outs = (par(delayed(_simulate_chunk)(hand, obj, rows, s, seed) for obj, rows in tasks) if par is not None
             else (_simulate_chunk(hand, obj, rows, s, seed) for obj, rows in tasks))
@@ -183,8 +172,6 @@ def success_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     """Per dataset, method (and variant when present) and protocol: objects, n (simulated rows), successes,
     rate, the Wilson interval (ci_low, ci_high), `errors` (rows that could not be simulated: not in n),
     mean wall time per simulated grasp, and the failure reasons with counts."""
-    from ..report.stats import wilson_interval
-
     if "sim_success" not in df.columns:
         raise ValueError("no sim_success column: run simulate_table first")
     work = df.copy()

@@ -17,14 +17,15 @@ import math
 import time
 from typing import Any
 
-import numpy as np
 import pandas as pd
 from omegaconf import DictConfig
 
+from .. import results
+from ..objects import discover, load_dataset
 from ..paths import resolve
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from .assets import HandSpec, SimObject
-from .batch import error_rows, require_columns, simulate_table, success_table
+from .batch import require_columns, simulate_table, success_table
 from .settings import SimSettings
 
 log = logging.getLogger(__name__)
@@ -40,21 +41,12 @@ def select_top_k(df: pd.DataFrame, top_k: int | None, rank_by: str = "rank") -> 
     if rank_by not in df.columns:
         raise ValueError(f"rank_by={rank_by!r} is not a column of the grasp table ({sorted(df.columns)})")
     keys = [c for c in ("run", "method", "variant", "dataset", "object") if c in df.columns]
-    score = df[rank_by].astype(float)
-    if rank_by == "rank":
-        score = score.where(score >= 0, np.inf)
-    else:
-        score = -score
-    work = df.assign(_score=score.fillna(np.inf), _row=np.arange(len(df)))
-    work = work.sort_values(keys + ["_score", "_row"], kind="stable")
-    top = work.groupby(keys, sort=False).head(int(top_k)).sort_values("_row")
-    return top.drop(columns=["_score", "_row"]).reset_index(drop=True)
+    top = results.top_k(df.reset_index(drop=True), int(top_k), keys, rank_by, ties=())
+    return top.sort_index().reset_index(drop=True)
 
 
 def resolve_objects(cfg_dataset: Any, names: list[str]) -> dict[str, SimObject | str]:
     """name -> SimObject for every name the dataset config can load, -> the reason otherwise."""
-    from ..objects import discover, load_dataset
-
     out: dict[str, SimObject | str] = {}
     try:
         entries, bad = discover(cfg_dataset)
@@ -116,7 +108,7 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
         result.to_parquet(tmp, index=False)
     with atomic_path(out / "success.csv") as tmp:
         table.to_csv(tmp, index=False)
-    errors = error_rows(result)
+    errors = results.error_rows(result)
     n = int((~errors).sum())  # simulated rows: the denominator of the success rate
     k = int(result.loc[~errors, "sim_success"].sum()) if n else 0
     metrics = {"input": str(path), "rows_in": n_in, "grasps": len(result), "simulated": n,

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from ..schemas import GraspConfig, settings
+from ..geometry import matrix_to_axis_angle
 from .close import close_fingers
 from .contacts import Contacts, find_contacts
 from .interpenetration import interpenetration_volume
@@ -59,8 +60,6 @@ class GraspRecord:
 
     def rows(self) -> dict[str, Any]:
         """Columns for a results table (one entry per grasp)."""
-        from ..geometry import matrix_to_axis_angle
-
         r = matrix_to_axis_angle(self.pose[:, :3, :3].double()).float()
         return {
             "epsilon": self.epsilon.numpy().astype(np.float64),
@@ -74,6 +73,24 @@ class GraspRecord:
             "q_open": list(self.q.numpy().astype(np.float64)),
             "friction": np.full(len(self), self.friction),
         }
+
+    def select(self, idx: Tensor) -> "GraspRecord":
+        """The grasps `idx` (an index or mask tensor), in that order."""
+        return GraspRecord(pose=self.pose[idx], q=self.q[idx], q_closed=self.q_closed[idx], contacts=self.contacts[idx],
+                           epsilon=self.epsilon[idx], volume=self.volume[idx], legacy_epsilon=self.legacy_epsilon[idx],
+                           interpenetration_cm3=self.interpenetration_cm3[idx], n_contacts=self.n_contacts[idx],
+                           friction=self.friction, timings=dict(self.timings))
+
+    @staticmethod
+    def concat(parts: "list[GraspRecord]") -> "GraspRecord":
+        """The grasps of several records of one object, one after the other; timings summed."""
+        cat = lambda name: torch.cat([getattr(p, name) for p in parts])  # noqa: E731
+        timings = {k: sum(p.timings.get(k, 0.0) for p in parts) for k in parts[0].timings}
+        return GraspRecord(pose=cat("pose"), q=cat("q"), q_closed=cat("q_closed"),
+                           contacts=Contacts.concat([p.contacts for p in parts]), epsilon=cat("epsilon"),
+                           volume=cat("volume"), legacy_epsilon=cat("legacy_epsilon"),
+                           interpenetration_cm3=cat("interpenetration_cm3"), n_contacts=cat("n_contacts"),
+                           friction=parts[0].friction, timings=timings)
 
 
 @torch.no_grad()
