@@ -78,7 +78,8 @@ def write_synthetic_dataset(root, hand) -> dict:
                              "sha256": file_sha256(root / "objects" / f"{name}.npz"), "n_views": N_VIEWS, "n_grasps": G,
                              "class_counts": {GRASP_CLASSES[c]: int((cls == c).sum()) for c in np.unique(cls)},
                              "feasible": feas.tolist(), "seconds": 0.0}
-            all_q.append(q.numpy()), all_c.append(cls)
+            all_q.append(q.numpy())
+            all_c.append(cls)
     q_all, c_all = np.concatenate(all_q), np.concatenate(all_c)
     means = np.zeros((NUM_CLASSES, 7), dtype=np.float64)
     for c in range(NUM_CLASSES):

@@ -210,7 +210,8 @@ def test_small_encoder_batch_100_forward_backward():
     # the channels-last fast path computes the same function
     plain = SmallEncoder(channels_last=False)
     plain.load_state_dict(enc.state_dict())
-    enc.eval(), plain.eval()
+    enc.eval()
+    plain.eval()
     with torch.no_grad():
         assert torch.allclose(enc(x[:8]), plain(x[:8]), atol=1e-5)
     avg = SmallEncoder(resolution=40, out_dim=64, head="avg", use_depth=False)

@@ -58,7 +58,9 @@ def test_gradients_reach_q_t_r_through_refinement(setup):
     hand, objs = setup
     B = 6
     t, r, q = _side_grasps(B)
-    t.requires_grad_(True), r.requires_grad_(True), q.requires_grad_(True)
+    t.requires_grad_(True)
+    r.requires_grad_(True)
+    q.requires_grad_(True)
     field = MultiObjectField([o.sdf for o in objs], torch.tensor([0, 1] * (B // 2)))
     pose = pose_matrix(t, r)
     ref = refine_fingers(hand, field, pose, q, CFG)

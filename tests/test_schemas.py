@@ -193,4 +193,4 @@ def test_t0_fallback_is_the_train_default():
 
     assert compose("train").train.t0 == schemas.TrainConfig.t0 == "approach"
     for fn in (sample_core, sample_grasps):
-        assert inspect.signature(fn).parameters["t0_mode"].default == schemas.TrainConfig.t0
+        assert inspect.signature(fn).parameters["t_init_mode"].default == schemas.TrainConfig.t0

@@ -270,7 +270,8 @@ def test_vhacd_keeps_concavity_and_is_cached(tmp_path):
 
     parts = [trimesh.creation.box((0.02, 0.1, 0.1)), trimesh.creation.box((0.02, 0.1, 0.1)),
              trimesh.creation.box((0.1, 0.1, 0.02))]
-    parts[0].apply_translation((-0.04, 0, 0)), parts[1].apply_translation((0.04, 0, 0))
+    parts[0].apply_translation((-0.04, 0, 0))
+    parts[1].apply_translation((0.04, 0, 0))
     parts[2].apply_translation((0, 0, -0.06))
     u = SimObject.from_mesh(trimesh.util.concatenate(parts), name="u")   # a U: slot 6 cm wide
     f = vhacd_file(u, p, resolution=20000, depth=8, cache=tmp_path)

@@ -1,4 +1,4 @@
-# Grasp-type rules (fingan.data.labels). A closed grasp gets class c when it satisfies every
+# Grasp-type rules (fingan.data.class_rules). A closed grasp gets class c when it satisfies every
 # condition of c's rule; the planner is seeded from c's preshape when labelling.
 # Spread bands (rad): parallel ~0 (fingers 1, 2 beside each other, opposing finger 3),
 # sphere ~pi/3 (three fingers 120 deg apart), pinch ~pi (fingers 1 and 2 opposing).

@@ -141,12 +141,18 @@ class GraspDataset(Dataset):
                 V = z["rgb"].shape[0]
                 if V <= val_views:
                     raise ValueError(f"{path}: {V} views but {val_views} held out for validation; need more views")
-                rgb.append(z["rgb"]), depth.append(z["depth"]), mask.append(z["mask"].astype(bool))
+                rgb.append(z["rgb"])
+                depth.append(z["depth"])
+                mask.append(z["mask"].astype(bool))
                 T.append(z["T_world_camera"].astype(np.float32))
-                vo.append(np.full(V, i)), vl.append(np.arange(V)), vv.append(np.arange(V) >= V - val_views)
+                vo.append(np.full(V, i))
+                vl.append(np.arange(V))
+                vv.append(np.arange(V) >= V - val_views)
                 G = z["grasp_pose"].shape[0]
-                gp.append(z["grasp_pose"].astype(np.float32)), gq.append(z["grasp_q"].astype(np.float32))
-                gc.append(z["grasp_class"].astype(np.int64)), go.append(np.full(G, i))
+                gp.append(z["grasp_pose"].astype(np.float32))
+                gq.append(z["grasp_q"].astype(np.float32))
+                gc.append(z["grasp_class"].astype(np.int64))
+                go.append(np.full(G, i))
                 feas.append(z["feasible"].astype(np.float32))
                 cen.append(z["center_of_mass"].astype(np.float32))
                 K.append(z["K"].astype(np.float32))

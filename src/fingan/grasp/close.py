@@ -114,7 +114,8 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
         for li in links:
             mesh = hand.link_meshes[names[li]]
             c = mesh.bounding_box.centroid
-            cs.append(c), rs.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
+            cs.append(c)
+            rs.append(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
             pts = _even_samples(mesh, spacing, seed)
             check, _ = trimesh.sample.sample_surface(mesh, 4000, seed=seed + 1)
             dense_gap = max(dense_gap, float(cKDTree(pts).query(check)[0].max()))

@@ -113,9 +113,11 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
             dl = grid.distance(t((c[:, None] + off[None]).reshape(-1, 3))).reshape(len(c), -1)
             keep = (dl < a / 2).any(1).numpy()
             c, dl = c[keep], dl[torch.as_tensor(keep)]
-        centres.append(c), dls.append(dl)
+        centres.append(c)
+        dls.append(dl)
         bc = (lo + hi) / 2
-        sc.append(bc), sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max() + h)
+        sc.append(bc)
+        sr.append(np.linalg.norm(np.asarray(mesh.vertices) - bc, axis=1).max() + h)
     cmax = max(len(c) for c in centres)
     L = len(centres)
     C = torch.zeros(L, cmax, 3, dtype=hand.dtype)

@@ -149,10 +149,14 @@ def _geometry(urdf_path: str, link_names: tuple[str, ...] | None, solid_source: 
     sp, sn, sa, sl, ip, iv, il = [], [], [], [], [], [], []
     for li, name in enumerate(names):
         p, nrm = sample_surface(surf_meshes[name], int(n_s[li]), seed=seed + li)
-        sp.append(p), sn.append(nrm), sl.append(np.full(len(p), li))
+        sp.append(p)
+        sn.append(nrm)
+        sl.append(np.full(len(p), li))
         sa.append(np.full(len(p), surf_meshes[name].area / len(p)))
         q = sample_interior(solids[name], int(n_i[li]))
-        ip.append(q), il.append(np.full(len(q), li)), iv.append(np.full(len(q), solids[name].volume / len(q)))
+        ip.append(q)
+        il.append(np.full(len(q), li))
+        iv.append(np.full(len(q), solids[name].volume / len(q)))
     cat = np.concatenate
     return (names, solids, surf_meshes, cat(sp), cat(sn), cat(sa), cat(sl), cat(ip), cat(iv), cat(il))
 
@@ -323,7 +327,8 @@ class HandModel:
             if len(set(ray_idx.tolist())) != len(rows):
                 raise ValueError(f"a virtual contact ray of link {link!r} misses the link: check hand.virtual_contacts")
             order = np.argsort(ray_idx)
-            pts.append(loc[order]), nrm.append(mesh.face_normals[tri[order]])
+            pts.append(loc[order])
+            nrm.append(mesh.face_normals[tri[order]])
             lab.append(np.full(len(rows), self.link_names.index(link)))
         if pts:
             P, Nn, Lb = np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab)

@@ -207,15 +207,18 @@ class Trainer:
                                   f"({'; '.join(diff)}) and {why}; resume with the checkpoint's `{key}`, train in a "
                                   "new run folder, or set resume_force=true")
         load_weights(self.model, ck["model"], path)
-        self.opt_g.load_state_dict(ck["opt_g"]), self.opt_d.load_state_dict(ck["opt_d"])
-        self.sched_g.load_state_dict(ck["sched_g"]), self.sched_d.load_state_dict(ck["sched_d"])
+        self.opt_g.load_state_dict(ck["opt_g"])
+        self.opt_d.load_state_dict(ck["opt_d"])
+        self.sched_g.load_state_dict(ck["sched_g"])
+        self.sched_d.load_state_dict(ck["sched_d"])
         self.epoch, self.step, self.history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
         self.v_cont, self.v_cont_rate = ck["v_cont"], ck["v_cont_rate"]
         rng = ck["rng"]
         n = rng["numpy"]
         random.setstate(_as_tuples(rng["python"]))
         np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
-        torch.set_rng_state(rng["torch"]), self.gen.set_state(rng["loop"])
+        torch.set_rng_state(rng["torch"])
+        self.gen.set_state(rng["loop"])
 
     # -- one iteration ------------------------------------------------------------------------
     def _batch(self, g: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -283,7 +286,8 @@ class Trainer:
                 break
             for k, v in self.train_step(idx).items():
                 sums.setdefault(k, []).append(v)
-        self.sched_g.step(), self.sched_d.step()
+        self.sched_g.step()
+        self.sched_d.step()
         self.epoch += 1
         out = {k: float(np.mean(v)) for k, v in sums.items()}
         out["lr"] = float(self.opt_g.param_groups[0]["lr"])
