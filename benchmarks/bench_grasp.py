@@ -88,16 +88,27 @@ def main() -> None:
         "mean_contacts": float(rec.n_contacts.float().mean()),
         "mean_interpenetration_cm3": float(rec.interpenetration_cm3.mean()),
     }
-    print(f"{args.n} grasps on {obj.name} ({len(obj.mesh.faces)} faces), torch threads {torch.get_num_threads()}")
+    print(
+        f"{args.n} grasps on {obj.name} ({len(obj.mesh.faces)} faces), torch threads {torch.get_num_threads()}"
+    )
     print(f"{'stage':<22}{'seconds':>10}")
     for k, v in best.items():
         print(f"{k:<22}{v:>10.3f}")
     for k, v in stats.items():
         print(f"{k:<28}{v:.3f}")
     print(f"first call (tables, kernel build, worker start): {first_call:.3f} s")
-    out = {"n": args.n, "object": obj.name, "faces": len(obj.mesh.faces), "threads": torch.get_num_threads(),
-           "best": best, "runs": runs, "first_call_s": first_call, "stats": stats, "machine": platform.processor() or platform.machine(),
-           "target_s": 3.0}
+    out = {
+        "n": args.n,
+        "object": obj.name,
+        "faces": len(obj.mesh.faces),
+        "threads": torch.get_num_threads(),
+        "best": best,
+        "runs": runs,
+        "first_call_s": first_call,
+        "stats": stats,
+        "machine": platform.processor() or platform.machine(),
+        "target_s": 3.0,
+    }
     path = Path(__file__).parent / "results" / "grasp.json"
     atomic_write_text(path, json.dumps(out, indent=2))
     print(f"wrote {path}")

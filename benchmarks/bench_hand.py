@@ -37,8 +37,11 @@ def main() -> dict:
     rows = []
     default_threads = torch.get_num_threads()
     # Both thread counts: on a shared 2-core machine one thread is often faster (no oversubscription).
-    for threads, name, dtype in ((1, "bh280", torch.float32), (default_threads, "bh280", torch.float32),
-                                 (1, "bh280", torch.float64)):
+    for threads, name, dtype in (
+        (1, "bh280", torch.float32),
+        (default_threads, "bh280", torch.float32),
+        (1, "bh280", torch.float64),
+    ):
         torch.set_num_threads(threads)
         hand = load_hand(name, dtype=dtype)
         gen = torch.Generator().manual_seed(0)
@@ -72,21 +75,44 @@ def main() -> dict:
             with torch.no_grad():
                 hand.interior_points(pose, q)
 
-        for label, fn in (("fk", fk), ("fk+surface", fk_surface), ("fk+surface+normals", fk_surface_normals),
-                          ("fk+surface fwd+bwd", fk_surface_grad),
-                          ("fk+interior", interior)):
+        for label, fn in (
+            ("fk", fk),
+            ("fk+surface", fk_surface),
+            ("fk+surface+normals", fk_surface_normals),
+            ("fk+surface fwd+bwd", fk_surface_grad),
+            ("fk+interior", interior),
+        ):
             res = _time(fn)
-            rows.append({"hand": name, "threads": threads, "dtype": str(dtype).replace("torch.", ""), "op": label, "batch": B,
-                         "surface_points": len(hand.surface_area), "interior_points": len(hand.interior_volume),
-                         **res})
+            rows.append(
+                {
+                    "hand": name,
+                    "threads": threads,
+                    "dtype": str(dtype).replace("torch.", ""),
+                    "op": label,
+                    "batch": B,
+                    "surface_points": len(hand.surface_area),
+                    "interior_points": len(hand.interior_volume),
+                    **res,
+                }
+            )
     torch.set_num_threads(default_threads)
-    print(f"{'hand':8} {'thr':>3} {'dtype':8} {'op':22} {'B':>5} {'N':>5} {'M':>5} {'median ms':>10} {'min ms':>8}")
+    print(
+        f"{'hand':8} {'thr':>3} {'dtype':8} {'op':22} {'B':>5} {'N':>5} {'M':>5} {'median ms':>10} {'min ms':>8}"
+    )
     for row in rows:
-        print(f"{row['hand']:8} {row['threads']:3d} {row['dtype']:8} {row['op']:22} {row['batch']:5d} {row['surface_points']:5d} "
-              f"{row['interior_points']:5d} {row['median_ms']:10.2f} {row['min_ms']:8.2f}")
-    out = {"benchmark": "hand", "target": "fk+surface (all surface points) float32 no_grad <= 20 ms for 1000 hands",
-           "torch_threads_default": default_threads, "cpu_count": os.cpu_count(), "machine": platform.processor(),
-           "torch": torch.__version__, "rows": rows}
+        print(
+            f"{row['hand']:8} {row['threads']:3d} {row['dtype']:8} {row['op']:22} {row['batch']:5d} {row['surface_points']:5d} "
+            f"{row['interior_points']:5d} {row['median_ms']:10.2f} {row['min_ms']:8.2f}"
+        )
+    out = {
+        "benchmark": "hand",
+        "target": "fk+surface (all surface points) float32 no_grad <= 20 ms for 1000 hands",
+        "torch_threads_default": default_threads,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.processor(),
+        "torch": torch.__version__,
+        "rows": rows,
+    }
     path = Path(__file__).resolve().parent / "results" / "hand.json"
     atomic_write_text(path, json.dumps(out, indent=2))
     print(f"wrote {path}")

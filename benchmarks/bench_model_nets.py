@@ -56,19 +56,28 @@ def main(threads: int | None = None) -> list[dict]:
             enc(x).pow(2).mean().backward()
 
         rows.append(dict(case=f"{enc_name}: encoder fwd+bwd", batch=batch, seconds=_time(train_step, 3)))
-        rows.append(dict(case=f"{enc_name}: preprocess 256px", batch=batch,
-                         seconds=_time(lambda: enc.preprocess(rgb, depth, mask), 3)))
+        rows.append(
+            dict(
+                case=f"{enc_name}: preprocess 256px",
+                batch=batch,
+                seconds=_time(lambda: enc.preprocess(rgb, depth, mask), 3),
+            )
+        )
         model.eval()
         one = x[:1]
         with torch.no_grad():
-            rows.append(dict(case=f"{enc_name}: encode one view", batch=1, seconds=_time(lambda: model.encode(one))))
+            rows.append(
+                dict(case=f"{enc_name}: encode one view", batch=1, seconds=_time(lambda: model.encode(one)))
+            )
             feat = model.encode(one)
             t_init = torch.zeros(1, 3)
 
             def heads_110():
                 logits = model.classifier(feat).expand(110, -1)
                 classes = model.classifier.choose(logits)
-                return model.generate(feat.expand(110, -1), classes, t_init.expand(110, -1), sample_r0_test(110))
+                return model.generate(
+                    feat.expand(110, -1), classes, t_init.expand(110, -1), sample_r0_test(110)
+                )
 
             rows.append(dict(case=f"{enc_name}: classify+generate 110", batch=110, seconds=_time(heads_110)))
         model.train()
@@ -91,8 +100,18 @@ def main(threads: int | None = None) -> list[dict]:
     print(f"{'case':40s} {'batch':>5s} {'seconds':>8s}")
     for row in rows:
         print(f"{row['case']:40s} {row['batch']:5d} {row['seconds']:8.4f}")
-    atomic_write_text(RESULTS, json.dumps(dict(benchmark="model_nets", machine=platform.processor() or platform.machine(),
-                                               threads=torch.get_num_threads(), rows=rows), indent=2))
+    atomic_write_text(
+        RESULTS,
+        json.dumps(
+            dict(
+                benchmark="model_nets",
+                machine=platform.processor() or platform.machine(),
+                threads=torch.get_num_threads(),
+                rows=rows,
+            ),
+            indent=2,
+        ),
+    )
     return rows
 
 

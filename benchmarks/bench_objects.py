@@ -87,8 +87,9 @@ def main() -> dict:
     # Queries: 1e6 points in the padded box (10% outside the grid).
     lo, hi = grid.bounds
     span = hi - lo
-    q = torch.tensor(rng.uniform(lo - 0.05 * span, hi + 0.05 * span, size=(args.points, 3)),
-                     dtype=torch.float32)
+    q = torch.tensor(
+        rng.uniform(lo - 0.05 * span, hi + 0.05 * span, size=(args.points, 3)), dtype=torch.float32
+    )
     rows = []
     results: dict = {}
     t0 = time.perf_counter()
@@ -130,17 +131,32 @@ def main() -> dict:
         print(f"{name:<{w}}  {val:<28} {tgt}")
 
     record = {
-        "object": label, "faces": int(len(mesh.faces)), "grid_shape": list(grid.shape),
-        "pitch_m": grid.pitch, "margin_m": settings.margin,
-        "build_s": t_build, "build_cpu_s": cpu_build, "build_info": grid.build_info,
-        "accuracy_points": int(sel.sum()), "median_abs_err_m": float(np.median(err)),
-        "p95_abs_err_m": float(np.percentile(err, 95)), "max_abs_err_m": float(err.max()),
-        "sign_agreement": sign_ok, "sign_check_3mm": signs, "reference_s": t_ref,
-        "query_points": args.points, "compile_s": compile_s, "compiled_vs_eager_max_diff": max_diff,
+        "object": label,
+        "faces": int(len(mesh.faces)),
+        "grid_shape": list(grid.shape),
+        "pitch_m": grid.pitch,
+        "margin_m": settings.margin,
+        "build_s": t_build,
+        "build_cpu_s": cpu_build,
+        "build_info": grid.build_info,
+        "accuracy_points": int(sel.sum()),
+        "median_abs_err_m": float(np.median(err)),
+        "p95_abs_err_m": float(np.percentile(err, 95)),
+        "max_abs_err_m": float(err.max()),
+        "sign_agreement": sign_ok,
+        "sign_check_3mm": signs,
+        "reference_s": t_ref,
+        "query_points": args.points,
+        "compile_s": compile_s,
+        "compiled_vs_eager_max_diff": max_diff,
         "query": results,
-        "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                    "load_avg": list(os.getloadavg()), "platform": platform.platform(),
-                    "torch": torch.__version__},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "torch_threads": torch.get_num_threads(),
+            "load_avg": list(os.getloadavg()),
+            "platform": platform.platform(),
+            "torch": torch.__version__,
+        },
         "targets": {"build_s": 5.0, "median_abs_err_m": 1e-3, "query_s": 0.1, "sign_flips": 0},
     }
     out = Path(args.out)

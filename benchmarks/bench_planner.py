@@ -34,8 +34,11 @@ def objects(quick: bool):
 
     cache = Path(tempfile.gettempdir()) / "fingan-bench-sdf"
     box = trimesh.creation.box(extents=(0.06, 0.06, 0.10))
-    out = [build_object(box.vertices, box.faces, name="box_6x6x10cm", dataset="generated", units="m",
-                        cache_dir=cache)]
+    out = [
+        build_object(
+            box.vertices, box.faces, name="box_6x6x10cm", dataset="generated", units="m", cache_dir=cache
+        )
+    ]
     root = shared_dir() / "datasets" / "ycb"
     if not quick and root.is_dir():
         for name in YCB:
@@ -58,24 +61,43 @@ def main(quick: bool = False) -> dict:
             cfg.energy = energy
             res = plan_grasps(hand, obj, cfg, seed=0)
             eps = res.terms.get("epsilon")
-            rows.append({
-                "object": obj.name, "energy": energy, "seconds": round(res.wall_time_s, 2),
-                "evaluations": res.n_evaluations, "evals_per_s": round(res.n_evaluations / res.wall_time_s),
-                "n_chains": res.n_chains, "iterations": res.n_iterations, "candidates": len(res),
-                "best_energy": round(float(res.energies[0]), 4) if len(res) else None,
-                "acceptance": round(res.acceptance_rate, 3),
-                "pq_force_closure_candidates": int((eps > 0).sum()) if eps is not None else None,
-            })
+            rows.append(
+                {
+                    "object": obj.name,
+                    "energy": energy,
+                    "seconds": round(res.wall_time_s, 2),
+                    "evaluations": res.n_evaluations,
+                    "evals_per_s": round(res.n_evaluations / res.wall_time_s),
+                    "n_chains": res.n_chains,
+                    "iterations": res.n_iterations,
+                    "candidates": len(res),
+                    "best_energy": round(float(res.energies[0]), 4) if len(res) else None,
+                    "acceptance": round(res.acceptance_rate, 3),
+                    "pq_force_closure_candidates": int((eps > 0).sum()) if eps is not None else None,
+                }
+            )
             print(rows[-1], flush=True)
-    hdr = ["object", "energy", "seconds", "evals_per_s", "candidates", "best_energy", "acceptance",
-           "pq_force_closure_candidates"]
+    hdr = [
+        "object",
+        "energy",
+        "seconds",
+        "evals_per_s",
+        "candidates",
+        "best_energy",
+        "acceptance",
+        "pq_force_closure_candidates",
+    ]
     print("\n| " + " | ".join(hdr) + " |\n|" + "---|" * len(hdr))
     for r in rows:
         print("| " + " | ".join(str(r[h]) for h in hdr) + " |")
-    result = {"benchmark": "planner", "budget_steps": int(base.steps), "k0": int(base.k0),
-              "rows": rows, "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                                        "torch": torch.__version__},
-              "note": "open-hand candidates (before the close-hand primitive); timings inflated by CPU contention"}
+    result = {
+        "benchmark": "planner",
+        "budget_steps": int(base.steps),
+        "k0": int(base.k0),
+        "rows": rows,
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch": torch.__version__},
+        "note": "open-hand candidates (before the close-hand primitive); timings inflated by CPU contention",
+    }
     out = Path(__file__).resolve().parent / "results" / "planner.json"
     atomic_write_text(out, json.dumps(result, indent=2))
     return result

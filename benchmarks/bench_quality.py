@@ -58,17 +58,32 @@ def main() -> dict:
 
     rows = {}
     rows["serial, eps+volume"], (e_s, v_s) = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, **kw))
-    rows["2 processes, eps+volume (cold pool)"], (e_p, v_p) = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw))
-    rows["2 processes, eps+volume (warm pool)"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw))
+    rows["2 processes, eps+volume (cold pool)"], (e_p, v_p) = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw)
+    )
+    rows["2 processes, eps+volume (warm pool)"], _ = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, **kw)
+    )
     rows["auto (n_jobs=None), eps+volume"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, **kw))
     rows["serial, eps + force-closure volumes"], (e_f, _) = timed(
-        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="force_closure", **kw))
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="force_closure", **kw)
+    )
     rows["serial, eps only (nearest-facet search)"], (e_o, _) = timed(
-        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="none", **kw))
-    rows["2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, volume="none", **kw))
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, volume="none", **kw)
+    )
+    rows["2 processes, eps only"], _ = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=2, volume="none", **kw)
+    )
     kw4 = dict(kw, cone_edges=4)
-    rows["serial, eps+volume, 4-edge cones (not GraspIt)"], _ = timed(lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, **kw4))
-    assert np.allclose(e_s, e_p, atol=1e-9) and np.allclose(v_s, v_p, rtol=1e-7) and np.allclose(e_s, e_o, atol=1e-9) and np.allclose(e_s, e_f, atol=1e-9)
+    rows["serial, eps+volume, 4-edge cones (not GraspIt)"], _ = timed(
+        lambda: epsilon_quality_batch(pts, nrm, n_jobs=1, **kw4)
+    )
+    assert (
+        np.allclose(e_s, e_p, atol=1e-9)
+        and np.allclose(v_s, v_p, rtol=1e-7)
+        and np.allclose(e_s, e_o, atol=1e-9)
+        and np.allclose(e_s, e_f, atol=1e-9)
+    )
 
     # half the grasps one-sided (contacts within 30 deg of one pole: never force-closure),
     # closer to what a sampler produces; eps-only skips their hulls
@@ -79,9 +94,15 @@ def main() -> dict:
         ph = rng.uniform(0, 2 * np.pi, C)
         d = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], 1)
         pts2[i], nrm2[i] = 0.05 * d, d
-    rows["half one-sided: serial, eps+volume"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, **kw))
-    rows["half one-sided: serial, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, volume="none", **kw))
-    rows["half one-sided: 2 processes, eps only"], _ = timed(lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=2, volume="none", **kw))
+    rows["half one-sided: serial, eps+volume"], _ = timed(
+        lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, **kw)
+    )
+    rows["half one-sided: serial, eps only"], _ = timed(
+        lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=1, volume="none", **kw)
+    )
+    rows["half one-sided: 2 processes, eps only"], _ = timed(
+        lambda: epsilon_quality_batch(pts2, nrm2, n_jobs=2, volume="none", **kw)
+    )
 
     # one qhull per contact count (the cost driver)
     per_c = {}
@@ -99,18 +120,26 @@ def main() -> dict:
         M[i, : len(n)] = True
     rows["legacy_epsilon_batch (torch, exact)"], _ = timed(lambda: legacy_epsilon_batch(N, M), repeats=3)
 
-    print(f"{args.n} grasps, contacts {counts.min()}-{counts.max()} (mean {counts.mean():.1f}), mu=0.5, 8 edges; "
-          f"force-closure {np.mean(e_s > 0):.0%}, cpus={os.cpu_count()}")
+    print(
+        f"{args.n} grasps, contacts {counts.min()}-{counts.max()} (mean {counts.mean():.1f}), mu=0.5, 8 edges; "
+        f"force-closure {np.mean(e_s > 0):.0%}, cpus={os.cpu_count()}"
+    )
     print(f"{'case':48s} {'seconds':>9s} {'ms/grasp':>9s}")
     for k, v in rows.items():
         print(f"{k:48s} {v:9.3f} {1e3 * v / args.n:9.3f}")
     print("single hull, ms by contact count: " + ", ".join(f"C={c}: {t:.2f}" for c, t in per_c.items()))
 
     result = {
-        "n_grasps": args.n, "contacts_min": int(counts.min()), "contacts_max": int(counts.max()),
-        "contacts_mean": float(counts.mean()), "friction": 0.5, "cone_edges": 8,
-        "force_closure_fraction": float(np.mean(e_s > 0)), "cpus": os.cpu_count(),
-        "seconds": rows, "single_hull_ms_by_contacts": per_c,
+        "n_grasps": args.n,
+        "contacts_min": int(counts.min()),
+        "contacts_max": int(counts.max()),
+        "contacts_mean": float(counts.mean()),
+        "friction": 0.5,
+        "cone_edges": 8,
+        "force_closure_fraction": float(np.mean(e_s > 0)),
+        "cpus": os.cpu_count(),
+        "seconds": rows,
+        "single_hull_ms_by_contacts": per_c,
         "note": "timings on a shared 2-core CPU are inflated by contention",
     }
     out = Path(__file__).resolve().parent / "results" / "quality.json"

@@ -42,18 +42,42 @@ def main() -> list[dict]:
     with Renderer(256, 256) as r:
         for name, obj in cases:
             seconds, views = _time(lambda: r.render_views(obj, N_VIEWS, seed=0))
-            t_pts, pts = _time(lambda: depth_to_points(views.depth, views.mask, views.K, views.T_world_camera))
-            faces = len(obj.faces) if isinstance(obj, trimesh.Trimesh) else len(trimesh.load(obj, force="mesh").faces)
-            rows.append(dict(case=name, faces=faces, views=N_VIEWS, size="256x256", textured=views.textured,
-                             seconds=round(seconds, 3), ms_per_view=round(1000 * seconds / N_VIEWS, 2),
-                             mask_fraction=round(float(views.mask.mean()), 3),
-                             backproject_s=round(t_pts, 4), points=len(pts)))
-    print(f"{'case':38s} {'faces':>6s} {'views':>5s} {'total s':>8s} {'ms/view':>8s} {'mask':>6s} {'backproj s':>10s}")
+            t_pts, pts = _time(
+                lambda: depth_to_points(views.depth, views.mask, views.K, views.T_world_camera)
+            )
+            faces = (
+                len(obj.faces)
+                if isinstance(obj, trimesh.Trimesh)
+                else len(trimesh.load(obj, force="mesh").faces)
+            )
+            rows.append(
+                dict(
+                    case=name,
+                    faces=faces,
+                    views=N_VIEWS,
+                    size="256x256",
+                    textured=views.textured,
+                    seconds=round(seconds, 3),
+                    ms_per_view=round(1000 * seconds / N_VIEWS, 2),
+                    mask_fraction=round(float(views.mask.mean()), 3),
+                    backproject_s=round(t_pts, 4),
+                    points=len(pts),
+                )
+            )
+    print(
+        f"{'case':38s} {'faces':>6s} {'views':>5s} {'total s':>8s} {'ms/view':>8s} {'mask':>6s} {'backproj s':>10s}"
+    )
     for row in rows:
-        print(f"{row['case']:38s} {row['faces']:6d} {row['views']:5d} {row['seconds']:8.3f} "
-              f"{row['ms_per_view']:8.2f} {row['mask_fraction']:6.3f} {row['backproject_s']:10.4f}")
-    atomic_write_text(RESULTS, json.dumps(dict(benchmark="render", machine=platform.processor() or platform.machine(),
-                                               rows=rows), indent=2))
+        print(
+            f"{row['case']:38s} {row['faces']:6d} {row['views']:5d} {row['seconds']:8.3f} "
+            f"{row['ms_per_view']:8.2f} {row['mask_fraction']:6.3f} {row['backproject_s']:10.4f}"
+        )
+    atomic_write_text(
+        RESULTS,
+        json.dumps(
+            dict(benchmark="render", machine=platform.processor() or platform.machine(), rows=rows), indent=2
+        ),
+    )
     return rows
 
 

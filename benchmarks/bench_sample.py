@@ -45,7 +45,12 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
     obj = build_object(mesh.vertices, mesh.faces, name="box", dataset="bench")
     with Renderer(width=256, height=256) as r:
         rs = r.render_views(obj.mesh, 1, seed=0)
-    views = {"rgb": rs.rgb[0], "depth": rs.depth[0], "mask": rs.mask[0], "T_world_camera": rs.T_world_camera[0]}
+    views = {
+        "rgb": rs.rgb[0],
+        "depth": rs.depth[0],
+        "mask": rs.mask[0],
+        "T_world_camera": rs.T_world_camera[0],
+    }
     torch.manual_seed(0)
     if checkpoint:  # a trained model places the hand outside the object: cheaper close and overlap
         from fingan.model.checkpoint import load_checkpoint
@@ -56,7 +61,9 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
     else:
         model = build_model(cfg.model, cfg.encoder)
         q_c = torch.zeros(7, 7)
-        q_c[:, 0] = torch.linspace(0.0, 1.2, 7)  # a spread per class; fingers open (the refinement closes them)
+        q_c[:, 0] = torch.linspace(
+            0.0, 1.2, 7
+        )  # a spread per class; fingers open (the refinement closes them)
         model.set_class_joints(q_c)
         refine = dict(cfg.refine)
     sample_grasps(model, hand, obj, views, n, 0, grasp_cfg=cfg.grasp, refine_cfg=refine)  # warm-up (caches)
@@ -77,13 +84,31 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
     for k in keys:
         print(f"{k:<28}{med[k]:>10.4f}")
     ok = med["total_s"] <= TARGET_S
-    print(f"total {med['total_s']:.3f} s vs target {TARGET_S} s: {'OK' if ok else 'OVER'}"
-          " (shared CPU: inflated by contention)")
-    result = {"benchmark": "sample", "n_grasps": n, "view_px": 256, "repeats": repeats,
-              "threads": torch.get_num_threads(), "machine": platform.machine(), "cpus": os.cpu_count(),
-              "target_s": TARGET_S, "within_target": ok, "median_s": med, "runs": runs,
-              "refine": refine, "checkpoint": checkpoint,
-              "note": ("trained model" if checkpoint else "untrained model (palm-facing approach t_init at the object's max radius)") + "; timings on a shared 2-core CPU are inflated by contention"}
+    print(
+        f"total {med['total_s']:.3f} s vs target {TARGET_S} s: {'OK' if ok else 'OVER'}"
+        " (shared CPU: inflated by contention)"
+    )
+    result = {
+        "benchmark": "sample",
+        "n_grasps": n,
+        "view_px": 256,
+        "repeats": repeats,
+        "threads": torch.get_num_threads(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "target_s": TARGET_S,
+        "within_target": ok,
+        "median_s": med,
+        "runs": runs,
+        "refine": refine,
+        "checkpoint": checkpoint,
+        "note": (
+            "trained model"
+            if checkpoint
+            else "untrained model (palm-facing approach t_init at the object's max radius)"
+        )
+        + "; timings on a shared 2-core CPU are inflated by contention",
+    }
     atomic_write_text(RESULTS, json.dumps(result, indent=2))
     return result
 

@@ -32,25 +32,44 @@ from fingan.sim import HandSpec, SimObject, SimSettings, simulate_grasp, simulat
 from fingan.sim.assets import vhacd_file
 from fingan.sim.scene import pybullet_module
 
-YCB = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana", "025_mug",
-       "036_wood_block", "055_baseball", "021_bleach_cleanser")
+YCB = (
+    "003_cracker_box",
+    "005_tomato_soup_can",
+    "006_mustard_bottle",
+    "011_banana",
+    "025_mug",
+    "036_wood_block",
+    "055_baseball",
+    "021_bleach_cleanser",
+)
 EGAD = ("A0", "B1", "C2", "D3", "E4", "F5", "G6")
 
 
 def part_a(hand: HandSpec) -> list[dict]:
     box = SimObject.from_mesh(trimesh.creation.box((0.08, 0.06, 0.06)), name="box")
     z = -(0.03 + 0.0795 + 0.002)
-    grasps = {"power": [0, 0, z], "beside_15cm": [0.15, 0, z], "palm_inside": [0, 0, -0.04],
-              "fingertips_7cm_back": [0, 0, z - 0.07]}
+    grasps = {
+        "power": [0, 0, z],
+        "beside_15cm": [0.15, 0, z],
+        "palm_inside": [0, 0, -0.04],
+        "fingertips_7cm_back": [0, 0, z - 0.07],
+    }
     rows = []
     for proto in ("lift_rotate", "disturbance"):
         s = SimSettings.from_cfg(compose("simulate", ["input=x", f"sim={proto}", "sim.collision=hull"]).sim)
         for name, t in grasps.items():
             r = simulate_grasp(hand, box, t, [0, 0, 0], [0.0] * 7, s)
-            rows.append({"protocol": proto, "grasp": name, "reason": r.reason, "steps": r.steps,
-                         "resisted": None if r.resisted is None else int(sum(r.resisted)),
-                         "wall_s": round(r.time_s, 3),
-                         "ms_per_step": round(1e3 * r.time_s / r.steps, 3) if r.steps else None})
+            rows.append(
+                {
+                    "protocol": proto,
+                    "grasp": name,
+                    "reason": r.reason,
+                    "steps": r.steps,
+                    "resisted": None if r.resisted is None else int(sum(r.resisted)),
+                    "wall_s": round(r.time_s, 3),
+                    "ms_per_step": round(1e3 * r.time_s / r.steps, 3) if r.steps else None,
+                }
+            )
     return rows
 
 
@@ -70,9 +89,19 @@ def plan_top(objs, k: int, plan_steps: int) -> pd.DataFrame:
         n = min(k, len(res.poses))
         t, r = pose_to_translation_axis_angle(res.poses[:n].double())
         for i in range(n):
-            rows.append({"method": "annealing", "dataset": obj.dataset, "object": obj.name, "view": 0, "rank": i,
-                         "pose_t": t[i].tolist(), "pose_r": r[i].tolist(), "q": res.q[i].double().tolist(),
-                         "plan_s": dt})
+            rows.append(
+                {
+                    "method": "annealing",
+                    "dataset": obj.dataset,
+                    "object": obj.name,
+                    "view": 0,
+                    "rank": i,
+                    "pose_t": t[i].tolist(),
+                    "pose_r": r[i].tolist(),
+                    "q": res.q[i].double().tolist(),
+                    "plan_s": dt,
+                }
+            )
         print(f"planned {obj.dataset}/{obj.name}: {len(res.poses)} candidates in {dt:.1f} s", flush=True)
     return pd.DataFrame(rows)
 
@@ -98,8 +127,14 @@ def part_b(hand: HandSpec, n_ycb: int, top: int, plan_steps: int, n_jobs: int) -
     p = pybullet_module()
     for name, so in sims.items():
         t0 = time.perf_counter()
-        vhacd_file(so, p, resolution=settings.vhacd_resolution, depth=settings.vhacd_max_hulls,
-                   concavity=settings.vhacd_concavity, cache=settings.cache_dir)
+        vhacd_file(
+            so,
+            p,
+            resolution=settings.vhacd_resolution,
+            depth=settings.vhacd_max_hulls,
+            concavity=settings.vhacd_concavity,
+            cache=settings.cache_dir,
+        )
         vh[name] = round(time.perf_counter() - t0, 2)
     grasps = plan_top(objs, top, plan_steps)
     out = {"vhacd_s": vh, "plan_steps": plan_steps}
@@ -110,11 +145,28 @@ def part_b(hand: HandSpec, n_ycb: int, top: int, plan_steps: int, n_jobs: int) -
         wall = time.perf_counter() - t0
         top1 = success_table(res[res["rank"] == 0])
         topk = success_table(res)
-        out[proto] = {"wall_s": wall, "n_jobs": n_jobs, "grasps": len(res),
-                      "time_per_grasp_s": float(res["sim_time_s"].mean()),
-                      "top1": top1.to_dict(orient="records"), f"top{top}": topk.to_dict(orient="records"),
-                      "per_grasp": res[["dataset", "object", "rank", "sim_reason", "sim_detail", "sim_time_s",
-                                        "sim_penetration", "sim_n_resisted"]].astype(str).to_dict(orient="records")}
+        out[proto] = {
+            "wall_s": wall,
+            "n_jobs": n_jobs,
+            "grasps": len(res),
+            "time_per_grasp_s": float(res["sim_time_s"].mean()),
+            "top1": top1.to_dict(orient="records"),
+            f"top{top}": topk.to_dict(orient="records"),
+            "per_grasp": res[
+                [
+                    "dataset",
+                    "object",
+                    "rank",
+                    "sim_reason",
+                    "sim_detail",
+                    "sim_time_s",
+                    "sim_penetration",
+                    "sim_n_resisted",
+                ]
+            ]
+            .astype(str)
+            .to_dict(orient="records"),
+        }
         print(f"\n{proto}: {len(res)} grasps in {wall:.1f} s (n_jobs={n_jobs})")
         print("top-1:\n" + top1.to_string(index=False))
         print(f"top-{top}:\n" + topk.to_string(index=False))
@@ -134,8 +186,10 @@ def main() -> dict:
     hand = HandSpec.from_cfg("bh280")
     rows = part_a(hand)
     print(pd.DataFrame(rows).to_string(index=False))
-    result = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                          "load_avg": os.getloadavg()}, "box": rows}
+    result = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
+        "box": rows,
+    }
     if not args.quick and (shared_dir() / "datasets").is_dir():
         result["planner_top"] = part_b(hand, args.ycb, args.top, args.plan_steps, args.n_jobs)
     out = Path(__file__).resolve().parent / "results" / "sim.json"

@@ -10,7 +10,9 @@ from fingan.geometry import random_rotations
 PALM_TO_FINGERS = 0.0795
 
 
-def palm_facing_origin(n: int, generator: torch.Generator, standoff: float, spread: float = 0.0) -> torch.Tensor:
+def palm_facing_origin(
+    n: int, generator: torch.Generator, standoff: float, spread: float = 0.0
+) -> torch.Tensor:
     """(n, 4, 4) T_object_palm: the palm facing the origin from random directions, the finger
     bases `standoff` (+ uniform up to `spread`) m from it."""
     R = random_rotations(n, generator=generator)

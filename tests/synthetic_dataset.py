@@ -68,16 +68,37 @@ def write_synthetic_dataset(root, hand) -> dict:
             feas = np.zeros(NUM_CLASSES, dtype=bool)
             feas[np.unique(cls)] = True
             G = len(pose)
-            np.savez(root / "objects" / f"{name}.npz", rgb=rs.rgb, depth=rs.depth.astype(np.float32), mask=rs.mask,
-                     K=rs.K.astype(np.float32), T_world_camera=rs.T_world_camera.astype(np.float32),
-                     grasp_pose=pose.numpy(), grasp_q=q.numpy(), grasp_q_open=q_open.numpy(), grasp_class=cls,
-                     grasp_epsilon=np.full(G, 0.1, np.float32), grasp_interpenetration_cm3=np.zeros(G, np.float32),
-                     grasp_n_contacts=np.full(G, 4), feasible=feas, center_of_mass=com.astype(np.float32),
-                     max_radius=np.float32(obj.max_radius), extents=obj.extents.astype(np.float32))
-            entries[name] = {"status": "done", "reason": None, "split": "train", "file": f"objects/{name}.npz",
-                             "sha256": file_sha256(root / "objects" / f"{name}.npz"), "n_views": N_VIEWS, "n_grasps": G,
-                             "class_counts": {GRASP_CLASSES[c]: int((cls == c).sum()) for c in np.unique(cls)},
-                             "feasible": feas.tolist(), "seconds": 0.0}
+            np.savez(
+                root / "objects" / f"{name}.npz",
+                rgb=rs.rgb,
+                depth=rs.depth.astype(np.float32),
+                mask=rs.mask,
+                K=rs.K.astype(np.float32),
+                T_world_camera=rs.T_world_camera.astype(np.float32),
+                grasp_pose=pose.numpy(),
+                grasp_q=q.numpy(),
+                grasp_q_open=q_open.numpy(),
+                grasp_class=cls,
+                grasp_epsilon=np.full(G, 0.1, np.float32),
+                grasp_interpenetration_cm3=np.zeros(G, np.float32),
+                grasp_n_contacts=np.full(G, 4),
+                feasible=feas,
+                center_of_mass=com.astype(np.float32),
+                max_radius=np.float32(obj.max_radius),
+                extents=obj.extents.astype(np.float32),
+            )
+            entries[name] = {
+                "status": "done",
+                "reason": None,
+                "split": "train",
+                "file": f"objects/{name}.npz",
+                "sha256": file_sha256(root / "objects" / f"{name}.npz"),
+                "n_views": N_VIEWS,
+                "n_grasps": G,
+                "class_counts": {GRASP_CLASSES[c]: int((cls == c).sum()) for c in np.unique(cls)},
+                "feasible": feas.tolist(),
+                "seconds": 0.0,
+            }
             all_q.append(q.numpy())
             all_c.append(cls)
     q_all, c_all = np.concatenate(all_q), np.concatenate(all_c)
@@ -85,8 +106,14 @@ def write_synthetic_dataset(root, hand) -> dict:
     for c in range(NUM_CLASSES):
         if (c_all == c).any():
             means[c] = q_all[c_all == c].mean(0)
-    manifest = {"format_version": 1, "config_hash": "test", "classes": list(GRASP_CLASSES),
-                "val_views": VAL_VIEWS, "config": {"dataset": ds_plain}, "class_joint_means": means.tolist(),
-                "objects": entries}
+    manifest = {
+        "format_version": 1,
+        "config_hash": "test",
+        "classes": list(GRASP_CLASSES),
+        "val_views": VAL_VIEWS,
+        "config": {"dataset": ds_plain},
+        "class_joint_means": means.tolist(),
+        "objects": entries,
+    }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest

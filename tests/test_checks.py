@@ -13,19 +13,33 @@ from fingan.checks import ConfigValueError, check_config
 from fingan.runtime import compose
 
 
-@pytest.mark.parametrize("override, sentence", [
-    ("train.epochs=-1", "train.epochs must be a positive integer, got -1"),
-    ("train.epochs=0", "train.epochs must be a positive integer, got 0"),
-    ("train.batch_size=0", "train.batch_size must be a positive integer, got 0"),
-    ("train.n_critic=0", "train.n_critic must be a positive integer, got 0"),
-    ("train.checkpoint_every=0", "train.checkpoint_every must be a positive integer, got 0"),
-    ("train.max_steps_per_epoch=0", "train.max_steps_per_epoch must be a positive integer or null, got 0"),
-])
+@pytest.mark.parametrize(
+    "override, sentence",
+    [
+        ("train.epochs=-1", "train.epochs must be a positive integer, got -1"),
+        ("train.epochs=0", "train.epochs must be a positive integer, got 0"),
+        ("train.batch_size=0", "train.batch_size must be a positive integer, got 0"),
+        ("train.n_critic=0", "train.n_critic must be a positive integer, got 0"),
+        ("train.checkpoint_every=0", "train.checkpoint_every must be a positive integer, got 0"),
+        (
+            "train.max_steps_per_epoch=0",
+            "train.max_steps_per_epoch must be a positive integer or null, got 0",
+        ),
+    ],
+)
 def test_train_refuses_bad_values(tmp_path, override, sentence):
     from fingan.model.training import run_train
 
-    cfg = compose("train", ["profile=tiny", "tracking=none", override, f"output_dir={tmp_path}",
-                            f"data.root={tmp_path / 'no_dataset'}"])
+    cfg = compose(
+        "train",
+        [
+            "profile=tiny",
+            "tracking=none",
+            override,
+            f"output_dir={tmp_path}",
+            f"data.root={tmp_path / 'no_dataset'}",
+        ],
+    )
     with pytest.raises(ConfigValueError) as err:
         run_train(cfg)
     assert str(err.value) == sentence
@@ -38,14 +52,46 @@ def test_annealing_baseline_refuses_zero_chains(tmp_path):
 
     sentence = "baseline.n_chains must be a positive integer, got 0"
     with pytest.raises(ConfigValueError, match=sentence):
-        run_plan(compose("plan", ["profile=tiny", "tracking=none", "baseline.n_chains=0", "dataset=primitives",
-                                  f"output_dir={tmp_path / 'plan'}"]))
+        run_plan(
+            compose(
+                "plan",
+                [
+                    "profile=tiny",
+                    "tracking=none",
+                    "baseline.n_chains=0",
+                    "dataset=primitives",
+                    f"output_dir={tmp_path / 'plan'}",
+                ],
+            )
+        )
     with pytest.raises(ConfigValueError, match=sentence):
-        run_evaluate(compose("evaluate", ["profile=tiny", "tracking=none", "method=annealing", "baseline.n_chains=0",
-                                          "dataset=primitives"]), tmp_path / "eval")
+        run_evaluate(
+            compose(
+                "evaluate",
+                [
+                    "profile=tiny",
+                    "tracking=none",
+                    "method=annealing",
+                    "baseline.n_chains=0",
+                    "dataset=primitives",
+                ],
+            ),
+            tmp_path / "eval",
+        )
     with pytest.raises(ConfigValueError, match=sentence):
-        run_generate(compose("generate", ["profile=tiny", "tracking=none", "baseline.n_chains=0", "dataset=primitives",
-                                          f"generate.cache_dir={tmp_path / 'cache'}", f"output_dir={tmp_path / 'g'}"]))
+        run_generate(
+            compose(
+                "generate",
+                [
+                    "profile=tiny",
+                    "tracking=none",
+                    "baseline.n_chains=0",
+                    "dataset=primitives",
+                    f"generate.cache_dir={tmp_path / 'cache'}",
+                    f"output_dir={tmp_path / 'g'}",
+                ],
+            )
+        )
     # Multi-FinGAN does not run the planner: its evaluation does not look at baseline.*
     ok = compose("evaluate", ["method=multifingan", "baseline.n_chains=0"])
     check_config(ok, "train", "sample")
@@ -72,13 +118,24 @@ def test_rules_accept_the_profiles_and_plain_dicts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("argv, sentence", [
-    (["fingan.train", "train.epochs=-1", "profile=tiny", "tracking=none"], "train.epochs must be a positive integer, got -1"),
-    (["fingan.sample", "n=-3"], "n must be a positive integer, got -3"),
-])
+@pytest.mark.parametrize(
+    "argv, sentence",
+    [
+        (
+            ["fingan.train", "train.epochs=-1", "profile=tiny", "tracking=none"],
+            "train.epochs must be a positive integer, got -1",
+        ),
+        (["fingan.sample", "n=-3"], "n must be a positive integer, got -3"),
+    ],
+)
 def test_command_line_prints_the_sentence_and_exits_2(tmp_path, argv, sentence):
-    proc = subprocess.run([sys.executable, "-m", *argv, f"hydra.run.dir={tmp_path}"], capture_output=True,
-                          text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", *argv, f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2, proc.stderr
     assert f"error: {sentence}" in proc.stderr
     assert "Traceback" not in proc.stderr and "Error executing job" not in proc.stderr

@@ -31,10 +31,19 @@ def test_items_shapes_and_dtypes(root):
     assert len(ds) == sum(e["n_views"] * e["n_grasps"] for e in ds.entries)
     item = ds[0]
     H = W = 64
-    want = {"rgb": ((H, W, 3), torch.uint8), "depth": ((H, W), torch.float32), "mask": ((H, W), torch.bool),
-            "K": ((3, 3), torch.float32), "T_world_camera": ((4, 4), torch.float32), "object_index": ((), torch.long),
-            "grasp_pose": ((4, 4), torch.float32), "q": ((7,), torch.float32), "grasp_class": ((), torch.long),
-            "feasible": ((7,), torch.bool), "center": ((3,), torch.float32)}
+    want = {
+        "rgb": ((H, W, 3), torch.uint8),
+        "depth": ((H, W), torch.float32),
+        "mask": ((H, W), torch.bool),
+        "K": ((3, 3), torch.float32),
+        "T_world_camera": ((4, 4), torch.float32),
+        "object_index": ((), torch.long),
+        "grasp_pose": ((4, 4), torch.float32),
+        "q": ((7,), torch.float32),
+        "grasp_class": ((), torch.long),
+        "feasible": ((7,), torch.bool),
+        "center": ((3,), torch.float32),
+    }
     for k, (shape, dtype) in want.items():
         assert tuple(item[k].shape) == shape and item[k].dtype == dtype, k
     assert ds.class_joint_means.shape == (7, 7)

@@ -38,7 +38,8 @@ def _reference_summary(df: pd.DataFrame, k: int) -> dict[str, dict[str, float]]:
             "n_contacts": sum(r["n_contacts"] for r in top) / len(top),
             "force_closure_rate": sum(r["epsilon"] > 0 for r in top) / len(top),
             "time_s": float(np.mean([np.mean([r["time_s"] for r in rows if r["view"] == v]) for v in views])),
-            "n_grasps": len(rows), "n_views": len(views),
+            "n_grasps": len(rows),
+            "n_views": len(views),
         }
     return out
 
@@ -48,9 +49,9 @@ def _check_outputs(out, *, method: str, top_k: int):
     assert tuple(df.columns) == GRASP_COLUMNS
     assert len(df) > 0 and set(df["method"]) == {method}
     for (obj, view), g in df.groupby(["object", "view"]):
-        assert sorted(g["rank"]) == list(range(len(g)))           # 0 = best, one rank per grasp
+        assert sorted(g["rank"]) == list(range(len(g)))  # 0 = best, one rank per grasp
         eps = g.sort_values("rank")["epsilon"].to_numpy()
-        assert np.all(np.diff(eps) <= 0), (obj, view)               # ranked by epsilon
+        assert np.all(np.diff(eps) <= 0), (obj, view)  # ranked by epsilon
         assert g["time_s"].nunique() == 1 and g["time_s"].iloc[0] > 0  # one timed call per view
     for col in ("pose_t", "pose_r"):
         assert all(len(v) == 3 for v in df[col])
@@ -62,7 +63,14 @@ def _check_outputs(out, *, method: str, top_k: int):
     assert sorted(s["object"]) == sorted(ref)
     for _, row in s.iterrows():
         r = ref[row["object"]]
-        for c in ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts", "force_closure_rate", "time_s"):
+        for c in (
+            "epsilon",
+            "legacy_epsilon",
+            "interpenetration_cm3",
+            "n_contacts",
+            "force_closure_rate",
+            "time_s",
+        ):
             assert row[c] == pytest.approx(r[c], rel=1e-9, abs=1e-12), (row["object"], c)
         assert row["n_grasps"] == r["n_grasps"] and row["n_views"] == r["n_views"]
         assert row["n_topk"] == min(top_k, r["n_grasps"])
@@ -143,18 +151,35 @@ def tiny_checkpoint(tmp_path_factory, synthetic_dataset):
     from fingan.model.training import run_train
 
     base = tmp_path_factory.mktemp("mf")
-    run_train(compose("train", ["profile=tiny", "tracking=none", "dataset=primitives",
-                                f"data.root={synthetic_dataset}", f"output_dir={base / 'train'}", "progress=false",
-                                "val.every=0", "loss=no_int"]))
+    run_train(
+        compose(
+            "train",
+            [
+                "profile=tiny",
+                "tracking=none",
+                "dataset=primitives",
+                f"data.root={synthetic_dataset}",
+                f"output_dir={base / 'train'}",
+                "progress=false",
+                "val.every=0",
+                "loss=no_int",
+            ],
+        )
+    )
     return base / "train"
 
 
 def test_multifingan_evaluation_schema_views_and_variant(tiny_checkpoint, tmp_path):
-    cfg = _cfg("method=multifingan", f"checkpoint={tiny_checkpoint}", "eval.n_views=2", "eval.grasps_per_view=3",
-               "eval.top_k=4")
+    cfg = _cfg(
+        "method=multifingan",
+        f"checkpoint={tiny_checkpoint}",
+        "eval.n_views=2",
+        "eval.grasps_per_view=3",
+        "eval.top_k=4",
+    )
     m = run_evaluate(cfg, tmp_path / "mf")
     df, s, run = _check_outputs(tmp_path / "mf", method="multifingan", top_k=4)
-    assert set(df["variant"]) == {"no_int"}                     # from the checkpoint's loss config
+    assert set(df["variant"]) == {"no_int"}  # from the checkpoint's loss config
     assert df.groupby("object").size().tolist() == [2 * 3, 2 * 3]
     assert set(df["view"]) == {0, 1}
     from fingan.model.classes import GRASP_CLASSES
@@ -186,14 +211,20 @@ def test_multifingan_renders_with_the_training_data_settings(tiny_checkpoint, tm
     assert "render" not in manifest["config"]
     meth.ck["data_root"] = str(root)
     assert meth._render_settings()[2] == "config"  # nothing recorded: the fallback is named
-    manifest["config"]["render"] = {**OmegaConf.to_container(cfg.render, resolve=True), "width": 48, "height": 40}
+    manifest["config"]["render"] = {
+        **OmegaConf.to_container(cfg.render, resolve=True),
+        "width": 48,
+        "height": 40,
+    }
     manifest["config"]["seed"] = 7
     (root / "manifest.json").write_text(json.dumps(manifest))
     render, seed, source = meth._render_settings()
     assert source == str(root / "manifest.json") and seed == 7
     assert (render.width, render.height) == (48, 40)
     # a config that asks for its own render settings gets them, named as such
-    own = MultiFinGANMethod(_cfg("method=multifingan", f"checkpoint={tiny_checkpoint}", "method.render_from=config"))
+    own = MultiFinGANMethod(
+        _cfg("method=multifingan", f"checkpoint={tiny_checkpoint}", "method.render_from=config")
+    )
     own.ck["data_root"] = str(root)
     render, seed, source = own._render_settings()
     assert source == "config" and seed is None and render.width == int(cfg.render.width)
@@ -213,8 +244,10 @@ def test_a_done_evaluation_whose_parquet_was_truncated_is_redone(tmp_path, caplo
     gp.write_bytes(gp.read_bytes()[: gp.stat().st_size // 2])
     with caplog.at_level("WARNING", logger="fingan.jobs"):
         main(cfg)
-    assert any("grasps.parquet differs from the checksum recorded in job.json" in r.getMessage()
-               for r in caplog.records)
+    assert any(
+        "grasps.parquet differs from the checksum recorded in job.json" in r.getMessage()
+        for r in caplog.records
+    )
     pd.testing.assert_frame_equal(pd.read_parquet(gp), rows)  # rebuilt (from the finished objects)
 
 

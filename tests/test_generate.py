@@ -24,7 +24,9 @@ from fingan.runtime import compose  # noqa: E402
 
 
 def _cfg(cache, *extra):
-    return compose("generate", ["profile=tiny", f"generate.cache_dir={cache}", f"output_dir={cache}/run", *extra])
+    return compose(
+        "generate", ["profile=tiny", f"generate.cache_dir={cache}", f"output_dir={cache}/run", *extra]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -97,8 +99,14 @@ def test_resume_rebuilds_only_missing_corrupt_or_failed(tmp_path, counted, monke
 def test_changed_config_gives_new_folder(tmp_path):
     a = generation.dataset_folder(_cfg(tmp_path))
     assert generation.dataset_folder(_cfg(tmp_path, "generate.n_jobs=2", "generate.progress=true")) == a
-    for ov in ("seed=1", "render.n_views=3", "baseline.n_chains=4", "labels.wrap_width=[0.04,0.08]",
-               "grasp.friction=0.4", "generate.max_interpenetration_cm3=2.0"):
+    for ov in (
+        "seed=1",
+        "render.n_views=3",
+        "baseline.n_chains=4",
+        "labels.wrap_width=[0.04,0.08]",
+        "grasp.friction=0.4",
+        "generate.max_interpenetration_cm3=2.0",
+    ):
         assert generation.dataset_folder(_cfg(tmp_path, ov)) != a, ov
 
 
@@ -123,15 +131,25 @@ def test_stored_grasps_satisfy_their_class_rules(shared_cache):
         assert z["depth"].shape == (V, H, W) and z["depth"].dtype == np.float32
         assert z["mask"].dtype == bool and z["mask"].any() and (z["depth"][~z["mask"]] == 0).all()
         G = len(z["grasp_class"])
-        assert z["grasp_pose"].shape == (G, 4, 4) and z["grasp_q"].shape == (G, 7) and z["grasp_q_open"].shape == (G, 7)
+        assert (
+            z["grasp_pose"].shape == (G, 4, 4)
+            and z["grasp_q"].shape == (G, 7)
+            and z["grasp_q_open"].shape == (G, 7)
+        )
         assert (z["grasp_epsilon"] > 0).all() and (z["grasp_interpenetration_cm3"] < 1.0).all()
         counts = np.bincount(z["grasp_class"], minlength=NUM_CLASSES)
         assert e["class_counts"] == {c: int(counts[i]) for i, c in enumerate(GRASP_CLASSES)}
         assert z["feasible"].tolist() == (counts > 0).tolist() == e["feasible"]
         if G:
             obj = load_dataset(cfg.dataset, names=[name]).load(0)
-            mask = recheck_class_mask(hand, obj, torch.from_numpy(z["grasp_pose"]), torch.from_numpy(z["grasp_q"]),
-                                      cfg.labels, cfg.grasp)
+            mask = recheck_class_mask(
+                hand,
+                obj,
+                torch.from_numpy(z["grasp_pose"]),
+                torch.from_numpy(z["grasp_q"]),
+                cfg.labels,
+                cfg.grasp,
+            )
             assert mask[torch.arange(G), torch.from_numpy(z["grasp_class"])].all()
             # The spread stayed in the class's band (generate.spread=band).
             for g in range(G):
@@ -190,8 +208,10 @@ def test_an_object_whose_mesh_changed_is_rebuilt(tmp_path, counted, caplog):
     with caplog.at_level("WARNING", logger="fingan.data.generation"):
         s = generation.run_generate(cfg)
     assert counted == {"000": 1} and s["reused"] == 1
-    assert any("object 000: its mesh (source files) changed since it was built" in r.getMessage()
-               for r in caplog.records)
+    assert any(
+        "object 000: its mesh (source files) changed since it was built" in r.getMessage()
+        for r in caplog.records
+    )
     man2 = json.loads((folder / "manifest.json").read_text())
     assert man2["objects"]["000"]["source_sha256"] != man["objects"]["000"]["source_sha256"]
     with np.load(folder / man2["objects"]["000"]["file"]) as z:
@@ -209,7 +229,9 @@ def test_the_hand_description_is_part_of_the_cache_key(tmp_path):
     assert generation.dataset_folder(_cfg(tmp_path, f"hand.urdf={urdf}")) == a
     text = urdf.read_text()
     assert '<origin xyz="0 0 0.03975"' in text
-    urdf.write_text(text.replace('<origin xyz="0 0 0.03975"', '<origin xyz="0 0 0.04"', 1))  # same config, new hand
+    urdf.write_text(
+        text.replace('<origin xyz="0 0 0.03975"', '<origin xyz="0 0 0.04"', 1)
+    )  # same config, new hand
     assert generation.dataset_folder(_cfg(tmp_path, f"hand.urdf={urdf}")) != a
 
 
@@ -229,7 +251,8 @@ def test_generate_workers_stop_when_their_parent_is_killed(tmp_path):
     pids = tmp_path / "pids"
     pids.mkdir()
     script = tmp_path / "parent.py"
-    script.write_text(textwrap.dedent("""
+    script.write_text(
+        textwrap.dedent("""
         import os, sys, time
         from fingan.data.generation import parallel_unordered
 
@@ -239,9 +262,14 @@ def test_generate_workers_stop_when_their_parent_is_killed(tmp_path):
 
         for _ in parallel_unordered(work, [(0, sys.argv[1]), (1, sys.argv[1])], 2):
             pass
-    """))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(fingan.__file__).parents[1]),
-                                                        os.environ.get("PYTHONPATH", "")])}
+    """)
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            [str(Path(fingan.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]
+        ),
+    }
     parent = subprocess.Popen([sys.executable, str(script), str(pids)], env=env)
     workers: list[int] = []
     try:

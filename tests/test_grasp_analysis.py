@@ -11,8 +11,13 @@ import trimesh
 
 from fingan.geometry import random_rotations
 from hand_poses import palm_facing_origin
-from fingan.grasp import (close_fingers, evaluate_grasps, find_contacts, finger_geometry,
-                          interpenetration_volume)
+from fingan.grasp import (
+    close_fingers,
+    evaluate_grasps,
+    find_contacts,
+    finger_geometry,
+    interpenetration_volume,
+)
 from fingan.hand import load_hand
 from fingan.objects import build_object
 
@@ -45,7 +50,9 @@ def _facing(axis_world: torch.Tensor, offset: float, lateral=(0.0, 0.0)) -> torc
     """A palm pose whose approach (+z) points along -axis_world, with the palm surface `offset`
     from the object's centre along axis_world (add the object's half size for a gap)."""
     z = -axis_world / axis_world.norm()
-    x = torch.linalg.cross(z, torch.tensor([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else torch.tensor([1.0, 0.0, 0.0]))
+    x = torch.linalg.cross(
+        z, torch.tensor([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else torch.tensor([1.0, 0.0, 0.0])
+    )
     x = x / x.norm()
     y = torch.linalg.cross(z, x)
     R = torch.stack([x, y, z], -1)
@@ -82,12 +89,16 @@ def test_closing_never_ends_inside_and_touches(hand, slim, sphere):
     g = torch.Generator().manual_seed(0)
     tol = 0.002
     n_checked = 0
-    for obj, axis, half in ((slim, torch.tensor([0.0, 0.0, 1.0]), 0.05), (slim, torch.tensor([0.0, 0.2, 1.0]), 0.05),
-                            (sphere, torch.tensor([0.3, 0.5, 0.8]), 0.04)):
+    for obj, axis, half in (
+        (slim, torch.tensor([0.0, 0.0, 1.0]), 0.05),
+        (slim, torch.tensor([0.0, 0.2, 1.0]), 0.05),
+        (sphere, torch.tensor([0.3, 0.5, 0.8]), 0.04),
+    ):
         B = 24
         lat = (torch.rand(B, 2, generator=g) - 0.5) * 0.02
-        pose = torch.stack([_facing(axis, half + 0.03 * float(torch.rand(1, generator=g)), tuple(l.tolist()))
-                            for l in lat])
+        pose = torch.stack(
+            [_facing(axis, half + 0.03 * float(torch.rand(1, generator=g)), tuple(l.tolist())) for l in lat]
+        )
         q0 = torch.zeros(B, 7)
         q0[:, 0] = torch.rand(B, generator=g) * 1.2
         start = obj.sdf.query(hand.surface_points(pose, q0)[0])[0]
@@ -101,8 +112,9 @@ def test_closing_never_ends_inside_and_touches(hand, slim, sphere):
             free = start[:, mk].min(-1).values > 0
             dmin = d[:, mk].min(-1).values
             assert (dmin[free] >= -tol).all(), f"{f.name} closed {-dmin[free].min():.4f} m into the object"
-            stopped = (qc[:, f.proximal_q] < hand.joint_upper[f.proximal_q] - 1e-4) & \
-                      (qc[:, f.distal_q] < hand.joint_upper[f.distal_q] - 1e-4)
+            stopped = (qc[:, f.proximal_q] < hand.joint_upper[f.proximal_q] - 1e-4) & (
+                qc[:, f.distal_q] < hand.joint_upper[f.distal_q] - 1e-4
+            )
             # a finger stopped short of its limits stopped on the object: it has a contact
             assert has_contact[free & stopped].all()
             n_checked += int((free & stopped).sum())
@@ -210,7 +222,9 @@ def _interpenetration_all_cells(hand, obj, pose, q) -> torch.Tensor:
             cross = d.abs() <= half
             sp = (c[cross][:, None] + tab.sub_offset[None]) @ R.T + t
             ds = obj.sdf.query(sp)[0]
-            share = (torch.minimum(-dl[cross], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(0.0, a) / a
+            share = (torch.minimum(-dl[cross], torch.full_like(ds, a / 2)) - ds.clamp(min=-a / 2)).clamp(
+                0.0, a
+            ) / a
             own = _owned_elsewhere(tab, T, bi[cross], lv[cross], sp, prone[cross][:, None].expand(ds.shape))
             out[b] += float((share * ~own).sum()) * a**3
     return out
@@ -242,7 +256,10 @@ def test_interpenetration_matches_exact_boolean(hand, box, sphere):
         q = torch.rand(7, generator=g) * torch.tensor([3.1, 1.5, 1.5, 1.5, 0.8, 0.8, 0.8])
         cases.append((box, T, q))
     # shallow palm overlaps and separated hands, on both objects
-    for obj, axis, half in ((box, torch.tensor([1.0, 0.0, 0.0]), 0.03), (sphere, torch.tensor([0.0, 0.6, 0.8]), 0.04)):
+    for obj, axis, half in (
+        (box, torch.tensor([1.0, 0.0, 0.0]), 0.03),
+        (sphere, torch.tensor([0.0, 0.6, 0.8]), 0.04),
+    ):
         for depth in (-0.04, -0.02, -0.001, 0.0005, 0.002, 0.006):
             cases.append((obj, _facing(axis, half - depth), torch.zeros(7)))
     assert len(cases) >= 20

@@ -186,8 +186,9 @@ def test_invariant_to_rotation_about_centre_with_rotated_cone_frames():
         t1, _ = friction_cone_tangents(-n)
         e0, v0 = wrench_space_quality(p, n, friction=0.7, torque_radius=rho, center=c, tangents=t1)
         Rm = rot(rng.normal(size=3), rng.uniform(0, np.pi))
-        e1, v1 = wrench_space_quality((p - c) @ Rm.T + c, n @ Rm.T, friction=0.7, torque_radius=rho,
-                                      center=c, tangents=t1 @ Rm.T)
+        e1, v1 = wrench_space_quality(
+            (p - c) @ Rm.T + c, n @ Rm.T, friction=0.7, torque_radius=rho, center=c, tangents=t1 @ Rm.T
+        )
         assert abs(e0 - e1) < 1e-9 and abs(v0 - v1) < 1e-9 * max(v0, 1e-12)
         checked += e0 > 0
     assert checked >= 5
@@ -253,8 +254,10 @@ def test_agrees_with_brute_force_reference_on_random_sets():
 
 # ----------------------------------------------------------------------------- batch driver
 def _random_batch(rng, B, cmax=9):
-    sets = [random_contacts(rng, int(rng.integers(0, cmax + 1)), cap_deg=30 if b % 5 == 0 else None)
-            for b in range(B)]
+    sets = [
+        random_contacts(rng, int(rng.integers(0, cmax + 1)), cap_deg=30 if b % 5 == 0 else None)
+        for b in range(B)
+    ]
     return sets
 
 
@@ -266,8 +269,12 @@ def test_batch_matches_single_calls_list_padded_torch_and_volume_flag():
     ctr = np.stack([s[2] for s in sets])
     rho = np.array([s[3] for s in sets])
     mu = rng.uniform(0.3, 1.0, len(sets))
-    ref = np.array([wrench_space_quality(p, n, friction=m, torque_radius=r, center=c)
-                    for p, n, m, r, c in zip(pts, nrm, mu, rho, ctr)])
+    ref = np.array(
+        [
+            wrench_space_quality(p, n, friction=m, torque_radius=r, center=c)
+            for p, n, m, r, c in zip(pts, nrm, mu, rho, ctr)
+        ]
+    )
     assert (ref[:, 0] > 0).sum() >= 10 and (ref[:, 0] == 0).sum() >= 10
     e, v = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, n_jobs=1)
     np.testing.assert_allclose(e, ref[:, 0], atol=1e-9)
@@ -279,18 +286,24 @@ def test_batch_matches_single_calls_list_padded_torch_and_volume_flag():
     M = torch.zeros(len(sets), C, dtype=torch.bool)
     for b, (p, n) in enumerate(zip(pts, nrm)):
         P[b, : len(p)], N[b, : len(n)], M[b, : len(p)] = torch.as_tensor(p), torch.as_tensor(n), True
-    e2, v2 = epsilon_quality_batch(P, N, M, friction=torch.as_tensor(mu), torque_radius=rho, center=ctr, n_jobs=1)
+    e2, v2 = epsilon_quality_batch(
+        P, N, M, friction=torch.as_tensor(mu), torque_radius=rho, center=ctr, n_jobs=1
+    )
     np.testing.assert_allclose(e2, ref[:, 0], atol=1e-9)
     np.testing.assert_allclose(v2, ref[:, 1], rtol=1e-7, atol=1e-15)
     # force-closure volumes: same epsilons; every force-closure grasp keeps its hull volume, and
     # only grasps skipped as not force-closure get NaN volumes
-    e3, v3 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="force_closure")
+    e3, v3 = epsilon_quality_batch(
+        pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="force_closure"
+    )
     np.testing.assert_allclose(e3, ref[:, 0], atol=1e-9)
     fc = ref[:, 0] > 0
     np.testing.assert_allclose(v3[fc], ref[fc, 1], rtol=1e-7, atol=1e-15)
     assert np.isnan(v3[~fc]).any() and not np.isnan(v3[fc]).any()
     # epsilon only (nearest-facet search): same epsilons, no volumes
-    e4, v4 = epsilon_quality_batch(pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="none", n_jobs=1)
+    e4, v4 = epsilon_quality_batch(
+        pts, nrm, friction=mu, torque_radius=rho, center=ctr, volume="none", n_jobs=1
+    )
     np.testing.assert_allclose(e4, ref[:, 0], atol=1e-9)
     assert np.isnan(v4).all()
     with pytest.raises(ValueError, match="volume must be one of"):
@@ -314,8 +327,10 @@ def test_nearest_facet_search_equals_the_whole_hull():
     # scipy's public incremental ConvexHull (used where its private _Qhull is missing) agrees
     import scipy.spatial._qhull as qh
 
-    sets = [contact_wrenches(*random_contacts(rng, 8)[:2], friction=0.5, torque_radius=0.1).reshape(-1, 6)
-            for _ in range(10)]
+    sets = [
+        contact_wrenches(*random_contacts(rng, 8)[:2], friction=0.5, torque_radius=0.1).reshape(-1, 6)
+        for _ in range(10)
+    ]
     fast = [nearest_facet_epsilon(W, 8) for W in sets]
     with pytest.MonkeyPatch.context() as mp:
         mp.delattr(qh, "_Qhull")
@@ -351,13 +366,13 @@ def test_automatic_parallelism_starts_the_worker_before_relying_on_it(monkeypatc
     if (os.cpu_count() or 1) < 2:
         pytest.skip("one CPU: hulls are always computed serially")
     monkeypatch.setattr(quality, "_POOL", {"warmup": None})
-    assert quality._resolve_jobs(None, 0.01, 50) == 1          # too little work for a worker
+    assert quality._resolve_jobs(None, 0.01, 50) == 1  # too little work for a worker
     assert quality._POOL["warmup"] is None
-    assert quality._resolve_jobs(None, 0.5, 50) == 1           # worth it, but no worker yet: start one
+    assert quality._resolve_jobs(None, 0.5, 50) == 1  # worth it, but no worker yet: start one
     assert quality._POOL["warmup"] is not None
     assert quality._POOL["warmup"].result(timeout=120) == []
-    assert quality._resolve_jobs(None, 0.5, 50) == 2           # the worker is up
-    assert quality._resolve_jobs(None, 0.5, 1) == 1            # one hull cannot be shared
+    assert quality._resolve_jobs(None, 0.5, 50) == 2  # the worker is up
+    assert quality._resolve_jobs(None, 0.5, 1) == 1  # one hull cannot be shared
     assert quality._resolve_jobs(1, 9.0, 50) == 1 and quality._resolve_jobs(2, 0.0, 50) == 2
 
 
@@ -369,7 +384,9 @@ def test_bad_input_is_reported_clearly():
     with pytest.raises(ValueError, match=r"\(C, 3\)"):
         epsilon_quality(np.zeros((2, 3, 3)), np.zeros((2, 3, 3)), torque_radius=0.1)
     with pytest.raises(ValueError, match="mask"):
-        epsilon_quality_batch(np.zeros((2, 3, 3)), np.ones((2, 3, 3)), np.ones((2, 4), bool), torque_radius=0.1)
+        epsilon_quality_batch(
+            np.zeros((2, 3, 3)), np.ones((2, 3, 3)), np.ones((2, 4), bool), torque_radius=0.1
+        )
 
 
 # ----------------------------------------------------------------------------- legacy metric
@@ -404,9 +421,15 @@ def test_legacy_is_not_ferrari_canny():
 
 def _slsqp_min_norm(N):
     K = len(N)
-    res = minimize(lambda l: np.sum((l @ N) ** 2), np.full(K, 1 / K), jac=lambda l: 2 * N @ (l @ N),
-                   bounds=[(0, 1)] * K, constraints=[{"type": "eq", "fun": lambda l: l.sum() - 1}],
-                   method="SLSQP", options={"ftol": 1e-15, "maxiter": 500})
+    res = minimize(
+        lambda l: np.sum((l @ N) ** 2),
+        np.full(K, 1 / K),
+        jac=lambda l: 2 * N @ (l @ N),
+        bounds=[(0, 1)] * K,
+        constraints=[{"type": "eq", "fun": lambda l: l.sum() - 1}],
+        method="SLSQP",
+        options={"ftol": 1e-15, "maxiter": 500},
+    )
     return math.sqrt(max(res.fun, 0.0))
 
 

@@ -17,8 +17,20 @@ from fingan.paths import shared_dir
 REF_URDF = shared_dir() / "assets/barrett_bh280/frogger/bh280.urdf"
 needs_shared = pytest.mark.skipif(not REF_URDF.exists(), reason="../shared reference URDF absent")
 # Link of hand=bh280 -> corresponding link of the reference URDF (the project kept the names).
-REF_LINK = {n: n for n in ["bh_palm", "bh_finger_11", "bh_finger_12", "bh_finger_13", "bh_finger_21",
-                           "bh_finger_22", "bh_finger_23", "bh_finger_32", "bh_finger_33"]}
+REF_LINK = {
+    n: n
+    for n in [
+        "bh_palm",
+        "bh_finger_11",
+        "bh_finger_12",
+        "bh_finger_13",
+        "bh_finger_21",
+        "bh_finger_22",
+        "bh_finger_23",
+        "bh_finger_32",
+        "bh_finger_33",
+    ]
+}
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +78,12 @@ def test_rpy_matches_pytorch_kinematics():
     import pytorch_kinematics.transforms as tf
 
     gen = torch.Generator().manual_seed(3)
-    for rpy in (torch.rand(20, 3, generator=gen, dtype=torch.float64) * 6 - 3):
+    for rpy in torch.rand(20, 3, generator=gen, dtype=torch.float64) * 6 - 3:
         # the same conversion pytorch-kinematics' URDF loader applies to joint origins
         # (quaternion_from_euler halves its argument in place, hence the clone)
-        R = tf.Transform3d(rot=tf.quaternion_from_euler(rpy.clone(), "sxyz"), dtype=torch.float64).get_matrix()[0, :3, :3]
+        R = tf.Transform3d(
+            rot=tf.quaternion_from_euler(rpy.clone(), "sxyz"), dtype=torch.float64
+        ).get_matrix()[0, :3, :3]
         assert np.allclose(rpy_matrix(rpy.numpy()), R.numpy(), atol=1e-9)
 
 
@@ -263,8 +277,10 @@ def test_pybullet_loads_urdf(hand):
     cid = pb.connect(pb.DIRECT)
     try:
         body = pb.loadURDF(str(hand.urdf_path), physicsClientId=cid)
-        names = {pb.getJointInfo(body, j, physicsClientId=cid)[12].decode() for j in
-                 range(pb.getNumJoints(body, physicsClientId=cid))}
+        names = {
+            pb.getJointInfo(body, j, physicsClientId=cid)[12].decode()
+            for j in range(pb.getNumJoints(body, physicsClientId=cid))
+        }
         assert names == set(hand.link_names) - {"bh_palm"}
         assert pb.getDynamicsInfo(body, -1, physicsClientId=cid)[0] > 0.1  # palm mass from the inertial
     finally:
@@ -287,8 +303,9 @@ def test_bad_config_errors_name_the_problem():
 def test_hand_picture_is_written(hand, tmp_path):
     from fingan.hand import save_hand_picture
 
-    out = save_hand_picture(hand, tmp_path / "hand.png", configs=[("closed", [0.5, 1.6, 1.6, 1.6, 0.8, 0.8, 0.8])],
-                            dpi=40)
+    out = save_hand_picture(
+        hand, tmp_path / "hand.png", configs=[("closed", [0.5, 1.6, 1.6, 1.6, 0.8, 0.8, 0.8])], dpi=40
+    )
     from PIL import Image
 
     img = np.asarray(Image.open(out).convert("L"))

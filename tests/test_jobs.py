@@ -20,7 +20,9 @@ def _job(tmp_path, calls, *, inputs=()):
         (tmp_path / "out.txt").write_text(f"result {len(calls)}")
         return {"n": len(calls)}
 
-    return lambda: run_job(cfg, tmp_path, fn, name="toy", outputs=("out.txt", "never-written.txt"), inputs=inputs)
+    return lambda: run_job(
+        cfg, tmp_path, fn, name="toy", outputs=("out.txt", "never-written.txt"), inputs=inputs
+    )
 
 
 def test_done_job_with_intact_outputs_is_skipped(tmp_path):

@@ -11,9 +11,16 @@ import pytest
 import torch
 
 from fingan.geometry import pose_matrix
-from fingan.model.losses import (LossWeights, contact_loss, contact_prone_mask, critic_losses,
-                                 generator_losses, hand_surface_distance, interpenetration_loss,
-                                 orientation_loss)
+from fingan.model.losses import (
+    LossWeights,
+    contact_loss,
+    contact_prone_mask,
+    critic_losses,
+    generator_losses,
+    hand_surface_distance,
+    interpenetration_loss,
+    orientation_loss,
+)
 
 R = 0.04  # sphere radius (m), centred at the origin
 
@@ -75,8 +82,9 @@ def test_interpenetration_zero_when_clear_positive_and_exact_when_inside(hand):
     # generator_losses normalises by the contact-prone area instead of the whole hand's
     v = torch.zeros(d.shape[1], dtype=torch.bool)
     v[::7] = True
-    terms = generator_losses(LossWeights(), hand=hand, field=field, pose=inside, q=q,
-                             center=torch.zeros(1, 3), v_cont=v)
+    terms = generator_losses(
+        LossWeights(), hand=hand, field=field, pose=inside, q=q, center=torch.zeros(1, 3), v_cont=v
+    )
     scale = float(hand.surface_area.sum() / hand.surface_area[v].sum())
     assert float(terms["L_int"]) == pytest.approx(got * scale, rel=1e-5)
 
@@ -113,8 +121,17 @@ def test_generator_total_is_the_weighted_sum_and_zero_weights_drop_out(hand):
     d_fake = torch.randn(B)
     v = torch.zeros(hand.surface_area.shape[0], dtype=torch.bool)
     v[:50] = True
-    kw = dict(hand=hand, field=field, pose=pose_matrix(t, r), q=q, center=torch.zeros(B, 3), v_cont=v,
-              d_fake=d_fake, logits=logits, labels=labels)
+    kw = dict(
+        hand=hand,
+        field=field,
+        pose=pose_matrix(t, r),
+        q=q,
+        center=torch.zeros(B, 3),
+        v_cont=v,
+        d_fake=d_fake,
+        logits=logits,
+        labels=labels,
+    )
     w = LossWeights()
     out = generator_losses(w, **kw)
     ref = sum(getattr(w, f"w_{k}") * out[f"L_{k}"] for k in ("class", "disc", "cont", "int", "orient"))

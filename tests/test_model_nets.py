@@ -11,17 +11,38 @@ import pytest
 import torch
 
 from fingan.geometry import axis_angle_to_matrix, matrix_to_axis_angle
-from fingan.model import (GRASP_CLASSES, NUM_CLASSES, GraspCritic, GraspGenerator, GraspTypeClassifier,
-                          MultiFinGAN, ResNet50, ResNet50Encoder, SmallEncoder, build_encoder, build_model,
-                          choose_classes, class_index, classification_loss, critic_loss,
-                          generator_adversarial_loss, gradient_penalty, load_resnet50_weights, multi_hot,
-                          multilabel_metrics, sample_r0_test, sample_r0_train, wrap_axis_angle)
+from fingan.model import (
+    GRASP_CLASSES,
+    NUM_CLASSES,
+    GraspCritic,
+    GraspGenerator,
+    GraspTypeClassifier,
+    MultiFinGAN,
+    ResNet50,
+    ResNet50Encoder,
+    SmallEncoder,
+    build_encoder,
+    build_model,
+    choose_classes,
+    class_index,
+    classification_loss,
+    critic_loss,
+    generator_adversarial_loss,
+    gradient_penalty,
+    load_resnet50_weights,
+    multi_hot,
+    multilabel_metrics,
+    sample_r0_test,
+    sample_r0_train,
+    wrap_axis_angle,
+)
 from fingan.schemas import group_config
 
 
 # ------------------------------------------------------------------------------------------------
 # torchvision's resnet50 state dict, written down independently of our module
 # ------------------------------------------------------------------------------------------------
+
 
 def torchvision_resnet50_spec(include_fc: bool = True) -> dict[str, tuple[int, ...]]:
     """Key -> shape of `torchvision.models.resnet50().state_dict()`, in torchvision's order.
@@ -146,7 +167,9 @@ def test_resnet50_missing_or_mismatched_weights_raise_clear_errors(tmp_path, res
         load_resnet50_weights(resnet_enc, tmp_path / "bad.pth")  # raises before touching the model
     msg = str(info.value)
     assert "encoder.weights" in msg
-    assert "layer1.0.conv1.weight" in msg and "layer9.0.conv1.weight" in msg and "layer4.2.conv3.weight" in msg
+    assert (
+        "layer1.0.conv1.weight" in msg and "layer9.0.conv1.weight" in msg and "layer4.2.conv3.weight" in msg
+    )
 
     torch.save(torch.zeros(3), tmp_path / "tensor.pth")
     with pytest.raises(ValueError, match="not a state dict"):
@@ -199,6 +222,7 @@ def test_resnet50_freezing_keeps_frozen_stages_fixed():
 # Small RGB-D encoder
 # ------------------------------------------------------------------------------------------------
 
+
 def test_small_encoder_batch_100_forward_backward():
     enc = build_encoder(group_config("encoder", "small"))
     assert isinstance(enc, SmallEncoder) and enc.in_channels == 4 and enc.out_dim == 128
@@ -224,17 +248,17 @@ def test_small_encoder_depth_channel_is_relative_to_object_median():
     enc = SmallEncoder(resolution=8, depth_scale=0.1, depth_clip=1.0, depth_background=1.0)
     depth = torch.full((2, 8, 8), 2.0)
     mask = torch.zeros(2, 8, 8, dtype=torch.bool)
-    mask[:, 2:5, 2:5] = True                     # 9 object pixels
-    depth[0, 2:5, 2:5] = torch.tensor([0.50, 0.52, 0.54]).repeat(3, 1)   # median 0.52 m
+    mask[:, 2:5, 2:5] = True  # 9 object pixels
+    depth[0, 2:5, 2:5] = torch.tensor([0.50, 0.52, 0.54]).repeat(3, 1)  # median 0.52 m
     depth[1, 2:5, 2:5] = 1.0
-    depth[1, 2, 2] = float("nan")                # invalid depth inside the mask -> background
+    depth[1, 2, 2] = float("nan")  # invalid depth inside the mask -> background
     rgb = torch.full((2, 8, 8, 3), 128, dtype=torch.uint8)
     x = enc.preprocess(rgb, depth, mask)
     assert x.shape == (2, 4, 8, 8)
     d = x[:, 3]
     assert torch.allclose(d[0, 2, 2:5], torch.tensor([-0.2, 0.0, 0.2]), atol=1e-5)
     assert torch.allclose(d[1, 3:5, 3:5], torch.zeros(2, 2))
-    assert d[1, 2, 2] == 1.0 and (d[:, 0] == 1.0).all()          # background
+    assert d[1, 2, 2] == 1.0 and (d[:, 0] == 1.0).all()  # background
     assert (x[:, :3, 0] == 0).all() and (x[:, :3, 3, 3] != 0).all()  # masked RGB
     # downsampling keeps the channel layout; no mask = the whole image is the object
     enc2 = SmallEncoder(resolution=16)
@@ -247,6 +271,7 @@ def test_small_encoder_depth_channel_is_relative_to_object_median():
 # ------------------------------------------------------------------------------------------------
 # Classes and classifier
 # ------------------------------------------------------------------------------------------------
+
 
 def test_grasp_classes_and_multi_hot():
     assert NUM_CLASSES == 7 and GRASP_CLASSES[0] == "small_wrap" and GRASP_CLASSES[-1] == "pinch_grasp"
@@ -263,13 +288,15 @@ def _logits_from_probs(p):
 
 
 def test_class_choice_respects_threshold_validity_and_seed():
-    probs = [[0.1, 0.9, 0.2, 0.6, 0.3, 0.1, 0.4],    # valid {1, 3}
-             [0.1, 0.2, 0.45, 0.3, 0.3, 0.1, 0.4]]   # none valid -> most likely (2)
+    probs = [
+        [0.1, 0.9, 0.2, 0.6, 0.3, 0.1, 0.4],  # valid {1, 3}
+        [0.1, 0.2, 0.45, 0.3, 0.3, 0.1, 0.4],
+    ]  # none valid -> most likely (2)
     logits = _logits_from_probs(probs).repeat(1000, 1)
     c = choose_classes(logits, mode="random", generator=torch.Generator().manual_seed(3))
     first, second = c[0::2], c[1::2]
     assert set(first.tolist()) == {1, 3}
-    assert 400 < (first == 1).sum() < 600           # uniform between the two valid classes
+    assert 400 < (first == 1).sum() < 600  # uniform between the two valid classes
     assert (second == 2).all()
     again = choose_classes(logits, mode="random", generator=torch.Generator().manual_seed(3))
     other = choose_classes(logits, mode="random", generator=torch.Generator().manual_seed(4))
@@ -278,7 +305,9 @@ def test_class_choice_respects_threshold_validity_and_seed():
     clf = GraspTypeClassifier(16, class_choice="most_likely")
     assert clf(torch.randn(5, 16)).shape == (5, 7)
     assert clf.choose(logits[:2]).tolist() == [1, 2]
-    assert set(clf.choose(logits, mode="random", generator=torch.Generator().manual_seed(0))[0::2].tolist()) == {1, 3}
+    assert set(
+        clf.choose(logits, mode="random", generator=torch.Generator().manual_seed(0))[0::2].tolist()
+    ) == {1, 3}
     with pytest.raises(ValueError, match="class_choice"):
         GraspTypeClassifier(16, class_choice="best")
 
@@ -300,6 +329,7 @@ def test_classification_loss_and_metrics_by_hand():
 # Generator
 # ------------------------------------------------------------------------------------------------
 
+
 def _rot_close(r1, r2, atol=1e-5):
     return torch.allclose(axis_angle_to_matrix(r1), axis_angle_to_matrix(r2), atol=atol)
 
@@ -316,7 +346,7 @@ def test_wrap_axis_angle_keeps_rotation_and_bounds_angle():
     small = ang[:, 0] <= math.pi
     assert torch.equal(w[small], r[small])
     # agrees with the matrix round trip away from the axis ambiguity at pi
-    ok = (w.norm(dim=-1) < math.pi - 1e-3)
+    ok = w.norm(dim=-1) < math.pi - 1e-3
     assert torch.allclose(w[ok], matrix_to_axis_angle(axis_angle_to_matrix(r[ok])), atol=1e-6)
     assert torch.equal(wrap_axis_angle(torch.zeros(2, 3)), torch.zeros(2, 3))
 
@@ -351,16 +381,17 @@ def _gen_inputs(B, F, dtype=torch.float32, seed=0, max_angle=math.pi - 0.2):
 def test_untrained_generator_returns_its_inputs_batch_100():
     cfg = group_config("model", "multifingan")
     from fingan.model import build_generator
+
     gen = build_generator(cfg.generator, 128)
     feature, q_c, t_init, r0 = _gen_inputs(100, 128)
     out = gen(feature, q_c, t_init, r0)
     assert out.q.shape == (100, 7) and out.t.shape == (100, 3) and out.r.shape == (100, 3)
-    assert (out.q - q_c).abs().max() < 0.05       # rad
-    assert (out.t - t_init).abs().max() < 0.005       # m
-    assert (out.r - r0).abs().max() < 0.05        # rad
-    assert (out.dq != 0).any()                    # near zero, not dead
+    assert (out.q - q_c).abs().max() < 0.05  # rad
+    assert (out.t - t_init).abs().max() < 0.005  # m
+    assert (out.r - r0).abs().max() < 0.05  # rad
+    assert (out.dq != 0).any()  # near zero, not dead
     assert torch.allclose(out.q, q_c + out.dq) and torch.allclose(out.t, t_init + out.dt)
-    assert torch.allclose(out.r, r0 + out.dr)      # no wrapping needed below pi
+    assert torch.allclose(out.r, r0 + out.dr)  # no wrapping needed below pi
     assert (out.r.norm(dim=-1) <= math.pi + 1e-5).all()
     # near pi the residual pushes past it: r stays a valid axis-angle of the same rotation
     r_edge = r0 / r0.norm(dim=-1, keepdim=True) * (math.pi - 1e-4)
@@ -374,20 +405,23 @@ def test_generator_options_spread_only_compose_and_6d():
     gen = GraspGenerator(32, hidden=64, n_blocks=1, joint_residual="spread", out_init_scale=0.3)
     out = gen(feature, q_c, t_init, r0)
     assert (out.dq[:, 1:] == 0).all() and (out.dq[:, 0] != 0).all()
-    gen = GraspGenerator(32, hidden=64, n_blocks=1, rot_update="compose", rot_input="matrix6d",
-                         out_init_scale=0.3)
+    gen = GraspGenerator(
+        32, hidden=64, n_blocks=1, rot_update="compose", rot_input="matrix6d", out_init_scale=0.3
+    )
     out = gen(feature, q_c, t_init, r0)
     assert (out.r.norm(dim=-1) <= math.pi + 1e-5).all()
-    assert torch.allclose(axis_angle_to_matrix(out.r),
-                          axis_angle_to_matrix(out.dr) @ axis_angle_to_matrix(r0), atol=1e-5)
+    assert torch.allclose(
+        axis_angle_to_matrix(out.r), axis_angle_to_matrix(out.dr) @ axis_angle_to_matrix(r0), atol=1e-5
+    )
     with pytest.raises(ValueError, match="rot_update"):
         GraspGenerator(32, rot_update="slerp")
 
 
 def test_generator_gradcheck_float64_small():
     torch.manual_seed(0)
-    gen = GraspGenerator(6, feature_proj=5, hidden=8, n_blocks=1, out_init_scale=0.5,
-                         delta_scale_t=1.0).double()
+    gen = GraspGenerator(
+        6, feature_proj=5, hidden=8, n_blocks=1, out_init_scale=0.5, delta_scale_t=1.0
+    ).double()
     # r0 in both regimes: below pi (identity wrap) and far enough past it that r0 + dr wraps
     feature, q_c, t_init, r0 = _gen_inputs(4, 6, dtype=torch.float64, seed=1)
     r0 = r0.clone()
@@ -414,6 +448,7 @@ def test_generator_gradcheck_float64_small():
 # Critic and WGAN-GP
 # ------------------------------------------------------------------------------------------------
 
+
 def _linear_critic(w):
     w = torch.as_tensor(w, dtype=torch.float64)
     return lambda x: x @ w + 0.3
@@ -426,10 +461,12 @@ def test_gradient_penalty_linear_critics():
     w = torch.randn(13, generator=g, dtype=torch.float64)
     w = w / w.norm()
     gp1 = gradient_penalty(_linear_critic(w), real, fake, generator=torch.Generator().manual_seed(1))
-    assert gp1.item() < 1e-10                      # 1-Lipschitz with unit gradient everywhere
+    assert gp1.item() < 1e-10  # 1-Lipschitz with unit gradient everywhere
     gp2 = gradient_penalty(_linear_critic(2 * w), real, fake, generator=torch.Generator().manual_seed(1))
-    assert gp2.item() == pytest.approx(1.0, abs=1e-9)   # (||2w|| - 1)^2 = 1
-    gp_half = gradient_penalty(_linear_critic(0.5 * w), real, fake, generator=torch.Generator().manual_seed(1))
+    assert gp2.item() == pytest.approx(1.0, abs=1e-9)  # (||2w|| - 1)^2 = 1
+    gp_half = gradient_penalty(
+        _linear_critic(0.5 * w), real, fake, generator=torch.Generator().manual_seed(1)
+    )
     assert gp_half.item() == pytest.approx(0.25, abs=1e-9)
 
 
@@ -438,8 +475,9 @@ def test_gradient_penalty_matches_hand_computation_for_quadratic_critic():
     g = torch.Generator().manual_seed(0)
     real = torch.randn(50, 4, generator=g, dtype=torch.float64)
     fake = 3 * torch.randn(50, 4, generator=g, dtype=torch.float64)
-    gp = gradient_penalty(lambda x: 0.5 * (x * x).sum(-1), real, fake,
-                          generator=torch.Generator().manual_seed(5))
+    gp = gradient_penalty(
+        lambda x: 0.5 * (x * x).sum(-1), real, fake, generator=torch.Generator().manual_seed(5)
+    )
     eps = torch.rand(50, 1, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
     x_hat = eps * real + (1 - eps) * fake
     want = ((x_hat.norm(dim=-1) - 1) ** 2).mean()
@@ -478,6 +516,7 @@ def test_critic_shapes_losses_and_penalty_backprop():
 # The whole network from config
 # ------------------------------------------------------------------------------------------------
 
+
 def test_build_model_from_configs_and_sample():
     cfg_model = group_config("model", "multifingan")
     cfg_enc = group_config("encoder", "small")
@@ -496,7 +535,7 @@ def test_build_model_from_configs_and_sample():
     assert s["logits"].shape == (2, 7) and s["classes"].shape == (220,)
     valid = torch.sigmoid(s["logits"]) > 0.5
     for i in range(2):
-        cls = s["classes"][i * 110:(i + 1) * 110]
+        cls = s["classes"][i * 110 : (i + 1) * 110]
         allowed = valid[i].nonzero().flatten().tolist() or [int(s["logits"][i].argmax())]
         assert set(cls.tolist()) <= set(allowed)
     assert (s["q"] - q_c[s["classes"]]).abs().max() < 0.05

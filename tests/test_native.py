@@ -59,7 +59,9 @@ def test_threads_shapes_and_odd_input(grid, available):
     assert torch.equal(one, two)
     # leading dims, a non-contiguous view, no points
     view = p[:600].reshape(20, 30, 3).transpose(0, 1)
-    assert torch.equal(grid.distance(view, backend="native"), _eager(grid, view.reshape(-1, 3)).reshape(30, 20))
+    assert torch.equal(
+        grid.distance(view, backend="native"), _eager(grid, view.reshape(-1, 3)).reshape(30, 20)
+    )
     assert grid.distance(torch.zeros(0, 3), backend="native").shape == (0,)
     # non-finite points never read outside the grid: NaN stays NaN, infinity is infinitely far
     bad = torch.tensor([[float("nan"), 0.0, 0.0], [float("inf"), 0.0, 0.0], [0.0, -float("inf"), 0.0]])
@@ -100,7 +102,9 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
     q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(n, 7, generator=g) * 0.5
     geo = finger_geometry(hand)
     T = hand.link_transforms(pose, q)
-    sweep = _Sweep(geo, as_field(obj), T[:, geo.prox_link], invert_pose(T[:, geo.prox_link]) @ T[:, geo.dist_link])
+    sweep = _Sweep(
+        geo, as_field(obj), T[:, geo.prox_link], invert_pose(T[:, geo.prox_link]) @ T[:, geo.dist_link]
+    )
     b = torch.arange(n).repeat_interleave(3 * 6)
     f = torch.arange(3).repeat_interleave(6).repeat(n)
     dp = torch.linspace(0.0, 1.2, 6).repeat(3 * n)
@@ -115,8 +119,11 @@ def test_fused_sweep_kernels_equal_their_torch_versions(available):
     active = sweep.nearest_samples(b, f, dp, 0.344 * dp, with_proximal=True, k=24)
     fast = sweep.clearance_subset(b, f, dp, 0.344 * dp, active)
     local, is_dist = active
-    pts = torch.where(is_dist[..., None], local @ D[:, :3, :3].transpose(-1, -2) + D[:, None, :3, 3],
-                      local @ A[:, :3, :3].transpose(-1, -2) + A[:, None, :3, 3])
+    pts = torch.where(
+        is_dist[..., None],
+        local @ D[:, :3, :3].transpose(-1, -2) + D[:, None, :3, 3],
+        local @ A[:, :3, :3].transpose(-1, -2) + A[:, None, :3, 3],
+    )
     ref = obj.sdf.distance(pts, backend="eager").min(-1).values
     assert torch.allclose(fast, ref, atol=2e-7, rtol=0)
 
@@ -128,9 +135,13 @@ def test_native_sweep_splits_rows_by_object(available):
     from fingan.objects import build_object
 
     hand = load_hand("bh280")
-    objs = [build_object(m.vertices, m.faces, name=n) for n, m in
-            (("ball", trimesh.creation.icosphere(subdivisions=3, radius=0.04)),
-             ("brick", trimesh.creation.box(extents=(0.05, 0.07, 0.12))))]
+    objs = [
+        build_object(m.vertices, m.faces, name=n)
+        for n, m in (
+            ("ball", trimesh.creation.icosphere(subdivisions=3, radius=0.04)),
+            ("brick", trimesh.creation.box(extents=(0.05, 0.07, 0.12))),
+        )
+    ]
     n = 12
     pose = palm_facing_origin(n, torch.Generator().manual_seed(6), 0.05)
     q = torch.zeros(n, 7)
@@ -153,7 +164,9 @@ def test_interpenetration_and_closing_equal_with_and_without_native(available, m
     mesh = trimesh.creation.box(extents=(0.06, 0.05, 0.12))
     obj = build_object(mesh.vertices, mesh.faces, name="brick")
     n = 40
-    pose = palm_facing_origin(n, torch.Generator().manual_seed(7), 0.03, 0.02)  # close enough for some overlap
+    pose = palm_facing_origin(
+        n, torch.Generator().manual_seed(7), 0.03, 0.02
+    )  # close enough for some overlap
     q = torch.zeros(n, 7)
     q_native = close_fingers(hand, obj, pose, q)
     v_native = interpenetration_volume(hand, obj, pose, q_native)

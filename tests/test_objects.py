@@ -10,14 +10,24 @@ import pytest
 import torch
 import trimesh
 
-from fingan.objects import (ObjectLoadError, SDFGrid, SDFSettings, build_object, build_sdf,
-                            get_sdf, load_dataset, load_object, make_watertight, primitive_mesh,
-                            primitive_specs, select_names)
+from fingan.objects import (
+    ObjectLoadError,
+    SDFGrid,
+    SDFSettings,
+    build_object,
+    build_sdf,
+    get_sdf,
+    load_dataset,
+    load_object,
+    make_watertight,
+    primitive_mesh,
+    primitive_specs,
+    select_names,
+)
 from fingan.objects.sdf import closest_point_on_triangles, mesh_hash
 
 R = 0.05  # sphere radius (m)
 COARSE = SDFSettings(pitch=0.004, margin=0.03)
-
 
 
 @pytest.fixture(scope="module")
@@ -135,8 +145,13 @@ def test_autograd_matches_finite_differences(sphere, box):
         d, g = g_.query(p)
         (3.0 * d).sum().backward()
         eps = 1e-7
-        fd = torch.stack([(g_.query(p0 + eps * e)[0] - g_.query(p0 - eps * e)[0]) / (2 * eps)
-                          for e in torch.eye(3, dtype=torch.float64)], -1)
+        fd = torch.stack(
+            [
+                (g_.query(p0 + eps * e)[0] - g_.query(p0 - eps * e)[0]) / (2 * eps)
+                for e in torch.eye(3, dtype=torch.float64)
+            ],
+            -1,
+        )
         err = (p.grad / 3.0 - fd).norm(dim=-1)
         assert torch.quantile(err, 0.98) < 1e-5  # (the rare FD step across a cell face differs)
         # the returned gradient field approximates the same derivative (interpolated central
@@ -168,7 +183,7 @@ def test_distance_only_kernel_equals_query_bitwise(box, sphere):
     g = torch.Generator().manual_seed(4)
     for fixture in (box, sphere):
         grid = fixture[-1]
-        p = (torch.rand(5000, 3, generator=g) - 0.5) * 0.4      # well beyond the grid on every side
+        p = (torch.rand(5000, 3, generator=g) - 0.5) * 0.4  # well beyond the grid on every side
         assert torch.equal(grid.distance(p, backend="eager"), grid.query(p)[0])
         assert torch.equal(grid.distance(p.double(), backend="eager"), grid.query(p.double())[0])
         x = p[:64].clone().requires_grad_(True)
@@ -286,18 +301,30 @@ def test_implausible_extent_is_refused_with_the_unit_hint(tmp_path):
     assert "[0.005, 1] m (dataset.min_extent, dataset.max_extent)" in msg and "set dataset.units=mm" in msg
     with pytest.raises(ObjectLoadError, match="0.0001 m .*set dataset.units=m$"):
         _obj(trimesh.creation.box(extents=[0.1, 0.06, 0.04]), units="mm")
-    with pytest.raises(ObjectLoadError, match=r"0.002 m .*check its units; dataset.scale=100 would make it 0.2 m"):
+    with pytest.raises(
+        ObjectLoadError, match=r"0.002 m .*check its units; dataset.scale=100 would make it 0.2 m"
+    ):
         _obj(trimesh.creation.box(extents=[0.002, 0.001, 0.001]), units="m")
     # Through a dataset config: EGAD-like files in millimetres declared as metres.
     folder = tmp_path / "egad" / "egad_eval_set"
     folder.mkdir(parents=True)
     mm_box.export(folder / "box.obj")
-    cfg = {"name": "egad", "loader": "egad", "root": str(tmp_path / "egad"), "units": "m", "cache": False,
-           "surface_samples": 64, "sdf": {"pitch": 0.004, "margin": 0.03}}
+    cfg = {
+        "name": "egad",
+        "loader": "egad",
+        "root": str(tmp_path / "egad"),
+        "units": "m",
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.004, "margin": 0.03},
+    }
     objset = load_dataset(cfg)
     with pytest.warns(UserWarning, match="set dataset.units=mm"):
         assert objset.objects == []
-    assert "outside the plausible range" in objset.skipped[0][2] and str(folder / "box.obj") in objset.skipped[0][1]
+    assert (
+        "outside the plausible range" in objset.skipped[0][2]
+        and str(folder / "box.obj") in objset.skipped[0][1]
+    )
     # The range is config (dataset.min_extent / dataset.max_extent).
     objset = load_dataset({**cfg, "max_extent": 200.0})
     assert np.allclose(objset.load(0).extents, [100.0, 60.0, 40.0])
@@ -372,7 +399,7 @@ def test_fin_faces_cleaned_and_nonmanifold_remeshed():
     fin = np.vstack([f, f[:1, ::-1], f[:1]])  # a reversed twin and a duplicate of face 0
     m, rep = make_watertight(mesh.vertices, fin)
     assert rep.method == "clean" and m.is_watertight and not rep.watertight_before
-    assert abs(m.volume - 0.05 ** 3) < 1e-12
+    assert abs(m.volume - 0.05**3) < 1e-12
     # two cubes sharing only an edge: a non-manifold edge no local repair can fix
     a = trimesh.creation.box(extents=[0.05] * 3)
     b = a.copy()
@@ -380,7 +407,7 @@ def test_fin_faces_cleaned_and_nonmanifold_remeshed():
     both = trimesh.util.concatenate([a, b])
     m, rep = make_watertight(both.vertices, both.faces, remesh_pitch=0.002)
     assert rep.method == "voxel_remesh" and m.is_watertight and m.is_winding_consistent
-    assert abs(m.volume / (2 * 0.05 ** 3) - 1) < 0.05
+    assert abs(m.volume / (2 * 0.05**3) - 1) < 0.05
     with pytest.raises(ObjectLoadError, match="not watertight"):
         make_watertight(both.vertices, both.faces, allow_remesh=False)
 
@@ -390,7 +417,9 @@ def _egad_like(root: Path) -> Path:
     folder.mkdir(parents=True)
     trimesh.creation.box(extents=[80.0, 60.0, 40.0]).export(folder / "good.obj")
     (folder / "empty.obj").write_text("")
-    (folder / "nan.obj").write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n")
+    (folder / "nan.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n"
+    )
     (folder / "flat.obj").write_text("v 0 0 0\nv 50 0 0\nv 50 50 0\nv 0 50 0\nf 1 2 3\nf 1 3 4\n")
     (folder / "garbage.obj").write_bytes(b"\x00\x01 not an obj \xff" * 10)
     return root
@@ -398,8 +427,15 @@ def _egad_like(root: Path) -> Path:
 
 def test_bad_objects_skipped_with_reasons(tmp_path):
     root = _egad_like(tmp_path / "egad")
-    cfg = {"name": "egad", "loader": "egad", "root": str(root), "units": "mm", "cache": False,
-           "surface_samples": 64, "sdf": {"pitch": 0.004, "margin": 0.03}}
+    cfg = {
+        "name": "egad",
+        "loader": "egad",
+        "root": str(root),
+        "units": "mm",
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.004, "margin": 0.03},
+    }
     objset = load_dataset(cfg)
     assert objset.names == ["empty", "flat", "garbage", "good", "nan"]
     with pytest.warns(UserWarning, match="skipping object"):
@@ -416,8 +452,14 @@ def test_bad_objects_skipped_with_reasons(tmp_path):
 
 
 def test_random_urdfs_default_scale_and_nan_object_skipped():
-    cfg = {"name": "random_urdfs", "loader": "random_urdfs", "units": "m", "cache": False,
-           "surface_samples": 64, "sdf": {"pitch": 0.005, "margin": 0.03}}
+    cfg = {
+        "name": "random_urdfs",
+        "loader": "random_urdfs",
+        "units": "m",
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.005, "margin": 0.03},
+    }
     objset = load_dataset(cfg, names=["000", "168"])
     with pytest.warns(UserWarning, match="168"):
         objs = objset.objects
@@ -443,10 +485,19 @@ def test_primitives_deterministic_and_graspable():
         m = primitive_mesh(s)
         assert m.is_watertight and m.volume > 0
         assert 0.04 - 1e-9 <= m.extents.max() <= 0.12 + 1e-9 and m.extents.min() >= 0.04 - 1e-3
-        assert mesh_hash(m.vertices, m.faces) == mesh_hash(*(lambda q: (q.vertices, q.faces))(primitive_mesh(s)))
-    cfg = {"name": "primitives", "loader": "primitives", "generator_seed": 3, "cache": False,
-           "surface_samples": 64, "sdf": {"pitch": 0.005, "margin": 0.03},
-           "counts": {"box": 1, "sphere": 1}, "splits": {"train": ["*_00"], "unseen": []}}
+        assert mesh_hash(m.vertices, m.faces) == mesh_hash(
+            *(lambda q: (q.vertices, q.faces))(primitive_mesh(s))
+        )
+    cfg = {
+        "name": "primitives",
+        "loader": "primitives",
+        "generator_seed": 3,
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.005, "margin": 0.03},
+        "counts": {"box": 1, "sphere": 1},
+        "splits": {"train": ["*_00"], "unseen": []},
+    }
     objset = load_dataset(cfg, split="train")
     assert objset.names == ["box_00", "sphere_00"]
     objs = objset.objects
@@ -487,9 +538,17 @@ def test_run_objects_writes_manifest(tmp_path):
     from fingan.objects import run_objects
     from fingan.runtime import compose
 
-    cfg = compose("objects", ["names=[000,168]", f"output_dir={tmp_path}", "progress=false",
-                              "dataset.cache=false", "dataset.surface_samples=64",
-                              "dataset.sdf.pitch=0.005"])
+    cfg = compose(
+        "objects",
+        [
+            "names=[000,168]",
+            f"output_dir={tmp_path}",
+            "progress=false",
+            "dataset.cache=false",
+            "dataset.surface_samples=64",
+            "dataset.sdf.pitch=0.005",
+        ],
+    )
     with pytest.warns(UserWarning, match="168"):
         res = run_objects(cfg)
     df = pd.read_csv(tmp_path / "manifest.csv", dtype={"name": str})
@@ -503,9 +562,15 @@ def test_run_objects_writes_manifest(tmp_path):
 
 
 def test_ycb_loader_finds_36_metre_scale(shared):
-    cfg = {"name": "ycb", "loader": "ycb", "root": str(shared / "datasets" / "ycb"), "cache": False,
-           "surface_samples": 64, "sdf": {"pitch": 0.006, "margin": 0.03},
-           "splits": {"unseen": ["025_mug"], "train": ["*", "!@unseen"]}}
+    cfg = {
+        "name": "ycb",
+        "loader": "ycb",
+        "root": str(shared / "datasets" / "ycb"),
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.006, "margin": 0.03},
+        "splits": {"unseen": ["025_mug"], "train": ["*", "!@unseen"]},
+    }
     objset = load_dataset(cfg)
     assert len(objset.entries) == 36 and not objset.skipped
     assert len(load_dataset(cfg, split="train").entries) == 35
@@ -516,11 +581,32 @@ def test_ycb_loader_finds_36_metre_scale(shared):
 
 
 def test_egad_loader_finds_14_in_metres(shared):
-    cfg = {"name": "egad", "loader": "egad", "root": str(shared / "datasets" / "egad"),
-           "units": "mm", "cache": False, "surface_samples": 64, "sdf": {"pitch": 0.006, "margin": 0.03}}
+    cfg = {
+        "name": "egad",
+        "loader": "egad",
+        "root": str(shared / "datasets" / "egad"),
+        "units": "mm",
+        "cache": False,
+        "surface_samples": 64,
+        "sdf": {"pitch": 0.006, "margin": 0.03},
+    }
     objset = load_dataset(cfg)
-    assert objset.names == ["A0", "A2", "B1", "B4", "C2", "C6", "D1", "D3", "E3", "E4", "F0", "F5",
-                            "G5", "G6"]
+    assert objset.names == [
+        "A0",
+        "A2",
+        "B1",
+        "B4",
+        "C2",
+        "C6",
+        "D1",
+        "D3",
+        "E3",
+        "E4",
+        "F0",
+        "F5",
+        "G5",
+        "G6",
+    ]
     obj = objset.load(13)
     assert obj.mesh.is_watertight and 0.08 < obj.extents.max() < 0.12
 

@@ -76,9 +76,11 @@ def test_callers_follow_the_rule(places, tmp_path):
 
     cwd, shared = places
     (shared / "datasets" / "egad" / "egad_eval_set").mkdir(parents=True)
-    assert resolve_root({"root": "../shared/datasets/egad"}, "egad") == (shared / "datasets" / "egad").resolve()
+    assert (
+        resolve_root({"root": "../shared/datasets/egad"}, "egad") == (shared / "datasets" / "egad").resolve()
+    )
     (cwd / "local_egad").mkdir()
-    assert resolve_root({"root": "local_egad"}, "egad") == (cwd / "local_egad").resolve()   # working dir first
+    assert resolve_root({"root": "local_egad"}, "egad") == (cwd / "local_egad").resolve()  # working dir first
     with pytest.raises(FileNotFoundError, match="dataset.root=nope does not exist"):
         resolve_root({"root": "nope"}, "egad")
     (shared / "h.urdf").write_text("<robot/>")

@@ -16,13 +16,34 @@ from fingan.pipeline import STAGE_FILE, forwarded, stage_keys
 
 
 def test_overrides_go_to_the_stages_that_have_them():
-    ov = ["dataset=ycb", "dataset.root=../shared/datasets/ycb", "loss=no_int", "baseline.steps=40000",
-          "seed=3", "+grasp.extra=1", "tracking=none"]
-    assert forwarded(ov, "generate") == ["dataset=ycb", "dataset.root=../shared/datasets/ycb",
-                                         "baseline.steps=40000", "seed=3", "+grasp.extra=1", "tracking=none"]
-    assert forwarded(ov, "train") == ["dataset=ycb", "dataset.root=../shared/datasets/ycb", "loss=no_int", "seed=3",
-                                      "+grasp.extra=1", "tracking=none"]
-    assert "loss=no_int" not in forwarded(ov, "evaluate") and "baseline.steps=40000" in forwarded(ov, "evaluate")
+    ov = [
+        "dataset=ycb",
+        "dataset.root=../shared/datasets/ycb",
+        "loss=no_int",
+        "baseline.steps=40000",
+        "seed=3",
+        "+grasp.extra=1",
+        "tracking=none",
+    ]
+    assert forwarded(ov, "generate") == [
+        "dataset=ycb",
+        "dataset.root=../shared/datasets/ycb",
+        "baseline.steps=40000",
+        "seed=3",
+        "+grasp.extra=1",
+        "tracking=none",
+    ]
+    assert forwarded(ov, "train") == [
+        "dataset=ycb",
+        "dataset.root=../shared/datasets/ycb",
+        "loss=no_int",
+        "seed=3",
+        "+grasp.extra=1",
+        "tracking=none",
+    ]
+    assert "loss=no_int" not in forwarded(ov, "evaluate") and "baseline.steps=40000" in forwarded(
+        ov, "evaluate"
+    )
     assert forwarded(ov, "report") == ["seed=3"]
 
 
@@ -40,8 +61,9 @@ def test_a_group_added_to_a_stage_config_is_routed_there(monkeypatch):
     import fingan.schemas
 
     real = fingan.schemas.config_groups
-    monkeypatch.setattr(fingan.schemas, "config_groups",
-                        lambda name: real(name) + (["sim"] if name == "evaluate" else []))
+    monkeypatch.setattr(
+        fingan.schemas, "config_groups", lambda name: real(name) + (["sim"] if name == "evaluate" else [])
+    )
     stage_keys.cache_clear()
     try:
         assert forwarded(["sim=disturbance", "loss=no_int"], "evaluate") == ["sim=disturbance"]
@@ -94,7 +116,9 @@ def test_a_finished_stage_whose_job_outputs_broke_runs_again(tmp_path, caplog):
     run_dir, args = tmp_path / "train", ["profile=tiny"]
     (run_dir / "checkpoints").mkdir(parents=True)
     (run_dir / "checkpoints" / "last.pt").write_bytes(b"weights")
-    (run_dir / STAGE_FILE).write_text(json.dumps({"stage": "train", "status": "done", "args": args, "seconds": 1.0}))
+    (run_dir / STAGE_FILE).write_text(
+        json.dumps({"stage": "train", "status": "done", "args": args, "seconds": 1.0})
+    )
     job = {"status": "done", "outputs": output_checksums(run_dir, ["checkpoints/last.pt"])}
     (run_dir / "job.json").write_text(json.dumps(job))
     assert runner.run("train", "train", args, run_dir)["skipped"] is True
@@ -106,20 +130,33 @@ def test_a_finished_stage_whose_job_outputs_broke_runs_again(tmp_path, caplog):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("FINGAN_TEST_PIPELINE") != "1",
-                    reason="the tiny end-to-end pipeline takes ~3 min: set FINGAN_TEST_PIPELINE=1 to run it")
+@pytest.mark.skipif(
+    os.environ.get("FINGAN_TEST_PIPELINE") != "1",
+    reason="the tiny end-to-end pipeline takes ~3 min: set FINGAN_TEST_PIPELINE=1 to run it",
+)
 def test_tiny_pipeline_end_to_end_and_resume(tmp_path, monkeypatch):
     from fingan.pipeline import run_pipeline
     from fingan.runtime import compose
 
     monkeypatch.setenv("FINGAN_SDF_COMPILE", "0")
     out, rep = tmp_path / "out", tmp_path / "reports"
-    ov = ["profile=tiny", "dataset=primitives", "tracking=none", f"pipeline.out_dir={out}",
-          f"pipeline.report_dir={rep}", f"pipeline.overrides.generate=['generate.cache_dir={tmp_path / 'cache'}']"]
+    ov = [
+        "profile=tiny",
+        "dataset=primitives",
+        "tracking=none",
+        f"pipeline.out_dir={out}",
+        f"pipeline.report_dir={rep}",
+        f"pipeline.overrides.generate=['generate.cache_dir={tmp_path / 'cache'}']",
+    ]
     res = run_pipeline(compose("pipeline", ov), overrides=["dataset=primitives", "tracking=none"])
     assert res["failed"] == [], res
-    assert [r["stage"] for r in res["stages"]] == ["generate", "train", "evaluate:primitives/multifingan",
-                                                   "evaluate:primitives/annealing", "report"]
+    assert [r["stage"] for r in res["stages"]] == [
+        "generate",
+        "train",
+        "evaluate:primitives/multifingan",
+        "evaluate:primitives/annealing",
+        "report",
+    ]
     for m in ("multifingan", "annealing"):
         df = pd.read_parquet(out / "evaluate" / "primitives" / m / "grasps.parquet")
         assert set(df["method"]) == {m} and set(df["split"]) == {"train", "unseen"}
@@ -129,6 +166,11 @@ def test_tiny_pipeline_end_to_end_and_resume(tmp_path, monkeypatch):
 
     again = run_pipeline(compose("pipeline", ov), overrides=["dataset=primitives", "tracking=none"])
     skipped = {r["stage"]: r.get("skipped") for r in again["stages"]}
-    assert skipped == {"generate": True, "train": True, "evaluate:primitives/multifingan": True,
-                       "evaluate:primitives/annealing": True, "report": False}
+    assert skipped == {
+        "generate": True,
+        "train": True,
+        "evaluate:primitives/multifingan": True,
+        "evaluate:primitives/annealing": True,
+        "report": False,
+    }
     assert json.loads((out / "train" / STAGE_FILE).read_text())["status"] == "done"

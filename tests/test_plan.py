@@ -34,8 +34,25 @@ def test_plan_writes_ranked_candidates(plan_run):
     res, out = plan_run
     df = pd.read_parquet(out / "candidates.parquet")
     assert len(df) == res["n_candidates"] > 0
-    for col in ("pose_t", "pose_r", "q", "q_open", "epsilon", "volume", "legacy_epsilon", "interpenetration_cm3",
-                "n_contacts", "energy", "time_s", "method", "dataset", "object", "rank", "view", "friction"):
+    for col in (
+        "pose_t",
+        "pose_r",
+        "q",
+        "q_open",
+        "epsilon",
+        "volume",
+        "legacy_epsilon",
+        "interpenetration_cm3",
+        "n_contacts",
+        "energy",
+        "time_s",
+        "method",
+        "dataset",
+        "object",
+        "rank",
+        "view",
+        "friction",
+    ):
         assert col in df.columns, col
     assert (df["method"] == "annealing").all() and (df["object"] == "000").all() and (df["view"] == -1).all()
     assert df["rank"].tolist() == list(range(len(df)))

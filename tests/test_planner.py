@@ -13,10 +13,14 @@ from fingan.geometry import axis_angle_to_matrix, pose_matrix, random_rotations,
 from fingan.schemas import group_config
 from fingan.baseline import annealing as A
 from fingan.baseline import energies as En
-from fingan.baseline.eigengrasps import (DISTAL_RATIO, ORIGIN_DOF, EigengraspPosture, JointPosture,
-                                        make_posture)
+from fingan.baseline.eigengrasps import (
+    DISTAL_RATIO,
+    ORIGIN_DOF,
+    EigengraspPosture,
+    JointPosture,
+    make_posture,
+)
 from fingan.baseline.planning import initial_states, plan_grasps
-
 
 
 # --------------------------------------------------------------------------- stand-ins
@@ -64,8 +68,10 @@ class FakeHand:
     def local_contacts(self, q):
         B = q.shape[0]
         z = torch.tensor([0.0, 0.0, 1.0], dtype=q.dtype).expand(B, 3)
-        palm = torch.tensor([[0.02, 0.02, 0.0795], [-0.02, 0.02, 0.0795], [0.02, -0.02, 0.0795],
-                             [-0.02, -0.02, 0.0795]], dtype=q.dtype).expand(B, 4, 3)
+        palm = torch.tensor(
+            [[0.02, 0.02, 0.0795], [-0.02, 0.02, 0.0795], [0.02, -0.02, 0.0795], [-0.02, -0.02, 0.0795]],
+            dtype=q.dtype,
+        ).expand(B, 4, 3)
         pts, nrm = [palm], [z[:, None].expand(B, 4, 3)]
         phis = [math.pi / 2 - q[:, 0] / 2, math.pi / 2 + q[:, 0] / 2, torch.full_like(q[:, 0], -math.pi / 2)]
         for i, phi in enumerate(phis):
@@ -101,7 +107,7 @@ def tiny_cfg(**over):
 @pytest.mark.parametrize("k", [0, 1, 100, 30000, 45000, 75000])
 def test_temperature_matches_ingber_schedule(k):
     assert A.temperature(k) == pytest.approx(1e6 * math.exp(-7 * k ** (1 / 8)), rel=1e-12)
-    assert A.temperature(k, 2.0, 3.0, 4) == pytest.approx(2.0 * math.exp(-3.0 * k ** 0.25), rel=1e-12)
+    assert A.temperature(k, 2.0, 3.0, 4) == pytest.approx(2.0 * math.exp(-3.0 * k**0.25), rel=1e-12)
     kt = torch.tensor([float(k)])
     assert float(A.temperature(kt)) == pytest.approx(A.temperature(k), rel=1e-12)
 
@@ -122,8 +128,9 @@ def test_acceptance_probability_formula():
     assert float(p[2]) == pytest.approx(math.exp(1e-6 * (10 - 12) / T), rel=1e-12)
     assert float(p[3]) == pytest.approx(math.exp(1e-6 * (10 - 30) / T), rel=1e-12)
     assert float(p[4]) == pytest.approx(math.exp(1e-6 * (-1.0) / T), rel=1e-12)
-    assert float(A.acceptance_probability(torch.tensor([0.0]), torch.tensor([1.0]), 2.0, err_adj=1.0)) \
-        == pytest.approx(math.exp(-0.5))
+    assert float(
+        A.acceptance_probability(torch.tensor([0.0]), torch.tensor([1.0]), 2.0, err_adj=1.0)
+    ) == pytest.approx(math.exp(-0.5))
 
 
 def test_ingber_step_formula_and_bounds():
@@ -170,8 +177,9 @@ def test_eigengrasp_origin_and_distal_coupling():
     assert torch.allclose(dq, torch.tensor([[0.3, 0, 0, 0, 0, 0, 0]]), atol=1e-6)
     dq = eg.to_q(torch.tensor([[0.0, 0.3]])) - eg.to_q(torch.zeros(1, 2))
     f = 0.3 / math.sqrt(3)
-    assert torch.allclose(dq, torch.tensor([[0, f, f, f, DISTAL_RATIO * f, DISTAL_RATIO * f, DISTAL_RATIO * f]]),
-                          atol=1e-6)
+    assert torch.allclose(
+        dq, torch.tensor([[0, f, f, f, DISTAL_RATIO * f, DISTAL_RATIO * f, DISTAL_RATIO * f]]), atol=1e-6
+    )
 
 
 def test_eigengrasp_round_trip_and_limits():
@@ -182,21 +190,27 @@ def test_eigengrasp_round_trip_and_limits():
     assert torch.allclose(eg.from_q(q), a, atol=1e-10)
     assert torch.all(q >= eg.joint_lower - 1e-12) and torch.all(q <= eg.joint_upper + 1e-12)
     # the box is tight: at each amplitude bound some joint sits on its limit
-    for a_edge in (torch.stack([eg.lower[0], torch.tensor(0.0, dtype=torch.float64)]),
-                   torch.stack([eg.upper[0], torch.tensor(0.0, dtype=torch.float64)]),
-                   torch.stack([torch.tensor(0.0, dtype=torch.float64), eg.lower[1]]),
-                   torch.stack([torch.tensor(0.0, dtype=torch.float64), eg.upper[1]])):
+    for a_edge in (
+        torch.stack([eg.lower[0], torch.tensor(0.0, dtype=torch.float64)]),
+        torch.stack([eg.upper[0], torch.tensor(0.0, dtype=torch.float64)]),
+        torch.stack([torch.tensor(0.0, dtype=torch.float64), eg.lower[1]]),
+        torch.stack([torch.tensor(0.0, dtype=torch.float64), eg.upper[1]]),
+    ):
         qe = eg.to_q(a_edge[None])[0]
         assert bool(((qe - eg.joint_lower).abs() < 1e-9).any() or ((qe - eg.joint_upper).abs() < 1e-9).any())
     assert float(eg.upper[1]) == pytest.approx((2.44 - 0.79) * math.sqrt(3))
     assert float(eg.lower[1]) == pytest.approx(-0.79 * math.sqrt(3))
     # q -> a is a projection: outside the subspace, q -> a -> q -> a is stable
-    q_any = eg.joint_lower + torch.rand(50, 7, generator=g, dtype=torch.float64) * (eg.joint_upper - eg.joint_lower)
+    q_any = eg.joint_lower + torch.rand(50, 7, generator=g, dtype=torch.float64) * (
+        eg.joint_upper - eg.joint_lower
+    )
     a1 = eg.from_q(q_any)
     assert torch.allclose(eg.from_q(eg.to_q(a1)), a1, atol=1e-10)
     # out-of-box amplitudes are clamped into the box (and so into the joint limits)
-    assert torch.allclose(eg.clamp(torch.tensor([[9.0, -9.0]], dtype=torch.float64)),
-                          torch.stack([eg.upper[0], eg.lower[1]])[None])
+    assert torch.allclose(
+        eg.clamp(torch.tensor([[9.0, -9.0]], dtype=torch.float64)),
+        torch.stack([eg.upper[0], eg.lower[1]])[None],
+    )
 
 
 def test_joint_posture_and_factory():
@@ -267,8 +281,10 @@ def _reference_add(kept, cand, capacity, thr):
     t, R, q, e = cand
     if len(kept) >= capacity and e >= kept[-1][3]:
         return kept
-    near = [A.similar_states(t[None], R[None], q[None], k[0][None], k[1][None], k[2][None], **thr)[0, 0].item()
-            for k in kept]
+    near = [
+        A.similar_states(t[None], R[None], q[None], k[0][None], k[1][None], k[2][None], **thr)[0, 0].item()
+        for k in kept
+    ]
     if any(nr and k[3] <= e for nr, k in zip(near, kept)):
         return kept
     kept = [k for nr, k in zip(near, kept) if not nr] + [(t, R, q, e)]
@@ -283,7 +299,15 @@ def test_keeper_matches_sequential_reference_one_at_a_time():
     t, R, q, e = _states(300, g)
     ref = []
     for i in range(300):
-        keeper.add(t[i:i + 1], R[i:i + 1], q[i:i + 1], q[i:i + 1, :2], e[i:i + 1], torch.tensor([i]), torch.tensor([0]))
+        keeper.add(
+            t[i : i + 1],
+            R[i : i + 1],
+            q[i : i + 1],
+            q[i : i + 1, :2],
+            e[i : i + 1],
+            torch.tensor([i]),
+            torch.tensor([0]),
+        )
         ref = _reference_add(ref, (t[i], R[i], q[i], e[i]), 15, thr)
     assert len(keeper) == len(ref) > 3
     assert torch.allclose(keeper.data["energy"], torch.stack([r[3] for r in ref]))
@@ -298,7 +322,9 @@ def test_keeper_batch_drops_duplicates_and_stays_unique():
         t, R, q, e = _states(32, g)
         keeper.add(t, R, q, q[:, :2], e, torch.zeros(32, dtype=torch.long), torch.arange(32))
     d = keeper.data
-    S = A.similar_states(d["translation"], d["rotation"], d["q"], d["translation"], d["rotation"], d["q"], **thr)
+    S = A.similar_states(
+        d["translation"], d["rotation"], d["q"], d["translation"], d["rotation"], d["q"], **thr
+    )
     assert int(S.sum()) == len(keeper)  # only the diagonal
     assert torch.all(d["energy"][1:] >= d["energy"][:-1])
     # exact duplicates: only the best copy survives
@@ -310,9 +336,15 @@ def test_keeper_batch_drops_duplicates_and_stays_unique():
     assert k2.add(t, R, q, q[:, :2], e, torch.zeros(4, dtype=torch.long), torch.arange(4)) == 1
     assert float(k2.data["energy"][0]) == 1.0 and int(k2.data["chain"][0]) == 1
     # a better near-duplicate replaces; a worse one is rejected; a distinct one is added
-    one = lambda x, en: (torch.tensor([[x, 0.0, 0.0]]), torch.eye(3)[None], torch.zeros(1, 7),  # noqa: E731
-                         torch.zeros(1, 2), torch.tensor([en], dtype=torch.float64),
-                         torch.zeros(1, dtype=torch.long), torch.zeros(1, dtype=torch.long))
+    one = lambda x, en: (
+        torch.tensor([[x, 0.0, 0.0]]),
+        torch.eye(3)[None],
+        torch.zeros(1, 7),  # noqa: E731
+        torch.zeros(1, 2),
+        torch.tensor([en], dtype=torch.float64),
+        torch.zeros(1, dtype=torch.long),
+        torch.zeros(1, dtype=torch.long),
+    )
     assert k2.add(*one(0.005, 0.5)) == 1 and len(k2) == 1 and float(k2.data["energy"][0]) == 0.5
     assert k2.add(*one(0.004, 0.9)) == 0 and len(k2) == 1
     assert k2.add(*one(0.5, 0.9)) == 1 and len(k2) == 2
@@ -320,12 +352,32 @@ def test_keeper_batch_drops_duplicates_and_stays_unique():
     k3 = A.BestUniqueKeeper(10, translation=0.01, rotation=0.2, joints=0.2)
     Rz = axis_angle_to_matrix(torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5]]))
     qq = torch.tensor([[0.0] * 7, [0.0] * 7])
-    assert k3.add(torch.zeros(2, 3), Rz, qq, qq[:, :2], torch.tensor([1.0, 2.0], dtype=torch.float64),
-                  torch.zeros(2, dtype=torch.long), torch.arange(2)) == 2
+    assert (
+        k3.add(
+            torch.zeros(2, 3),
+            Rz,
+            qq,
+            qq[:, :2],
+            torch.tensor([1.0, 2.0], dtype=torch.float64),
+            torch.zeros(2, dtype=torch.long),
+            torch.arange(2),
+        )
+        == 2
+    )
     qq2 = torch.tensor([[0.0] * 7, [0.0, 0.3, 0, 0, 0, 0, 0]])
     k4 = A.BestUniqueKeeper(10, translation=0.01, rotation=0.2, joints=0.2)
-    assert k4.add(torch.zeros(2, 3), torch.eye(3).expand(2, 3, 3), qq2, qq2[:, :2],
-                  torch.tensor([1.0, 2.0], dtype=torch.float64), torch.zeros(2, dtype=torch.long), torch.arange(2)) == 2
+    assert (
+        k4.add(
+            torch.zeros(2, 3),
+            torch.eye(3).expand(2, 3, 3),
+            qq2,
+            qq2[:, :2],
+            torch.tensor([1.0, 2.0], dtype=torch.float64),
+            torch.zeros(2, dtype=torch.long),
+            torch.arange(2),
+        )
+        == 2
+    )
 
 
 def test_keeper_capacity():
@@ -400,10 +452,20 @@ def test_friction_cone_wrenches():
     assert f.shape == (1, 8, 3)
     assert torch.allclose(f[0, :, 0], torch.full((8,), -1.0, dtype=torch.float64))
     assert torch.allclose(f[0, :, 1:].norm(dim=-1), torch.full((8,), 0.5, dtype=torch.float64))
-    w = En.friction_cone_wrenches(p, n, friction=0.5, cone_edges=8, center=(0, 0, 0), torque_radius=0.04,
-                                  wrench_space="full", scale=torch.tensor([[2.0]], dtype=torch.float64))
+    w = En.friction_cone_wrenches(
+        p,
+        n,
+        friction=0.5,
+        cone_edges=8,
+        center=(0, 0, 0),
+        torque_radius=0.04,
+        wrench_space="full",
+        scale=torch.tensor([[2.0]], dtype=torch.float64),
+    )
     tau = torch.cross(p[0, 0].expand(8, 3), w[0, :, :3], dim=-1) / 0.04
-    assert torch.allclose(w[0, :, 3:], tau) and torch.allclose(w[0, :, 0], torch.full((8,), -2.0, dtype=torch.float64))
+    assert torch.allclose(w[0, :, 3:], tau) and torch.allclose(
+        w[0, :, 0], torch.full((8,), -2.0, dtype=torch.float64)
+    )
 
 
 def test_potential_quality_energy_cases():
@@ -440,8 +502,14 @@ def test_potential_quality_grasp_backend_scores_with_the_grasp_quality(monkeypat
     monkeypatch.setattr(En, "epsilon_quality_batch", fake_batch)
     obj = SphereObject((0.0, 0.0, 0.0), 0.05)
     tri = [[math.cos(a), math.sin(a), 0.0] for a in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
-    out = En.potential_quality_energy(_contacts_on_sphere(obj, tri), obj, torch.eye(4)[None], torch.zeros(1, 7),
-                                      backend="grasp", friction=0.7)
+    out = En.potential_quality_energy(
+        _contacts_on_sphere(obj, tri),
+        obj,
+        torch.eye(4)[None],
+        torch.zeros(1, 7),
+        backend="grasp",
+        friction=0.7,
+    )
     assert calls["shape"] == ((1, 3, 3), 3, 0.7, 0.05)
     assert float(out["total"]) == pytest.approx(-0.123)
 
@@ -460,8 +528,9 @@ def _quadratic_problem(B):
 
     space = A.SearchSpace(EigengraspPosture(), translation_jump=0.1, rotation_jump=0.3, half_width=0.2)
     g = torch.Generator().manual_seed(0)
-    init = A.SearchState((torch.rand(B, 3, generator=g) - 0.5) * 0.2, random_rotations(B, generator=g),
-                         torch.zeros(B, 2))
+    init = A.SearchState(
+        (torch.rand(B, 3, generator=g) - 0.5) * 0.2, random_rotations(B, generator=g), torch.zeros(B, 2)
+    )
     return energy, space, init, calls
 
 
@@ -508,8 +577,9 @@ def test_initial_states_face_the_object():
     assert torch.allclose((a * to_c).sum(-1) / to_c.norm(dim=-1), torch.ones(32), atol=1e-5)
     assert torch.allclose(s.posture, torch.zeros(32, 2), atol=1e-6)  # eigengrasp origin
     q0 = torch.tensor([0.5, 1.0, 1.0, 1.0] + [DISTAL_RATIO] * 3)
-    s2 = initial_states(hand, obj, eg, 4, generator=torch.Generator().manual_seed(0), initial_q=q0,
-                        initial_pose=torch.eye(4))
+    s2 = initial_states(
+        hand, obj, eg, 4, generator=torch.Generator().manual_seed(0), initial_q=q0, initial_pose=torch.eye(4)
+    )
     assert torch.allclose(eg.to_q(s2.posture), q0.expand(4, 7), atol=1e-5)
     assert torch.allclose(s2.translation, torch.zeros(4, 3))
 
@@ -558,14 +628,17 @@ def test_anneal_records_graspit_temperatures_and_neighbour_t0():
     energy, space, init, _ = _quadratic_problem(8)
     res = A.anneal(energy, init, space, steps_total=30000 + 8 * 21, seed=0)
     ks = res.steps
-    assert ks[0] == 30000 and torch.allclose(ks[1:] - ks[:-1], torch.full((19,), 8 * 21 / 20, dtype=torch.float64))
+    assert ks[0] == 30000 and torch.allclose(
+        ks[1:] - ks[:-1], torch.full((19,), 8 * 21 / 20, dtype=torch.float64)
+    )
     assert torch.allclose(res.temperatures[:, 0], A.temperature(ks), rtol=1e-12)  # GraspIt: same T0
     assert torch.allclose(res.temperatures[:, 1], A.temperature(ks), rtol=1e-12)
-    res1 = A.anneal(energy, init, space, steps_total=30000 + 8 * 21, seed=0, neighbour_t0=1.0,
-                    compress_schedule=False)
+    res1 = A.anneal(
+        energy, init, space, steps_total=30000 + 8 * 21, seed=0, neighbour_t0=1.0, compress_schedule=False
+    )
     assert torch.equal(res1.steps, 30000 + torch.arange(20, dtype=torch.float64))
-    assert torch.allclose(res1.temperatures[:, 0], torch.exp(-7 * res1.steps ** 0.125), rtol=1e-12)
-    assert torch.allclose(res1.temperatures[:, 1], 1e6 * torch.exp(-7 * res1.steps ** 0.125), rtol=1e-12)
+    assert torch.allclose(res1.temperatures[:, 0], torch.exp(-7 * res1.steps**0.125), rtol=1e-12)
+    assert torch.allclose(res1.temperatures[:, 1], 1e6 * torch.exp(-7 * res1.steps**0.125), rtol=1e-12)
     with pytest.raises(ValueError, match="n_chains"):
         A.anneal(energy, init, space, n_chains=5)
 
@@ -578,26 +651,36 @@ def test_initial_pose_distribution_callable():
         t[:, 2] = -0.2 - 0.01 * torch.rand(n, generator=gen)
         return pose_matrix(t, torch.eye(3).expand(n, 3, 3))
 
-    s = initial_states(hand, obj, EigengraspPosture(), 6, generator=torch.Generator().manual_seed(0),
-                       initial_pose=sample)
+    s = initial_states(
+        hand, obj, EigengraspPosture(), 6, generator=torch.Generator().manual_seed(0), initial_pose=sample
+    )
     assert torch.all(s.translation[:, 2] <= -0.2) and torch.allclose(s.rotation, torch.eye(3).expand(6, 3, 3))
     with pytest.raises(ValueError, match="initial_q"):
-        initial_states(hand, obj, EigengraspPosture(), 6, generator=torch.Generator(), initial_q=torch.zeros(5, 7))
+        initial_states(
+            hand, obj, EigengraspPosture(), 6, generator=torch.Generator(), initial_q=torch.zeros(5, 7)
+        )
 
 
 def test_potential_quality_with_the_grasp_modules_epsilon():
     from fingan.grasp import quality
+
     obj = SphereObject((0.0, 0.0, 0.0), 0.04)
     tri = [[math.cos(a), math.sin(a), 0.0] for a in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
     hand = _contacts_on_sphere(obj, tri)
     out = En.potential_quality_energy(hand, obj, torch.eye(4)[None], torch.zeros(1, 7), backend="grasp")
     pts, _ = hand.virtual_contacts(torch.eye(4)[None], None)
-    ref = quality.epsilon_quality(pts[0].double().numpy(), pts[0].double().numpy() / 0.04, friction=1.0,
-                                  torque_radius=0.04, center=(0.0, 0.0, 0.0))
+    ref = quality.epsilon_quality(
+        pts[0].double().numpy(),
+        pts[0].double().numpy() / 0.04,
+        friction=1.0,
+        torque_radius=0.04,
+        center=(0.0, 0.0, 0.0),
+    )
     assert ref > 0 and float(out["epsilon"]) == pytest.approx(ref, rel=1e-4)
     side = [[1, 0.1, 0], [1, -0.1, 0], [1, 0, 0.1], [1, 0, -0.1]]
-    out = En.potential_quality_energy(_contacts_on_sphere(obj, side), obj, torch.eye(4)[None], torch.zeros(1, 7),
-                                      backend="grasp")
+    out = En.potential_quality_energy(
+        _contacts_on_sphere(obj, side), obj, torch.eye(4)[None], torch.zeros(1, 7), backend="grasp"
+    )
     assert float(out["total"]) == 1.0
 
 
@@ -622,5 +705,8 @@ def test_collision_uses_surface_points_and_subsets():
     assert bool(coarse["legal"])  # the documented price of subsampling
     assert bool(En.collision_terms(SurfHand(), obj, pose, q, points="none")["legal"])
     # a hand without surface samples falls back to its virtual contacts
-    assert bool(En.collision_terms(FakeHand(), obj, pose_matrix(torch.tensor([[0.0, 0.0, 0.5]]), torch.eye(3)[None]),
-                                   q)["legal"])
+    assert bool(
+        En.collision_terms(
+            FakeHand(), obj, pose_matrix(torch.tensor([[0.0, 0.0, 0.5]]), torch.eye(3)[None]), q
+        )["legal"]
+    )

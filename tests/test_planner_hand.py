@@ -14,7 +14,6 @@ from fingan.schemas import group_config
 from fingan.baseline.planning import plan_grasps
 
 
-
 @pytest.fixture(scope="module")
 def hand():
     return load_hand("bh280")

@@ -25,7 +25,10 @@ def setup():
 
     hand = load_hand("bh280")
     objs = []
-    for spec in (PrimitiveSpec("box", "box", (0.05, 0.06, 0.09)), PrimitiveSpec("cyl", "cylinder", (0.05, 0.10))):
+    for spec in (
+        PrimitiveSpec("box", "box", (0.05, 0.06, 0.09)),
+        PrimitiveSpec("cyl", "cylinder", (0.05, 0.10)),
+    ):
         m = primitive_mesh(spec)
         objs.append(build_object(m.vertices, m.faces, name=spec.name, dataset="test"))
     return hand, objs
@@ -34,7 +37,7 @@ def setup():
 def _side_grasps(B: int, standoff: float = 0.042):
     """B palm-facing grasps from -x around the z axis, palm surface `standoff` m from the axis."""
     ang = torch.linspace(0, 2 * math.pi, B + 1)[:B]
-    dirs = torch.stack([torch.cos(ang), torch.sin(ang), torch.zeros(B)], -1)   # outward
+    dirs = torch.stack([torch.cos(ang), torch.sin(ang), torch.zeros(B)], -1)  # outward
     z = -dirs
     x = torch.tensor([0.0, 0.0, 1.0]).expand(B, 3)
     y = torch.cross(z, x, dim=-1)
@@ -66,8 +69,9 @@ def test_gradients_reach_q_t_r_through_refinement(setup):
     ref = refine_fingers(hand, field, pose, q, CFG)
     v = torch.zeros(hand.surface_area.shape[0], dtype=torch.bool)
     v[::5] = True
-    out = generator_losses(LossWeights(), hand=hand, field=field, pose=pose, q=ref.q,
-                           center=torch.zeros(B, 3), v_cont=v)
+    out = generator_losses(
+        LossWeights(), hand=hand, field=field, pose=pose, q=ref.q, center=torch.zeros(B, 3), v_cont=v
+    )
     out["total"].backward()
     for name, x in (("q_r", q), ("t", t), ("r", r)):
         assert x.grad is not None and torch.isfinite(x.grad).all(), name
@@ -89,8 +93,9 @@ def test_coarse_start_gives_the_fingers_gradient_within_limits(setup):
     ref = refine_fingers(hand, field, pose, q, {**CFG, "start": "coarse"})
     v = torch.zeros(hand.surface_area.shape[0], dtype=torch.bool)
     v[::5] = True
-    generator_losses(LossWeights(), hand=hand, field=field, pose=pose, q=ref.q, center=torch.zeros(B, 3),
-                     v_cont=v)["total"].backward()
+    generator_losses(
+        LossWeights(), hand=hand, field=field, pose=pose, q=ref.q, center=torch.zeros(B, 3), v_cont=v
+    )["total"].backward()
     # the finger joints (not only the spread) get gradient: the released code's bug
     assert float(q.grad[1:, 1:].abs().sum()) > 0
     assert float(q.grad[0, 1]) == 0.0
@@ -120,10 +125,16 @@ def test_refined_fingers_end_between_offset_and_t_d(setup):
     for obj in objs:
         pose = pose_matrix(t, r)
         ref = refine_fingers(hand, obj.sdf, pose, q, CFG)
-        clear = finger_clearance(hand, obj.sdf, pose, ref.q_closed)          # (B, 3)
+        clear = finger_clearance(hand, obj.sdf, pose, ref.q_closed)  # (B, 3)
         upper = hand.joint_upper
-        at_limit = torch.stack([(ref.q_closed[:, f.proximal_q] >= upper[f.proximal_q] - 1e-5)
-                                & (ref.q_closed[:, f.distal_q] >= upper[f.distal_q] - 1e-5) for f in hand.fingers], -1)
+        at_limit = torch.stack(
+            [
+                (ref.q_closed[:, f.proximal_q] >= upper[f.proximal_q] - 1e-5)
+                & (ref.q_closed[:, f.distal_q] >= upper[f.distal_q] - 1e-5)
+                for f in hand.fingers
+            ],
+            -1,
+        )
         # fingers that start within the offset are left where they are (never opened)
         start_clear = finger_clearance(hand, obj.sdf, pose, q) > CFG["offset"]
         touching = ~at_limit & start_clear

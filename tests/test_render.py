@@ -122,7 +122,7 @@ def test_box_face_depth_is_exact(renderer):
         half = BOX_EXTENTS[np.argmax(np.abs(axis))] / 2
         assert views.depth[k, ci, cj] == pytest.approx(d - half, abs=1e-3)
         # the whole face is flat at that depth
-        patch = views.depth[k, ci - 5:ci + 6, cj - 5:cj + 6]
+        patch = views.depth[k, ci - 5 : ci + 6, cj - 5 : cj + 6]
         np.testing.assert_allclose(patch, d - half, atol=1e-3)
     assert views.depth.dtype == np.float32 and views.rgb.dtype == np.uint8 and views.mask.dtype == bool
     assert views.rgb.shape == (6, 128, 128, 3)
@@ -211,13 +211,14 @@ def test_texture_is_applied_with_the_right_orientation(renderer):
     a = 0.1
     verts = np.array([[-a, -a, 0], [a, -a, 0], [a, a, 0], [-a, a, 0]], dtype=float)
     uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
-    quad = trimesh.Trimesh(verts, [[0, 1, 2], [0, 2, 3]], process=False,
-                           visual=trimesh.visual.TextureVisuals(uv=uv))
+    quad = trimesh.Trimesh(
+        verts, [[0, 1, 2], [0, 2, 3]], process=False, visual=trimesh.visual.TextureVisuals(uv=uv)
+    )
     tex = np.zeros((64, 64, 3), np.uint8)  # image row 0 = top = v 1 (OBJ convention)
-    tex[:32, :32] = (255, 0, 0)     # top-left: red
-    tex[:32, 32:] = (0, 255, 0)     # top-right: green
-    tex[32:, :32] = (0, 0, 255)     # bottom-left: blue
-    tex[32:, 32:] = (255, 255, 0)   # bottom-right: yellow
+    tex[:32, :32] = (255, 0, 0)  # top-left: red
+    tex[:32, 32:] = (0, 255, 0)  # top-right: green
+    tex[32:, :32] = (0, 0, 255)  # bottom-left: blue
+    tex[32:, 32:] = (255, 255, 0)  # bottom-right: yellow
     T = look_at(np.array([[0.0, 0.0, 0.3]]), np.zeros(3), up=np.array([0.0, 1.0, 0.0]))
     textured = renderer.render_poses(quad, T, texture=tex)
     plain = renderer.render_poses(quad, T)
@@ -225,8 +226,12 @@ def test_texture_is_applied_with_the_right_orientation(renderer):
     img = textured.rgb[0].astype(int)
     ci, cj = int(textured.K[1, 2]), int(textured.K[0, 2])
     off = 15  # pixels into each quadrant; the square spans ~ +-50 px
-    quadrant = {"red": img[ci - off, cj - off], "green": img[ci - off, cj + off],
-                "blue": img[ci + off, cj - off], "yellow": img[ci + off, cj + off]}
+    quadrant = {
+        "red": img[ci - off, cj - off],
+        "green": img[ci - off, cj + off],
+        "blue": img[ci + off, cj - off],
+        "yellow": img[ci + off, cj + off],
+    }
     assert quadrant["red"].argmax() == 0 and quadrant["red"][1:].max() < 60
     assert quadrant["green"].argmax() == 1 and quadrant["green"][[0, 2]].max() < 60
     assert quadrant["blue"].argmax() == 2 and quadrant["blue"][:2].max() < 60
@@ -269,9 +274,15 @@ def test_save_load_round_trip(renderer, tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(views, name))
         assert getattr(back, name).dtype == getattr(views, name).dtype
     assert (back.near, back.far, back.distance, back.seed, back.textured) == (
-        views.near, views.far, views.distance, 4, False)
-    np.testing.assert_allclose(back.T_camera_world @ back.T_world_camera, np.broadcast_to(np.eye(4), (3, 4, 4)),
-                               atol=1e-12)
+        views.near,
+        views.far,
+        views.distance,
+        4,
+        False,
+    )
+    np.testing.assert_allclose(
+        back.T_camera_world @ back.T_world_camera, np.broadcast_to(np.eye(4), (3, 4, 4)), atol=1e-12
+    )
 
 
 def test_clear_errors(renderer, tmp_path):

@@ -18,9 +18,11 @@ def test_hand_computed_exact_small_case():
     assert r.pvalue == pytest.approx(7 / 32, abs=1e-15)
     assert (r.n_pairs, r.n_zero, r.n_used) == (5, 0, 5)
     # The other tail: W+ <= 11 iff negative sum >= 4: 32 - #{neg sum <= 3} = 32 - 5 = 27.
-    assert wilcoxon_signed_rank([1.0, 2.0, 3.0, -4.0, 5.0], alternative="less").pvalue == pytest.approx(27 / 32)
+    assert wilcoxon_signed_rank([1.0, 2.0, 3.0, -4.0, 5.0], alternative="less").pvalue == pytest.approx(
+        27 / 32
+    )
     # All positive: only the all-plus pattern is as extreme.
-    assert wilcoxon_signed_rank(np.arange(1.0, 11.0)).pvalue == pytest.approx(2.0 ** -10)
+    assert wilcoxon_signed_rank(np.arange(1.0, 11.0)).pvalue == pytest.approx(2.0**-10)
 
 
 @pytest.mark.parametrize("alternative", ["greater", "less", "two-sided"])
@@ -39,8 +41,9 @@ def test_matches_scipy_exact_without_ties(alternative):
 def test_ties_use_normal_approximation_like_scipy(zero_method):
     d = np.array([0.5, 0.5, 1.0, -0.25, 2.0, 2.0, 2.0, -1.0, 3.0, 0.0, 4.0, 0.75])
     r = wilcoxon_signed_rank(d, alternative="greater", zero_method=zero_method)
-    ref = scipy.stats.wilcoxon(d, alternative="greater", zero_method=zero_method, method="asymptotic",
-                               correction=False)
+    ref = scipy.stats.wilcoxon(
+        d, alternative="greater", zero_method=zero_method, method="asymptotic", correction=False
+    )
     assert r.method == "normal"
     assert "normal approximation" in r.reason
     assert r.pvalue == pytest.approx(float(ref.pvalue), rel=1e-12)
@@ -54,7 +57,7 @@ def test_wilcox_zeros_are_dropped_and_stay_exact():
     ref = scipy.stats.wilcoxon(d[d != 0], alternative="greater", method="exact")
     assert r.method == "exact" and r.n_zero == 2 and r.n_used == 8
     assert r.pvalue == pytest.approx(float(ref.pvalue))
-    assert r.min_p == 2.0 ** -8
+    assert r.min_p == 2.0**-8
     # pratt ranks the zeros, so the exact distribution no longer applies.
     assert wilcoxon_signed_rank(d, zero_method="pratt").method == "normal"
 

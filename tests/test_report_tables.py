@@ -50,18 +50,39 @@ def _rows(method, dataset, prefix, table, variant="none", d_eps=0.0, d_int=0.0, 
         for i in range(3):
             view = -1 if method == "annealing" else (0 if i < 2 else 1)
             t = times if method == "annealing" else times[0 if view == 0 else 1]
-            out.append({"method": method, "dataset": dataset, "split": "test", "object": name, "view": view,
-                        "rank": i, "epsilon": eps[i] + d_eps, "volume": 0.01, "legacy_epsilon": leg[i],
-                        "interpenetration_cm3": intp[i] + d_int, "n_contacts": 3, "class": "",
-                        "pose_t": [0.0, 0.0, 0.1], "pose_r": [0.0, 0.0, 0.0], "q": [0.0] * 7, "time_s": t,
-                        "friction": 1.0, "variant": variant})
+            out.append(
+                {
+                    "method": method,
+                    "dataset": dataset,
+                    "split": "test",
+                    "object": name,
+                    "view": view,
+                    "rank": i,
+                    "epsilon": eps[i] + d_eps,
+                    "volume": 0.01,
+                    "legacy_epsilon": leg[i],
+                    "interpenetration_cm3": intp[i] + d_int,
+                    "n_contacts": 3,
+                    "class": "",
+                    "pose_t": [0.0, 0.0, 0.1],
+                    "pose_r": [0.0, 0.0, 0.0],
+                    "q": [0.0] * 7,
+                    "time_s": t,
+                    "friction": 1.0,
+                    "variant": variant,
+                }
+            )
     return out
 
 
 def results(sim=False):
-    r = (_rows("multifingan", "ycb", "o", MFG) + _rows("annealing", "ycb", "o", ANN)
-         + _rows("multifingan", "egad", "e", MFG) + _rows("annealing", "egad", "e", ANN, skip=("e4",))
-         + _rows("multifingan", "egad", "e", MFG, variant="no_int", d_eps=-0.1, d_int=10.0))
+    r = (
+        _rows("multifingan", "ycb", "o", MFG)
+        + _rows("annealing", "ycb", "o", ANN)
+        + _rows("multifingan", "egad", "e", MFG)
+        + _rows("annealing", "egad", "e", ANN, skip=("e4",))
+        + _rows("multifingan", "egad", "e", MFG, variant="no_int", d_eps=-0.1, d_int=10.0)
+    )
     df = pd.DataFrame(r)
     if sim:
         # Simulated on YCB only: success iff ε >= 0.5; failures "no_contact" at ε = 0, else "slipped".
@@ -70,7 +91,8 @@ def results(sim=False):
         df.loc[ycb, "sim_success"] = df.loc[ycb, "epsilon"] >= 0.5
         df["sim_reason"] = ""
         df.loc[ycb & (df["epsilon"] < 0.5), "sim_reason"] = np.where(
-            df.loc[ycb & (df["epsilon"] < 0.5), "epsilon"] == 0, "no_contact", "slipped")
+            df.loc[ycb & (df["epsilon"] < 0.5), "epsilon"] == 0, "no_contact", "slipped"
+        )
         df["sim_protocol"] = np.where(ycb, "shake", None)
     return df
 
@@ -107,21 +129,43 @@ def test_top_k_selection_and_per_object_means():
 def test_table1_cells(report):
     t = report.tables["table1"]
     assert t.groups == [("", 1), ("YCB", 3), ("EGAD", 3)]
-    assert t.columns == ["metric", "Annealing", "Multi-FinGAN", "p (n pairs)"] * 1 + \
-        ["Annealing", "Multi-FinGAN", "p (n pairs)"]
+    assert t.columns == ["metric", "Annealing", "Multi-FinGAN", "p (n pairs)"] * 1 + [
+        "Annealing",
+        "Multi-FinGAN",
+        "p (n pairs)",
+    ]
     expected = {  # row -> (YCB annealing, YCB multifingan, EGAD annealing, EGAD multifingan), bold flags
-        0: (("0.200 ± 0.082", False), ("0.650 ± 0.129", True), ("0.233 ± 0.058", False), ("0.650 ± 0.129", True)),
-        1: (("0.750 ± 0.129", True), ("0.400 ± 0.141", False), ("0.700 ± 0.100", True), ("0.400 ± 0.141", False)),
+        0: (
+            ("0.200 ± 0.082", False),
+            ("0.650 ± 0.129", True),
+            ("0.233 ± 0.058", False),
+            ("0.650 ± 0.129", True),
+        ),
+        1: (
+            ("0.750 ± 0.129", True),
+            ("0.400 ± 0.141", False),
+            ("0.700 ± 0.100", True),
+            ("0.400 ± 0.141", False),
+        ),
         2: (("0.75 ± 0.29", True), ("2.00 ± 0.82", False), ("0.67 ± 0.29", True), ("2.00 ± 0.82", False)),
         3: (("30.00 ± 1.63", False), ("1.50 ± 0.71", True), ("30.00 ± 2.00", False), ("1.50 ± 0.71", True)),
         4: (("1.00 ± 0.00", True), ("1.00 ± 0.00", True), ("1.00 ± 0.00", True), ("1.00 ± 0.00", True)),
     }
-    labels = ["ε-quality (Ferrari–Canny), μ = 1", "legacy ε (released code's metric)", "interpenetration (cm³)",
-              "sampling time (s)", "force-closure rate"]
+    labels = [
+        "ε-quality (Ferrari–Canny), μ = 1",
+        "legacy ε (released code's metric)",
+        "interpenetration (cm³)",
+        "sampling time (s)",
+        "force-closure rate",
+    ]
     for row, cells in expected.items():
         assert t.cell(row, 0).text == labels[row]
-        got = [t.cell(row, "Annealing", "YCB"), t.cell(row, "Multi-FinGAN", "YCB"),
-               t.cell(row, "Annealing", "EGAD"), t.cell(row, "Multi-FinGAN", "EGAD")]
+        got = [
+            t.cell(row, "Annealing", "YCB"),
+            t.cell(row, "Multi-FinGAN", "YCB"),
+            t.cell(row, "Annealing", "EGAD"),
+            t.cell(row, "Multi-FinGAN", "EGAD"),
+        ]
         assert [(c.text, c.bold) for c in got] == list(cells), labels[row]
     assert t.cell(0, "Multi-FinGAN", "YCB").value == pytest.approx(0.65)
     # p (n pairs): ε differences 0.6, 0.5, 0.3, 0.4 all positive -> exact 1/16; EGAD 3 pairs -> 1/8.
@@ -140,8 +184,16 @@ def test_table1_rendering(report):
     assert "| ε-quality (Ferrari–Canny), μ = 1 | 0.200 ± 0.082 | **0.650 ± 0.129** | 0.0625 (n=4) |" in md
     assert "YCB · Annealing" in md
     tex = to_latex(t)
-    for token in (r"\toprule", r"\midrule", r"\bottomrule", r"\multicolumn{3}{c}{YCB}", r"\cmidrule(lr){2-4}",
-                  r"\textbf{0.650 $\pm$ 0.129}", r"legacy $\epsilon$ (released code's metric)", r"cm$^3$"):
+    for token in (
+        r"\toprule",
+        r"\midrule",
+        r"\bottomrule",
+        r"\multicolumn{3}{c}{YCB}",
+        r"\cmidrule(lr){2-4}",
+        r"\textbf{0.650 $\pm$ 0.129}",
+        r"legacy $\epsilon$ (released code's metric)",
+        r"cm$^3$",
+    ):
         assert token in tex, token
     assert "±" not in tex and "ε" not in tex
 
@@ -150,7 +202,11 @@ def test_table2_cells(report):
     t = report.tables["table2"]
     assert [r[0].text for r in t.rows] == ["none (full)", "no_int"]
     assert t.groups == [("", 1), ("EGAD", 5)]
-    eps, leg, intp = "ε-quality (Ferrari–Canny)", "legacy ε (released code's metric)", "interpenetration (cm³)"
+    eps, leg, intp = (
+        "ε-quality (Ferrari–Canny)",
+        "legacy ε (released code's metric)",
+        "interpenetration (cm³)",
+    )
     assert (t.cell(0, eps).text, t.cell(0, eps).bold) == ("0.650 ± 0.129", True)
     assert (t.cell(1, eps).text, t.cell(1, eps).bold) == ("0.550 ± 0.129", False)
     assert (t.cell(0, intp).text, t.cell(0, intp).bold) == ("2.00 ± 0.82", True)
@@ -166,7 +222,8 @@ def test_table2_cells(report):
 def test_statistics_family(report):
     tests = report.tests
     assert [(x.family, x.label, x.metric) for x in tests][:4] == [
-        ("Table I", "ycb", m) for m in ("epsilon", "legacy_epsilon", "interpenetration_cm3", "time_s")]
+        ("Table I", "ycb", m) for m in ("epsilon", "legacy_epsilon", "interpenetration_cm3", "time_s")
+    ]
     assert len(tests) == 4 + 4 + 2
     by = {(x.family, x.label, x.metric): x for x in tests}
     intp = by[("Table I", "ycb", "interpenetration_cm3")]
@@ -180,9 +237,14 @@ def test_statistics_family(report):
     assert (abl.treatment, abl.baseline, abl.result.method) == ("none", "no_int", "normal")
     # BH over the whole family of 10 tests.
     from fingan.report.stats import benjamini_hochberg
-    np.testing.assert_allclose([x.qvalue for x in tests], benjamini_hochberg([x.result.pvalue for x in tests]))
+
+    np.testing.assert_allclose(
+        [x.qvalue for x in tests], benjamini_hochberg([x.result.pvalue for x in tests])
+    )
     st = report.tables["statistics"]
-    row = [r for r in st.rows if r[0].text == "Table I" and r[1].text == "YCB" and r[2].text.startswith("ε")][0]
+    row = [r for r in st.rows if r[0].text == "Table I" and r[1].text == "YCB" and r[2].text.startswith("ε")][
+        0
+    ]
     cells = dict(zip(st.columns, (c.text for c in row)))
     assert cells["H1"] == "Multi-FinGAN > Annealing" and cells["n pairs"] == "4" and cells["p"] == "0.0625"
     assert cells["p method"] == "exact" and cells["p ≤ α"] == "no" and "α unreachable" in cells["note"]
@@ -200,28 +262,62 @@ def test_table3_absent_and_present(tmp_path, report):
     texts = [[c.text for c in r] for r in t.rows]
     z2 = scipy.stats.norm.ppf(0.975) ** 2
     # 0 of 12 successes: Wilson upper bound = z^2 / (n + z^2).
-    assert texts[0] == ["YCB", "Annealing", "shake", "4", "12", "0", "0", "0.000",
-                        f"[0.000, {z2 / (12 + z2):.3f}]", "slipped (9)"]
+    assert texts[0] == [
+        "YCB",
+        "Annealing",
+        "shake",
+        "4",
+        "12",
+        "0",
+        "0",
+        "0.000",
+        f"[0.000, {z2 / (12 + z2):.3f}]",
+        "slipped (9)",
+    ]
     # 7 of 12 (ε >= 0.5: 2 + 2 + 2 + 1).
     ph, n = 7 / 12, 12
     c = (ph + z2 / (2 * n)) / (1 + z2 / n)
     h = math.sqrt(z2) / (1 + z2 / n) * math.sqrt(ph * (1 - ph) / n + z2 / (4 * n * n))
-    assert texts[1] == ["YCB", "Multi-FinGAN", "shake", "4", "12", "0", "7", "0.583", f"[{c - h:.3f}, {c + h:.3f}]",
-                        "slipped (4)"]
+    assert texts[1] == [
+        "YCB",
+        "Multi-FinGAN",
+        "shake",
+        "4",
+        "12",
+        "0",
+        "7",
+        "0.583",
+        f"[{c - h:.3f}, {c + h:.3f}]",
+        "slipped (4)",
+    ]
     assert t.rows[1][7].bold and not t.rows[0][7].bold
 
     # Rows the simulation could not run (sim_error) are counted apart and left out of the rate: 7 of 12
     # still, not 7 of 15; a method with nothing but errors has no rate (and nothing to bold).
     sim = results(sim=True)
     sim = sim[sim["dataset"] == "ycb"].assign(sim_error=False)
-    bad = sim[sim["method"] == "multifingan"].head(3).assign(sim_success=False, sim_reason="error", sim_error=True,
-                                                               object="o9")
+    bad = (
+        sim[sim["method"] == "multifingan"]
+        .head(3)
+        .assign(sim_success=False, sim_reason="error", sim_error=True, object="o9")
+    )
     only_bad = bad.assign(method="other")
-    t = build_report(results(), None, tmp_path / "err", OPTS,
-                     sim_df=pd.concat([sim, bad, only_bad], ignore_index=True)).tables["table3"]
+    t = build_report(
+        results(), None, tmp_path / "err", OPTS, sim_df=pd.concat([sim, bad, only_bad], ignore_index=True)
+    ).tables["table3"]
     texts = {r[1].text: [c.text for c in r] for r in t.rows}
-    assert texts["Multi-FinGAN"] == ["YCB", "Multi-FinGAN", "shake", "4", "12", "3", "7", "0.583",
-                                     f"[{c - h:.3f}, {c + h:.3f}]", "slipped (4)"]
+    assert texts["Multi-FinGAN"] == [
+        "YCB",
+        "Multi-FinGAN",
+        "shake",
+        "4",
+        "12",
+        "3",
+        "7",
+        "0.583",
+        f"[{c - h:.3f}, {c + h:.3f}]",
+        "slipped (4)",
+    ]
     assert texts["other"] == ["YCB", "other", "shake", "0", "0", "3", "0", "—", "—", "—"]
     assert t.columns[5] == "errors" and any("sim_error" in n for n in t.notes)
 
@@ -241,8 +337,9 @@ def test_table3_from_separate_simulation_files(tmp_path):
         find_sim_files([tmp_path / "nothing"])
     both = build_report(results(), None, tmp_path / "out", OPTS, sim_df=pd.read_parquet(path))
     ref = build_report(results(sim=True), None, tmp_path / "ref", OPTS)
-    assert [[c.text for c in r] for r in both.tables["table3"].rows] == \
-        [[c.text for c in r] for r in ref.tables["table3"].rows]
+    assert [[c.text for c in r] for r in both.tables["table3"].rows] == [
+        [c.text for c in r] for r in ref.tables["table3"].rows
+    ]
     assert to_markdown(both.tables["table1"]) == to_markdown(ref.tables["table1"])
 
 
@@ -258,8 +355,17 @@ def test_rebuild_is_byte_identical(tmp_path, monkeypatch):
     snap = _snapshot(out)
     build_report(results(sim=True), None, out, OPTS)
     assert _snapshot(out) == snap
-    assert {"README.md", "table1.md", "table1.tex", "table2.md", "table3.tex", "statistics.csv", "per_object.csv",
-            "figure3_ycb.png", "figure3_egad.png"} <= set(snap)
+    assert {
+        "README.md",
+        "table1.md",
+        "table1.tex",
+        "table2.md",
+        "table3.tex",
+        "statistics.csv",
+        "per_object.csv",
+        "figure3_ycb.png",
+        "figure3_egad.png",
+    } <= set(snap)
     assert sorted(p.name for p in first.files) == sorted(snap)
     png = snap["figure3_ycb.png"]
     assert png.startswith(b"\x89PNG") and b"Software" not in png and b"tIME" not in png
@@ -267,7 +373,9 @@ def test_rebuild_is_byte_identical(tmp_path, monkeypatch):
     other = tmp_path / "b"
     build_report(results(sim=True), None, other, OPTS)
     snap_b = _snapshot(other)
-    assert {k: v for k, v in snap_b.items() if k != "README.md"} == {k: v for k, v in snap.items() if k != "README.md"}
+    assert {k: v for k, v in snap_b.items() if k != "README.md"} == {
+        k: v for k, v in snap.items() if k != "README.md"
+    }
     # A stale figure of a dataset no longer present is removed by the next build.
     build_report(results()[lambda d: d["dataset"] == "ycb"], None, out, OPTS)
     assert not (out / "figure3_egad.png").exists() and (out / "figure3_ycb.png").exists()
@@ -280,10 +388,17 @@ def test_best_grasp_pictures_hook(tmp_path):
         calls.append((row["method"], row["object"]))
         ax.scatter(*[[v] for v in row["pose_t"]])
 
-    res = build_report(results(), None, tmp_path, ReportOptions(top_k=2, min_pairs=3, n_picture_objects=2), drawer=draw)
+    res = build_report(
+        results(), None, tmp_path, ReportOptions(top_k=2, min_pairs=3, n_picture_objects=2), drawer=draw
+    )
     assert (tmp_path / "best_grasps_ycb.png").is_file()
     # EGAD: e4 has no annealing grasp, so the first two common objects are e1, e2.
-    assert calls[:4] == [("annealing", "o1"), ("multifingan", "o1"), ("annealing", "o2"), ("multifingan", "o2")]
+    assert calls[:4] == [
+        ("annealing", "o1"),
+        ("multifingan", "o1"),
+        ("annealing", "o2"),
+        ("multifingan", "o2"),
+    ]
     assert not any("skipped" in n for n in res.notes)
 
     def broken(ax, row):
@@ -306,21 +421,40 @@ def _write_sweep(root):
         (d / "run.json").write_text(json.dumps({"git_revision": f"rev{name}", "config": {}, "metrics": {}}))
         (d / ".hydra" / "overrides.yaml").write_text(f"- method={part['method'].iloc[0]}\n- profile=quick\n")
     # A summary.csv that disagrees with the grasps: the report recomputes and says so.
-    pd.DataFrame([{"method": "annealing", "variant": "none", "dataset": "ycb", "object": "o1", "epsilon": 0.9,
-                   "interpenetration_cm3": 0.5}]).to_csv(root / "1" / "summary.csv", index=False)
+    pd.DataFrame(
+        [
+            {
+                "method": "annealing",
+                "variant": "none",
+                "dataset": "ycb",
+                "object": "o1",
+                "epsilon": 0.9,
+                "interpenetration_cm3": 0.5,
+            }
+        ]
+    ).to_csv(root / "1" / "summary.csv", index=False)
 
 
 def test_hydra_entry_in_process(tmp_path, report):
     sweep, out, hyd = tmp_path / "sweep", tmp_path / "out", tmp_path / "hydra"
     _write_sweep(sweep)
-    cfg = compose("report", [f"report.sweep_dir={sweep}", f"report.out_dir={out}", f"output_dir={hyd}",
-                             "report.top_k=2", "report.min_pairs=3"])
+    cfg = compose(
+        "report",
+        [
+            f"report.sweep_dir={sweep}",
+            f"report.out_dir={out}",
+            f"output_dir={hyd}",
+            "report.top_k=2",
+            "report.min_pairs=3",
+        ],
+    )
     assert cfg.report.alpha == 0.001 and cfg.report.zero_method == "wilcox" and cfg.seed == 0
     res = run_report(cfg)
     # Same numbers as the in-memory build of the same frame.
     for key in ("table1", "table2"):
-        assert [[(c.text, c.bold) for c in r] for r in res.tables[key].rows] == \
-               [[(c.text, c.bold) for c in r] for r in report.tables[key].rows]
+        assert [[(c.text, c.bold) for c in r] for r in res.tables[key].rows] == [
+            [(c.text, c.bold) for c in r] for r in report.tables[key].rows
+        ]
     record = json.loads((hyd / "run.json").read_text())
     assert record["metrics"]["n_runs"] == 2 and record["metrics"]["n_tests"] == 10
     assert record["config"]["report"]["top_k"] == 2
@@ -331,8 +465,16 @@ def test_hydra_entry_in_process(tmp_path, report):
     assert "summary.csv disagrees on epsilon for annealing/none/ycb/o1: 0.9 there vs 0.2 recomputed" in readme
     assert "## Table I" in readme and "![Figure 3" in readme
     # report.inputs: the same two runs by folder.
-    cfg2 = compose("report", [f"report.inputs=[{sweep / '0'},{sweep / '1'}]", f"report.out_dir={tmp_path / 'out2'}",
-                              f"output_dir={hyd}", "report.top_k=2", "report.min_pairs=3"])
+    cfg2 = compose(
+        "report",
+        [
+            f"report.inputs=[{sweep / '0'},{sweep / '1'}]",
+            f"report.out_dir={tmp_path / 'out2'}",
+            f"output_dir={hyd}",
+            "report.top_k=2",
+            "report.min_pairs=3",
+        ],
+    )
     assert (run_report(cfg2).out_dir / "table1.md").read_bytes() == (out / "table1.md").read_bytes()
 
 
@@ -341,16 +483,35 @@ def test_default_out_dir_is_the_run_folder_not_the_committed_reports(tmp_path, m
     _write_sweep(sweep)
     cwd.mkdir()
     monkeypatch.chdir(cwd)  # `python -m fingan.report` from the repository root
-    cfg = compose("report", [f"report.sweep_dir={sweep}", f"output_dir={run}", "report.top_k=2",
-                             "report.min_pairs=3", "report.figures=false"])
+    cfg = compose(
+        "report",
+        [
+            f"report.sweep_dir={sweep}",
+            f"output_dir={run}",
+            "report.top_k=2",
+            "report.min_pairs=3",
+            "report.figures=false",
+        ],
+    )
     assert cfg.report.out_dir is None
     res = run_report(cfg)
     assert res.out_dir == run and (run / "table1.md").is_file() and (run / "run.json").is_file()
     assert not (cwd / "reports").exists()
     assert f"report.out_dir={run}" in (run / "README.md").read_text()  # the README names where it went
     # the committed reports/ only when named
-    named = run_report(compose("report", [f"report.sweep_dir={sweep}", f"output_dir={run}", "report.top_k=2",
-                                          "report.min_pairs=3", "report.figures=false", "report.out_dir=reports"]))
+    named = run_report(
+        compose(
+            "report",
+            [
+                f"report.sweep_dir={sweep}",
+                f"output_dir={run}",
+                "report.top_k=2",
+                "report.min_pairs=3",
+                "report.figures=false",
+                "report.out_dir=reports",
+            ],
+        )
+    )
     assert named.out_dir.resolve() == (cwd / "reports").resolve()
     assert (cwd / "reports" / "table1.md").is_file()
 
@@ -366,15 +527,26 @@ def test_errors_name_the_fix(tmp_path):
     with pytest.raises(ValueError, match=r"lacks columns \['epsilon'\]"):
         run_report(compose("report", [f"report.inputs=[{bad}]", f"output_dir={tmp_path}"]))
     with pytest.raises(ValueError, match="zero_method"):
-        run_report(compose("report", [f"report.inputs=[{bad}]", "report.zero_method=drop", f"output_dir={tmp_path}"]))
+        run_report(
+            compose("report", [f"report.inputs=[{bad}]", "report.zero_method=drop", f"output_dir={tmp_path}"])
+        )
 
 
 @pytest.mark.slow
 def test_command_line(tmp_path):
     sweep = tmp_path / "sweep"
     _write_sweep(sweep)
-    cmd = [sys.executable, "-m", "fingan.report", f"report.sweep_dir={sweep}", f"report.out_dir={tmp_path / 'out'}",
-           "report.top_k=2", "report.min_pairs=3", "report.figures=false", f"hydra.run.dir={tmp_path / 'h'}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fingan.report",
+        f"report.sweep_dir={sweep}",
+        f"report.out_dir={tmp_path / 'out'}",
+        "report.top_k=2",
+        "report.min_pairs=3",
+        "report.figures=false",
+        f"hydra.run.dir={tmp_path / 'h'}",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "report: tables and figures in" in proc.stdout
@@ -390,12 +562,15 @@ def test_runs_of_one_object_are_averaged_and_rank_by_is_honoured():
     row = po.loc[("multifingan", "none", "ycb", "o1")]
     assert row["epsilon"] == pytest.approx((0.8 + 0.9) / 2) and row["n_runs"] == 2 and row["n_grasps"] == 6
     # Ranked by the legacy metric, o3's top two are grasps 2 (legacy 0.9, ε 0.0) and 1 (0.5, ε 0.7).
-    po_leg = per_object_means(a, 2, rank_by="legacy_epsilon").set_index(["method", "variant", "dataset", "object"])
+    po_leg = per_object_means(a, 2, rank_by="legacy_epsilon").set_index(
+        ["method", "variant", "dataset", "object"]
+    )
     assert po_leg.loc[("multifingan", "none", "ycb", "o3"), "epsilon"] == pytest.approx(0.35)
     assert po_leg.loc[("multifingan", "none", "ycb", "o3"), "force_closure_rate"] == pytest.approx(0.5)
 
 
 # ---- inputs that must not give a silent wrong result -------------------------------------------------
+
 
 def test_mixed_friction_is_split_by_mu(tmp_path):
     """Results at μ = 1 and μ = 0.5 (ε halved): never pooled, each μ its own column group with its own
@@ -412,8 +587,17 @@ def test_mixed_friction_is_split_by_mu(tmp_path):
             got, want = t1.cell(row, meth, "YCB, μ = 1"), ref.cell(row, meth, "YCB")
             assert (got.text, got.bold) == (want.text, want.bold)
     assert t1.cell(0, "Multi-FinGAN", "YCB, μ = 0.5").text == "0.325 ± 0.065"
-    assert sorted({t.label for t in res.tests if t.family == "Table I"}) == ["egad@0.5", "egad@1", "ycb@0.5", "ycb@1"]
-    assert all(t.result.n_pairs == (4 if t.label.startswith("ycb") else 3) for t in res.tests if t.family == "Table I")
+    assert sorted({t.label for t in res.tests if t.family == "Table I"}) == [
+        "egad@0.5",
+        "egad@1",
+        "ycb@0.5",
+        "ycb@1",
+    ]
+    assert all(
+        t.result.n_pairs == (4 if t.label.startswith("ycb") else 3)
+        for t in res.tests
+        if t.family == "Table I"
+    )
     assert (res.per_object["n_runs"] == 1).all() and set(res.per_object["mu"]) == {"0.5", "1"}
     assert any("nothing is compared across μ" in n for n in res.notes)
     readme = (tmp_path / "split" / "README.md").read_text()
@@ -435,27 +619,47 @@ def test_unreadable_parquet_skips_its_run_and_is_listed(tmp_path, report):
     bad_sim = tmp_path / "sim" / "grasps_sim.parquet"
     bad_sim.parent.mkdir()
     bad_sim.write_bytes(b"not a parquet")
-    cfg = compose("report", [f"report.sweep_dir={sweep}", f"report.out_dir={out}", f"output_dir={hyd}",
-                             "report.top_k=2", "report.min_pairs=3", "report.figures=false",
-                             f"report.sim_inputs=[{bad_sim}]"])
+    cfg = compose(
+        "report",
+        [
+            f"report.sweep_dir={sweep}",
+            f"report.out_dir={out}",
+            f"output_dir={hyd}",
+            "report.top_k=2",
+            "report.min_pairs=3",
+            "report.figures=false",
+            f"report.sim_inputs=[{bad_sim}]",
+        ],
+    )
     with pytest.warns(UserWarning) as caught:
         res = run_report(cfg)
     messages = " | ".join(str(w.message) for w in caught if "skipping" in str(w.message))
     assert f"skipping {sweep / '2' / 'grasps.parquet'}: grasps.parquet unreadable" in messages
     assert f"skipping {bad_sim}: grasps_sim.parquet unreadable (ArrowInvalid" in messages
     for key in ("table1", "table2"):  # the two readable runs, as before
-        assert [[c.text for c in r] for r in res.tables[key].rows] == \
-               [[c.text for c in r] for r in report.tables[key].rows]
+        assert [[c.text for c in r] for r in res.tables[key].rows] == [
+            [c.text for c in r] for r in report.tables[key].rows
+        ]
     readme = (out / "README.md").read_text()
     assert "| 2 | `unknown` | not recorded | skipped: grasps.parquet unreadable (" in readme
-    assert "- run 2: grasps.parquet unreadable (" in readme and f"- {bad_sim}: grasps_sim.parquet unreadable" in readme
+    assert (
+        "- run 2: grasps.parquet unreadable (" in readme
+        and f"- {bad_sim}: grasps_sim.parquet unreadable" in readme
+    )
     record = json.loads((hyd / "run.json").read_text())["metrics"]
-    assert record["n_runs"] == 2 and record["skipped_runs"] == ["2"] and record["skipped_inputs"] == [str(bad_sim)]
+    assert (
+        record["n_runs"] == 2
+        and record["skipped_runs"] == ["2"]
+        and record["skipped_inputs"] == [str(bad_sim)]
+    )
     # Nothing readable: one error naming the runs.
     only = tmp_path / "only"
     (only / "x").mkdir(parents=True)
     (only / "x" / "grasps.parquet").write_bytes(b"junk")
-    with pytest.warns(UserWarning), pytest.raises(ValueError, match="no readable grasps.parquet.*x: grasps.parquet"):
+    with (
+        pytest.warns(UserWarning),
+        pytest.raises(ValueError, match="no readable grasps.parquet.*x: grasps.parquet"),
+    ):
         run_report(compose("report", [f"report.sweep_dir={only}", f"output_dir={hyd}"]))
 
 
@@ -471,32 +675,59 @@ def test_summary_mismatch_says_it_is_because_of_top_k(tmp_path):
     summary = [sweep / "1" / "summary.csv"]
     (sweep / "1" / "run.json").write_text(json.dumps({"git_revision": "rev1", "metrics": {"top_k": 10}}))
     notes = check_summaries(df, summary, top_k=2, run_dirs=dirs)
-    assert notes == ["1/summary.csv: 1 per-object mean(s) differ from the recomputed ones because of top_k: "
-                     "summary.csv averages each object's 10 best grasps (eval.top_k=10), this report its 2 best "
-                     "(report.top_k=2); the report's own means are used"]
-    assert "because of rank_by" in check_summaries(df, summary, top_k=10, rank_by="legacy_epsilon", run_dirs=dirs)[0]
+    assert notes == [
+        "1/summary.csv: 1 per-object mean(s) differ from the recomputed ones because of top_k: "
+        "summary.csv averages each object's 10 best grasps (eval.top_k=10), this report its 2 best "
+        "(report.top_k=2); the report's own means are used"
+    ]
+    assert (
+        "because of rank_by"
+        in check_summaries(df, summary, top_k=10, rank_by="legacy_epsilon", run_dirs=dirs)[0]
+    )
     # Same top_k: a real disagreement, value by value.
-    (sweep / "1" / "run.json").write_text(json.dumps({"git_revision": "rev1", "config": {"eval": {"top_k": 2}}}))
+    (sweep / "1" / "run.json").write_text(
+        json.dumps({"git_revision": "rev1", "config": {"eval": {"top_k": 2}}})
+    )
     notes = check_summaries(df, summary, top_k=2, run_dirs=dirs)
-    assert notes == ["summary.csv disagrees on epsilon for annealing/none/ycb/o1: 0.9 there vs 0.2 recomputed "
-                     "(used; both with top_k=2)"]
+    assert notes == [
+        "summary.csv disagrees on epsilon for annealing/none/ycb/o1: 0.9 there vs 0.2 recomputed "
+        "(used; both with top_k=2)"
+    ]
 
 
 def test_readme_names_inputs_relative_to_the_repository(tmp_path):
     from fingan.paths import REPO_ROOT, shared_dir
     from fingan.report.inputs import RunInfo
 
-    runs = [RunInfo(run="trained_ycb", git_revision="abc", n_rows=len(results()),
-                    overrides=("method=multifingan", "checkpoint=/tmp/exp/ycbint",
-                               f"dataset.root={shared_dir() / 'datasets' / 'ycb'}",
-                               f"data.root={REPO_ROOT / 'data' / 'cache' / 'datasets' / 'ycb-1'}"))]
-    opts = ReportOptions(top_k=2, min_pairs=3, figures=False, inputs=[str(REPO_ROOT / "multirun" / "shared" / "a")],
-                         sim_inputs=[str(shared_dir() / "sims" / "b")])
+    runs = [
+        RunInfo(
+            run="trained_ycb",
+            git_revision="abc",
+            n_rows=len(results()),
+            overrides=(
+                "method=multifingan",
+                "checkpoint=/tmp/exp/ycbint",
+                f"dataset.root={shared_dir() / 'datasets' / 'ycb'}",
+                f"data.root={REPO_ROOT / 'data' / 'cache' / 'datasets' / 'ycb-1'}",
+            ),
+        )
+    ]
+    opts = ReportOptions(
+        top_k=2,
+        min_pairs=3,
+        figures=False,
+        inputs=[str(REPO_ROOT / "multirun" / "shared" / "a")],
+        sim_inputs=[str(shared_dir() / "sims" / "b")],
+    )
     build_report(results(), runs, tmp_path, opts)
     readme = (tmp_path / "README.md").read_text()
-    assert ("| trained_ycb | `abc` | method=multifingan checkpoint=/tmp/exp/ycbint dataset.root=../shared/datasets/ycb "
-            "data.root=data/cache/datasets/ycb-1 |") in readme
+    assert (
+        "| trained_ycb | `abc` | method=multifingan checkpoint=/tmp/exp/ycbint dataset.root=../shared/datasets/ycb "
+        "data.root=data/cache/datasets/ycb-1 |"
+    ) in readme
     assert "report.inputs=[multirun/shared/a] report.sim_inputs=[../shared/sims/b]" in readme
     assert str(REPO_ROOT) not in readme.replace(str(tmp_path), "") and str(shared_dir()) not in readme
-    assert ("machine paths outside the repository and ../shared (another user cannot rerun these as given): "
-            "checkpoint=/tmp/exp/ycbint (trained_ycb)") in readme
+    assert (
+        "machine paths outside the repository and ../shared (another user cannot rerun these as given): "
+        "checkpoint=/tmp/exp/ycbint (trained_ycb)"
+    ) in readme

@@ -18,9 +18,13 @@ def _run(root, n_jobs: int):
     from fingan.pipeline import run_pipeline
     from fingan.runtime import compose
 
-    ov = ["profile=tiny", "tracking=none", f"pipeline.out_dir={root / 'out'}",
-          f"pipeline.report_dir={root / 'reports'}",
-          f"pipeline.overrides.generate=['generate.cache_dir={root / 'cache'}','generate.n_jobs={n_jobs}']"]
+    ov = [
+        "profile=tiny",
+        "tracking=none",
+        f"pipeline.out_dir={root / 'out'}",
+        f"pipeline.report_dir={root / 'reports'}",
+        f"pipeline.overrides.generate=['generate.cache_dir={root / 'cache'}','generate.n_jobs={n_jobs}']",
+    ]
     res = run_pipeline(compose("pipeline", ov), overrides=["tracking=none"])
     assert res["failed"] == [], res
     return root
@@ -40,7 +44,9 @@ def test_tiny_pipeline_twice_gives_identical_results(tmp_path, monkeypatch):
 
     # the generated dataset: every array of every object, bitwise
     objs_a = sorted((a / "cache").rglob("objects/*.npz"))
-    assert objs_a and [p.name for p in objs_a] == [p.name for p in sorted((b / "cache").rglob("objects/*.npz"))]
+    assert objs_a and [p.name for p in objs_a] == [
+        p.name for p in sorted((b / "cache").rglob("objects/*.npz"))
+    ]
     for pa in objs_a:
         pb = next((b / "cache").rglob(f"objects/{pa.name}"))
         with np.load(pa) as za, np.load(pb) as zb:
@@ -57,8 +63,11 @@ def test_tiny_pipeline_twice_gives_identical_results(tmp_path, monkeypatch):
         pd.testing.assert_frame_equal(ga[cols], gb[cols], check_exact=True)
 
     # the report's tables and statistics
-    names = sorted(p.name for p in (a / "reports").iterdir()
-                   if p.suffix in (".md", ".tex", ".csv") and p.name != "README.md")
+    names = sorted(
+        p.name
+        for p in (a / "reports").iterdir()
+        if p.suffix in (".md", ".tex", ".csv") and p.name != "README.md"
+    )
     assert {"table1.md", "statistics.csv", "per_object.csv"} <= set(names)
     for name in names:
         ta, tb = (a / "reports" / name).read_text(), (b / "reports" / name).read_text()

@@ -55,9 +55,11 @@ def _same(a, b, path=""):
 
 @pytest.mark.parametrize("group,option,cls", DEFAULT_OPTIONS, ids=[f"{g}/{o}" for g, o, _ in DEFAULT_OPTIONS])
 def test_schema_defaults_are_the_yaml_values(group, option, cls):
-    yaml = OmegaConf.to_container(group_config(group, option), resolve=True)   # sim.friction: 0.5 without grasp
+    yaml = OmegaConf.to_container(
+        group_config(group, option), resolve=True
+    )  # sim.friction: 0.5 without grasp
     defaults = _defaults(cls)
-    assert set(yaml) == {f.name for f in dataclasses.fields(cls)}   # every key typed, no key untyped
+    assert set(yaml) == {f.name for f in dataclasses.fields(cls)}  # every key typed, no key untyped
     for key, value in defaults.items():
         if value in ({}, []) and yaml[key] not in ({}, []):
             continue  # a table whose home is the YAML (no schema default)
@@ -71,22 +73,32 @@ def test_dataset_common_block_is_the_schema_default():
         _same(value, defaults[key], f"dataset/_common.{key}")
 
 
-@pytest.mark.parametrize("node,cls", [("train", schemas.TrainConfig), ("refine", schemas.RefineConfig),
-                                      ("val", schemas.ValConfig), ("report", schemas.ReportOptions)])
+@pytest.mark.parametrize(
+    "node,cls",
+    [
+        ("train", schemas.TrainConfig),
+        ("refine", schemas.RefineConfig),
+        ("val", schemas.ValConfig),
+        ("report", schemas.ReportOptions),
+    ],
+)
 def test_command_nodes_are_the_schema_defaults(node, cls):
     cfg = compose("report" if node == "report" else "train", ["profile=default"])
     _same(OmegaConf.to_container(cfg[node], resolve=True), _defaults(cls), node)
 
 
-@pytest.mark.parametrize("override,fragment", [
-    ("grasp.frction=0.3", "grasp.frction"),              # misspelt key of a group
-    ("train.epoch=3", "train.epoch"),                   # misspelt key of a typed command node
-    ("baseline.max_jump.translaton=0.2", "translaton"),  # nested
-    ("dataset.sdf.pich=0.003", "pich"),
-    ("grasp.cone_edges=eight", "cone_edges"),           # wrong type
-    ("train.epochs=1.5", "train.epochs"),
-    ("hand.seed=null", "hand.seed"),                    # None where the schema does not allow it
-])
+@pytest.mark.parametrize(
+    "override,fragment",
+    [
+        ("grasp.frction=0.3", "grasp.frction"),  # misspelt key of a group
+        ("train.epoch=3", "train.epoch"),  # misspelt key of a typed command node
+        ("baseline.max_jump.translaton=0.2", "translaton"),  # nested
+        ("dataset.sdf.pich=0.003", "pich"),
+        ("grasp.cone_edges=eight", "cone_edges"),  # wrong type
+        ("train.epochs=1.5", "train.epochs"),
+        ("hand.seed=null", "hand.seed"),  # None where the schema does not allow it
+    ],
+)
 def test_bad_override_is_refused_at_composition(override, fragment):
     with pytest.raises(ConfigCompositionException) as err:
         compose("train", [override])
@@ -95,7 +107,7 @@ def test_bad_override_is_refused_at_composition(override, fragment):
 
 def test_good_overrides_compose_typed():
     cfg = compose("train", ["grasp.friction=1", "train.t0=0.05"])
-    assert cfg.grasp.friction == 1.0 and isinstance(cfg.grasp.friction, float)   # int -> the field's float
+    assert cfg.grasp.friction == 1.0 and isinstance(cfg.grasp.friction, float)  # int -> the field's float
     assert cfg.train.t0 == 0.05
 
 
@@ -115,8 +127,9 @@ def test_bh280_reference_inherits_bh280():
     base = OmegaConf.to_container(group_config("hand", "bh280"))
     ref = OmegaConf.to_container(group_config("hand", "bh280_reference"))
     assert ref["name"] == "bh280_reference" and ref["urdf"] == "assets/barrett_bh280/frogger/bh280.urdf"
-    assert {k: v for k, v in ref.items() if k not in ("name", "urdf")} == \
-        {k: v for k, v in base.items() if k not in ("name", "urdf")}
+    assert {k: v for k, v in ref.items() if k not in ("name", "urdf")} == {
+        k: v for k, v in base.items() if k not in ("name", "urdf")
+    }
 
 
 @pytest.mark.parametrize("name", ["ycb", "egad", "random_urdfs", "primitives"])
@@ -132,8 +145,15 @@ def test_settings_fill_defaults_like_the_old_get():
     g = settings(schemas.GraspConfig, {"friction": 1.0, "close": {"steps": 8}, "unknown": 3})
     assert (g.friction, g.close.steps, g.close.bisect, g.cone_edges) == (1.0, 8, 7, 8)
     # None where the field takes no None: the default (as `_get(cfg, key, default)` did); an Optional keeps it
-    b = settings(schemas.BaselineConfig, {"n_chains": None, "torch_threads": None, "collision": {"max_points": 512}})
-    assert (b.n_chains, b.torch_threads, b.collision.max_points, b.collision.tolerance) == (64, None, 512, 0.002)
+    b = settings(
+        schemas.BaselineConfig, {"n_chains": None, "torch_threads": None, "collision": {"max_points": 512}}
+    )
+    assert (b.n_chains, b.torch_threads, b.collision.max_points, b.collision.tolerance) == (
+        64,
+        None,
+        512,
+        0.002,
+    )
     assert settings(schemas.GraspConfig, None) == schemas.GraspConfig()
     assert settings(schemas.GraspConfig, g) is g
     with pytest.raises(Exception, match="cone_edges"):
@@ -148,13 +168,27 @@ def test_settings_returns_independent_objects():
 
 def test_no_schema_default_is_missing_by_accident():
     """Fields without a default are the YAML-only tables listed here (a new MISSING needs a reason)."""
-    missing = {(cls.__name__, f.name) for cls in schemas.SCHEMAS.values() for f in dataclasses.fields(cls)
-               if f.default is MISSING}
-    assert missing == {("DatasetConfig", "name"), ("DatasetConfig", "loader"),
-                       ("PrimitivesDatasetConfig", "name"), ("PrimitivesDatasetConfig", "loader"),
-                       ("HandConfig", "joint_names"), ("HandConfig", "joint_lower"), ("HandConfig", "joint_upper"),
-                       ("HandConfig", "joint_map"), ("HandConfig", "links"), ("HandConfig", "fingers"),
-                       ("LabelsConfig", "spread_bands"), ("LabelsConfig", "rules"), ("LabelsConfig", "preshapes")}
+    missing = {
+        (cls.__name__, f.name)
+        for cls in schemas.SCHEMAS.values()
+        for f in dataclasses.fields(cls)
+        if f.default is MISSING
+    }
+    assert missing == {
+        ("DatasetConfig", "name"),
+        ("DatasetConfig", "loader"),
+        ("PrimitivesDatasetConfig", "name"),
+        ("PrimitivesDatasetConfig", "loader"),
+        ("HandConfig", "joint_names"),
+        ("HandConfig", "joint_lower"),
+        ("HandConfig", "joint_upper"),
+        ("HandConfig", "joint_map"),
+        ("HandConfig", "links"),
+        ("HandConfig", "fingers"),
+        ("LabelsConfig", "spread_bands"),
+        ("LabelsConfig", "rules"),
+        ("LabelsConfig", "preshapes"),
+    }
 
 
 def test_classifier_schema_knows_every_grasp_class():
@@ -165,24 +199,26 @@ def test_classifier_schema_knows_every_grasp_class():
 
 def test_settings_take_a_mapping_holding_config_nodes():
     cfg = compose("objects").dataset
-    d = schemas.dataset_settings({**dict(cfg), "cache": False})   # values still DictConfig nodes
+    d = schemas.dataset_settings({**dict(cfg), "cache": False})  # values still DictConfig nodes
     assert d.cache is False and d.sdf == schemas.SDFSettings.from_cfg(cfg.sdf) and d.name == "random_urdfs"
-    p = schemas.dataset_settings({"name": "primitives", "counts": {"box": 1}})   # loader defaults to the name
+    p = schemas.dataset_settings({"name": "primitives", "counts": {"box": 1}})  # loader defaults to the name
     assert (p.loader, p.counts, p.size_range) == ("primitives", {"box": 1}, [0.04, 0.12])
 
 
 def test_refinement_settings_have_one_name():
     from fingan.model.refinement import with_overrides
 
-    assert compose("train", ["refine.steps=32"]).refine.steps == 32          # the settings
-    for name in ("evaluate", "sample"):                                     # overrides of the checkpoint's
+    assert compose("train", ["refine.steps=32"]).refine.steps == 32  # the settings
+    for name in ("evaluate", "sample"):  # overrides of the checkpoint's
         assert compose(name, ["refine.steps=32"]).refine.steps == 32
     with pytest.raises(ConfigCompositionException):
-        compose("evaluate", ["method.refine.steps=32"])                     # the old evaluate key
+        compose("evaluate", ["method.refine.steps=32"])  # the old evaluate key
     with pytest.raises(ConfigCompositionException):
         compose("sample", ["refine.stepz=32"])
     ckpt = {"offset": 0.005, "steps": 16, "bisect": 5}
-    assert with_overrides(ckpt, compose("evaluate", ["profile=default"]).refine) == ckpt   # nothing set: the checkpoint's
+    assert (
+        with_overrides(ckpt, compose("evaluate", ["profile=default"]).refine) == ckpt
+    )  # nothing set: the checkpoint's
     assert with_overrides(ckpt, compose("sample", ["refine.steps=32"]).refine) == {**ckpt, "steps": 32}
 
 

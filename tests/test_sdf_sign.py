@@ -13,25 +13,24 @@ import trimesh
 from fingan.objects import SDFSettings, build_sdf, load_dataset
 from fingan.objects.sdf import sign_check
 from fingan.runtime import compose
-from fingan.winding import (inside_mesh, winding_number, winding_number_exact,
-                            winding_number_reference)
+from fingan.winding import inside_mesh, winding_number, winding_number_exact, winding_number_reference
 
 
 def _torus():
-    return trimesh.creation.torus(major_radius=0.05, minor_radius=0.02, major_sections=48,
-                                  minor_sections=24)
+    return trimesh.creation.torus(major_radius=0.05, minor_radius=0.02, major_sections=48, minor_sections=24)
 
 
 def test_reference_winding_number_analytic_box():
     box = trimesh.creation.box(extents=[0.1, 0.06, 0.04])
     pts = np.array([[0, 0, 0], [0.049, 0.029, 0.019], [0.051, 0, 0], [0.3, 0.2, -0.1]])
-    w = winding_number_reference(torch.from_numpy(box.vertices), torch.from_numpy(box.faces),
-                                 torch.from_numpy(pts)).numpy()
+    w = winding_number_reference(
+        torch.from_numpy(box.vertices), torch.from_numpy(box.faces), torch.from_numpy(pts)
+    ).numpy()
     assert np.allclose(w, [1, 1, 0, 0], atol=1e-9)
     # reversed orientation: -1 inside (the rule "inside when w > 0.5" then says outside)
-    w_rev = winding_number_reference(torch.from_numpy(box.vertices),
-                                     torch.from_numpy(box.faces[:, ::-1].copy()),
-                                     torch.from_numpy(pts[:1])).numpy()
+    w_rev = winding_number_reference(
+        torch.from_numpy(box.vertices), torch.from_numpy(box.faces[:, ::-1].copy()), torch.from_numpy(pts[:1])
+    ).numpy()
     assert np.allclose(w_rev, -1, atol=1e-9)
 
 
@@ -39,8 +38,9 @@ def test_libigl_winding_numbers_match_torch_reference_on_nonconvex_mesh():
     mesh = _torus()
     rng = np.random.default_rng(0)
     pts = rng.uniform(-0.08, 0.08, size=(3000, 3)) * [1, 1, 0.4]
-    ref = winding_number_reference(torch.from_numpy(mesh.vertices), torch.from_numpy(mesh.faces),
-                                   torch.from_numpy(pts)).numpy()
+    ref = winding_number_reference(
+        torch.from_numpy(mesh.vertices), torch.from_numpy(mesh.faces), torch.from_numpy(pts)
+    ).numpy()
     assert np.allclose(winding_number_exact(mesh.vertices, mesh.faces, pts), ref, atol=1e-9)
     fast = winding_number(mesh.vertices, mesh.faces, pts)
     assert np.abs(fast - ref).max() < 0.05
@@ -55,7 +55,7 @@ def test_winding_number_robust_to_a_small_hole():
     (ray parity flips along every ray through a hole)."""
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
     keep = np.ones(len(mesh.faces), bool)
-    keep[np.argsort(mesh.triangles_center[:, 2])[-50:]] = False   # a hole at the top
+    keep[np.argsort(mesh.triangles_center[:, 2])[-50:]] = False  # a hole at the top
     V, F = mesh.vertices, mesh.faces[keep]
     inner = np.array([[0, 0, 0], [0, 0, 0.03], [0.03, 0, 0], [0, 0, -0.045]])
     outer = np.array([[0, 0, 0.08], [0.07, 0, 0], [0, 0, -0.06]])
@@ -115,8 +115,15 @@ def test_default_object_builds_are_bitwise_equal():
 @pytest.mark.slow
 @pytest.mark.parametrize("dataset", ["ycb", "egad"])
 def test_shared_objects_signs_match_exact_winding_number(shared, dataset, tmp_path):
-    cfg = compose("objects", [f"dataset={dataset}", f"dataset.root={shared / 'datasets' / dataset}",
-                              "dataset.max_objects=null", f"dataset.cache_dir={tmp_path}"]).dataset
+    cfg = compose(
+        "objects",
+        [
+            f"dataset={dataset}",
+            f"dataset.root={shared / 'datasets' / dataset}",
+            "dataset.max_objects=null",
+            f"dataset.cache_dir={tmp_path}",
+        ],
+    ).dataset
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         objs = load_dataset(cfg)

@@ -16,21 +16,35 @@ import trimesh
 
 pytest.importorskip("pybullet")
 
-from fingan.sim import (HandSpec, SimObject, SimSettings, simulate_grasp, simulate_table,  # noqa: E402
-                        success_table)
+from fingan.sim import (
+    HandSpec,
+    SimObject,
+    SimSettings,
+    simulate_grasp,
+    simulate_table,  # noqa: E402
+    success_table,
+)
 from fingan.sim.scene import GraspScene, rotation_between  # noqa: E402
 from fingan.sim.protocols import grasp_matrix  # noqa: E402
 
-HALF = 0.03                         # box half-size along y and z
+HALF = 0.03  # box half-size along y and z
 PALM_Z = 0.0795
-FIRM_T = [0.0, 0.0, -(HALF + PALM_Z + 0.002)]   # palm surface 2 mm below the box
+FIRM_T = [0.0, 0.0, -(HALF + PALM_Z + 0.002)]  # palm surface 2 mm below the box
 Q0 = [0.0] * 7
 
 
 def fast(**kw) -> SimSettings:
     """Shorter phases than the paper's timings (same physics, fewer steps)."""
-    base = dict(collision="hull", approach_time=0.3, close_time=2.0, squeeze_time=0.2, settle_time=0.2,
-                lift_time=0.5, rotate_time=0.5, hold_time=0.25)
+    base = dict(
+        collision="hull",
+        approach_time=0.3,
+        close_time=2.0,
+        squeeze_time=0.2,
+        settle_time=0.2,
+        lift_time=0.5,
+        rotate_time=0.5,
+        hold_time=0.25,
+    )
     base.update(kw)
     return SimSettings(**base)
 
@@ -52,11 +66,12 @@ def firm(hand, box):
 
 # ---- frames and settings -------------------------------------------------------------------------
 
+
 def test_scene_frames_and_base_constraint(hand, box):
     """The palm and object frames read back as placed (PyBullet reports inertial frames, which sit
     elsewhere on both bodies), and the constraint carries the palm to a commanded pose."""
     off = trimesh.creation.box((0.05, 0.03, 0.02))
-    off.apply_translation([0.02, -0.01, 0.03])        # COM away from the object origin
+    off.apply_translation([0.02, -0.01, 0.03])  # COM away from the object origin
     obj = SimObject.from_mesh(off, name="off")
     assert np.allclose(obj.center_of_mass, [0.02, -0.01, 0.03])
     rng = np.random.default_rng(0)
@@ -69,7 +84,7 @@ def test_scene_frames_and_base_constraint(hand, box):
     # box centre meets its top face 1 cm above the centre.
     centre = T_wo[:3, :3] @ np.array([0.02, -0.01, 0.03]) + T_wo[:3, 3]
     top = T_wo[:3, :3] @ np.array([0.0, 0.0, 1.0])
-    sc.p.performCollisionDetection(physicsClientId=sc.cid)   # fills the broadphase the ray uses
+    sc.p.performCollisionDetection(physicsClientId=sc.cid)  # fills the broadphase the ray uses
     hit = sc.p.rayTest((centre + 0.2 * top).tolist(), centre.tolist(), physicsClientId=sc.cid)[0]
     assert hit[0] == sc.body
     assert abs(np.dot(np.asarray(hit[3]) - centre, top) - 0.01) < 2e-3
@@ -109,9 +124,10 @@ def test_settings_from_cfg_and_errors():
 
 # ---- outcomes ---------------------------------------------------------------------------------------
 
+
 def test_firm_power_grasp_succeeds(firm, box):
     assert firm.success and firm.reason == "success", firm
-    assert firm.n_contact_links >= 3                 # palm and fingers
+    assert firm.n_contact_links >= 3  # palm and fingers
     assert firm.translation < 0.02 and firm.rotation < 0.3
     assert math.isclose(firm.mass, box.volume * 500.0)
     q = np.asarray(firm.final_q)
@@ -131,7 +147,7 @@ def test_grasp_beside_object_is_missed(hand, box):
 
 
 def test_interpenetrating_grasp_is_initial_collision(hand, box):
-    res = simulate_grasp(hand, box, [0, 0, -0.04], [0, 0, 0], Q0, fast())   # palm centre inside the box
+    res = simulate_grasp(hand, box, [0, 0, -0.04], [0, 0, 0], Q0, fast())  # palm centre inside the box
     assert res.reason == "initial_collision" and not res.success
     assert res.penetration > 0.02 and res.steps == 0
 
@@ -158,7 +174,9 @@ def test_joints_outside_the_limits_are_an_error_not_clipped(hand, box):
     assert not res.success and res.reason == "error" and res.steps == 0
     assert "outside the hand's limits" in res.detail and "spread = -1 not in [0, 3.14159] rad" in res.detail
     res = simulate_grasp(hand, box, FIRM_T, [0, 0, 0], [0, 2.5, 0, 0, 0, 0, 0], fast())
-    assert res.reason == "error" and "prox1 = 2.5 not in [0, 2.44]" in res.detail and "spread" not in res.detail
+    assert (
+        res.reason == "error" and "prox1 = 2.5 not in [0, 2.44]" in res.detail and "spread" not in res.detail
+    )
     # float32 round-off at a limit is not a violation: clipped onto the limit.
     q = np.array([-0.5 * JOINT_LIMIT_TOLERANCE, 2.44 + 0.5 * JOINT_LIMIT_TOLERANCE, 0, 0, 0, 0, 0.84])
     assert np.array_equal(within_joint_limits(hand, q), [0, 2.44, 0, 0, 0, 0, 0.84])
@@ -172,8 +190,14 @@ def test_disturbance_protocol(hand, box, firm):
     assert sum(res.resisted) >= 3 and res.success == all(res.resisted)
     assert res.success and res.reason == "success"
     # A fingertip grasp pushed with 3x the weight loses the object in some direction.
-    weak = simulate_grasp(hand, box, [0, 0, FIRM_T[2] - 0.06], [0, 0, 0], Q0,
-                          fast(protocol="disturbance", disturbance={"force_scale": 3.0}))
+    weak = simulate_grasp(
+        hand,
+        box,
+        [0, 0, FIRM_T[2] - 0.06],
+        [0, 0, 0],
+        Q0,
+        fast(protocol="disturbance", disturbance={"force_scale": 3.0}),
+    )
     assert not weak.success and weak.reason in ("disturbance", "missed")
     if weak.reason == "disturbance":
         assert not all(weak.resisted) and weak.detail.startswith("lost along")
@@ -187,13 +211,45 @@ def test_gravity_direction_modes_agree_on_a_firm_grasp(hand, box):
 
 # ---- determinism, tables --------------------------------------------------------------------------------
 
+
 def _grasp_table(n_side: int = 1) -> pd.DataFrame:
-    rows = [dict(method="hand", dataset="toy", object="box", view=0, rank=0, pose_t=FIRM_T, pose_r=[0.0, 0, 0], q=Q0)]
+    rows = [
+        dict(
+            method="hand",
+            dataset="toy",
+            object="box",
+            view=0,
+            rank=0,
+            pose_t=FIRM_T,
+            pose_r=[0.0, 0, 0],
+            q=Q0,
+        )
+    ]
     for k in range(n_side):
-        rows.append(dict(method="hand", dataset="toy", object="box", view=0, rank=k + 1,
-                         pose_t=[0.15 + 0.01 * k, 0.0, FIRM_T[2]], pose_r=[0.0, 0, 0], q=Q0))
-    rows.append(dict(method="hand", dataset="toy", object="ghost", view=0, rank=0, pose_t=FIRM_T,
-                     pose_r=[0.0, 0, 0], q=Q0))
+        rows.append(
+            dict(
+                method="hand",
+                dataset="toy",
+                object="box",
+                view=0,
+                rank=k + 1,
+                pose_t=[0.15 + 0.01 * k, 0.0, FIRM_T[2]],
+                pose_r=[0.0, 0, 0],
+                q=Q0,
+            )
+        )
+    rows.append(
+        dict(
+            method="hand",
+            dataset="toy",
+            object="ghost",
+            view=0,
+            rank=0,
+            pose_t=FIRM_T,
+            pose_r=[0.0, 0, 0],
+            q=Q0,
+        )
+    )
     return pd.DataFrame(rows)
 
 
@@ -211,11 +267,11 @@ def test_same_seed_same_outcomes_and_batch_independent(hand, box, firm):
     a = simulate_table(df, objects, hand, s, seed=3)
     b = simulate_table(df, objects, hand, s, seed=3)
     pd.testing.assert_frame_equal(_outcomes(a), _outcomes(b))
-    assert a.loc[0, "sim_translation"] != firm.translation       # the jitter did act
+    assert a.loc[0, "sim_translation"] != firm.translation  # the jitter did act
     assert list(a["sim_reason"]) == ["success", "missed", "error"]
     assert list(a["sim_error"]) == [False, False, True]
     assert "could not be loaded" in a.loc[2, "sim_detail"]
-    rev = simulate_table(df.iloc[::-1], objects, hand, fast(), seed=3)   # firm grasp simulated last
+    rev = simulate_table(df.iloc[::-1], objects, hand, fast(), seed=3)  # firm grasp simulated last
     assert list(rev["sim_reason"]) == ["error", "missed", "success"]
     assert rev.loc[2, "sim_translation"] == firm.translation and rev.loc[2, "sim_steps"] == firm.steps
 
@@ -223,9 +279,17 @@ def test_same_seed_same_outcomes_and_batch_independent(hand, box, firm):
 def test_success_table_wilson():
     from fingan.report.stats import wilson_interval
 
-    df = pd.DataFrame({"dataset": ["d"] * 5, "method": ["m"] * 4 + ["n"], "object": list("abcde"),
-                       "sim_protocol": ["lift_rotate"] * 5, "sim_success": [True, True, True, False, False],
-                       "sim_reason": ["success"] * 3 + ["missed", "slipped_lift"], "sim_time_s": [1.0] * 5})
+    df = pd.DataFrame(
+        {
+            "dataset": ["d"] * 5,
+            "method": ["m"] * 4 + ["n"],
+            "object": list("abcde"),
+            "sim_protocol": ["lift_rotate"] * 5,
+            "sim_success": [True, True, True, False, False],
+            "sim_reason": ["success"] * 3 + ["missed", "slipped_lift"],
+            "sim_time_s": [1.0] * 5,
+        }
+    )
     t = success_table(df).set_index("method")
     assert t.loc["m", "n"] == 4 and t.loc["m", "successes"] == 3 and t.loc["m", "rate"] == 0.75
     lo, hi = wilson_interval(3, 4)
@@ -237,15 +301,24 @@ def test_success_table_wilson():
 def test_success_table_leaves_error_rows_out_of_the_denominator():
     """2 of 3 simulated grasps succeed; 2 more rows errored (unknown object, joints out of range): 2/3, not
     2/5, and the errors are counted apart. Tables without sim_error (older files) go by sim_reason."""
-    df = pd.DataFrame({"dataset": ["d"] * 5, "method": ["m"] * 5, "object": list("abcde"),
-                       "sim_protocol": ["lift_rotate"] * 5, "sim_success": [True, True, False, False, False],
-                       "sim_error": [False, False, False, True, True],
-                       "sim_reason": ["success", "success", "missed", "error", "error"],
-                       "sim_time_s": [1.0, 1.0, 1.0, 0.0, 0.0]})
+    df = pd.DataFrame(
+        {
+            "dataset": ["d"] * 5,
+            "method": ["m"] * 5,
+            "object": list("abcde"),
+            "sim_protocol": ["lift_rotate"] * 5,
+            "sim_success": [True, True, False, False, False],
+            "sim_error": [False, False, False, True, True],
+            "sim_reason": ["success", "success", "missed", "error", "error"],
+            "sim_time_s": [1.0, 1.0, 1.0, 0.0, 0.0],
+        }
+    )
     for frame in (df, df.drop(columns=["sim_error"])):
         t = success_table(frame).iloc[0]
         assert (t["n"], t["successes"], t["errors"], t["objects"]) == (3, 2, 2, 3)
-        assert t["rate"] == pytest.approx(2 / 3) and t["failures"] == "missed:1" and t["time_per_grasp_s"] == 1.0
+        assert (
+            t["rate"] == pytest.approx(2 / 3) and t["failures"] == "missed:1" and t["time_per_grasp_s"] == 1.0
+        )
     only_errors = success_table(df.iloc[3:]).iloc[0]
     assert only_errors["n"] == 0 and only_errors["errors"] == 2 and math.isnan(only_errors["rate"])
 
@@ -253,31 +326,45 @@ def test_success_table_leaves_error_rows_out_of_the_denominator():
 def test_select_top_k():
     from fingan.sim import select_top_k
 
-    df = pd.DataFrame({"method": ["a"] * 4 + ["b"] * 2, "object": ["x", "x", "y", "x", "x", "x"],
-                       "rank": [2, 0, 5, -1, 1, 0], "epsilon": [0.1, 0.3, 0.2, 0.9, 0.5, 0.4]})
+    df = pd.DataFrame(
+        {
+            "method": ["a"] * 4 + ["b"] * 2,
+            "object": ["x", "x", "y", "x", "x", "x"],
+            "rank": [2, 0, 5, -1, 1, 0],
+            "epsilon": [0.1, 0.3, 0.2, 0.9, 0.5, 0.4],
+        }
+    )
     top = select_top_k(df, 1)
-    assert sorted(map(tuple, top[["method", "object", "rank"]].values.tolist())) == [("a", "x", 0), ("a", "y", 5), ("b", "x", 0)]
+    assert sorted(map(tuple, top[["method", "object", "rank"]].values.tolist())) == [
+        ("a", "x", 0),
+        ("a", "y", 5),
+        ("b", "x", 0),
+    ]
     assert select_top_k(df, 1, "epsilon").query("method == 'a' and object == 'x'")["rank"].item() == -1
     assert len(select_top_k(df, None)) == 6
 
 
 # ---- VHACD cache -----------------------------------------------------------------------------------------
 
+
 def test_vhacd_keeps_concavity_and_is_cached(tmp_path):
     import pybullet as p
 
     from fingan.sim import vhacd_file
 
-    parts = [trimesh.creation.box((0.02, 0.1, 0.1)), trimesh.creation.box((0.02, 0.1, 0.1)),
-             trimesh.creation.box((0.1, 0.1, 0.02))]
+    parts = [
+        trimesh.creation.box((0.02, 0.1, 0.1)),
+        trimesh.creation.box((0.02, 0.1, 0.1)),
+        trimesh.creation.box((0.1, 0.1, 0.02)),
+    ]
     parts[0].apply_translation((-0.04, 0, 0))
     parts[1].apply_translation((0.04, 0, 0))
     parts[2].apply_translation((0, 0, -0.06))
-    u = SimObject.from_mesh(trimesh.util.concatenate(parts), name="u")   # a U: slot 6 cm wide
+    u = SimObject.from_mesh(trimesh.util.concatenate(parts), name="u")  # a U: slot 6 cm wide
     f = vhacd_file(u, p, resolution=20000, depth=8, cache=tmp_path)
     mtime = f.stat().st_mtime_ns
     assert vhacd_file(u, p, resolution=20000, depth=8, cache=tmp_path) == f and f.stat().st_mtime_ns == mtime
-    assert f.read_text().count("\no ") + f.read_text().startswith("o ") >= 2   # several convex parts
+    assert f.read_text().count("\no ") + f.read_text().startswith("o ") >= 2  # several convex parts
     assert list(tmp_path.glob("*.tmp")) == []
     # A ball dropped into the slot falls past the hull's top (0.05) to the slot floor (-0.05).
     cid = p.connect(p.DIRECT)
@@ -285,8 +372,12 @@ def test_vhacd_keeps_concavity_and_is_cached(tmp_path):
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
         cs = p.createCollisionShape(p.GEOM_MESH, fileName=str(f), physicsClientId=cid)
         p.createMultiBody(0, cs, physicsClientId=cid)
-        ball = p.createMultiBody(0.01, p.createCollisionShape(p.GEOM_SPHERE, radius=0.01, physicsClientId=cid),
-                                 basePosition=[0, 0, 0.1], physicsClientId=cid)
+        ball = p.createMultiBody(
+            0.01,
+            p.createCollisionShape(p.GEOM_SPHERE, radius=0.01, physicsClientId=cid),
+            basePosition=[0, 0, 0.1],
+            physicsClientId=cid,
+        )
         for _ in range(360):
             p.stepSimulation(physicsClientId=cid)
         z = p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0][2]
@@ -297,6 +388,7 @@ def test_vhacd_keeps_concavity_and_is_cached(tmp_path):
 
 # ---- the command -----------------------------------------------------------------------------------------
 
+
 def test_run_simulate_parquet_round_trip(tmp_path):
     """grasps.parquet in, the same rows plus sim_* columns out, success.csv and run.json beside them."""
     from fingan.runtime import compose
@@ -304,26 +396,85 @@ def test_run_simulate_parquet_round_trip(tmp_path):
 
     # primitives/box_00 is 9.1 x 6.2 x 4.3 cm: a power grasp across y from below its -z face.
     t_firm = [0.0, 0.0, -(0.0215 + PALM_Z + 0.002)]
-    df = pd.DataFrame([
-        dict(method="m1", dataset="primitives", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0], q=Q0,
-             epsilon=0.1),
-        dict(method="m1", dataset="primitives", object="box_00", view=0, rank=1, pose_t=[0.2, 0.0, t_firm[2]],
-             pose_r=[0.0, 0, 0], q=Q0, epsilon=0.0),
-        dict(method="m1", dataset="other", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0], q=Q0,
-             epsilon=0.1),
-        # rows that cannot be simulated: joints out of range, an object the dataset does not have
-        dict(method="m2", dataset="primitives", object="box_00", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0],
-             q=[-1.0] * 7, epsilon=0.1),
-        dict(method="m2", dataset="primitives", object="ghost", view=0, rank=0, pose_t=t_firm, pose_r=[0.0, 0, 0],
-             q=Q0, epsilon=0.1),
-    ])
+    df = pd.DataFrame(
+        [
+            dict(
+                method="m1",
+                dataset="primitives",
+                object="box_00",
+                view=0,
+                rank=0,
+                pose_t=t_firm,
+                pose_r=[0.0, 0, 0],
+                q=Q0,
+                epsilon=0.1,
+            ),
+            dict(
+                method="m1",
+                dataset="primitives",
+                object="box_00",
+                view=0,
+                rank=1,
+                pose_t=[0.2, 0.0, t_firm[2]],
+                pose_r=[0.0, 0, 0],
+                q=Q0,
+                epsilon=0.0,
+            ),
+            dict(
+                method="m1",
+                dataset="other",
+                object="box_00",
+                view=0,
+                rank=0,
+                pose_t=t_firm,
+                pose_r=[0.0, 0, 0],
+                q=Q0,
+                epsilon=0.1,
+            ),
+            # rows that cannot be simulated: joints out of range, an object the dataset does not have
+            dict(
+                method="m2",
+                dataset="primitives",
+                object="box_00",
+                view=0,
+                rank=0,
+                pose_t=t_firm,
+                pose_r=[0.0, 0, 0],
+                q=[-1.0] * 7,
+                epsilon=0.1,
+            ),
+            dict(
+                method="m2",
+                dataset="primitives",
+                object="ghost",
+                view=0,
+                rank=0,
+                pose_t=t_firm,
+                pose_r=[0.0, 0, 0],
+                q=Q0,
+                epsilon=0.1,
+            ),
+        ]
+    )
     src = tmp_path / "grasps.parquet"
     df.to_parquet(src, index=False)
     out = tmp_path / "out"
-    cfg = compose("simulate", [f"input={src}", "dataset=primitives", "dataset.sdf.pitch=0.01",
-                               "dataset.surface_samples=64", f"output_dir={out}", "progress=false",
-                               "sim.collision=hull", "sim.rotate_time=0.5", "sim.lift_time=0.5",
-                               "sim.hold_time=0.2", "top_k=2"])
+    cfg = compose(
+        "simulate",
+        [
+            f"input={src}",
+            "dataset=primitives",
+            "dataset.sdf.pitch=0.01",
+            "dataset.surface_samples=64",
+            f"output_dir={out}",
+            "progress=false",
+            "sim.collision=hull",
+            "sim.rotate_time=0.5",
+            "sim.lift_time=0.5",
+            "sim.hold_time=0.2",
+            "top_k=2",
+        ],
+    )
     res = run_simulate(cfg)
     back = pd.read_parquet(out / "grasps_sim.parquet")
     assert len(back) == 4 and set(back["dataset"]) == {"primitives"}
@@ -346,16 +497,16 @@ def test_run_simulate_parquet_round_trip(tmp_path):
 
 def test_object_hold_pins_until_released(hand, box):
     """The stand-in for the table: a force-limited pin that holds against its limit and lets go on release."""
-    T_far = grasp_matrix([0.5, 0.0, 0.0], [0.0, 0.0, 0.0])     # hand well away from the box
+    T_far = grasp_matrix([0.5, 0.0, 0.0], [0.0, 0.0, 0.0])  # hand well away from the box
     sc = GraspScene(hand, box, SimSettings(collision="hull"), np.eye(4), T_far, np.zeros(7))
     sc.attach_base()
     sc.set_gravity(True)
-    sc.hold_object(2.0 * sc.mass * 9.81)                        # twice the weight: holds
+    sc.hold_object(2.0 * sc.mass * 9.81)  # twice the weight: holds
     for _ in range(120):
         sc.step()
     assert abs(sc.object_com()[2]) < 2e-3
     sc.release_object()
-    for _ in range(120):                                         # 0.5 s of free fall: ~1.2 m
+    for _ in range(120):  # 0.5 s of free fall: ~1.2 m
         sc.step()
     assert sc.object_com()[2] < -0.9
 

@@ -38,8 +38,13 @@ def _jobs(sweep: Path) -> dict[str, dict]:
 @pytest.mark.slow
 def test_joblib_sweep_records_failures_and_skips_finished_jobs(tmp_path):
     sweep = tmp_path / "joblib"
-    args = ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2", *BASE, "eval.split=train,bogus",
-            f"hydra.sweep.dir={sweep}"]
+    args = [
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        *BASE,
+        "eval.split=train,bogus",
+        f"hydra.sweep.dir={sweep}",
+    ]
     _multirun("fingan.evaluate", *args)
     jobs = _jobs(sweep)
     assert len(jobs) == 2
@@ -67,8 +72,15 @@ def test_joblib_sweep_records_failures_and_skips_finished_jobs(tmp_path):
 @pytest.mark.slow
 def test_submitit_local_sweep_runs_the_same_job(tmp_path):
     sweep = tmp_path / "submitit"
-    _multirun("fingan.evaluate", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10",
-              "hydra.launcher.cpus_per_task=1", *BASE, "eval.split=train", f"hydra.sweep.dir={sweep}")
+    _multirun(
+        "fingan.evaluate",
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=10",
+        "hydra.launcher.cpus_per_task=1",
+        *BASE,
+        "eval.split=train",
+        f"hydra.sweep.dir={sweep}",
+    )
     jobs = _jobs(sweep)
     assert [v["status"] for v in jobs.values()] == ["done"]
     (job_dir,) = [sweep / k for k in jobs]

@@ -25,8 +25,18 @@ def dataset_root(synthetic_dataset):
 def _cfg(root, out, *extra):
     from fingan.runtime import compose
 
-    return compose("train", ["profile=tiny", "tracking=none", "dataset=primitives", f"data.root={root}",
-                             f"output_dir={out}", "progress=false", *extra])
+    return compose(
+        "train",
+        [
+            "profile=tiny",
+            "tracking=none",
+            "dataset=primitives",
+            f"data.root={root}",
+            f"output_dir={out}",
+            "progress=false",
+            *extra,
+        ],
+    )
 
 
 def test_reader_reads_the_format(dataset_root):
@@ -106,7 +116,9 @@ def test_training_moves_every_trained_parameter_from_its_initial_value(dataset_r
     assert moved <= optimised
     # the only exceptions: critic biases that shift real and generated scores alike (no gradient in
     # the Wasserstein difference)
-    assert all(k.startswith("critic.") and k.endswith(".bias") for k in optimised - moved), sorted(optimised - moved)
+    assert all(k.startswith("critic.") and k.endswith(".bias") for k in optimised - moved), sorted(
+        optimised - moved
+    )
     assert len(optimised - moved) <= 2
 
 
@@ -118,11 +130,12 @@ def test_critic_real_joints_are_refined_like_the_generated_ones(dataset_root, tm
     tr = Trainer(_cfg(dataset_root, tmp_path / "q"), tmp_path / "q")
     tr.compute_q_real()
     d = tr.data
-    ref = refine_fingers(tr.hand, MultiObjectField(d.grids, d.grasp_object), d.grasp_pose, d.grasp_q,
-                         tr.refine_cfg).q_closed
+    ref = refine_fingers(
+        tr.hand, MultiObjectField(d.grids, d.grasp_object), d.grasp_pose, d.grasp_q, tr.refine_cfg
+    ).q_closed
     assert torch.equal(tr.q_real, ref)
-    assert torch.equal(tr.q_real[:, 0], d.grasp_q[:, 0])   # the spread is kept
-    assert not torch.equal(tr.q_real, d.grasp_q)           # the fingers are re-closed to the offset
+    assert torch.equal(tr.q_real[:, 0], d.grasp_q[:, 0])  # the spread is kept
+    assert not torch.equal(tr.q_real, d.grasp_q)  # the fingers are re-closed to the offset
     raw = Trainer(_cfg(dataset_root, tmp_path / "raw", "train.critic_real_q=raw"), tmp_path / "raw")
     raw.compute_q_real()
     assert torch.equal(raw.q_real, raw.data.grasp_q)
@@ -136,8 +149,17 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path, capsys):
     from fingan.sample import run_sample
 
     run_train(_cfg(dataset_root, tmp_path / "run", "val.every=0", "train.epochs=1"))
-    cfg = compose("sample", ["profile=tiny", f"checkpoint={tmp_path / 'run'}", "object=box_00", "n=5",
-                             f"output_dir={tmp_path / 'sample'}", "views=all"])
+    cfg = compose(
+        "sample",
+        [
+            "profile=tiny",
+            f"checkpoint={tmp_path / 'run'}",
+            "object=box_00",
+            "n=5",
+            f"output_dir={tmp_path / 'sample'}",
+            "views=all",
+        ],
+    )
     capsys.readouterr()
     res = run_sample(cfg)
     # It says where it wrote its output.
@@ -145,8 +167,24 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path, capsys):
     assert res["output_dir"] == str(tmp_path / "sample")
     df = pd.read_parquet(tmp_path / "sample" / "grasps.parquet")
     assert len(df) == 5 * N_VIEWS and res["n_grasps"] == len(df)
-    for col in ("method", "dataset", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
-                "interpenetration_cm3", "n_contacts", "class", "pose_t", "pose_r", "q", "time_s", "friction"):
+    for col in (
+        "method",
+        "dataset",
+        "object",
+        "view",
+        "rank",
+        "epsilon",
+        "volume",
+        "legacy_epsilon",
+        "interpenetration_cm3",
+        "n_contacts",
+        "class",
+        "pose_t",
+        "pose_r",
+        "q",
+        "time_s",
+        "friction",
+    ):
         assert col in df.columns, col
     assert set(df["method"]) == {"multifingan"} and set(df["object"]) == {"box_00"}
     for _, g in df.groupby("view"):
@@ -160,6 +198,7 @@ def test_sample_app_writes_table_and_picture(dataset_root, tmp_path, capsys):
 # ----------------------------------------------------------------------------------------------
 # Checked inputs: the dataset's checksums, checkpoints (sha256, tensors only, config), "done" jobs
 # ----------------------------------------------------------------------------------------------
+
 
 class _Payload:
     """Unpickling this calls os.mkdir(marker): the marker's existence shows that a load ran code."""
@@ -196,8 +235,11 @@ def test_training_refuses_a_dataset_file_that_differs_from_its_manifest(dataset_
     root = tmp_path / "ds"
     shutil.copytree(dataset_root, root)
     shutil.copyfile(root / "objects" / "cylinder_00.npz", root / "objects" / "box_00.npz")
-    with pytest.raises(ValueError, match=r"box_00\.npz does not match the sha256 recorded in .*manifest\.json.*"
-                                         r"python -m fingan\.generate"):
+    with pytest.raises(
+        ValueError,
+        match=r"box_00\.npz does not match the sha256 recorded in .*manifest\.json.*"
+        r"python -m fingan\.generate",
+    ):
         run_train(_cfg(root, tmp_path / "out"))
     assert not (tmp_path / "out" / "checkpoints" / "last.pt").exists()
 
@@ -211,12 +253,15 @@ def test_checkpoint_has_a_checksum_and_tampered_weights_are_refused(trained, tmp
     side = ck.with_name("last.pt.sha256")
     assert side.read_text().split() == [file_sha256(ck), "last.pt"]
     model, _ = load_checkpoint(run)
-    key, value = next((k, v) for k, v in model.state_dict().items()
-                      if v.is_contiguous() and v.numel() >= 16 and v.abs().min() > 0)
+    key, value = next(
+        (k, v)
+        for k, v in model.state_dict().items()
+        if v.is_contiguous() and v.numel() >= 16 and v.abs().min() > 0
+    )
     blob = ck.read_bytes()
     at = blob.find(value.numpy().tobytes())
     assert at > 0
-    ck.write_bytes(blob[:at] + bytes(16) + blob[at + 16:])  # some weight bytes overwritten in place
+    ck.write_bytes(blob[:at] + bytes(16) + blob[at + 16 :])  # some weight bytes overwritten in place
     changed = torch.load(ck, weights_only=True)["model"][key]
     assert not torch.equal(changed, value)  # torch alone loads the damaged weights without a word
     with pytest.raises(CheckpointError, match=r"last\.pt does not match its checksum last\.pt\.sha256"):
@@ -232,9 +277,12 @@ def test_a_checkpoint_carrying_pickled_code_is_refused(trained, tmp_path):
     evil = tmp_path / "shared.pt"
     torch.save({**good, "history": [_Payload(marker)]}, evil)
     write_sha256_sidecar(evil)  # its checksum is right: the content is what is refused
-    with pytest.raises(CheckpointError, match=r"refusing to load .*shared\.pt: it holds pickled Python objects "
-                                              r"besides tensors and plain data \(it asks for \w+\.mkdir\), and "
-                                              r"fingan never runs code from a file"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"refusing to load .*shared\.pt: it holds pickled Python objects "
+        r"besides tensors and plain data \(it asks for \w+\.mkdir\), and "
+        r"fingan never runs code from a file",
+    ):
         load_checkpoint(evil)
     assert not marker.exists()
     # a checkpoint of the old format (numpy RNG state pickled) gets the same refusal, naming the format
@@ -250,8 +298,11 @@ def test_checkpoint_of_another_model_config_is_one_sentence(dataset_root, traine
     from fingan.runtime import write_sha256_sidecar
 
     run = _copy_run(trained, tmp_path / "run")
-    with pytest.raises(CheckpointError, match=r"different `model` config \(model\.generator\.hidden: 512 there, "
-                                              r"256 here\)"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"different `model` config \(model\.generator\.hidden: 512 there, "
+        r"256 here\)",
+    ):
         run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "model.generator.hidden=256"))
     # weights that do not fit the model their own config builds (another version of the model code)
     ck = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
@@ -259,7 +310,9 @@ def test_checkpoint_of_another_model_config_is_one_sentence(dataset_root, traine
     foreign = tmp_path / "foreign.pt"
     torch.save(ck, foreign)
     write_sha256_sidecar(foreign)
-    with pytest.raises(CheckpointError, match=r"the weights in .*foreign\.pt do not fit the model its config builds"):
+    with pytest.raises(
+        CheckpointError, match=r"the weights in .*foreign\.pt do not fit the model its config builds"
+    ):
         load_checkpoint(foreign)
 
 
@@ -272,9 +325,12 @@ def test_resume_with_another_loss_is_refused_unless_forced(dataset_root, trained
     stale = run / "checkpoints" / ".last.pt.k1ll3d_x.tmp"
     stale.write_bytes(bytes(1024))
     os.utime(stale, (0, 0))
-    with pytest.raises(CheckpointError, match=r"different `loss` config \(loss\.variant: 'none' there, 'no_int' here.*"
-                                              r"trained partly with loss 'none', would be reported as 'no_int'.*"
-                                              r"resume_force=true"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"different `loss` config \(loss\.variant: 'none' there, 'no_int' here.*"
+        r"trained partly with loss 'none', would be reported as 'no_int'.*"
+        r"resume_force=true",
+    ):
         run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "loss=no_int"))
     assert not stale.exists()  # removed at start
     m = run_train(_cfg(dataset_root, run, "val.every=0", "resume=true", "loss=no_int", "resume_force=true"))
@@ -295,6 +351,9 @@ def test_a_done_training_whose_checkpoint_is_gone_is_redone(dataset_root, traine
     (run / "checkpoints" / "last.pt").unlink()
     with caplog.at_level("WARNING", logger="fingan.jobs"):
         m = run_train(cfg)
-    assert any("last.pt is missing" in r.getMessage() and "running it again" in r.getMessage() for r in caplog.records)
+    assert any(
+        "last.pt is missing" in r.getMessage() and "running it again" in r.getMessage()
+        for r in caplog.records
+    )
     assert m["epoch"] == 2 and load_checkpoint(run)[1]["epoch"] == 2
     assert json.loads((run / "job.json").read_text())["started"] > job["started"]

@@ -43,14 +43,10 @@ RULES: dict[str, tuple[tuple[str, Callable[[Any], str | None]], ...]] = {
         ("train.n_critic", positive_int),
         ("train.checkpoint_every", positive_int),
         ("train.max_steps_per_epoch", positive_int_or_null),  # 0 would silently mean "no cap"
-        ("train.epochs_per_run", positive_int_or_null),       # 0 would silently mean "no budget"
+        ("train.epochs_per_run", positive_int_or_null),  # 0 would silently mean "no budget"
     ),
-    "baseline": (
-        ("baseline.n_chains", positive_int),
-    ),
-    "sample": (
-        ("n", positive_int),
-    ),
+    "baseline": (("baseline.n_chains", positive_int),),
+    "sample": (("n", positive_int),),
 }
 
 _ABSENT = object()
@@ -61,7 +57,9 @@ def check_config(cfg: Any, *groups: str) -> None:
     e.g. "train.batch_size must be a positive integer, got 0". Keys absent from `cfg` are skipped."""
     for group in groups:
         for key, rule in RULES[group]:
-            value = OmegaConf.select(cfg, key, default=_ABSENT) if OmegaConf.is_config(cfg) else _lookup(cfg, key)
+            value = (
+                OmegaConf.select(cfg, key, default=_ABSENT) if OmegaConf.is_config(cfg) else _lookup(cfg, key)
+            )
             if value is _ABSENT:
                 continue
             allowed = rule(value)

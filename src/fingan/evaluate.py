@@ -20,8 +20,14 @@ from .runtime import output_dir
 def main(cfg: DictConfig) -> None:
     out = output_dir(cfg)
     with exit_on_config_error():
-        run_job(cfg, out, lambda: run_evaluate(cfg, out), name="evaluate", outputs=EVALUATE_OUTPUTS,
-                inputs=evaluation_inputs(cfg))
+        run_job(
+            cfg,
+            out,
+            lambda: run_evaluate(cfg, out),
+            name="evaluate",
+            outputs=EVALUATE_OUTPUTS,
+            inputs=evaluation_inputs(cfg),
+        )
 
 
 if __name__ == "__main__":

@@ -47,8 +47,14 @@ def run_experiment(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[s
         with open_dict(ecfg):
             ecfg.checkpoint = str(train_dir)
         eval_dir = out / "evaluate"
-        run_job(ecfg, eval_dir, lambda: run_evaluate(ecfg, eval_dir), name="evaluate", outputs=EVALUATE_OUTPUTS,
-                inputs=evaluation_inputs(ecfg))
+        run_job(
+            ecfg,
+            eval_dir,
+            lambda: run_evaluate(ecfg, eval_dir),
+            name="evaluate",
+            outputs=EVALUATE_OUTPUTS,
+            inputs=evaluation_inputs(ecfg),
+        )
         ejob = read_job(eval_dir) or {}
         if ejob.get("status") != "done":
             raise RuntimeError(f"evaluation failed ({ejob.get('error')}); see {eval_dir}/job.json")

@@ -53,18 +53,42 @@ def matrix_to_quat_wxyz(R: Tensor) -> Tensor:
     qz = torch.sqrt((1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]).clamp_min(0)) / 2
     cands = torch.stack(
         [
-            torch.stack([qw, (m[..., 2, 1] - m[..., 1, 2]) / (4 * qw.clamp_min(1e-12)),
-                         (m[..., 0, 2] - m[..., 2, 0]) / (4 * qw.clamp_min(1e-12)),
-                         (m[..., 1, 0] - m[..., 0, 1]) / (4 * qw.clamp_min(1e-12))], -1),
-            torch.stack([(m[..., 2, 1] - m[..., 1, 2]) / (4 * qx.clamp_min(1e-12)), qx,
-                         (m[..., 0, 1] + m[..., 1, 0]) / (4 * qx.clamp_min(1e-12)),
-                         (m[..., 0, 2] + m[..., 2, 0]) / (4 * qx.clamp_min(1e-12))], -1),
-            torch.stack([(m[..., 0, 2] - m[..., 2, 0]) / (4 * qy.clamp_min(1e-12)),
-                         (m[..., 0, 1] + m[..., 1, 0]) / (4 * qy.clamp_min(1e-12)), qy,
-                         (m[..., 1, 2] + m[..., 2, 1]) / (4 * qy.clamp_min(1e-12))], -1),
-            torch.stack([(m[..., 1, 0] - m[..., 0, 1]) / (4 * qz.clamp_min(1e-12)),
-                         (m[..., 0, 2] + m[..., 2, 0]) / (4 * qz.clamp_min(1e-12)),
-                         (m[..., 1, 2] + m[..., 2, 1]) / (4 * qz.clamp_min(1e-12)), qz], -1),
+            torch.stack(
+                [
+                    qw,
+                    (m[..., 2, 1] - m[..., 1, 2]) / (4 * qw.clamp_min(1e-12)),
+                    (m[..., 0, 2] - m[..., 2, 0]) / (4 * qw.clamp_min(1e-12)),
+                    (m[..., 1, 0] - m[..., 0, 1]) / (4 * qw.clamp_min(1e-12)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m[..., 2, 1] - m[..., 1, 2]) / (4 * qx.clamp_min(1e-12)),
+                    qx,
+                    (m[..., 0, 1] + m[..., 1, 0]) / (4 * qx.clamp_min(1e-12)),
+                    (m[..., 0, 2] + m[..., 2, 0]) / (4 * qx.clamp_min(1e-12)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m[..., 0, 2] - m[..., 2, 0]) / (4 * qy.clamp_min(1e-12)),
+                    (m[..., 0, 1] + m[..., 1, 0]) / (4 * qy.clamp_min(1e-12)),
+                    qy,
+                    (m[..., 1, 2] + m[..., 2, 1]) / (4 * qy.clamp_min(1e-12)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m[..., 1, 0] - m[..., 0, 1]) / (4 * qz.clamp_min(1e-12)),
+                    (m[..., 0, 2] + m[..., 2, 0]) / (4 * qz.clamp_min(1e-12)),
+                    (m[..., 1, 2] + m[..., 2, 1]) / (4 * qz.clamp_min(1e-12)),
+                    qz,
+                ],
+                -1,
+            ),
         ],
         dim=-2,
     )
@@ -80,9 +104,15 @@ def quat_wxyz_to_matrix(q: Tensor) -> Tensor:
     w, x, y, z = q.unbind(-1)
     return torch.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         dim=-1,
     ).reshape(q.shape[:-1] + (3, 3))
@@ -162,8 +192,9 @@ def rotate_vectors(T_or_R: Tensor, v: Tensor) -> Tensor:
     return v @ R.transpose(-1, -2)
 
 
-def random_rotations(n: int, *, generator: torch.Generator | None = None, dtype=torch.float32,
-                     device=None) -> Tensor:
+def random_rotations(
+    n: int, *, generator: torch.Generator | None = None, dtype=torch.float32, device=None
+) -> Tensor:
     """n rotation matrices uniform on SO(3) (normalised Gaussian quaternions) -> (n, 3, 3)."""
     q = torch.randn(n, 4, generator=generator, dtype=dtype, device=device)
     return quat_wxyz_to_matrix(q)

@@ -107,8 +107,15 @@ def done_job_problem(out_dir: Path, job: dict[str, Any] | None) -> str | None:
     return None
 
 
-def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str,
-            outputs: tuple[str, ...] | list[str] = (), inputs: tuple | list = ()) -> Any:
+def run_job(
+    cfg: DictConfig,
+    out_dir: Path,
+    fn: Callable[[], Any],
+    *,
+    name: str,
+    outputs: tuple[str, ...] | list[str] = (),
+    inputs: tuple | list = (),
+) -> Any:
     """Run `fn()` as the job `name` writing to `out_dir`, with skip-if-done and failure isolation.
     `outputs`: the files (relative to `out_dir`) the job produces; `inputs`: files it reads whose
     content is not in its config (a checkpoint). Their checksums go into job.json and a later
@@ -124,20 +131,33 @@ def run_job(cfg: DictConfig, out_dir: Path, fn: Callable[[], Any], *, name: str,
             return prev.get("result")
         log.warning("%s: done before in %s, but %s: running it again", name, out_dir, why)
     start = time.time()
-    record = {"job": name, "config_hash": h, "git_revision": git_revision(), "started": start,
-              "inputs": input_checksums(inputs)}
+    record = {
+        "job": name,
+        "config_hash": h,
+        "git_revision": git_revision(),
+        "started": start,
+        "inputs": input_checksums(inputs),
+    }
     try:
         result = fn()
     except Exception as exc:  # noqa: BLE001 - the point is to record any failure
-        record.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(),
-                      seconds=time.time() - start)
+        record.update(
+            status="failed",
+            error=f"{type(exc).__name__}: {exc}",
+            traceback=traceback.format_exc(),
+            seconds=time.time() - start,
+        )
         write_job(out_dir, record)
         if _is_multirun():
             log.error("%s failed (recorded in %s/job.json): %s", name, out_dir, exc)
             return None
         raise
-    record.update(status="done", seconds=time.time() - start, result=_jsonable(result),
-                  outputs=output_checksums(out_dir, outputs))
+    record.update(
+        status="done",
+        seconds=time.time() - start,
+        result=_jsonable(result),
+        outputs=output_checksums(out_dir, outputs),
+    )
     write_job(out_dir, record)
     return result
 

@@ -53,7 +53,7 @@ def resolve(path: str | os.PathLike, *, must_exist: bool = True, what: str = "pa
     candidates = [Path.cwd() / p, REPO_ROOT / p, shared_dir() / p]
     posix = p.as_posix()
     if posix.startswith(SHARED_PREFIX):
-        candidates.insert(0, shared_dir() / posix[len(SHARED_PREFIX):])
+        candidates.insert(0, shared_dir() / posix[len(SHARED_PREFIX) :])
     for c in candidates:
         if c.exists():
             return c.resolve()
@@ -112,5 +112,4 @@ def machine_paths(override: str) -> list[str]:
     parsed = _override_values(override)
     if parsed is None:
         return []
-    return [v for v in (_display_value(x).strip("'\"") for x in parsed[1])
-            if v.startswith(("/", "~"))]
+    return [v for v in (_display_value(x).strip("'\"") for x in parsed[1]) if v.startswith(("/", "~"))]

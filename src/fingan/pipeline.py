@@ -89,7 +89,9 @@ class Stages:
         self.force = {str(s) for s in (cfg.pipeline.get("force") or [])}
         self.records: list[dict[str, Any]] = []
 
-    def run(self, stage: str, name: str, args: list[str], run_dir: Path, *, always: bool = False) -> dict[str, Any]:
+    def run(
+        self, stage: str, name: str, args: list[str], run_dir: Path, *, always: bool = False
+    ) -> dict[str, Any]:
         """Run `python -m fingan.<stage> args hydra.run.dir=run_dir` unless done with the same args."""
         run_dir.mkdir(parents=True, exist_ok=True)
         cmd = [self.python, "-m", f"fingan.{stage}", *args, f"hydra.run.dir={_quote(run_dir)}"]
@@ -107,8 +109,15 @@ class Stages:
         start = time.perf_counter()
         log_path = run_dir / "stage.log"
         with open(log_path, "w") as fh:
-            proc = subprocess.Popen(cmd, cwd=os.getcwd(), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True, bufsize=1)
+            proc = subprocess.Popen(
+                cmd,
+                cwd=os.getcwd(),
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                bufsize=1,
+            )
             assert proc.stdout is not None
             for line in proc.stdout:
                 fh.write(line)
@@ -117,8 +126,17 @@ class Stages:
         seconds = time.perf_counter() - start
         status = "done" if rc == 0 else "failed"
         # a job that catches its own failure (fingan.jobs) exits 0 in a multirun only; single runs raise
-        rec = {"stage": name, "status": status, "returncode": rc, "seconds": seconds, "args": args,
-               "command": " ".join(cmd), "run_dir": str(run_dir), "log": str(log_path), "skipped": False}
+        rec = {
+            "stage": name,
+            "status": status,
+            "returncode": rc,
+            "seconds": seconds,
+            "args": args,
+            "command": " ".join(cmd),
+            "run_dir": str(run_dir),
+            "log": str(log_path),
+            "skipped": False,
+        }
         write_job(run_dir, rec, STAGE_FILE)
         self.records.append(rec)
         print(f"=== stage {name}: {status} in {seconds:.0f} s", flush=True)
@@ -164,7 +182,9 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     if unknown:
         raise ValueError(f"pipeline.stages has unknown stages {unknown}; choose from {list(STAGES)}")
     profile = [f"profile={cfg.profile_name}"]
-    tracking = [f"tracking={cfg.tracking.backend}"] if not any(_key(o) == "tracking" for o in overrides) else []
+    tracking = (
+        [f"tracking={cfg.tracking.backend}"] if not any(_key(o) == "tracking" for o in overrides) else []
+    )
     extra = {k: [str(x) for x in (p.overrides.get(k) or [])] for k in STAGES}
     runner = Stages(cfg, out)
     failed: list[str] = []
@@ -191,8 +211,14 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
             print("=== stage train: not run (generation failed)", flush=True)
             failed.append("train")
         else:
-            args = [*extra["train"], *forwarded(overrides, "train"), *profile, *tracking, "progress=false",
-                    *([f"data.root={_quote(data_root)}"] if data_root else [])]
+            args = [
+                *extra["train"],
+                *forwarded(overrides, "train"),
+                *profile,
+                *tracking,
+                "progress=false",
+                *([f"data.root={_quote(data_root)}"] if data_root else []),
+            ]
             job = read_job(checkpoint) or {}
             if (checkpoint / "checkpoints" / "last.pt").is_file() and job.get("status") != "done":
                 if (read_job(checkpoint, STAGE_FILE) or {}).get("args") == args:
@@ -210,18 +236,34 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
         roots = p.get("dataset_roots") or {}
         for name in [str(n) for n in (p.get("extra_datasets") or [])]:
             root = roots.get(name)
-            targets.append((name, [*_without_dataset(base), f"dataset={name}",
-                                   *([f"dataset.root={_quote(root)}"] if root else [])]))
+            targets.append(
+                (
+                    name,
+                    [
+                        *_without_dataset(base),
+                        f"dataset={name}",
+                        *([f"dataset.root={_quote(root)}"] if root else []),
+                    ],
+                )
+            )
         for ds, ds_args in targets:
             for method in [str(m) for m in p.methods]:
                 run_dir = out / "evaluate" / ds / method
                 # per-stage extras first, so the user's own overrides of the same keys win
-                args = [*extra["evaluate"], *ds_args, *profile, *tracking, f"method={method}",
-                        f"eval.split={p.eval_split}"]
+                args = [
+                    *extra["evaluate"],
+                    *ds_args,
+                    *profile,
+                    *tracking,
+                    f"method={method}",
+                    f"eval.split={p.eval_split}",
+                ]
                 if method == "multifingan":
                     if not trained:
-                        print(f"=== stage evaluate {ds}/{method}: not run (no trained checkpoint in {checkpoint})",
-                              flush=True)
+                        print(
+                            f"=== stage evaluate {ds}/{method}: not run (no trained checkpoint in {checkpoint})",
+                            flush=True,
+                        )
                         failed.append(f"evaluate:{ds}/{method}")
                         continue
                     args.append(f"checkpoint={_quote(checkpoint)}")
@@ -230,25 +272,41 @@ def run_pipeline(cfg: DictConfig, overrides: list[str] | None = None) -> dict[st
     else:
         eval_dirs = sorted(d.parent for d in (out / "evaluate").glob("*/*/grasps.parquet"))
     # 4. report --------------------------------------------------------------------------------
-    have = [d for d in sorted(set(eval_dirs) | {q.parent for q in (out / "evaluate").glob("*/*/grasps.parquet")})
-            if (d / "grasps.parquet").is_file()]
+    have = [
+        d
+        for d in sorted(set(eval_dirs) | {q.parent for q in (out / "evaluate").glob("*/*/grasps.parquet")})
+        if (d / "grasps.parquet").is_file()
+    ]
     if "report" in stages:
         if not have:
             print("=== stage report: not run (no evaluation results)", flush=True)
             failed.append("report")
         else:
             inputs = "[" + ",".join(_quote(d) for d in have) + "]"
-            args = [*forwarded(overrides, "report"), *profile, f"report.inputs={inputs}",
-                    f"report.out_dir={_quote(report_dir)}", *extra["report"]]
+            args = [
+                *forwarded(overrides, "report"),
+                *profile,
+                f"report.inputs={inputs}",
+                f"report.out_dir={_quote(report_dir)}",
+                *extra["report"],
+            ]
             ok(runner.run("report", "report", args, out / "report", always=True))
     seconds = time.perf_counter() - t_start
-    result = {"out_dir": str(out), "report_dir": str(report_dir), "seconds": seconds, "failed": failed,
-              "stages": runner.records, "evaluations": [str(d) for d in have]}
+    result = {
+        "out_dir": str(out),
+        "report_dir": str(report_dir),
+        "seconds": seconds,
+        "failed": failed,
+        "stages": runner.records,
+        "evaluations": [str(d) for d in have],
+    }
     write_run_record(cfg, out, result)
     print("\n=== pipeline summary")
     for r in runner.records:
-        print(f"  {r['stage']:36s} {r['status']:7s} {'(skipped: done before)' if r.get('skipped') else ''}"
-              f"{r['seconds']:8.0f} s")
+        print(
+            f"  {r['stage']:36s} {r['status']:7s} {'(skipped: done before)' if r.get('skipped') else ''}"
+            f"{r['seconds']:8.0f} s"
+        )
     print(f"  total {seconds:.0f} s ({seconds / 60:.1f} min); results in {out}")
     if "report" in stages and (report_dir / "README.md").is_file():
         try:

@@ -45,8 +45,9 @@ def _pick_object(cfg: DictConfig):
         objs = load_dataset(cfg.dataset, split=split)
         for obj in objs:  # the first loadable one
             return obj
-        raise RuntimeError(f"dataset {cfg.dataset.name} (split={split}) has no loadable object; "
-                           f"skipped: {objs.skipped}")
+        raise RuntimeError(
+            f"dataset {cfg.dataset.name} (split={split}) has no loadable object; skipped: {objs.skipped}"
+        )
     objs = load_dataset(cfg.dataset, names=[str(name)])
     if not objs.entries:
         raise KeyError(f"object {name!r} is not loadable in dataset {cfg.dataset.name}: {objs.skipped}")
@@ -99,10 +100,13 @@ def draw_best_grasps(path: Path, hand, obj, record, n: int = 3, *, title: str = 
         ax.add_collection3d(Poly3DCollection(tri, facecolors=fc, edgecolors="none"))
         pts = [V]
         if len(record):
-            draw_hand(ax, hand, record.pose[i:i + 1], record.q_closed[i:i + 1])
+            draw_hand(ax, hand, record.pose[i : i + 1], record.q_closed[i : i + 1])
             pts.append(record.pose[i, :3, 3].numpy()[None])
-            ax.set_title(f"#{i}  eps={float(record.epsilon[i]):.3f}  "
-                         f"pen={float(record.interpenetration_cm3[i]):.2f} cm3", fontsize=9)
+            ax.set_title(
+                f"#{i}  eps={float(record.epsilon[i]):.3f}  "
+                f"pen={float(record.interpenetration_cm3[i]):.2f} cm3",
+                fontsize=9,
+            )
         else:
             ax.set_title("no candidates", fontsize=9)
         P = np.concatenate(pts)
@@ -132,30 +136,48 @@ def run_plan(cfg: DictConfig) -> dict[str, Any]:
     obj = _pick_object(cfg)
     log.info("planning on %s", obj)
     with Tracker(cfg.get("tracking"), cfg, run_name=f"plan-{obj.name}") as tracker:
-        sc = plan_and_score(hand, obj, cfg.baseline, cfg.grasp, seed=int(cfg.seed),
-                            eval_batch=cfg.get("eval_batch", 128))
-        df = candidate_table(sc, method=str(cfg.baseline.get("name", "annealing")), dataset=str(obj.dataset),
-                             obj=obj.name)
+        sc = plan_and_score(
+            hand, obj, cfg.baseline, cfg.grasp, seed=int(cfg.seed), eval_batch=cfg.get("eval_batch", 128)
+        )
+        df = candidate_table(
+            sc, method=str(cfg.baseline.get("name", "annealing")), dataset=str(obj.dataset), obj=obj.name
+        )
         parquet = out / "candidates.parquet"
         with atomic_path(parquet) as tmp:
             df.to_parquet(tmp, index=False)
-        png = draw_best_grasps(out / "best_grasps.png", hand, obj, sc.record, int(cfg.get("draw_best", 3)),
-                               title=f"{obj.dataset}/{obj.name}: best grasps by epsilon")
+        png = draw_best_grasps(
+            out / "best_grasps.png",
+            hand,
+            obj,
+            sc.record,
+            int(cfg.get("draw_best", 3)),
+            title=f"{obj.dataset}/{obj.name}: best grasps by epsilon",
+        )
         metrics = candidate_metrics(df, int(cfg.top_k))
-        metrics.update(object=obj.name, dataset=str(obj.dataset), plan_s=sc.plan_s, score_s=sc.score_s,
-                       seconds=sc.seconds, n_evaluations=int(sc.plan.n_evaluations),
-                       acceptance_rate=float(sc.plan.acceptance_rate),
-                       best_energy=float(sc.energies.min()) if len(sc) else float("nan"),
-                       torch_threads=torch.get_num_threads())
-        tracker.log_metrics({k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)})
+        metrics.update(
+            object=obj.name,
+            dataset=str(obj.dataset),
+            plan_s=sc.plan_s,
+            score_s=sc.score_s,
+            seconds=sc.seconds,
+            n_evaluations=int(sc.plan.n_evaluations),
+            acceptance_rate=float(sc.plan.acceptance_rate),
+            best_energy=float(sc.energies.min()) if len(sc) else float("nan"),
+            torch_threads=torch.get_num_threads(),
+        )
+        tracker.log_metrics(
+            {k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        )
         tracker.log_artifact(parquet)
         tracker.log_artifact(png)
     write_run_record(cfg, out, metrics)
-    print(f"plan {obj.dataset}/{obj.name}: {metrics['n_candidates']} candidates, "
-          f"{metrics['n_force_closure']} force-closure; top-{metrics['topk']}: "
-          f"force-closure={metrics['topk_force_closure']}, mean eps={metrics['topk_mean_epsilon']:.4f}, "
-          f"mean interpenetration={metrics['topk_mean_interpenetration_cm3']:.3f} cm3; "
-          f"{metrics['seconds']:.1f} s (plan {sc.plan_s:.1f} s, close+score {sc.score_s:.1f} s) -> {out}")
+    print(
+        f"plan {obj.dataset}/{obj.name}: {metrics['n_candidates']} candidates, "
+        f"{metrics['n_force_closure']} force-closure; top-{metrics['topk']}: "
+        f"force-closure={metrics['topk_force_closure']}, mean eps={metrics['topk_mean_epsilon']:.4f}, "
+        f"mean interpenetration={metrics['topk_mean_interpenetration_cm3']:.3f} cm3; "
+        f"{metrics['seconds']:.1f} s (plan {sc.plan_s:.1f} s, close+score {sc.score_s:.1f} s) -> {out}"
+    )
     return {**metrics, "output_dir": str(out), "parquet": str(parquet), "png": str(png)}
 
 

@@ -28,24 +28,69 @@ from .grasp import GraspRecord
 
 # Every column a results table may hold, in table order (docs/conventions.md, "Results").
 COLUMNS: tuple[str, ...] = (
-    "method", "variant", "dataset", "split", "object", "view", "rank", "epsilon", "volume", "legacy_epsilon",
-    "interpenetration_cm3", "n_contacts", "class", "pose_t", "pose_r", "q", "q_open", "time_s", "friction",
+    "method",
+    "variant",
+    "dataset",
+    "split",
+    "object",
+    "view",
+    "rank",
+    "epsilon",
+    "volume",
+    "legacy_epsilon",
+    "interpenetration_cm3",
+    "n_contacts",
+    "class",
+    "pose_t",
+    "pose_r",
+    "q",
+    "q_open",
+    "time_s",
+    "friction",
 )
 # The exact schema of the evaluation's grasps.parquet.
 GRASP_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c != "q_open")
 # A results table's per-object key and the per-object summary (summary.csv).
 SUMMARY_KEY: tuple[str, ...] = ("method", "variant", "dataset", "split", "object")
 TOPK_MEANS: tuple[str, ...] = ("epsilon", "legacy_epsilon", "interpenetration_cm3", "n_contacts")
-SUMMARY_METRICS: tuple[str, ...] = ("n_views", "n_grasps", "n_topk", *TOPK_MEANS, "time_s", "force_closure_rate")
+SUMMARY_METRICS: tuple[str, ...] = (
+    "n_views",
+    "n_grasps",
+    "n_topk",
+    *TOPK_MEANS,
+    "time_s",
+    "force_closure_rate",
+)
 SUMMARY_COLUMNS: tuple[str, ...] = SUMMARY_KEY + SUMMARY_METRICS
 # The columns `GraspRecord.rows()` gives.
-RECORD_COLUMNS: tuple[str, ...] = ("epsilon", "volume", "legacy_epsilon", "interpenetration_cm3", "n_contacts",
-                                   "pose_t", "pose_r", "q", "q_open", "friction")
+RECORD_COLUMNS: tuple[str, ...] = (
+    "epsilon",
+    "volume",
+    "legacy_epsilon",
+    "interpenetration_cm3",
+    "n_contacts",
+    "pose_t",
+    "pose_r",
+    "q",
+    "q_open",
+    "friction",
+)
 
 # `sim_reason` of a row that could not be simulated (`python -m fingan.simulate`, its `sim_error` column).
 SIM_ERROR_REASON = "error"
 
-_STRING_COLUMNS = ("method", "variant", "dataset", "split", "object", "class", "pose_t", "pose_r", "q", "q_open")
+_STRING_COLUMNS = (
+    "method",
+    "variant",
+    "dataset",
+    "split",
+    "object",
+    "class",
+    "pose_t",
+    "pose_r",
+    "q",
+    "q_open",
+)
 _INT_COLUMNS = ("view", "rank", "n_contacts")
 
 
@@ -53,10 +98,17 @@ _INT_COLUMNS = ("view", "rank", "n_contacts")
 # Record -> table
 # ----------------------------------------------------------------------------------------------
 
+
 def empty_table(columns: Sequence[str] = GRASP_COLUMNS) -> pd.DataFrame:
     """A table without rows: int64 view/rank/n_contacts, object strings and arrays, float64 otherwise."""
-    return pd.DataFrame({c: pd.Series([], dtype=np.int64 if c in _INT_COLUMNS else object if c in _STRING_COLUMNS
-                                      else np.float64) for c in columns})
+    return pd.DataFrame(
+        {
+            c: pd.Series(
+                [], dtype=np.int64 if c in _INT_COLUMNS else object if c in _STRING_COLUMNS else np.float64
+            )
+            for c in columns
+        }
+    )
 
 
 def _ordered(names: Sequence[str]) -> list[str]:
@@ -82,6 +134,7 @@ def grasp_table(record: GraspRecord, columns: Sequence[str] | None = None, **val
 # ----------------------------------------------------------------------------------------------
 # Ranking
 # ----------------------------------------------------------------------------------------------
+
 
 def _numpy(x: Any) -> np.ndarray:
     if isinstance(x, torch.Tensor):
@@ -132,8 +185,10 @@ def rank_per_view(df: pd.DataFrame) -> pd.Series:
 # Top-k and the summary
 # ----------------------------------------------------------------------------------------------
 
-def top_k(df: pd.DataFrame, k: int, keys: Sequence[str], by: str = "epsilon",
-          ties: Sequence[str] = ("rank", "view")) -> pd.DataFrame:
+
+def top_k(
+    df: pd.DataFrame, k: int, keys: Sequence[str], by: str = "epsilon", ties: Sequence[str] = ("rank", "view")
+) -> pd.DataFrame:
     """The `k` best rows of every `keys` group, sorted by the keys, then best first (index kept).
 
     Best: `by` descending (NaN last); `by="rank"`: ascending, unranked rows (rank < 0) last. Ties by
@@ -151,7 +206,9 @@ def top_k(df: pd.DataFrame, k: int, keys: Sequence[str], by: str = "epsilon",
     return top.drop(columns=["_score", "_row"])
 
 
-def summarize(df: pd.DataFrame, k: int = 10, keys: Sequence[str] = SUMMARY_KEY, by: str = "epsilon") -> pd.DataFrame:
+def summarize(
+    df: pd.DataFrame, k: int = 10, keys: Sequence[str] = SUMMARY_KEY, by: str = "epsilon"
+) -> pd.DataFrame:
     """Per `keys` group (an object): the means over its `k` best grasps by `by` across all views
     (`top_k`) of TOPK_MEANS and force_closure_rate (the fraction of them with epsilon > 0), time_s
     (the mean over its views of the view's time), n_views, n_grasps and n_topk (grasps averaged,
@@ -160,9 +217,12 @@ def summarize(df: pd.DataFrame, k: int = 10, keys: Sequence[str] = SUMMARY_KEY, 
     if len(df) == 0:
         return pd.DataFrame({c: [] for c in (*keys, *SUMMARY_METRICS)})
     top = top_k(df, k, keys, by)
-    top = top.assign(force_closure_rate=(top["epsilon"] > 0).astype(float), n_contacts=top["n_contacts"].astype(float))
-    out = top.groupby(keys, sort=True).agg(**{m: (m, "mean") for m in (*TOPK_MEANS, "force_closure_rate")},
-                                           n_topk=("epsilon", "size"))
+    top = top.assign(
+        force_closure_rate=(top["epsilon"] > 0).astype(float), n_contacts=top["n_contacts"].astype(float)
+    )
+    out = top.groupby(keys, sort=True).agg(
+        **{m: (m, "mean") for m in (*TOPK_MEANS, "force_closure_rate")}, n_topk=("epsilon", "size")
+    )
     out["time_s"] = df.groupby([*keys, "view"], sort=True)["time_s"].mean().groupby(keys, sort=True).mean()
     out["n_views"] = df.groupby(keys, sort=True)["view"].nunique()
     out["n_grasps"] = df.groupby(keys, sort=True).size()
@@ -172,6 +232,7 @@ def summarize(df: pd.DataFrame, k: int = 10, keys: Sequence[str] = SUMMARY_KEY, 
 # ----------------------------------------------------------------------------------------------
 # Simulated rows
 # ----------------------------------------------------------------------------------------------
+
 
 def error_rows(df: pd.DataFrame) -> pd.Series:
     """(rows,) bool: the rows that could not be simulated (`sim_error`; files written before that

@@ -50,10 +50,21 @@ def seed_everything(seed: int) -> torch.Generator:
 def git_revision() -> str:
     """The repository's commit (with '-dirty' when the tree has changes), or 'unknown'."""
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True,
-                             text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO_ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return rev + ("-dirty" if dirty else "")
     except Exception:
         return "unknown"
@@ -128,8 +139,12 @@ def remove_stale_temporaries(folder: str | os.PathLike, *, min_age_s: float | No
         except OSError:  # gone meanwhile, or not ours to delete
             continue
     if removed:
-        logging.getLogger(__name__).info("removed %d stale temporary file(s) in %s: %s", len(removed), folder,
-                                         ", ".join(p.name for p in removed))
+        logging.getLogger(__name__).info(
+            "removed %d stale temporary file(s) in %s: %s",
+            len(removed),
+            folder,
+            ", ".join(p.name for p in removed),
+        )
     return removed
 
 
@@ -168,7 +183,9 @@ def read_sha256_sidecar(path: str | os.PathLike) -> str | None:
 _CACHE_WARNED: set[str] = set()
 
 
-def cache_write_failed(kind: str, path: str | os.PathLike, exc: BaseException, *, in_memory: bool = True) -> None:
+def cache_write_failed(
+    kind: str, path: str | os.PathLike, exc: BaseException, *, in_memory: bool = True
+) -> None:
     """A cache that cannot be written (read-only `FINGAN_CACHE`, full disk) keeps its result in
     memory (`in_memory=False`: in `process_temp_dir`, for results that must be files): one warning
     per cache kind and process, never an error."""
@@ -176,8 +193,11 @@ def cache_write_failed(kind: str, path: str | os.PathLike, exc: BaseException, *
         return
     _CACHE_WARNED.add(kind)
     where = "in memory" if in_memory else "in a temporary folder"
-    warnings.warn(f"cannot write the {kind} cache ({path}: {type(exc).__name__}: {exc}); keeping it {where} for "
-                  "this process only (set FINGAN_CACHE to a writable folder to keep it across runs)", stacklevel=3)
+    warnings.warn(
+        f"cannot write the {kind} cache ({path}: {type(exc).__name__}: {exc}); keeping it {where} for "
+        "this process only (set FINGAN_CACHE to a writable folder to keep it across runs)",
+        stacklevel=3,
+    )
 
 
 _PROCESS_TEMP: dict[str, Path] = {}
@@ -222,6 +242,7 @@ def exit_with_parent(parent_pid: int, interval_s: float = 1.0) -> None:
     gone, even when it was SIGKILLed; loky's workers would otherwise finish their task and then idle
     for minutes. `parent_pid` is normally the worker's parent, gone when the worker is re-parented
     (also when that happened before this initializer ran); otherwise it is polled for existence."""
+
     def alive() -> bool:
         try:
             os.kill(parent_pid, 0)

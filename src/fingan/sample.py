@@ -38,27 +38,36 @@ def _load_views(cfg, ck: dict) -> tuple[Any, dict[str, Any], list[int], str]:
     `image=` + `mesh=`."""
     if cfg.get("image"):
         if not cfg.get("mesh"):
-            raise ValueError("image=<npz> needs mesh=<object mesh file> (the grasps are refined and scored on it)")
+            raise ValueError(
+                "image=<npz> needs mesh=<object mesh file> (the grasps are refined and scored on it)"
+            )
         with np.load(_resolve_path(cfg.image)) as z:
             missing = [k for k in ("rgb", "T_world_camera") if k not in z]
             if missing:
-                raise ValueError(f"{cfg.image}: missing arrays {missing} (need rgb, depth, mask, K, T_world_camera)")
+                raise ValueError(
+                    f"{cfg.image}: missing arrays {missing} (need rgb, depth, mask, K, T_world_camera)"
+                )
             views = {k: z[k] for k in ("rgb", "depth", "mask", "K", "T_world_camera") if k in z}
         obj = load_object(_resolve_path(cfg.mesh), units=str(cfg.get("mesh_units", "auto")))
         n_views = 1 if np.asarray(views["rgb"]).ndim == 3 else len(views["rgb"])
         return obj, views, list(range(n_views)), "custom"
     if not cfg.get("object"):
-        raise ValueError("give object=<name> (an object of the checkpoint's dataset) or image=<npz> mesh=<file>")
+        raise ValueError(
+            "give object=<name> (an object of the checkpoint's dataset) or image=<npz> mesh=<file>"
+        )
     root = Path(cfg.data.root) if cfg.get("data") and cfg.data.get("root") else Path(ck["data_root"])
     ds_cfg = ck.get("dataset_config") or ck["config"]["dataset"]
     manifest = read_manifest(root)
     name = str(cfg.object)
     entry = manifest["objects"].get(name)
     if entry is None or entry.get("status") != "done":
-        raise KeyError(f"object {name!r} is not a finished object of {root} "
-                       f"(have: {sorted(n for n, e in manifest['objects'].items() if e.get('status') == 'done')})")
-    d = GraspDataset(root, split=entry.get("split"), dataset_cfg=ds_cfg,
-                     val_views=ck["config"]["data"].get("val_views"))
+        raise KeyError(
+            f"object {name!r} is not a finished object of {root} "
+            f"(have: {sorted(n for n, e in manifest['objects'].items() if e.get('status') == 'done')})"
+        )
+    d = GraspDataset(
+        root, split=entry.get("split"), dataset_cfg=ds_cfg, val_views=ck["config"]["data"].get("val_views")
+    )
     o = d.object_names.index(name)
     sel = cfg.get("views", "val")
     if sel in ("val", "train"):
@@ -70,12 +79,23 @@ def _load_views(cfg, ck: dict) -> tuple[Any, dict[str, Any], list[int], str]:
         idx = ((d.view_object == o).nonzero().squeeze(-1))[local]
     if cfg.get("max_views"):
         idx = idx[: int(cfg.max_views)]
-    views = {"rgb": d.rgb[idx], "depth": d.depth[idx], "mask": d.mask[idx], "T_world_camera": d.T_world_camera[idx]}
-    return d.objects[o], views, d.view_local[idx].tolist(), str(manifest.get("config", {}).get("dataset", {})
-                                                                    .get("name", ds_cfg.get("name", "dataset")))
+    views = {
+        "rgb": d.rgb[idx],
+        "depth": d.depth[idx],
+        "mask": d.mask[idx],
+        "T_world_camera": d.T_world_camera[idx],
+    }
+    return (
+        d.objects[o],
+        views,
+        d.view_local[idx].tolist(),
+        str(manifest.get("config", {}).get("dataset", {}).get("name", ds_cfg.get("name", "dataset"))),
+    )
 
 
-def save_best_picture(hand, obj, record: GraspRecord, rank: Tensor, view: Tensor, path, *, k: int = 4) -> None:
+def save_best_picture(
+    hand, obj, record: GraspRecord, rank: Tensor, view: Tensor, path, *, k: int = 4
+) -> None:
     """PNG of the k best grasps of the first view: the object mesh and the closed hand."""
     import matplotlib
 
@@ -89,15 +109,21 @@ def save_best_picture(hand, obj, record: GraspRecord, rank: Tensor, view: Tensor
     verts, faces = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
     for j, i in enumerate(rows):
         ax = fig.add_subplot(1, max(1, len(rows)), j + 1, projection="3d")
-        ax.add_collection3d(Poly3DCollection(verts[faces], facecolors=(0.6, 0.65, 0.75, 0.5), edgecolors="none"))
-        draw_hand(ax, hand, record.pose[i:i + 1], record.q_closed[i:i + 1], alpha=0.9)
-        pts = np.concatenate([verts] + [v for _, v, _ in hand_triangles(hand, record.pose[i:i + 1],
-                                                                           record.q_closed[i:i + 1])])
+        ax.add_collection3d(
+            Poly3DCollection(verts[faces], facecolors=(0.6, 0.65, 0.75, 0.5), edgecolors="none")
+        )
+        draw_hand(ax, hand, record.pose[i : i + 1], record.q_closed[i : i + 1], alpha=0.9)
+        pts = np.concatenate(
+            [verts]
+            + [v for _, v, _ in hand_triangles(hand, record.pose[i : i + 1], record.q_closed[i : i + 1])]
+        )
         set_equal_axes(ax, pts)
         ax.set_axis_off()
-        ax.set_title(f"rank {int(rank[i])}: eps {float(record.epsilon[i]):.3f}\n"
-                     f"int {float(record.interpenetration_cm3[i]):.2f} cm3, {int(record.n_contacts[i])} contacts",
-                     fontsize=8)
+        ax.set_title(
+            f"rank {int(rank[i])}: eps {float(record.epsilon[i]):.3f}\n"
+            f"int {float(record.interpenetration_cm3[i]):.2f} cm3, {int(record.n_contacts[i])} contacts",
+            fontsize=8,
+        )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -117,30 +143,59 @@ def run_sample(cfg) -> dict[str, Any]:
     refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))
     obj, views, view_ids, dataset = _load_views(cfg, ck)
     n = int(cfg.n)
-    rec, classes, tm = sample_grasps(model, hand, obj, views, n, int(cfg.seed), grasp_cfg=cfg.grasp,
-                                     refine_cfg=refine_cfg, class_choice=cfg.get("class_choice"),
-                                     t_init_mode=tcfg["train"].get("t0", TrainConfig.t0))
+    rec, classes, tm = sample_grasps(
+        model,
+        hand,
+        obj,
+        views,
+        n,
+        int(cfg.seed),
+        grasp_cfg=cfg.grasp,
+        refine_cfg=refine_cfg,
+        class_choice=cfg.get("class_choice"),
+        t_init_mode=tcfg["train"].get("t0", TrainConfig.t0),
+    )
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)
     rank = record_ranks(rec, view_local)
-    df = grasp_table(rec, method="multifingan", dataset=dataset, object=obj.name,
-                     view=np.asarray(view_ids)[view_local.numpy()], rank=rank.numpy(),
-                     **{"class": [GRASP_CLASSES[int(c)] for c in classes]},
-                     # sampling is batched over the views: each grasp's share of the whole call
-                     time_s=tm["total_s"] / max(1, V)).sort_values(["view", "rank"]).reset_index(drop=True)
+    df = (
+        grasp_table(
+            rec,
+            method="multifingan",
+            dataset=dataset,
+            object=obj.name,
+            view=np.asarray(view_ids)[view_local.numpy()],
+            rank=rank.numpy(),
+            **{"class": [GRASP_CLASSES[int(c)] for c in classes]},
+            # sampling is batched over the views: each grasp's share of the whole call
+            time_s=tm["total_s"] / max(1, V),
+        )
+        .sort_values(["view", "rank"])
+        .reset_index(drop=True)
+    )
     out = output_dir(cfg)
     df.to_parquet(out / "grasps.parquet", index=False)
-    save_best_picture(hand, obj, rec, rank, view_local, out / "best_grasps.png", k=int(cfg.get("picture_top_k", 4)))
+    save_best_picture(
+        hand, obj, rec, rank, view_local, out / "best_grasps.png", k=int(cfg.get("picture_top_k", 4))
+    )
     top = top_k(df, 10, ["view"], by="rank", ties=())  # the 10 best of every view
-    summary = {"n_grasps": int(len(df)), "n_views": V, "object": obj.name, "checkpoint": ck["path"],
-               "epsilon_top10": float(top["epsilon"].mean()),
-               "interpenetration_top10_cm3": float(top["interpenetration_cm3"].mean()),
-               "n_contacts_top10": float(top["n_contacts"].mean()),
-               "force_closure": float((df["epsilon"] > 0).mean()), "timings": tm}
+    summary = {
+        "n_grasps": int(len(df)),
+        "n_views": V,
+        "object": obj.name,
+        "checkpoint": ck["path"],
+        "epsilon_top10": float(top["epsilon"].mean()),
+        "interpenetration_top10_cm3": float(top["interpenetration_cm3"].mean()),
+        "n_contacts_top10": float(top["n_contacts"].mean()),
+        "force_closure": float((df["epsilon"] > 0).mean()),
+        "timings": tm,
+    }
     write_run_record(cfg, out, summary)
-    print(f"sample {dataset}/{obj.name}: {len(df)} grasps over {V} view(s), top-10 mean eps "
-          f"{summary['epsilon_top10']:.4f}, force-closure {summary['force_closure']:.2f} -> "
-          f"{out}/ (grasps.parquet, best_grasps.png, run.json)")
+    print(
+        f"sample {dataset}/{obj.name}: {len(df)} grasps over {V} view(s), top-10 mean eps "
+        f"{summary['epsilon_top10']:.4f}, force-closure {summary['force_closure']:.2f} -> "
+        f"{out}/ (grasps.parquet, best_grasps.png, run.json)"
+    )
     summary["output_dir"] = str(out)
     return summary
 

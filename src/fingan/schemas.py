@@ -74,13 +74,13 @@ class DatasetConfig:
     """`dataset=...`: the keys every loader has (conf/dataset/_common.yaml holds their values)."""
 
     name: str = MISSING
-    loader: str = MISSING               # ycb | egad | random_urdfs | primitives
-    root: Optional[str] = None          # the data folder (fingan.paths.resolve); unused by primitives
-    units: str = "auto"                 # m | mm | auto
+    loader: str = MISSING  # ycb | egad | random_urdfs | primitives
+    root: Optional[str] = None  # the data folder (fingan.paths.resolve); unused by primitives
+    units: str = "auto"  # m | mm | auto
     scale: float = 1.0
-    min_extent: float = 0.005           # m (= fingan.objects.mesh.DEFAULT_EXTENT_RANGE)
+    min_extent: float = 0.005  # m (= fingan.objects.mesh.DEFAULT_EXTENT_RANGE)
     max_extent: float = 1.0
-    select: Any = None                  # null | a name pattern | a list of them
+    select: Any = None  # null | a name pattern | a list of them
     max_objects: Optional[int] = None
     n_jobs: int = 1
     surface_samples: int = 2048
@@ -90,7 +90,7 @@ class DatasetConfig:
     cache: bool = True
     cache_dir: Optional[str] = None
     sdf: SDFSettings = field(default_factory=SDFSettings)
-    splits: Dict[str, Any] = field(default_factory=dict)   # split -> pattern list (or one pattern)
+    splits: Dict[str, Any] = field(default_factory=dict)  # split -> pattern list (or one pattern)
 
 
 @dataclass
@@ -106,7 +106,7 @@ class PrimitivesDatasetConfig(DatasetConfig):
 def dataset_settings(cfg: Any) -> DatasetConfig:
     """`cfg.dataset` (or a mapping) as its typed schema (the primitives loader has its own)."""
     plain = dict(_plain(cfg) or {})
-    plain["loader"] = plain.get("loader") or plain.get("name") or "random_urdfs"   # each defaults to the other
+    plain["loader"] = plain.get("loader") or plain.get("name") or "random_urdfs"  # each defaults to the other
     plain["name"] = plain.get("name") or plain["loader"]
     return settings(PrimitivesDatasetConfig if plain["loader"] == "primitives" else DatasetConfig, plain)
 
@@ -135,11 +135,11 @@ class HandConfig:
     joint_names: List[str] = MISSING
     joint_lower: List[float] = MISSING
     joint_upper: List[float] = MISSING
-    joint_map: List[List[Any]] = MISSING           # [urdf joint, q index, multiplier(, offset)]
-    links: Optional[List[str]] = MISSING         # null = every URDF link with geometry
+    joint_map: List[List[Any]] = MISSING  # [urdf joint, q index, multiplier(, offset)]
+    links: Optional[List[str]] = MISSING  # null = every URDF link with geometry
     fingers: List[FingerConfig] = MISSING
     solid_source: str = "collision"
-    surface_source: Optional[str] = "collision"    # None = solid_source
+    surface_source: Optional[str] = "collision"  # None = solid_source
     n_surface_points: int = 2048
     surface_chunk: int = 16
     n_interior_points: int = 3000
@@ -304,7 +304,7 @@ class LabelsConfig:
 
 @dataclass
 class ClassifierConfig:
-    num_classes: int = 7                 # len(fingan.model.GRASP_CLASSES)
+    num_classes: int = 7  # len(fingan.model.GRASP_CLASSES)
     hidden: List[int] = field(default_factory=list)
     dropout: float = 0.0
     threshold: float = 0.5
@@ -424,7 +424,7 @@ class TrainConfig:
     epochs_per_run: Optional[int] = None
     checkpoint_every: int = 10
     critic_real_q: str = "refined"
-    t0: Any = "approach"                 # approach | center | a standoff in metres
+    t0: Any = "approach"  # approach | center | a standoff in metres
     device: str = "cpu"
     threads: Optional[int] = None
 
@@ -484,7 +484,7 @@ class AnnealingMethodConfig:
 class EvalConfig:
     split: str = "all"
     objects: Optional[List[str]] = None
-    max_objects: Any = None              # null | int | {split: int}
+    max_objects: Any = None  # null | int | {split: int}
     n_views: int = 5
     grasps_per_view: int = 110
     view_seed: int = 7919
@@ -509,16 +509,17 @@ class HandDrive:
     The spread is worm-driven and holds its angle: a larger holding torque. `coupling` is the
     distal/proximal ratio of the real hand's TorqueSwitch before breakaway (distal 0.84 / proximal 2.44).
     """
-    proximal_force: float = 2.0       # N m, stall torque of each finger's proximal joint
-    distal_force: float = 0.8         # N m
-    spread_force: float = 5.0         # N m, holding torque of the spread
-    close_velocity: float = 1.5       # rad/s, proximal closing speed (the real hand: ~1 s for 140 deg)
-    distal_velocity: float = 1.5      # rad/s, distal speed after breakaway
-    coupling: float = 0.344           # distal follows coupling x proximal until the proximal stalls
-    stall_velocity: float = 0.05      # rad/s: a joint slower than this ...
-    stall_time: float = 0.05          # s: ... for this long has stalled (breakaway / closing finished)
-    base_max_force: float = 300.0     # N, the constraint that carries the palm along its path
-    lateral_friction: float = 1.0     # the hand's own coefficient; Bullet multiplies both bodies' values
+
+    proximal_force: float = 2.0  # N m, stall torque of each finger's proximal joint
+    distal_force: float = 0.8  # N m
+    spread_force: float = 5.0  # N m, holding torque of the spread
+    close_velocity: float = 1.5  # rad/s, proximal closing speed (the real hand: ~1 s for 140 deg)
+    distal_velocity: float = 1.5  # rad/s, distal speed after breakaway
+    coupling: float = 0.344  # distal follows coupling x proximal until the proximal stalls
+    stall_velocity: float = 0.05  # rad/s: a joint slower than this ...
+    stall_time: float = 0.05  # s: ... for this long has stalled (breakaway / closing finished)
+    base_max_force: float = 300.0  # N, the constraint that carries the palm along its path
+    lateral_friction: float = 1.0  # the hand's own coefficient; Bullet multiplies both bodies' values
 
 
 @dataclass
@@ -527,6 +528,7 @@ class Disturbance:
     `force_scale` x its weight along each of +-x, +-y, +-z of the object frame for `duration` s, each
     direction from the same closed grasp (`saveState`/`restoreState`). A direction is resisted when the
     object's pose in the palm frame stays within the thresholds; the grasp succeeds when all six are."""
+
     force_scale: float = 1.0
     duration: float = 0.5
     max_translation: float = 0.02
@@ -536,6 +538,7 @@ class Disturbance:
 @dataclass
 class SimSettings:
     """All knobs of `fingan.sim` (defaults = `conf/sim/lift_rotate.yaml`)."""
+
     protocol: str = "lift_rotate"
     time_step: float = 1.0 / 240.0
     solver_iterations: int = 50
@@ -544,45 +547,45 @@ class SimSettings:
     # fingers, the frame convention of the mesh does not matter); object_z: gravity along -z of the
     # object frame (YCB's upright pose), the hand comes from wherever the grasp says.
     gravity_direction: str = "approach"
-    friction: float = 0.5             # object lateral friction = the effective hand-object coefficient
+    friction: float = 0.5  # object lateral friction = the effective hand-object coefficient
     spinning_friction: float = 0.002  # m (torsional friction length, Bullet's spinningFriction)
     rolling_friction: float = 0.0001  # m
-    density: float = 500.0            # kg/m^3 (hollow household objects: 300-700)
-    mass_min: float = 0.01            # kg: clamp so tiny or huge meshes stay simulable
+    density: float = 500.0  # kg/m^3 (hollow household objects: 300-700)
+    mass_min: float = 0.01  # kg: clamp so tiny or huge meshes stay simulable
     mass_max: float = 2.0
     # Object collision geometry: vhacd (convex decomposition, cached on disk by mesh hash; concavities
     # such as mug handles and bowls are kept) or hull (one convex hull: instant, but fills concavities,
     # so fingers in a handle read as penetrating and cavities cannot be grasped).
     collision: str = "vhacd"
     vhacd_resolution: int = 100000
-    vhacd_max_hulls: int = 32         # VHACD depth (maximum clipping stages)
+    vhacd_max_hulls: int = 32  # VHACD depth (maximum clipping stages)
     vhacd_concavity: float = 0.0025
-    cache_dir: Optional[str] = None   # null = fingan.paths.cache_dir() / "vhacd"
-    preshape: str = "open"            # open: spread from the grasp, fingers at 0; grasp: the grasp's q
+    cache_dir: Optional[str] = None  # null = fingan.paths.cache_dir() / "vhacd"
+    preshape: str = "open"  # open: spread from the grasp, fingers at 0; grasp: the grasp's q
     # The object is held in place with this many times its weight (a constraint with that force limit)
     # while the hand approaches and closes, standing in for the paper's table (which resists pushes);
     # released before gravity comes on. 0 = a free-floating object that a first touch can knock away.
     hold_scale: float = 2.0
-    approach_offset: float = 0.1      # m, the pre-grasp pose is -approach x offset from the grasp pose
-    approach_time: float = 0.5        # s
-    close_time: float = 2.0           # s, at most (closing ends earlier once every joint has stalled)
-    squeeze_time: float = 0.25        # s of squeezing after the fingers stall, gravity still off
-    settle_time: float = 0.25         # s with gravity on before lifting ("held at lift start")
-    lift_height: float = 0.2          # m, straight up (against gravity)
+    approach_offset: float = 0.1  # m, the pre-grasp pose is -approach x offset from the grasp pose
+    approach_time: float = 0.5  # s
+    close_time: float = 2.0  # s, at most (closing ends earlier once every joint has stalled)
+    squeeze_time: float = 0.25  # s of squeezing after the fingers stall, gravity still off
+    settle_time: float = 0.25  # s with gravity on before lifting ("held at lift start")
+    lift_height: float = 0.2  # m, straight up (against gravity)
     lift_time: float = 1.0
     rotate_angle: float = math.pi / 2  # rad about the wrist (approach) axis: +angle, then -angle
-    rotate_time: float = 1.0          # s per `rotate_angle` of travel
+    rotate_time: float = 1.0  # s per `rotate_angle` of travel
     hold_time: float = 0.5
     initial_collision_depth: float = 0.005  # m of hand-object penetration (open hand, grasp pose)
-    min_contact_links: int = 2        # hand links touching the object after closing, else "missed"
-    max_translation: float = 0.04     # m, object COM displacement in the palm frame
-    max_rotation: float = 0.785       # rad, object rotation in the palm frame
-    max_speed: float = 10.0           # m/s: faster means the simulation exploded (unstable)
-    max_hand_error: float = 0.05      # m: palm this far from its commanded path = unstable
-    max_wall_s: float = 60.0          # s of wall time per grasp before it is called unstable
-    check_every: int = 4              # steps between outcome checks
-    jitter_translation: float = 0.0   # m, std of a seeded perturbation of the grasp pose (0 = none)
-    jitter_rotation: float = 0.0      # rad
+    min_contact_links: int = 2  # hand links touching the object after closing, else "missed"
+    max_translation: float = 0.04  # m, object COM displacement in the palm frame
+    max_rotation: float = 0.785  # rad, object rotation in the palm frame
+    max_speed: float = 10.0  # m/s: faster means the simulation exploded (unstable)
+    max_hand_error: float = 0.05  # m: palm this far from its commanded path = unstable
+    max_wall_s: float = 60.0  # s of wall time per grasp before it is called unstable
+    check_every: int = 4  # steps between outcome checks
+    jitter_translation: float = 0.0  # m, std of a seeded perturbation of the grasp pose (0 = none)
+    jitter_rotation: float = 0.0  # rad
     gui: bool = False
     n_jobs: int = 1
     hand: HandDrive = field(default_factory=HandDrive)
@@ -590,8 +593,10 @@ class SimSettings:
 
     def __post_init__(self) -> None:
         if self.protocol not in SIM_PROTOCOLS:
-            raise ValueError(f"sim.protocol={self.protocol!r}: choose one of {SIM_PROTOCOLS} "
-                             "(sim=lift_rotate | sim=disturbance)")
+            raise ValueError(
+                f"sim.protocol={self.protocol!r}: choose one of {SIM_PROTOCOLS} "
+                "(sim=lift_rotate | sim=disturbance)"
+            )
         if self.gravity_direction not in ("approach", "object_z"):
             raise ValueError(f"sim.gravity_direction={self.gravity_direction!r}: use approach or object_z")
         if self.collision not in ("vhacd", "hull"):
@@ -658,11 +663,21 @@ class ReportOptions:
     treatment: str = "multifingan"
     ablation_method: str = "multifingan"
     full_variant: str = "none"
-    table1_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
-                                                               "time_s", "force_closure_rate"])
-    test_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3",
-                                                             "time_s"])
-    ablation_metrics: List[str] = field(default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3"])
+    table1_metrics: List[str] = field(
+        default_factory=lambda: [
+            "epsilon",
+            "legacy_epsilon",
+            "interpenetration_cm3",
+            "time_s",
+            "force_closure_rate",
+        ]
+    )
+    test_metrics: List[str] = field(
+        default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3", "time_s"]
+    )
+    ablation_metrics: List[str] = field(
+        default_factory=lambda: ["epsilon", "legacy_epsilon", "interpenetration_cm3"]
+    )
     ablation_test_metrics: List[str] = field(default_factory=lambda: ["epsilon", "interpenetration_cm3"])
     figures: bool = True
     hist_bins: int = 20
@@ -692,7 +707,12 @@ class ReportOptions:
             raise ValueError(f"report.alpha must be in (0, 1), got {self.alpha}")
         if self.top_k < 1:
             raise ValueError(f"report.top_k must be >= 1, got {self.top_k}")
-        for name in (*self.table1_metrics, *self.test_metrics, *self.ablation_metrics, *self.ablation_test_metrics):
+        for name in (
+            *self.table1_metrics,
+            *self.test_metrics,
+            *self.ablation_metrics,
+            *self.ablation_test_metrics,
+        ):
             metric(name)
 
     def command(self) -> str:
@@ -708,8 +728,11 @@ class ReportOptions:
             parts.append("report.sim_inputs=[" + ",".join(display_path(i) for i in self.sim_inputs) + "]")
         if self.out_dir:
             parts.append(f"report.out_dir={display_path(self.out_dir)}")
-        parts += [f"report.top_k={self.top_k}",
-                  f"report.alpha={self.alpha:g}", f"report.zero_method={self.zero_method}"]
+        parts += [
+            f"report.top_k={self.top_k}",
+            f"report.alpha={self.alpha:g}",
+            f"report.zero_method={self.zero_method}",
+        ]
         return " ".join(parts)
 
 
@@ -788,13 +811,16 @@ def _clean(node: DictConfig, data: dict) -> dict:
     field does not allow None are left out (they take the default)."""
     out = {}
     for key, value in data.items():
-        if not isinstance(key, str) or key not in node.keys():   # (`in` is False for a MISSING value)
+        if not isinstance(key, str) or key not in node.keys():  # (`in` is False for a MISSING value)
             continue
         child = node._get_node(key)
         if value is None and not child._is_optional():
             continue
-        if isinstance(value, dict) and isinstance(child, DictConfig) and dataclasses.is_dataclass(
-                OmegaConf.get_type(child)):
+        if (
+            isinstance(value, dict)
+            and isinstance(child, DictConfig)
+            and dataclasses.is_dataclass(OmegaConf.get_type(child))
+        ):
             value = _clean(child, value)
         out[key] = value
     return out
@@ -827,8 +853,9 @@ def default_value(cls: type, key: str) -> Any:
     return obj
 
 
-def compose_config(config_name: str | None = None, overrides: list[str] | None = None, *,
-                   return_hydra_config: bool = False) -> DictConfig:
+def compose_config(
+    config_name: str | None = None, overrides: list[str] | None = None, *, return_hydra_config: bool = False
+) -> DictConfig:
     """Compose `conf/<config_name>.yaml` (None: an empty primary config) with `overrides`, inside or
     outside a running Hydra app: the global Hydra state is restored afterwards."""
     from hydra import compose, initialize_config_dir
@@ -841,8 +868,11 @@ def compose_config(config_name: str | None = None, overrides: list[str] | None =
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            return compose(config_name=config_name, overrides=list(overrides or []),
-                           return_hydra_config=return_hydra_config)
+            return compose(
+                config_name=config_name,
+                overrides=list(overrides or []),
+                return_hydra_config=return_hydra_config,
+            )
     finally:
         restore_gh_from_backup(backup)
 

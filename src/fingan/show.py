@@ -56,21 +56,48 @@ def run_show(cfg: DictConfig) -> dict:
     ray = com - approach / approach.norm() * torch.linspace(0, 2 * obj.max_radius, 400)[:, None]
     d = obj.sdf.query(ray)[0]
     outside = (d > 0).nonzero()
-    reach = float(torch.linspace(0, 2 * obj.max_radius, 400)[outside[0, 0]]) if len(outside) else obj.max_radius
+    reach = (
+        float(torch.linspace(0, 2 * obj.max_radius, 400)[outside[0, 0]]) if len(outside) else obj.max_radius
+    )
     pose = facing_pose(com, approach, reach + float(cfg.standoff))[None]
     q = torch.tensor([list(cfg.q)], dtype=torch.float32)
     far = pose.clone()
     far[0, :3, 3] -= approach / approach.norm() * 0.1
-    files["hand_object"] = str(save_grasps_picture(hand, obj.mesh, far, q, out / "hand_object.png", views=views,
-                                                   titles=[f"{hand.name} beside {obj.name}"]))
+    files["hand_object"] = str(
+        save_grasps_picture(
+            hand,
+            obj.mesh,
+            far,
+            q,
+            out / "hand_object.png",
+            views=views,
+            titles=[f"{hand.name} beside {obj.name}"],
+        )
+    )
     rec = evaluate_grasps(hand, obj, pose, q, cfg.grasp)
-    title = (f"{obj.name}: eps={float(rec.epsilon[0]):.3f} (mu={rec.friction}), "
-             f"{int(rec.n_contacts[0])} contacts, {float(rec.interpenetration_cm3[0]):.2f} cm3")
-    files["grasp"] = str(save_grasps_picture(hand, obj.mesh, pose, rec.q_closed, out / "grasp.png",
-                                             contacts=rec.contacts, titles=[title], views=views))
-    metrics = {"epsilon": float(rec.epsilon[0]), "n_contacts": int(rec.n_contacts[0]),
-               "interpenetration_cm3": float(rec.interpenetration_cm3[0]),
-               "q_closed": np.round(rec.q_closed[0].numpy(), 4).tolist(), "object": obj.name}
+    title = (
+        f"{obj.name}: eps={float(rec.epsilon[0]):.3f} (mu={rec.friction}), "
+        f"{int(rec.n_contacts[0])} contacts, {float(rec.interpenetration_cm3[0]):.2f} cm3"
+    )
+    files["grasp"] = str(
+        save_grasps_picture(
+            hand,
+            obj.mesh,
+            pose,
+            rec.q_closed,
+            out / "grasp.png",
+            contacts=rec.contacts,
+            titles=[title],
+            views=views,
+        )
+    )
+    metrics = {
+        "epsilon": float(rec.epsilon[0]),
+        "n_contacts": int(rec.n_contacts[0]),
+        "interpenetration_cm3": float(rec.interpenetration_cm3[0]),
+        "q_closed": np.round(rec.q_closed[0].numpy(), 4).tolist(),
+        "object": obj.name,
+    }
     write_run_record(cfg, out, {**metrics, "files": files})
     for k, v in files.items():
         print(f"{k}: {v}")

@@ -35,8 +35,14 @@ class Tracker:
     Use as a context manager: `with Tracker(cfg.tracking, cfg, run_name=...) as tr: tr.log_metrics(...)`.
     """
 
-    def __init__(self, cfg_tracking: DictConfig | None, cfg: DictConfig | None = None, *, run_name: str = "run",
-                 tags: Mapping[str, str] | None = None):
+    def __init__(
+        self,
+        cfg_tracking: DictConfig | None,
+        cfg: DictConfig | None = None,
+        *,
+        run_name: str = "run",
+        tags: Mapping[str, str] | None = None,
+    ):
         self.backend = (cfg_tracking or {}).get("backend", "none") if cfg_tracking is not None else "none"
         self.cfg_tracking = cfg_tracking
         self.cfg = cfg
@@ -56,12 +62,14 @@ class Tracker:
 
         uri = str(self.cfg_tracking.uri)
         if uri.startswith("sqlite:///"):
-            Path(uri[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+            Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
         mlflow.set_tracking_uri(uri)
         name = str(self.cfg_tracking.get("experiment", "fingan"))
         if mlflow.get_experiment_by_name(name) is None:
             art = self.cfg_tracking.get("artifact_location")
-            mlflow.create_experiment(name, artifact_location=Path(str(art)).resolve().as_uri() if art else None)
+            mlflow.create_experiment(
+                name, artifact_location=Path(str(art)).resolve().as_uri() if art else None
+            )
         mlflow.set_experiment(name)
         run = mlflow.start_run(run_name=self.run_name)
         self.run_id = run.info.run_id

@@ -31,8 +31,9 @@ def _mesh_arrays(vertices, faces, points):
     f = np.ascontiguousarray(faces, dtype=np.int64)
     p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"winding number: vertices (V, 3) and faces (F, 3) expected, "
-                         f"got {v.shape} and {f.shape}")
+        raise ValueError(
+            f"winding number: vertices (V, 3) and faces (F, 3) expected, got {v.shape} and {f.shape}"
+        )
     return v, f, p
 
 
@@ -57,8 +58,9 @@ def winding_number_exact(vertices: np.ndarray, faces: np.ndarray, points: np.nda
     return np.asarray(igl.winding_number(v, f, p), dtype=np.float64)
 
 
-def winding_number_reference(vertices: torch.Tensor, faces: torch.Tensor, points: torch.Tensor,
-                             chunk: int = 4096) -> torch.Tensor:
+def winding_number_reference(
+    vertices: torch.Tensor, faces: torch.Tensor, points: torch.Tensor, chunk: int = 4096
+) -> torch.Tensor:
     """Exact winding number in torch: (P,) for points (P, 3), vertices (V, 3), faces (F, 3) long.
 
     Van Oosterom–Strackee: tan(Ω/2) = a·(b×c) / (|a||b||c| + (a·b)|c| + (b·c)|a| + (c·a)|b|)
@@ -67,15 +69,15 @@ def winding_number_reference(vertices: torch.Tensor, faces: torch.Tensor, points
     V = torch.as_tensor(vertices, dtype=torch.float64)
     F = torch.as_tensor(faces, dtype=torch.long)
     P = torch.as_tensor(points, dtype=torch.float64).reshape(-1, 3)
-    tri = V[F]                                                   # (F, 3, 3)
+    tri = V[F]  # (F, 3, 3)
     out = torch.empty(len(P), dtype=torch.float64)
     for s in range(0, len(P), chunk):
-        rel = tri[None] - P[s:s + chunk, None, None, :]          # (p, F, 3, 3)
+        rel = tri[None] - P[s : s + chunk, None, None, :]  # (p, F, 3, 3)
         a, b, c = rel[:, :, 0], rel[:, :, 1], rel[:, :, 2]
         la, lb, lc = a.norm(dim=-1), b.norm(dim=-1), c.norm(dim=-1)
         num = (a * torch.cross(b, c, dim=-1)).sum(-1)
-        den = (la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb)
-        out[s:s + chunk] = (2.0 * torch.atan2(num, den)).sum(-1) / (4.0 * math.pi)
+        den = la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb
+        out[s : s + chunk] = (2.0 * torch.atan2(num, den)).sum(-1) / (4.0 * math.pi)
     return out
 
 

@@ -135,9 +135,11 @@ class SearchState:
     def where(self, mask: Tensor, other: "SearchState") -> "SearchState":
         """Per chain: self where mask (B,) else other."""
         m = mask.to(self.translation.device)
-        return SearchState(torch.where(m[:, None], self.translation, other.translation),
-                           torch.where(m[:, None, None], self.rotation, other.rotation),
-                           torch.where(m[:, None], self.posture, other.posture))
+        return SearchState(
+            torch.where(m[:, None], self.translation, other.translation),
+            torch.where(m[:, None, None], self.rotation, other.rotation),
+            torch.where(m[:, None], self.posture, other.posture),
+        )
 
     def index(self, idx) -> "SearchState":
         return SearchState(self.translation[idx], self.rotation[idx], self.posture[idx])
@@ -170,8 +172,16 @@ class SearchSpace:
     most ``resample_rounds`` rounds, then clamped.
     """
 
-    def __init__(self, posture, *, translation_jump: float = 0.1, rotation_jump: float = math.pi / 4,
-                 center=(0.0, 0.0, 0.0), half_width: float | tuple = 0.35, resample_rounds: int = 10):
+    def __init__(
+        self,
+        posture,
+        *,
+        translation_jump: float = 0.1,
+        rotation_jump: float = math.pi / 4,
+        center=(0.0, 0.0, 0.0),
+        half_width: float | tuple = 0.35,
+        resample_rounds: int = 10,
+    ):
         self.posture = posture
         self.translation_jump = float(translation_jump)
         self.rotation_jump = float(rotation_jump)
@@ -188,8 +198,9 @@ class SearchSpace:
     def q(self, state: SearchState) -> Tensor:
         return self.posture.to_q(state.posture)
 
-    def _bounded(self, x: Tensor, jump: Tensor, lo: Tensor, hi: Tensor, T: float,
-                 generator: torch.Generator) -> Tensor:
+    def _bounded(
+        self, x: Tensor, jump: Tensor, lo: Tensor, hi: Tensor, T: float, generator: torch.Generator
+    ) -> Tensor:
         """x (B, D) + y*jump, out-of-range entries redrawn, finally clamped."""
         B, D = x.shape
         lo, hi, jump = lo.to(x), hi.to(x), jump.to(x)
@@ -198,7 +209,9 @@ class SearchSpace:
             bad = (new < lo) | (new > hi)
             if not bool(bad.any()):
                 break
-            redraw = x + ingber_step(torch.rand(B, D, generator=generator, dtype=torch.float64), T).to(x) * jump
+            redraw = (
+                x + ingber_step(torch.rand(B, D, generator=generator, dtype=torch.float64), T).to(x) * jump
+            )
             new = torch.where(bad, redraw, new)
         return torch.minimum(torch.maximum(new, lo), hi)
 
@@ -206,7 +219,9 @@ class SearchSpace:
         """A random neighbour of every chain at neighbour temperature T (GraspIt `stateNeighbor`)."""
         t = state.translation
         jt = torch.full((3,), self.translation_jump, dtype=t.dtype, device=t.device)
-        t_new = self._bounded(t, jt, self.center - self.half_width, self.center + self.half_width, T, generator)
+        t_new = self._bounded(
+            t, jt, self.center - self.half_width, self.center + self.half_width, T, generator
+        )
         u = torch.rand(state.batch, 3, generator=generator, dtype=torch.float64)
         delta = (ingber_step(u, T) * self.rotation_jump).to(state.rotation)
         R_new = _orthonormalize(axis_angle_to_matrix(delta) @ state.rotation)
@@ -218,8 +233,18 @@ class SearchSpace:
 # --------------------------------------------------------------------------- best unique states
 
 
-def similar_states(t1: Tensor, R1: Tensor, q1: Tensor, t2: Tensor, R2: Tensor, q2: Tensor, *,
-                   translation: float, rotation: float, joints: float) -> Tensor:
+def similar_states(
+    t1: Tensor,
+    R1: Tensor,
+    q1: Tensor,
+    t2: Tensor,
+    R2: Tensor,
+    q2: Tensor,
+    *,
+    translation: float,
+    rotation: float,
+    joints: float,
+) -> Tensor:
     """(n, m) bool: state i of set 1 and j of set 2 are within all three thresholds.
 
     t (n|m, 3) m, R (n|m, 3, 3), q (n|m, 7) rad; rotation distance = geodesic angle.
@@ -241,8 +266,9 @@ class BestUniqueKeeper:
     dropped first (ties: the lower index wins).  The kept states stay pairwise dissimilar.
     """
 
-    def __init__(self, capacity: int = 360, *, translation: float = 0.01, rotation: float = 0.2,
-                 joints: float = 0.2):
+    def __init__(
+        self, capacity: int = 360, *, translation: float = 0.01, rotation: float = 0.2, joints: float = 0.2
+    ):
         if capacity < 1:
             raise ValueError(f"keep_best must be >= 1, got {capacity}")
         self.capacity = int(capacity)
@@ -262,11 +288,26 @@ class BestUniqueKeeper:
     def worst(self) -> float:
         return float(self._data["energy"][-1]) if len(self) else math.inf
 
-    def add(self, translation: Tensor, rotation: Tensor, q: Tensor, posture: Tensor, energy: Tensor,
-            step: Tensor, chain: Tensor) -> int:
+    def add(
+        self,
+        translation: Tensor,
+        rotation: Tensor,
+        q: Tensor,
+        posture: Tensor,
+        energy: Tensor,
+        step: Tensor,
+        chain: Tensor,
+    ) -> int:
         """Insert candidates (n, ...) ; returns how many were inserted."""
-        new = dict(translation=translation, rotation=rotation, q=q, posture=posture,
-                   energy=energy.to(torch.float64), step=step.to(torch.long), chain=chain.to(torch.long))
+        new = dict(
+            translation=translation,
+            rotation=rotation,
+            q=q,
+            posture=posture,
+            energy=energy.to(torch.float64),
+            step=step.to(torch.long),
+            chain=chain.to(torch.long),
+        )
         n = int(energy.shape[0])
         if n == 0:
             return 0
@@ -279,8 +320,15 @@ class BestUniqueKeeper:
         e = new["energy"]
         n = int(e.shape[0])
         # within-batch: drop a candidate similar to a better one (ties broken by index)
-        S = similar_states(new["translation"], new["rotation"], new["q"],
-                           new["translation"], new["rotation"], new["q"], **self.thresholds)
+        S = similar_states(
+            new["translation"],
+            new["rotation"],
+            new["q"],
+            new["translation"],
+            new["rotation"],
+            new["q"],
+            **self.thresholds,
+        )
         idx = torch.arange(n, device=e.device)
         better = (e[None, :] < e[:, None]) | ((e[None, :] == e[:, None]) & (idx[None, :] < idx[:, None]))
         survive = ~(S & better).any(1)
@@ -289,8 +337,15 @@ class BestUniqueKeeper:
             self._truncate()
             return int(survive.sum())
         old = self._data
-        Sk = similar_states(new["translation"], new["rotation"], new["q"],
-                            old["translation"], old["rotation"], old["q"], **self.thresholds)
+        Sk = similar_states(
+            new["translation"],
+            new["rotation"],
+            new["q"],
+            old["translation"],
+            old["rotation"],
+            old["q"],
+            **self.thresholds,
+        )
         blocked = (Sk & (old["energy"][None, :] <= e[:, None])).any(1)
         survive &= ~blocked
         removed = (Sk & survive[:, None]).any(0)
@@ -332,14 +387,17 @@ class AnnealResult:
     extra: dict = field(default_factory=dict)
 
 
-def schedule_steps(steps_total: int, k0: int, n_chains: int, *, count_from_k0: bool = True,
-                   compress_schedule: bool = True) -> tuple[int, Tensor]:
+def schedule_steps(
+    steps_total: int, k0: int, n_chains: int, *, count_from_k0: bool = True, compress_schedule: bool = True
+) -> tuple[int, Tensor]:
     """(n_iterations, k (n_iterations,) float64): the step counter of every iteration (see module doc)."""
     budget = steps_total - k0 if count_from_k0 else steps_total
     if budget < 2 * n_chains:
-        raise ValueError(f"annealing budget {budget} evaluations is too small for {n_chains} chains "
-                         f"(need >= 2 per chain: one initial evaluation and one step); raise "
-                         f"baseline.steps or lower baseline.n_chains")
+        raise ValueError(
+            f"annealing budget {budget} evaluations is too small for {n_chains} chains "
+            f"(need >= 2 per chain: one initial evaluation and one step); raise "
+            f"baseline.steps or lower baseline.n_chains"
+        )
     n_it = budget // n_chains - 1
     if compress_schedule:
         span = (steps_total - k0) if count_from_k0 else steps_total
@@ -359,11 +417,26 @@ def _energy(energy_fn: EnergyFn, space: SearchSpace, state: SearchState) -> tupl
     return e, legal
 
 
-def anneal(energy_fn: EnergyFn, init_state: SearchState, space: SearchSpace, *, steps_total: int = 75000,
-           k0: int = K0, n_chains: int | None = None, seed: int = 0, t0: float = T0, yc: float = YC,
-           hc: float = HC, dim: int = DIM, err_adj: float = ERR_ADJ, nbr_adj: float = NBR_ADJ,
-           neighbour_t0: float | None = None, count_from_k0: bool = True, compress_schedule: bool = True,
-           keeper: BestUniqueKeeper | None = None) -> AnnealResult:
+def anneal(
+    energy_fn: EnergyFn,
+    init_state: SearchState,
+    space: SearchSpace,
+    *,
+    steps_total: int = 75000,
+    k0: int = K0,
+    n_chains: int | None = None,
+    seed: int = 0,
+    t0: float = T0,
+    yc: float = YC,
+    hc: float = HC,
+    dim: int = DIM,
+    err_adj: float = ERR_ADJ,
+    nbr_adj: float = NBR_ADJ,
+    neighbour_t0: float | None = None,
+    count_from_k0: bool = True,
+    compress_schedule: bool = True,
+    keeper: BestUniqueKeeper | None = None,
+) -> AnnealResult:
     """Run B = n_chains annealing chains as one batch.
 
     energy_fn(pose (B,4,4), q (B,7)) -> {"total": (B,), optional "legal": (B,) bool, terms...};
@@ -379,12 +452,16 @@ def anneal(energy_fn: EnergyFn, init_state: SearchState, space: SearchSpace, *, 
     if B0 == 1 and n_chains > 1:
         init_state = init_state.index(torch.zeros(n_chains, dtype=torch.long))
     elif B0 != n_chains:
-        raise ValueError(f"init_state has {B0} chains but n_chains={n_chains}; pass one state or n_chains states")
+        raise ValueError(
+            f"init_state has {B0} chains but n_chains={n_chains}; pass one state or n_chains states"
+        )
     B = n_chains
     gen = torch.Generator().manual_seed(int(seed))
     keeper = keeper if keeper is not None else BestUniqueKeeper()
     nbr_t0 = t0 if neighbour_t0 is None else float(neighbour_t0)
-    n_it, ks = schedule_steps(steps_total, k0, B, count_from_k0=count_from_k0, compress_schedule=compress_schedule)
+    n_it, ks = schedule_steps(
+        steps_total, k0, B, count_from_k0=count_from_k0, compress_schedule=compress_schedule
+    )
 
     cur = init_state.clone()
     device = cur.translation.device
@@ -393,9 +470,15 @@ def anneal(energy_fn: EnergyFn, init_state: SearchState, space: SearchSpace, *, 
     n_eval = B
     best = float(e_cur[legal_cur].min()) if bool(legal_cur.any()) else math.inf
     if bool(legal_cur.any()):
-        keeper.add(cur.translation[legal_cur], cur.rotation[legal_cur], space.q(cur)[legal_cur],
-                   cur.posture[legal_cur], e_cur[legal_cur],
-                   torch.full((int(legal_cur.sum()),), -1, dtype=torch.long), chain_ids[legal_cur])
+        keeper.add(
+            cur.translation[legal_cur],
+            cur.rotation[legal_cur],
+            space.q(cur)[legal_cur],
+            cur.posture[legal_cur],
+            e_cur[legal_cur],
+            torch.full((int(legal_cur.sum()),), -1, dtype=torch.long),
+            chain_ids[legal_cur],
+        )
     hist_best = torch.empty(n_it + 1, dtype=torch.float64)
     hist_mean = torch.empty(n_it + 1, dtype=torch.float64)
     temps = torch.empty(n_it, 2, dtype=torch.float64)
@@ -411,20 +494,36 @@ def anneal(energy_fn: EnergyFn, init_state: SearchState, space: SearchSpace, *, 
         n_eval += B
         p = acceptance_probability(e_cur.cpu(), e_new.cpu(), T_acc, err_adj)
         u = torch.rand(B, generator=gen, dtype=torch.float64)
-        accept = ((u < p).to(device) & (legal_new | ~legal_cur))
+        accept = (u < p).to(device) & (legal_new | ~legal_cur)
         n_accept += int(accept.sum())
         cur = prop.where(accept, cur)
         e_cur = torch.where(accept, e_new, e_cur)
         legal_cur = torch.where(accept, legal_new, legal_cur)
         ins = accept & legal_new
         if bool(ins.any()):
-            keeper.add(prop.translation[ins], prop.rotation[ins], space.q(prop)[ins], prop.posture[ins],
-                       e_new[ins], torch.full((int(ins.sum()),), i, dtype=torch.long), chain_ids[ins])
+            keeper.add(
+                prop.translation[ins],
+                prop.rotation[ins],
+                space.q(prop)[ins],
+                prop.posture[ins],
+                e_new[ins],
+                torch.full((int(ins.sum()),), i, dtype=torch.long),
+                chain_ids[ins],
+            )
             best = min(best, float(e_new[ins].min()))
         hist_best[i + 1], hist_mean[i + 1] = best, float(e_cur.mean())
     kept = keeper.data if len(keeper) else {}
-    return AnnealResult(kept=kept, final=cur, final_energy=e_cur, history_best=hist_best,
-                        history_mean=hist_mean, temperatures=temps, steps=ks, n_chains=B,
-                        n_iterations=n_it, n_evaluations=n_eval,
-                        acceptance_rate=n_accept / max(1, n_it * B),
-                        wall_time_s=time.perf_counter() - t_start)
+    return AnnealResult(
+        kept=kept,
+        final=cur,
+        final_energy=e_cur,
+        history_best=hist_best,
+        history_mean=hist_mean,
+        temperatures=temps,
+        steps=ks,
+        n_chains=B,
+        n_iterations=n_it,
+        n_evaluations=n_eval,
+        acceptance_rate=n_accept / max(1, n_it * B),
+        wall_time_s=time.perf_counter() - t_start,
+    )

@@ -76,20 +76,32 @@ class EigengraspPosture:
 
     names = ("eg_spread", "eg_flexion")
 
-    def __init__(self, joint_lower=DEFAULT_JOINT_LOWER, joint_upper=DEFAULT_JOINT_UPPER, *,
-                 origin=ORIGIN_DOF, ratio: float = DISTAL_RATIO, jump_fraction: float = 0.25,
-                 dtype=torch.float32, device=None):
+    def __init__(
+        self,
+        joint_lower=DEFAULT_JOINT_LOWER,
+        joint_upper=DEFAULT_JOINT_UPPER,
+        *,
+        origin=ORIGIN_DOF,
+        ratio: float = DISTAL_RATIO,
+        jump_fraction: float = 0.25,
+        dtype=torch.float32,
+        device=None,
+    ):
         lo = torch.as_tensor(joint_lower, dtype=torch.float64).flatten()
         hi = torch.as_tensor(joint_upper, dtype=torch.float64).flatten()
         if lo.numel() != 7 or hi.numel() != 7:
-            raise ValueError(f"joint limits must have 7 entries (q layout of docs/conventions.md), "
-                             f"got {lo.numel()} and {hi.numel()}")
+            raise ValueError(
+                f"joint limits must have 7 entries (q layout of docs/conventions.md), "
+                f"got {lo.numel()} and {hi.numel()}"
+            )
         self.ratio = float(ratio)
         self.dim = 2
         E = eigengrasp_matrix(torch.float64)
         o = torch.as_tensor(origin, dtype=torch.float64)
         if o.numel() != 4:
-            raise ValueError(f"eigengrasp origin must be 4 GraspIt DOFs [spread, f1, f2, f3], got {o.numel()}")
+            raise ValueError(
+                f"eigengrasp origin must be 4 GraspIt DOFs [spread, f1, f2, f3], got {o.numel()}"
+            )
         # Origin must be legal (GraspIt's checkOrigin clamps it to the DOF range too).
         dof_lo, dof_hi = self._dof_limits(lo, hi)
         o = torch.minimum(torch.maximum(o, dof_lo), dof_hi)
@@ -144,8 +156,15 @@ class JointPosture:
 
     names = ("spread", "prox1", "prox2", "prox3", "dist1", "dist2", "dist3")
 
-    def __init__(self, joint_lower=DEFAULT_JOINT_LOWER, joint_upper=DEFAULT_JOINT_UPPER, *,
-                 jump_fraction: float = 0.5, dtype=torch.float32, device=None):
+    def __init__(
+        self,
+        joint_lower=DEFAULT_JOINT_LOWER,
+        joint_upper=DEFAULT_JOINT_UPPER,
+        *,
+        jump_fraction: float = 0.5,
+        dtype=torch.float32,
+        device=None,
+    ):
         kw = dict(dtype=dtype, device=device)
         self.lower = torch.as_tensor(joint_lower, **kw).flatten().clone()
         self.upper = torch.as_tensor(joint_upper, **kw).flatten().clone()
@@ -165,14 +184,23 @@ class JointPosture:
         return torch.minimum(torch.maximum(x, self.lower.to(x)), self.upper.to(x))
 
 
-def make_posture(search: str, joint_lower=DEFAULT_JOINT_LOWER, joint_upper=DEFAULT_JOINT_UPPER, *,
-                 eigengrasp_jump_fraction: float = 0.25, joint_jump_fraction: float = 0.5,
-                 dtype=torch.float32, device=None) -> EigengraspPosture | JointPosture:
+def make_posture(
+    search: str,
+    joint_lower=DEFAULT_JOINT_LOWER,
+    joint_upper=DEFAULT_JOINT_UPPER,
+    *,
+    eigengrasp_jump_fraction: float = 0.25,
+    joint_jump_fraction: float = 0.5,
+    dtype=torch.float32,
+    device=None,
+) -> EigengraspPosture | JointPosture:
     """`search` = "eigengrasp" (2 amplitudes) or "full" (7 joints) -> the posture variable map."""
     if search == "eigengrasp":
-        return EigengraspPosture(joint_lower, joint_upper, jump_fraction=eigengrasp_jump_fraction,
-                                 dtype=dtype, device=device)
+        return EigengraspPosture(
+            joint_lower, joint_upper, jump_fraction=eigengrasp_jump_fraction, dtype=dtype, device=device
+        )
     if search == "full":
-        return JointPosture(joint_lower, joint_upper, jump_fraction=joint_jump_fraction,
-                            dtype=dtype, device=device)
+        return JointPosture(
+            joint_lower, joint_upper, jump_fraction=joint_jump_fraction, dtype=dtype, device=device
+        )
     raise ValueError(f"unknown posture search {search!r}: use 'eigengrasp' or 'full' (baseline.search)")

@@ -80,9 +80,20 @@ def _spread_subset(n: int, k: int | None) -> Tensor | None:
     return torch.unique(torch.linspace(0, n - 1, int(k)).round().long())
 
 
-def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surface", tolerance: float = 0.002,
-                    energy: float = 1000.0, depth_weight: float = 10.0, max_points: int | None = None,
-                    sdf_backend: str | None = None, contact_points: Tensor | None = None) -> dict[str, Tensor]:
+def collision_terms(
+    hand,
+    obj,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    points: str = "surface",
+    tolerance: float = 0.002,
+    energy: float = 1000.0,
+    depth_weight: float = 10.0,
+    max_points: int | None = None,
+    sdf_backend: str | None = None,
+    contact_points: Tensor | None = None,
+) -> dict[str, Tensor]:
     """Interpenetration test of a batch of hand states.
 
     points: "surface" (``hand.surface_points``; falls back to the virtual contacts when the hand
@@ -101,7 +112,9 @@ def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surfac
     B = pose.shape[0]
     zeros = torch.zeros(B, dtype=pose.dtype, device=pose.device)
     if points == "none":
-        return dict(penetration_mm=zeros, legal=torch.ones(B, dtype=torch.bool, device=pose.device), penalty=zeros)
+        return dict(
+            penetration_mm=zeros, legal=torch.ones(B, dtype=torch.bool, device=pose.device), penalty=zeros
+        )
     if points == "surface" and hasattr(hand, "surface_points"):
         pts = hand.surface_points(pose, q)[0]
         sub = _spread_subset(pts.shape[1], max_points)
@@ -127,8 +140,9 @@ def collision_terms(hand, obj, pose: Tensor, q: Tensor, *, points: str = "surfac
 # --------------------------------------------------------------------------- hand contacts
 
 
-def hand_contacts_energy(hand, obj, pose: Tensor, q: Tensor, *, normal_weight: float = 50.0,
-                         collision: dict | None = None) -> dict[str, Tensor]:
+def hand_contacts_energy(
+    hand, obj, pose: Tensor, q: Tensor, *, normal_weight: float = 50.0, collision: dict | None = None
+) -> dict[str, Tensor]:
     """GraspIt "Hand Contacts": mean over virtual contacts of ``|d_mm| + normal_weight (1 - cos)``.
 
     pose (B,4,4) T_object_palm, q (B,7) rad -> dict of (B,): total (+ collision penalty),
@@ -141,15 +155,21 @@ def hand_contacts_energy(hand, obj, pose: Tensor, q: Tensor, *, normal_weight: f
     align = normal_weight * (1.0 - geo["cos"])
     col = collision_terms(hand, obj, pose, q, contact_points=pts, **(collision or {}))
     base = (dist_mm + align).mean(-1)
-    return dict(total=base + col["penalty"], contact_energy=base, distance_mm=dist_mm.mean(-1),
-                alignment=align.mean(-1), **col)
+    return dict(
+        total=base + col["penalty"],
+        contact_energy=base,
+        distance_mm=dist_mm.mean(-1),
+        alignment=align.mean(-1),
+        **col,
+    )
 
 
 # --------------------------------------------------------------------------- potential quality
 
 
-def potential_scaling(distance_mm: Tensor, cos: Tensor, *, max_distance_mm: float = 50.0,
-                      min_cos: float = 0.7) -> Tensor:
+def potential_scaling(
+    distance_mm: Tensor, cos: Tensor, *, max_distance_mm: float = 50.0, min_cos: float = 0.7
+) -> Tensor:
     """GraspIt's potentialQualityScalingFunction: ``cos(pi d/50) + 1`` for ``d <= 50 mm`` and
     ``cos >= 0.7``, else 0 (same shape as the inputs; 2 at contact, 0 at 50 mm)."""
     sf = torch.cos(math.pi * distance_mm / max_distance_mm) + 1.0
@@ -159,17 +179,28 @@ def potential_scaling(distance_mm: Tensor, cos: Tensor, *, max_distance_mm: floa
 
 def tangent_basis(n: Tensor) -> tuple[Tensor, Tensor]:
     """Two unit tangents (...,3) orthogonal to unit normals n (...,3) and to each other."""
-    a = torch.where((n[..., :1].abs() < 0.9), torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype, device=n.device),
-                    torch.tensor([0.0, 1.0, 0.0], dtype=n.dtype, device=n.device))
+    a = torch.where(
+        (n[..., :1].abs() < 0.9),
+        torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype, device=n.device),
+        torch.tensor([0.0, 1.0, 0.0], dtype=n.dtype, device=n.device),
+    )
     t1 = torch.cross(n, a.expand_as(n), dim=-1)
     t1 = t1 / t1.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     t2 = torch.cross(n, t1, dim=-1)
     return t1, t2
 
 
-def friction_cone_wrenches(points: Tensor, inward_normals: Tensor, *, friction: float, cone_edges: int = 8,
-                           scale: Tensor | None = None, center=None, torque_radius: float = 1.0,
-                           wrench_space: str = "force") -> Tensor:
+def friction_cone_wrenches(
+    points: Tensor,
+    inward_normals: Tensor,
+    *,
+    friction: float,
+    cone_edges: int = 8,
+    scale: Tensor | None = None,
+    center=None,
+    torque_radius: float = 1.0,
+    wrench_space: str = "force",
+) -> Tensor:
     """Friction-cone edge wrenches of contacts.
 
     points (B,C,3) m, inward_normals (B,C,3) unit (direction of the normal force on the object),
@@ -179,18 +210,23 @@ def friction_cone_wrenches(points: Tensor, inward_normals: Tensor, *, friction: 
     """
     t1, t2 = tangent_basis(inward_normals)
     th = torch.arange(cone_edges, dtype=points.dtype, device=points.device) * (2 * math.pi / cone_edges)
-    f = (inward_normals[..., None, :] + friction * (torch.cos(th)[:, None] * t1[..., None, :]
-                                                   + torch.sin(th)[:, None] * t2[..., None, :]))  # (B,C,E,3)
+    f = inward_normals[..., None, :] + friction * (
+        torch.cos(th)[:, None] * t1[..., None, :] + torch.sin(th)[:, None] * t2[..., None, :]
+    )  # (B,C,E,3)
     if scale is not None:
         f = f * scale[..., None, None]
     B, C = points.shape[:2]
     if wrench_space == "force":
         return f.reshape(B, C * cone_edges, 3)
     if wrench_space != "full":
-        raise ValueError(f"unknown wrench_space {wrench_space!r}: use 'force' (GraspIt's potential "
-                         f"quality) or 'full'")
-    c = torch.zeros(3, dtype=points.dtype, device=points.device) if center is None else \
-        torch.as_tensor(center, dtype=points.dtype, device=points.device)
+        raise ValueError(
+            f"unknown wrench_space {wrench_space!r}: use 'force' (GraspIt's potential quality) or 'full'"
+        )
+    c = (
+        torch.zeros(3, dtype=points.dtype, device=points.device)
+        if center is None
+        else torch.as_tensor(center, dtype=points.dtype, device=points.device)
+    )
     r = (points - c)[..., None, :].expand_as(f)
     tau = torch.cross(r, f, dim=-1) / torque_radius
     return torch.cat([f, tau], dim=-1).reshape(B, C * cone_edges, 6)
@@ -227,22 +263,50 @@ def hull_epsilon_batch(wrenches: Tensor, valid: Tensor) -> Tensor:
     return out.to(wrenches.device)
 
 
-def _grasp_epsilon_batch(points: Tensor, outward_normals: Tensor, mask: Tensor, *, friction: float,
-                         torque_radius: float, center, cone_edges: int) -> Tensor:
+def _grasp_epsilon_batch(
+    points: Tensor,
+    outward_normals: Tensor,
+    mask: Tensor,
+    *,
+    friction: float,
+    torque_radius: float,
+    center,
+    cone_edges: int,
+) -> Tensor:
     # serial and epsilon-only is what pays inside an annealing step
-    eps, _ = epsilon_quality_batch(points.detach().cpu(), outward_normals.detach().cpu(), mask=mask, friction=friction,
-                                   torque_radius=torque_radius, center=center, cone_edges=cone_edges, n_jobs=1,
-                                   volume="none")
+    eps, _ = epsilon_quality_batch(
+        points.detach().cpu(),
+        outward_normals.detach().cpu(),
+        mask=mask,
+        friction=friction,
+        torque_radius=torque_radius,
+        center=center,
+        cone_edges=cone_edges,
+        n_jobs=1,
+        volume="none",
+    )
     eps = torch.as_tensor(np.asarray(eps), dtype=torch.float64, device=points.device)
     # GraspIt's convention for this energy: -1 for anything that is not force-closure.
     return torch.where(eps > 0, eps, torch.full_like(eps, -1.0))
 
 
-def potential_quality_energy(hand, obj, pose: Tensor, q: Tensor, *, friction: float = 1.0,
-                             max_distance: float = 0.05, min_cos: float = 0.7, active_factor: float = 0.25,
-                             min_contacts: int = 3, cone_edges: int = 8, wrench_space: str = "force",
-                             backend: str = "planner", collision: dict | None = None,
-                             epsilon_fn: Callable | None = None) -> dict[str, Tensor]:
+def potential_quality_energy(
+    hand,
+    obj,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    friction: float = 1.0,
+    max_distance: float = 0.05,
+    min_cos: float = 0.7,
+    active_factor: float = 0.25,
+    min_contacts: int = 3,
+    cone_edges: int = 8,
+    wrench_space: str = "force",
+    backend: str = "planner",
+    collision: dict | None = None,
+    epsilon_fn: Callable | None = None,
+) -> dict[str, Tensor]:
     """GraspIt "Potential Quality": ``-gq`` (gq = epsilon of the scaled wrenches, -1 if not FC).
 
     pose (B,4,4), q (B,7) -> dict of (B,): total (``-gq`` + collision penalty), epsilon (gq),
@@ -264,21 +328,40 @@ def potential_quality_energy(hand, obj, pose: Tensor, q: Tensor, *, friction: fl
     if bool(enough.any()):
         sel = torch.nonzero(enough).flatten()
         if backend == "planner":
-            w = friction_cone_wrenches(geo["surface"][sel], -geo["gradient"][sel], friction=friction,
-                                       cone_edges=cone_edges, scale=sf[sel], center=center,
-                                       torque_radius=radius, wrench_space=wrench_space)
+            w = friction_cone_wrenches(
+                geo["surface"][sel],
+                -geo["gradient"][sel],
+                friction=friction,
+                cone_edges=cone_edges,
+                scale=sf[sel],
+                center=center,
+                torque_radius=radius,
+                wrench_space=wrench_space,
+            )
             valid = active[sel][..., None].expand(-1, -1, cone_edges).reshape(len(sel), V * cone_edges)
             gq[sel] = (epsilon_fn or hull_epsilon_batch)(w, valid).to(gq)
         elif backend == "grasp":
-            gq[sel] = _grasp_epsilon_batch(geo["surface"][sel], geo["gradient"][sel], active[sel],
-                                           friction=friction, torque_radius=radius, center=center,
-                                           cone_edges=cone_edges).to(gq)
+            gq[sel] = _grasp_epsilon_batch(
+                geo["surface"][sel],
+                geo["gradient"][sel],
+                active[sel],
+                friction=friction,
+                torque_radius=radius,
+                center=center,
+                cone_edges=cone_edges,
+            ).to(gq)
         else:
             raise ValueError(f"unknown potential quality backend {backend!r}: use 'planner' or 'grasp'")
     col = collision_terms(hand, obj, pose, q, contact_points=pts, **(collision or {}))
     base = (-gq).to(pose.dtype)
-    return dict(total=base + col["penalty"], quality_energy=base, epsilon=gq.to(pose.dtype),
-                n_active=n_active.to(pose.dtype), scaling=sf.mean(-1), **col)
+    return dict(
+        total=base + col["penalty"],
+        quality_energy=base,
+        epsilon=gq.to(pose.dtype),
+        n_active=n_active.to(pose.dtype),
+        scaling=sf.mean(-1),
+        **col,
+    )
 
 
 # --------------------------------------------------------------------------- factory
@@ -291,7 +374,9 @@ def make_energy(name: str, hand, obj, **params) -> Callable[[Tensor, Tensor], di
     """energy name ("hand_contacts" | "potential_quality") + keyword parameters ->
     ``fn(pose (B,4,4), q (B,7)) -> dict`` for `fingan.baseline.annealing.anneal`."""
     if name not in ENERGIES:
-        raise ValueError(f"unknown annealing energy {name!r}: use one of {sorted(ENERGIES)} (baseline.energy)")
+        raise ValueError(
+            f"unknown annealing energy {name!r}: use one of {sorted(ENERGIES)} (baseline.energy)"
+        )
     fn = ENERGIES[name]
 
     def energy(pose: Tensor, q: Tensor) -> dict:

@@ -81,10 +81,20 @@ def palm_facing_poses(hand, center: Tensor, distance: float, rotations: Tensor) 
     return pose_matrix(t, rotations)
 
 
-def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, standoff: float = 0.05,
-                   posture_init: str = "origin", initial_q: Tensor | None = None,
-                   initial_pose: Tensor | Callable | None = None, dtype=torch.float32,
-                   device=None) -> SearchState:
+def initial_states(
+    hand,
+    obj,
+    posture,
+    n: int,
+    *,
+    generator: torch.Generator,
+    standoff: float = 0.05,
+    posture_init: str = "origin",
+    initial_q: Tensor | None = None,
+    initial_pose: Tensor | Callable | None = None,
+    dtype=torch.float32,
+    device=None,
+) -> SearchState:
     """n starting `SearchState` s (see module doc), on ``device`` (default CPU).  Random numbers
     are drawn on the CPU from ``generator`` so a seed gives the same states on every device."""
     center = object_center(obj).to(dtype)
@@ -112,8 +122,9 @@ def initial_states(hand, obj, posture, n: int, *, generator: torch.Generator, st
         x = posture.lower.to(dtype) + u * (posture.upper - posture.lower).to(dtype)
     else:
         raise ValueError(f"unknown init.posture {posture_init!r}: use 'origin' or 'random'")
-    return SearchState(poses[:, :3, 3].clone().to(device), poses[:, :3, :3].clone().to(device),
-                       x.clone().to(device))
+    return SearchState(
+        poses[:, :3, 3].clone().to(device), poses[:, :3, :3].clone().to(device), x.clone().to(device)
+    )
 
 
 def build_search_space(hand, obj, cfg, dtype=torch.float32, joint_limits=None) -> SearchSpace:
@@ -129,19 +140,32 @@ def build_search_space(hand, obj, cfg, dtype=torch.float32, joint_limits=None) -
         hi = torch.minimum(hi, torch.as_tensor(joint_limits[1], dtype=dtype).flatten())
         if bool((lo > hi).any()):
             raise ValueError(f"joint_limits leave an empty range: lower {lo.tolist()} > upper {hi.tolist()}")
-    posture = make_posture(cfg.search, lo, hi, eigengrasp_jump_fraction=jumps.eigengrasp_fraction,
-                           joint_jump_fraction=jumps.joint_fraction, dtype=dtype)
+    posture = make_posture(
+        cfg.search,
+        lo,
+        hi,
+        eigengrasp_jump_fraction=jumps.eigengrasp_fraction,
+        joint_jump_fraction=jumps.joint_fraction,
+        dtype=dtype,
+    )
     center = object_center(obj)
-    return SearchSpace(posture, translation_jump=jumps.translation, rotation_jump=jumps.rotation,
-                       center=tuple(center.tolist()), half_width=float(obj.max_radius) + cfg.translation_margin,
-                       resample_rounds=cfg.resample_rounds)
+    return SearchSpace(
+        posture,
+        translation_jump=jumps.translation,
+        rotation_jump=jumps.rotation,
+        center=tuple(center.tolist()),
+        half_width=float(obj.max_radius) + cfg.translation_margin,
+        resample_rounds=cfg.resample_rounds,
+    )
 
 
 def build_energy(hand, obj, cfg) -> Callable:
     """The energy function of a `baseline=annealing` config (``cfg.energy`` and its parameter block)."""
     cfg = settings(BaselineConfig, cfg)
     name = cfg.energy
-    params = dataclasses.asdict(getattr(cfg, name)) if dataclasses.is_dataclass(getattr(cfg, name, None)) else {}
+    params = (
+        dataclasses.asdict(getattr(cfg, name)) if dataclasses.is_dataclass(getattr(cfg, name, None)) else {}
+    )
     params["collision"] = dataclasses.asdict(cfg.collision)
     return make_energy(name, hand, obj, **params)
 
@@ -160,8 +184,16 @@ def torch_threads(n: int | None):
         torch.set_num_threads(old)
 
 
-def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None = None,
-                initial_pose: Tensor | Callable | None = None, joint_limits=None) -> PlanResult:
+def plan_grasps(
+    hand,
+    obj,
+    cfg_baseline,
+    *,
+    seed: int,
+    initial_q: Tensor | None = None,
+    initial_pose: Tensor | Callable | None = None,
+    joint_limits=None,
+) -> PlanResult:
     """Run the annealing planner of ``cfg_baseline`` (the `baseline=annealing` node) on one object.
 
     hand: a `fingan.hand.HandModel` (virtual_contacts, approach_direction, palm_center,
@@ -175,8 +207,15 @@ def plan_grasps(hand, obj, cfg_baseline, *, seed: int, initial_q: Tensor | None 
     """
     cfg_baseline = settings(BaselineConfig, cfg_baseline)
     with torch_threads(cfg_baseline.torch_threads):
-        return _plan(hand, obj, cfg_baseline, seed=seed, initial_q=initial_q, initial_pose=initial_pose,
-                     joint_limits=joint_limits)
+        return _plan(
+            hand,
+            obj,
+            cfg_baseline,
+            seed=seed,
+            initial_q=initial_q,
+            initial_pose=initial_pose,
+            joint_limits=joint_limits,
+        )
 
 
 def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limits=None) -> PlanResult:
@@ -188,17 +227,42 @@ def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limit
     n_chains = cfg.n_chains
     init = cfg.init
     gen = torch.Generator().manual_seed(int(seed) * 7919 + 17)  # init stream, independent of the chains'
-    state = initial_states(hand, obj, space.posture, n_chains, generator=gen,
-                           standoff=init.standoff, posture_init=init.posture,
-                           initial_q=initial_q, initial_pose=initial_pose, dtype=dtype,
-                           device=getattr(hand, "device", None))
+    state = initial_states(
+        hand,
+        obj,
+        space.posture,
+        n_chains,
+        generator=gen,
+        standoff=init.standoff,
+        posture_init=init.posture,
+        initial_q=initial_q,
+        initial_pose=initial_pose,
+        dtype=dtype,
+        device=getattr(hand, "device", None),
+    )
     uniq = cfg.unique
-    keeper = BestUniqueKeeper(cfg.keep_best, translation=uniq.translation, rotation=uniq.rotation,
-                              joints=uniq.joints)
-    res = anneal(energy_fn, state, space, steps_total=cfg.steps, k0=cfg.k0, n_chains=n_chains, seed=int(seed),
-                 t0=cfg.t0, yc=cfg.yc, hc=cfg.hc, dim=cfg.dim, err_adj=cfg.err_adj, nbr_adj=cfg.nbr_adj,
-                 neighbour_t0=cfg.neighbour_t0, count_from_k0=cfg.count_from_k0,
-                 compress_schedule=cfg.compress_schedule, keeper=keeper)
+    keeper = BestUniqueKeeper(
+        cfg.keep_best, translation=uniq.translation, rotation=uniq.rotation, joints=uniq.joints
+    )
+    res = anneal(
+        energy_fn,
+        state,
+        space,
+        steps_total=cfg.steps,
+        k0=cfg.k0,
+        n_chains=n_chains,
+        seed=int(seed),
+        t0=cfg.t0,
+        yc=cfg.yc,
+        hc=cfg.hc,
+        dim=cfg.dim,
+        err_adj=cfg.err_adj,
+        nbr_adj=cfg.nbr_adj,
+        neighbour_t0=cfg.neighbour_t0,
+        count_from_k0=cfg.count_from_k0,
+        compress_schedule=cfg.compress_schedule,
+        keeper=keeper,
+    )
     if res.kept:
         k = res.kept
         poses = pose_matrix(k["translation"], k["rotation"])
@@ -212,9 +276,23 @@ def _plan(hand, obj, cfg_baseline, *, seed, initial_q, initial_pose, joint_limit
         posture, energies = torch.zeros(0, P, dtype=dtype), torch.zeros(0, dtype=torch.float64)
         steps = chains = torch.zeros(0, dtype=torch.long)
         terms = {}
-    return PlanResult(poses=poses, q=q, posture=posture, energies=energies, terms=terms, steps=steps,
-                      chains=chains, history=res.history_best, wall_time_s=time.perf_counter() - t_start,
-                      n_evaluations=res.n_evaluations, n_iterations=res.n_iterations, n_chains=res.n_chains,
-                      acceptance_rate=res.acceptance_rate, energy=cfg.energy, search=cfg.search,
-                      info=dict(anneal_wall_time_s=res.wall_time_s, history_mean=res.history_mean,
-                                temperatures=res.temperatures))
+    return PlanResult(
+        poses=poses,
+        q=q,
+        posture=posture,
+        energies=energies,
+        terms=terms,
+        steps=steps,
+        chains=chains,
+        history=res.history_best,
+        wall_time_s=time.perf_counter() - t_start,
+        n_evaluations=res.n_evaluations,
+        n_iterations=res.n_iterations,
+        n_chains=res.n_chains,
+        acceptance_rate=res.acceptance_rate,
+        energy=cfg.energy,
+        search=cfg.search,
+        info=dict(
+            anneal_wall_time_s=res.wall_time_s, history_mean=res.history_mean, temperatures=res.temperatures
+        ),
+    )

@@ -50,18 +50,33 @@ class ScoredCandidates:
         return self.plan_s + self.score_s
 
 
-def evaluate_in_batches(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, batch: int | None = None) -> GraspRecord:
+def evaluate_in_batches(
+    hand, obj, pose: Tensor, q: Tensor, cfg_grasp, batch: int | None = None
+) -> GraspRecord:
     """`evaluate_grasps` over chunks of at most `batch` grasps (bounded memory), concatenated."""
     K = pose.shape[0]
     if not batch or K <= batch:
         return evaluate_grasps(hand, obj, pose, q, cfg_grasp)
-    return GraspRecord.concat([evaluate_grasps(hand, obj, pose[i:i + batch], q[i:i + batch], cfg_grasp)
-                               for i in range(0, K, batch)])
+    return GraspRecord.concat(
+        [
+            evaluate_grasps(hand, obj, pose[i : i + batch], q[i : i + batch], cfg_grasp)
+            for i in range(0, K, batch)
+        ]
+    )
 
 
-def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: Tensor | None = None,
-                   initial_pose: Tensor | Callable | None = None, eval_batch: int | None = 128,
-                   joint_limits=None) -> ScoredCandidates:
+def plan_and_score(
+    hand,
+    obj,
+    cfg_baseline,
+    cfg_grasp,
+    *,
+    seed: int,
+    initial_q: Tensor | None = None,
+    initial_pose: Tensor | Callable | None = None,
+    eval_batch: int | None = 128,
+    joint_limits=None,
+) -> ScoredCandidates:
     """Plan on `obj`, close and score every candidate, rank by epsilon (see module doc).
 
     cfg_baseline: the `baseline=annealing` node; cfg_grasp: the `grasp` node; initial_q (7,) or
@@ -69,8 +84,15 @@ def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: 
     result is empty (K = 0).
     """
     start = time.perf_counter()
-    plan = plan_grasps(hand, obj, cfg_baseline, seed=int(seed), initial_q=initial_q, initial_pose=initial_pose,
-                       joint_limits=joint_limits)
+    plan = plan_grasps(
+        hand,
+        obj,
+        cfg_baseline,
+        seed=int(seed),
+        initial_q=initial_q,
+        initial_pose=initial_pose,
+        joint_limits=joint_limits,
+    )
     plan_s = time.perf_counter() - start
     start = time.perf_counter()
     if len(plan) == 0:
@@ -82,25 +104,44 @@ def plan_and_score(hand, obj, cfg_baseline, cfg_grasp, *, seed: int, initial_q: 
         record = record.select(order)
     score_s = time.perf_counter() - start
     energies = plan.energies[order].double() if len(plan) else torch.zeros(0, dtype=torch.float64)
-    return ScoredCandidates(plan=plan, record=record, order=order, energies=energies, plan_s=plan_s, score_s=score_s)
+    return ScoredCandidates(
+        plan=plan, record=record, order=order, energies=energies, plan_s=plan_s, score_s=score_s
+    )
 
 
-def candidate_table(sc: ScoredCandidates, *, method: str, dataset: str, obj: str, view: int = -1,
-                    grasp_class: list | None = None) -> pd.DataFrame:
+def candidate_table(
+    sc: ScoredCandidates,
+    *,
+    method: str,
+    dataset: str,
+    obj: str,
+    view: int = -1,
+    grasp_class: list | None = None,
+) -> pd.DataFrame:
     """One row per ranked candidate (`fingan.results.grasp_table`): the record's columns plus method,
     dataset, object, view, rank (0 = best epsilon), class, and after them energy, planner step/chain and
     the times: `time_s` (the whole run: planning + closing + scoring, s), `plan_time_s`, `score_time_s`."""
     K = len(sc)
     return grasp_table(
-        sc.record, method=method, dataset=dataset, object=obj, view=int(view), rank=np.arange(K, dtype=np.int64),
+        sc.record,
+        method=method,
+        dataset=dataset,
+        object=obj,
+        view=int(view),
+        rank=np.arange(K, dtype=np.int64),
         **{"class": list(grasp_class) if grasp_class is not None else None},
-        time_s=sc.seconds, energy=sc.energies.numpy().astype(np.float64),
+        time_s=sc.seconds,
+        energy=sc.energies.numpy().astype(np.float64),
         planner_step=sc.plan.steps[sc.order].numpy().astype(np.int64) if K else np.zeros(0, np.int64),
         planner_chain=sc.plan.chains[sc.order].numpy().astype(np.int64) if K else np.zeros(0, np.int64),
-        plan_time_s=sc.plan_s, score_time_s=sc.score_s)
+        plan_time_s=sc.plan_s,
+        score_time_s=sc.score_s,
+    )
 
 
-def surface_facing_poses(hand, obj, standoff: float, *, jitter: float = 0.0) -> Callable[[int, torch.Generator], Tensor]:
+def surface_facing_poses(
+    hand, obj, standoff: float, *, jitter: float = 0.0
+) -> Callable[[int, torch.Generator], Tensor]:
     """An `initial_pose` callable for `plan_grasps`: ``(n, generator) -> (n, 4, 4)`` random palm
     orientations, each with its approach direction through the centre of mass (plus a uniform
     offset in [-jitter, jitter]^3 m, so off-centre grasps are tried) and the palm centre `standoff`
@@ -121,7 +162,9 @@ def surface_facing_poses(hand, obj, standoff: float, *, jitter: float = 0.0) -> 
         origins = aim - far * a
         dist = torch.full((n,), float(obj.max_radius), dtype=torch.float64)  # surface distance before `aim`
         try:
-            locs, ray_idx, _ = obj.mesh.ray.intersects_location(origins.numpy(), a.numpy(), multiple_hits=False)
+            locs, ray_idx, _ = obj.mesh.ray.intersects_location(
+                origins.numpy(), a.numpy(), multiple_hits=False
+            )
             if len(ray_idx):
                 hit = np.linalg.norm(locs - origins.numpy()[ray_idx], axis=1)
                 dist[torch.as_tensor(ray_idx)] = torch.as_tensor(far - hit)

@@ -39,9 +39,14 @@ class ContactSummary:
     width: torch.Tensor
 
 
-def summarize_contacts(q: torch.Tensor, contact_points_palm: torch.Tensor, contact_link: torch.Tensor,
-                       contact_mask: torch.Tensor, link_role: torch.Tensor,
-                       link_finger: torch.Tensor) -> ContactSummary:
+def summarize_contacts(
+    q: torch.Tensor,
+    contact_points_palm: torch.Tensor,
+    contact_link: torch.Tensor,
+    contact_mask: torch.Tensor,
+    link_role: torch.Tensor,
+    link_finger: torch.Tensor,
+) -> ContactSummary:
     """Reduce padded contacts to the facts the class rules use.
 
     q: (B, 7) closed joints; contact_points_palm: (B, C, 3) contact positions in the PALM frame;

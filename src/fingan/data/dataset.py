@@ -51,8 +51,10 @@ def resolve_dataset_root(cfg: DictConfig) -> Path:
     if data.get("root"):
         root = _resolve_path(data["root"])
         if not (root / "manifest.json").is_file():
-            raise FileNotFoundError(f"data.root={root} holds no manifest.json: point it at a folder written by "
-                                    "`python -m fingan.generate`")
+            raise FileNotFoundError(
+                f"data.root={root} holds no manifest.json: point it at a folder written by "
+                "`python -m fingan.generate`"
+            )
         return root
     base = cache_dir() / "datasets"
     name = str(cfg.dataset.name)
@@ -64,7 +66,8 @@ def resolve_dataset_root(cfg: DictConfig) -> Path:
         raise FileNotFoundError(
             f"no generated dataset for dataset={name} under {base}"
             + (f" with hash {want}" if want else "")
-            + f": run `python -m fingan.generate dataset={name} ...` first, or set data.root=<dataset folder>")
+            + f": run `python -m fingan.generate dataset={name} ...` first, or set data.root=<dataset folder>"
+        )
     return max(cands, key=lambda p: (p / "manifest.json").stat().st_mtime)
 
 
@@ -72,12 +75,16 @@ def read_manifest(root: Path) -> dict:
     """`root/manifest.json`, checked: format version 1 and the classes in GRASP_CLASSES order."""
     path = Path(root) / "manifest.json"
     if not path.is_file():
-        raise FileNotFoundError(f"no manifest.json in {root}: generate the dataset first "
-                                f"(python -m fingan.generate ...) and pass its cache folder")
+        raise FileNotFoundError(
+            f"no manifest.json in {root}: generate the dataset first "
+            f"(python -m fingan.generate ...) and pass its cache folder"
+        )
     manifest = json.loads(path.read_text())
     if int(manifest.get("format_version", 1)) != 1:
-        raise ValueError(f"{path} has format_version {manifest.get('format_version')}; this "
-                         "reader reads version 1 (regenerate the dataset)")
+        raise ValueError(
+            f"{path} has format_version {manifest.get('format_version')}; this "
+            "reader reads version 1 (regenerate the dataset)"
+        )
     if list(manifest.get("classes", GRASP_CLASSES)) != list(GRASP_CLASSES):
         raise ValueError(f"{root}: manifest classes {manifest.get('classes')} differ from {GRASP_CLASSES}")
     return manifest
@@ -86,7 +93,9 @@ def read_manifest(root: Path) -> dict:
 def held_out_views(manifest: dict, val_views: int | None = None) -> int:
     """The number of views per object held out for validation (module doc)."""
     if val_views is None:
-        val_views = manifest.get("val_views", ((manifest.get("config") or {}).get("generate") or {}).get("val_views"))
+        val_views = manifest.get(
+            "val_views", ((manifest.get("config") or {}).get("generate") or {}).get("val_views")
+        )
     return 1 if val_views is None else int(val_views)
 
 
@@ -109,8 +118,16 @@ class GraspDataset(Dataset):
     center (O, 3) object frame; class_joint_means (7, 7).
     """
 
-    def __init__(self, root: str | Path, split: str | None = "train", views: str = "train", *,
-                 dataset_cfg: Any = None, val_views: int | None = None, max_objects: int | None = None):
+    def __init__(
+        self,
+        root: str | Path,
+        split: str | None = "train",
+        views: str = "train",
+        *,
+        dataset_cfg: Any = None,
+        val_views: int | None = None,
+        max_objects: int | None = None,
+    ):
         if views not in VIEW_SELECTIONS:
             raise ValueError(f"views must be 'train', 'val' or 'all', got {views!r}")
         self.root = root = Path(root)
@@ -118,18 +135,26 @@ class GraspDataset(Dataset):
         self.manifest = manifest = read_manifest(root)
         self.classes = list(manifest.get("classes", GRASP_CLASSES))
         entries = manifest.get("objects", {})
-        names = sorted(n for n, e in entries.items()
-                       if e.get("status") == "done" and (split is None or e.get("split") == split)
-                       and e.get("n_grasps", 1))
+        names = sorted(
+            n
+            for n, e in entries.items()
+            if e.get("status") == "done"
+            and (split is None or e.get("split") == split)
+            and e.get("n_grasps", 1)
+        )
         if max_objects:
             names = names[: int(max_objects)]
         if not names:
-            raise ValueError(f"{root}: no finished objects in split {split!r} (manifest statuses: "
-                             f"{sorted({e.get('status') for e in entries.values()})})")
+            raise ValueError(
+                f"{root}: no finished objects in split {split!r} (manifest statuses: "
+                f"{sorted({e.get('status') for e in entries.values()})})"
+            )
         self.val_views = val_views = held_out_views(manifest, val_views)
         ds_cfg = (manifest.get("config") or {}).get("dataset") or dataset_cfg
         self._objset = load_dataset(ds_cfg, names=names) if ds_cfg is not None else None
-        verify_objects(root, manifest, names, self._objset)  # before anything is read: sha256 of every npz, meshes
+        verify_objects(
+            root, manifest, names, self._objset
+        )  # before anything is read: sha256 of every npz, meshes
         self.object_names = names
         self.entries = [{"name": n, **entries[n]} for n in names]
         self._objects = [self._objset.get(n) for n in names] if self._objset is not None else None
@@ -140,7 +165,9 @@ class GraspDataset(Dataset):
             with np.load(path) as z:
                 V = z["rgb"].shape[0]
                 if V <= val_views:
-                    raise ValueError(f"{path}: {V} views but {val_views} held out for validation; need more views")
+                    raise ValueError(
+                        f"{path}: {V} views but {val_views} held out for validation; need more views"
+                    )
                 rgb.append(z["rgb"])
                 depth.append(z["depth"])
                 mask.append(z["mask"].astype(bool))
@@ -178,8 +205,10 @@ class GraspDataset(Dataset):
     def objects(self) -> list:
         """The O GraspObjects (mesh, SDF)."""
         if self._objects is None:
-            raise ValueError(f"{self.root}/manifest.json records no dataset config to load its objects from: "
-                             "pass dataset_cfg=")
+            raise ValueError(
+                f"{self.root}/manifest.json records no dataset config to load its objects from: "
+                "pass dataset_cfg="
+            )
         return self._objects
 
     @property
@@ -233,5 +262,7 @@ class GraspDataset(Dataset):
         }
 
     def __repr__(self) -> str:
-        return (f"GraspDataset({self.root.name}, split={self.split}, views={self.views}, "
-                f"objects={len(self.object_names)}, items={len(self)})")
+        return (
+            f"GraspDataset({self.root.name}, split={self.split}, views={self.views}, "
+            f"objects={len(self.object_names)}, items={len(self)})"
+        )

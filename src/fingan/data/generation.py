@@ -46,8 +46,17 @@ from ..objects.core import read_urdf_mesh
 from ..objects.mesh import DEFAULT_EXTENT_RANGE
 from ..paths import cache_dir, resolve
 from ..render import Renderer
-from ..runtime import (atomic_path, atomic_write_text, exit_with_parent, file_sha256, git_revision, output_dir,
-                       remove_stale_temporaries, seed_everything, write_run_record)
+from ..runtime import (
+    atomic_path,
+    atomic_write_text,
+    exit_with_parent,
+    file_sha256,
+    git_revision,
+    output_dir,
+    remove_stale_temporaries,
+    seed_everything,
+    write_run_record,
+)
 from .classes import GRASP_CLASSES, NUM_CLASSES
 from .labelling import class_joint_means, label_object
 
@@ -61,6 +70,7 @@ HASHED_GROUPS = ("dataset", "hand", "grasp", "baseline", "labels", "render", "ge
 
 
 # --------------------------------------------------------------------------- config and paths
+
 
 def content_config(cfg: DictConfig) -> dict[str, Any]:
     """The part of the composed config that determines the dataset's content (see module doc)."""
@@ -110,8 +120,11 @@ def object_source_files(entry) -> list[Path]:
         files.append(path)
     if path.suffix.lower() == ".obj" and path.is_file():
         with open(path, "rb") as fh:
-            libs = [line.split(None, 1)[1].strip().decode(errors="replace") for line in fh
-                    if line.startswith(b"mtllib") and len(line.split(None, 1)) == 2]
+            libs = [
+                line.split(None, 1)[1].strip().decode(errors="replace")
+                for line in fh
+                if line.startswith(b"mtllib") and len(line.split(None, 1)) == 2
+            ]
         for lib in libs:
             mtl = path.parent / lib
             if not mtl.is_file():
@@ -147,7 +160,9 @@ def entry_is_valid(folder: Path, entry: dict | None) -> bool:
     return path.is_file() and file_sha256(path) == entry["sha256"]
 
 
-def entry_problem(folder: Path, entry: dict | None, source_sha256: str | None, hand_sha256: str) -> str | None:
+def entry_problem(
+    folder: Path, entry: dict | None, source_sha256: str | None, hand_sha256: str
+) -> str | None:
     """Why a manifest entry cannot be reused (a phrase), or None when it is ``done``, its npz has
     the recorded sha256 and its source files and hand description are the ones it was built from."""
     if not entry:
@@ -173,10 +188,18 @@ def entry_problem(folder: Path, entry: dict | None, source_sha256: str | None, h
 def rebuild_advice(root: Path, manifest: dict) -> str:
     """How to rebuild the missing or broken objects of a generated dataset (a clause)."""
     if manifest.get("command"):
-        return f"rebuild it with `{manifest['command']}`, which regenerates only the missing or broken objects"
-    name = manifest.get("dataset") or ((manifest.get("config") or {}).get("dataset") or {}).get("name") or "<name>"
-    return (f"rebuild it with `python -m fingan.generate dataset={name} ...` and the config recorded in "
-            f"{Path(root) / 'manifest.json'}, which regenerates only the missing or broken objects")
+        return (
+            f"rebuild it with `{manifest['command']}`, which regenerates only the missing or broken objects"
+        )
+    name = (
+        manifest.get("dataset")
+        or ((manifest.get("config") or {}).get("dataset") or {}).get("name")
+        or "<name>"
+    )
+    return (
+        f"rebuild it with `python -m fingan.generate dataset={name} ...` and the config recorded in "
+        f"{Path(root) / 'manifest.json'}, which regenerates only the missing or broken objects"
+    )
 
 
 def verify_objects(root: Path, manifest: dict, names: list[str], objset=None) -> None:
@@ -190,21 +213,29 @@ def verify_objects(root: Path, manifest: dict, names: list[str], objset=None) ->
         e = entries.get(n) or {}
         path = root / str(e.get("file") or f"objects/{n}.npz")
         if not e.get("sha256"):
-            raise ValueError(f"{root}/manifest.json records no sha256 for object {n} ({path}), so its data cannot "
-                             f"be verified: {fix}")
+            raise ValueError(
+                f"{root}/manifest.json records no sha256 for object {n} ({path}), so its data cannot "
+                f"be verified: {fix}"
+            )
         if not path.is_file():
-            raise ValueError(f"{path} is missing (object {n} is listed as done in {root}/manifest.json): {fix}")
+            raise ValueError(
+                f"{path} is missing (object {n} is listed as done in {root}/manifest.json): {fix}"
+            )
         if file_sha256(path) != e["sha256"]:
-            raise ValueError(f"{path} does not match the sha256 recorded in {root}/manifest.json (changed or damaged "
-                             f"after it was generated): {fix}")
+            raise ValueError(
+                f"{path} does not match the sha256 recorded in {root}/manifest.json (changed or damaged "
+                f"after it was generated): {fix}"
+            )
     recorded = {n: entries[n]["source_sha256"] for n in names if (entries.get(n) or {}).get("source_sha256")}
     ds_cfg = (manifest.get("config") or {}).get("dataset")
     if recorded and (ds_cfg or objset is not None):
         objset = objset if objset is not None else load_dataset(ds_cfg, names=sorted(recorded))
         for entry in objset.entries:
             if entry.name in recorded and object_source_sha256(entry) != recorded[entry.name]:
-                raise ValueError(f"the mesh of object {entry.name} ({entry.path}) changed after {root} was generated "
-                                 f"from it: {fix}")
+                raise ValueError(
+                    f"the mesh of object {entry.name} ({entry.path}) changed after {root} was generated "
+                    f"from it: {fix}"
+                )
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -219,7 +250,9 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 def write_manifest(folder: Path, manifest: dict) -> None:
-    atomic_write_text(Path(folder) / "manifest.json", json.dumps(manifest, indent=1, sort_keys=False, default=str))
+    atomic_write_text(
+        Path(folder) / "manifest.json", json.dumps(manifest, indent=1, sort_keys=False, default=str)
+    )
 
 
 # --------------------------------------------------------------------------- one object
@@ -252,12 +285,21 @@ def render_object(obj, cfg_render: DictConfig, seed: int):
 def _label(hand, obj, cfg: DictConfig):
     """Class-seeded planner grasps of `obj` (`fingan.data.labelling.label_object` with cfg.generate)."""
     g = cfg.generate
-    return label_object(hand, obj, cfg.baseline, cfg.grasp, cfg.labels, seed=int(cfg.seed),
-                        classes=g.get("classes", None), spread=str(g.get("spread", "band")),
-                        max_interpenetration_cm3=float(g.get("max_interpenetration_cm3", 1.0)),
-                        min_epsilon=float(g.get("min_epsilon", 0.0)),
-                        max_grasps_per_class=g.get("max_grasps_per_class", 50),
-                        jitter=float(g.get("jitter", 0.01)), eval_batch=g.get("eval_batch", 128))
+    return label_object(
+        hand,
+        obj,
+        cfg.baseline,
+        cfg.grasp,
+        cfg.labels,
+        seed=int(cfg.seed),
+        classes=g.get("classes", None),
+        spread=str(g.get("spread", "band")),
+        max_interpenetration_cm3=float(g.get("max_interpenetration_cm3", 1.0)),
+        min_epsilon=float(g.get("min_epsilon", 0.0)),
+        max_grasps_per_class=g.get("max_grasps_per_class", 50),
+        jitter=float(g.get("jitter", 0.01)),
+        eval_batch=g.get("eval_batch", 128),
+    )
 
 
 def object_arrays(obj, views, grasps) -> dict[str, np.ndarray]:
@@ -298,9 +340,18 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
     os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
     cfg = OmegaConf.create(cfg_data)
     start = time.perf_counter()
-    entry: dict[str, Any] = {"status": "failed", "reason": None, "split": split, "file": None, "sha256": None,
-                             "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
-                             "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
+    entry: dict[str, Any] = {
+        "status": "failed",
+        "reason": None,
+        "split": split,
+        "file": None,
+        "sha256": None,
+        "n_views": 0,
+        "n_grasps": 0,
+        "class_counts": {c: 0 for c in GRASP_CLASSES},
+        "feasible": [False] * NUM_CLASSES,
+        "seconds": 0.0,
+    }
     timing: dict[str, float] = {}
     try:
         try:
@@ -322,9 +373,16 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
         rel = f"objects/{name}.npz"
         sha = write_npz(Path(folder) / rel, object_arrays(obj, views, grasps))
         timing["write_s"] = time.perf_counter() - t
-        entry.update(status="done", file=rel, sha256=sha, n_views=int(len(views)), n_grasps=int(len(grasps)),
-                     class_counts=grasps.class_counts(), feasible=[bool(x) for x in grasps.feasible.tolist()],
-                     planner=grasps.stats)
+        entry.update(
+            status="done",
+            file=rel,
+            sha256=sha,
+            n_views=int(len(views)),
+            n_grasps=int(len(grasps)),
+            class_counts=grasps.class_counts(),
+            feasible=[bool(x) for x in grasps.feasible.tolist()],
+            planner=grasps.stats,
+        )
     except Exception as exc:  # noqa: BLE001 - one bad object must not sink the others
         entry.update(status="failed", reason=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
     finally:
@@ -334,6 +392,7 @@ def generate_object(cfg_data: dict, name: str, split: str, folder: str) -> dict[
 
 
 # --------------------------------------------------------------------------- the whole dataset
+
 
 def planned_objects(cfg: DictConfig) -> tuple[list[tuple[str, str, Any]], list[tuple[str, str, str]]]:
     """[(name, split, ObjectEntry)] to build and [(name, split, reason)] skipped at discovery, per
@@ -387,25 +446,45 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
     hand_sha = hand_description_sha256(cfg.hand)
     manifest = read_manifest(folder)
     if manifest is not None and manifest.get("config_hash") != h:
-        raise RuntimeError(f"{folder}/manifest.json has config hash {manifest.get('config_hash')} but this "
-                           f"config hashes to {h}; remove the folder (it does not belong to this config)")
+        raise RuntimeError(
+            f"{folder}/manifest.json has config hash {manifest.get('config_hash')} but this "
+            f"config hashes to {h}; remove the folder (it does not belong to this config)"
+        )
     val_views = int(cfg.generate.val_views)
     if val_views >= int(cfg.render.n_views):
-        raise ValueError(f"generate.val_views={val_views} must be below render.n_views={cfg.render.n_views} "
-                         f"(the last val_views views of every object are held out)")
+        raise ValueError(
+            f"generate.val_views={val_views} must be below render.n_views={cfg.render.n_views} "
+            f"(the last val_views views of every object are held out)"
+        )
     cfg_data = OmegaConf.to_container(cfg, resolve=True)
     manifest = manifest or {"format_version": FORMAT_VERSION, "config_hash": h}
-    manifest.update(format_version=FORMAT_VERSION, config_hash=h, config=cfg_data, classes=list(GRASP_CLASSES),
-                    val_views=val_views, dataset=str(cfg.dataset.name), git_revision=git_revision())
+    manifest.update(
+        format_version=FORMAT_VERSION,
+        config_hash=h,
+        config=cfg_data,
+        classes=list(GRASP_CLASSES),
+        val_views=val_views,
+        dataset=str(cfg.dataset.name),
+        git_revision=git_revision(),
+    )
     command = _command_line()
     if command:
         manifest["command"] = command
     manifest.setdefault("objects", {})
     todo, skipped = planned_objects(cfg)
     for name, split, why in skipped:
-        manifest["objects"][name] = {"status": "skipped", "reason": why, "split": split, "file": None, "sha256": None,
-                                     "n_views": 0, "n_grasps": 0, "class_counts": {c: 0 for c in GRASP_CLASSES},
-                                     "feasible": [False] * NUM_CLASSES, "seconds": 0.0}
+        manifest["objects"][name] = {
+            "status": "skipped",
+            "reason": why,
+            "split": split,
+            "file": None,
+            "sha256": None,
+            "n_views": 0,
+            "n_grasps": 0,
+            "class_counts": {c: 0 for c in GRASP_CLASSES},
+            "feasible": [False] * NUM_CLASSES,
+            "seconds": 0.0,
+        }
     build, reused, sources = [], 0, {}
     for name, split, obj_entry in todo:
         e = manifest["objects"].get(name)
@@ -424,8 +503,14 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
     write_manifest(folder, manifest)
     n_jobs = int(cfg.generate.get("n_jobs", 1) or 1)
     progress = bool(cfg.generate.get("progress", True))
-    log.info("generate %s: %d objects to build, %d reused, %d skipped -> %s", cfg.dataset.name, len(build),
-             reused, len(skipped), folder)
+    log.info(
+        "generate %s: %d objects to build, %d reused, %d skipped -> %s",
+        cfg.dataset.name,
+        len(build),
+        reused,
+        len(skipped),
+        folder,
+    )
     if n_jobs == 1 or len(build) <= 1:
         results = (generate_object(cfg_data, n, s, str(folder)) for n, s in build)
     else:
@@ -457,7 +542,9 @@ def _command_line() -> str | None:
     """`python -m fingan.generate <this run's overrides>` under Hydra (None in process)."""
     try:
         if HydraConfig.initialized():
-            task = [o for o in HydraConfig.get().overrides.task if not o.split("=", 1)[0].startswith("hydra.")]
+            task = [
+                o for o in HydraConfig.get().overrides.task if not o.split("=", 1)[0].startswith("hydra.")
+            ]
             return shlex.join(["python", "-m", "fingan.generate", *task])
     except Exception:  # noqa: BLE001 - a convenience for error messages only
         pass
@@ -481,12 +568,17 @@ def summarize_manifest(manifest: dict) -> dict[str, Any]:
     for e in done:
         per_split[e["split"]] = per_split.get(e["split"], 0) + 1
     return {
-        "objects": status, "done_per_split": per_split,
+        "objects": status,
+        "done_per_split": per_split,
         "n_grasps": int(sum(e["n_grasps"] for e in done)),
         "n_views": int(sum(e["n_views"] for e in done)),
         "class_grasps": {c: int(sum(e["class_counts"].get(c, 0) for e in done)) for c in GRASP_CLASSES},
-        "class_objects": {c: int(sum(bool(e["feasible"][i]) for e in done)) for i, c in enumerate(GRASP_CLASSES)},
-        "objects_without_grasps": sorted(n for n, e in objs.items() if e["status"] == "done" and e["n_grasps"] == 0),
+        "class_objects": {
+            c: int(sum(bool(e["feasible"][i]) for e in done)) for i, c in enumerate(GRASP_CLASSES)
+        },
+        "objects_without_grasps": sorted(
+            n for n, e in objs.items() if e["status"] == "done" and e["n_grasps"] == 0
+        ),
         "failed": {n: e.get("reason") for n, e in objs.items() if e["status"] == "failed"},
         "skipped": {n: e.get("reason") for n, e in objs.items() if e["status"] == "skipped"},
         "mean_object_seconds": float(np.mean([e["seconds"] for e in done])) if done else float("nan"),
@@ -494,10 +586,12 @@ def summarize_manifest(manifest: dict) -> dict[str, Any]:
 
 
 def format_summary(s: dict[str, Any]) -> str:
-    lines = [f"dataset {s['folder']}: {s['objects']} per split {s['done_per_split']}, "
-             f"{s['n_grasps']} grasps, {s['n_views']} views; built {len(s['built'])}, reused {s['reused']}, "
-             f"{s['seconds']:.1f} s ({s['mean_object_seconds']:.1f} s per object)",
-             f"{'class':18s} {'grasps':>7s} {'objects':>8s}"]
+    lines = [
+        f"dataset {s['folder']}: {s['objects']} per split {s['done_per_split']}, "
+        f"{s['n_grasps']} grasps, {s['n_views']} views; built {len(s['built'])}, reused {s['reused']}, "
+        f"{s['seconds']:.1f} s ({s['mean_object_seconds']:.1f} s per object)",
+        f"{'class':18s} {'grasps':>7s} {'objects':>8s}",
+    ]
     for c in GRASP_CLASSES:
         lines.append(f"{c:18s} {s['class_grasps'][c]:7d} {s['class_objects'][c]:8d}")
     if s["failed"]:

@@ -77,16 +77,31 @@ def recheck_class_mask(hand, obj, pose: Tensor, q_closed: Tensor, cfg_labels, cf
     """(B, 7) class-rule mask recomputed from stored arrays: contacts of (pose, q_closed) found
     again with the grasp config's contact settings (no closing), then the rules."""
     g = dict(cfg_grasp or {})
-    c = find_contacts(hand, obj.sdf, pose.to(hand.dtype), q_closed.to(hand.dtype),
-                      tolerance=float(g.get("contact_tolerance", 0.002)),
-                      cluster_radius=float(g.get("cluster_radius", 0.01)),
-                      max_per_link=int(g.get("max_contacts_per_link", 2)))
+    c = find_contacts(
+        hand,
+        obj.sdf,
+        pose.to(hand.dtype),
+        q_closed.to(hand.dtype),
+        tolerance=float(g.get("contact_tolerance", 0.002)),
+        cluster_radius=float(g.get("cluster_radius", 0.01)),
+        max_per_link=int(g.get("max_contacts_per_link", 2)),
+    )
     return contact_class_mask(hand, pose, q_closed, c, cfg_labels)
 
 
 @torch.no_grad()
-def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: int, *, min_epsilon: float = 0.0,
-                 max_interpenetration_cm3: float = 1.0) -> dict[str, Tensor]:
+def score_staged(
+    hand,
+    obj,
+    pose: Tensor,
+    q: Tensor,
+    cfg_grasp,
+    cfg_labels,
+    c: int,
+    *,
+    min_epsilon: float = 0.0,
+    max_interpenetration_cm3: float = 1.0,
+) -> dict[str, Tensor]:
     """Close and score B open grasps for class index `c`, cheapest filters first.
 
     The same steps and settings as `fingan.grasp.evaluate_grasps` (close, contacts, epsilon,
@@ -101,20 +116,42 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
     if B == 0:
         z = torch.zeros(0)
         zb = torch.zeros(0, dtype=torch.bool)
-        return dict(q_closed=torch.zeros(0, 7), epsilon=z, interpenetration_cm3=z, n_contacts=z.long(),
-                    rule=zb, force_closure=zb, keep=zb)
+        return dict(
+            q_closed=torch.zeros(0, 7),
+            epsilon=z,
+            interpenetration_cm3=z,
+            n_contacts=z.long(),
+            rule=zb,
+            force_closure=zb,
+            keep=zb,
+        )
     qc = close_fingers(hand, obj.sdf, pose, q.to(hand.dtype), **s["close"])
-    contacts = find_contacts(hand, obj.sdf, pose, qc, tolerance=float(s["contact_tolerance"]),
-                             cluster_radius=float(s["cluster_radius"]), max_per_link=int(s["max_contacts_per_link"]))
+    contacts = find_contacts(
+        hand,
+        obj.sdf,
+        pose,
+        qc,
+        tolerance=float(s["contact_tolerance"]),
+        cluster_radius=float(s["cluster_radius"]),
+        max_per_link=int(s["max_contacts_per_link"]),
+    )
     rule = contact_class_mask(hand, pose, qc, contacts, cfg_labels)[:, c]
     radius = float(s["torque_radius"]) if s["torque_radius"] is not None else float(obj.max_radius)
     centre = obj.center_of_mass.detach().cpu().numpy().astype(np.float64)
     eps = torch.zeros(B, dtype=torch.float32)
     if bool(rule.any()):  # epsilon only where the rule holds
         r = rule.nonzero().squeeze(-1)
-        e, _ = epsilon_quality_batch(contacts.points[r].double().numpy(), contacts.normals[r].double().numpy(),
-                                     contacts.mask[r].numpy(), friction=float(s["friction"]), torque_radius=radius,
-                                     center=centre, cone_edges=int(s["cone_edges"]), n_jobs=1, volume="none")
+        e, _ = epsilon_quality_batch(
+            contacts.points[r].double().numpy(),
+            contacts.normals[r].double().numpy(),
+            contacts.mask[r].numpy(),
+            friction=float(s["friction"]),
+            torque_radius=radius,
+            center=centre,
+            cone_edges=int(s["cone_edges"]),
+            n_jobs=1,
+            volume="none",
+        )
         eps[r] = torch.as_tensor(np.asarray(e), dtype=torch.float32)
     fc = eps > float(min_epsilon)
     pen = torch.full((B,), float("nan"))
@@ -122,8 +159,15 @@ def score_staged(hand, obj, pose: Tensor, q: Tensor, cfg_grasp, cfg_labels, c: i
     if cand.numel():
         pen[cand] = (interpenetration_volume(hand, obj.sdf, pose[cand], qc[cand]) * 1e6).float().cpu()
     keep = rule & fc & (pen < float(max_interpenetration_cm3))
-    return dict(q_closed=qc.cpu().float(), epsilon=eps, interpenetration_cm3=pen, n_contacts=contacts.count.cpu(),
-                rule=rule, force_closure=fc, keep=keep)
+    return dict(
+        q_closed=qc.cpu().float(),
+        epsilon=eps,
+        interpenetration_cm3=pen,
+        n_contacts=contacts.count.cpu(),
+        rule=rule,
+        force_closure=fc,
+        keep=keep,
+    )
 
 
 @dataclass
@@ -158,10 +202,22 @@ def spread_band(cfg_labels, name: str) -> tuple[float, float]:
     return lo, hi
 
 
-def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, classes=None,
-                 spread: str = "band", max_interpenetration_cm3: float = 1.0, min_epsilon: float = 0.0,
-                 max_grasps_per_class: int | None = 50, jitter: float = 0.01,
-                 eval_batch: int | None = 128) -> LabelledGrasps:
+def label_object(
+    hand,
+    obj,
+    cfg_baseline,
+    cfg_grasp,
+    cfg_labels,
+    *,
+    seed: int,
+    classes=None,
+    spread: str = "band",
+    max_interpenetration_cm3: float = 1.0,
+    min_epsilon: float = 0.0,
+    max_grasps_per_class: int | None = 50,
+    jitter: float = 0.01,
+    eval_batch: int | None = 128,
+) -> LabelledGrasps:
     """Class-seeded planner grasps of `obj` that pass their class rule (see module doc).
 
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
@@ -189,15 +245,33 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
             q0 = q0.clone()
             q0[0] = q0[0].clamp(lo_c[0], hi_c[0])
         standoff = float(cfg_labels.preshapes[name].get("standoff", 0.01))
-        plan = plan_grasps(hand, obj, cfg_baseline, seed=int(seed) * 1000 + c, initial_q=q0,
-                           initial_pose=surface_facing_poses(hand, obj, standoff, jitter=jitter),
-                           joint_limits=limits)
-        sg = score_staged(hand, obj, plan.poses, plan.q, cfg_grasp, cfg_labels, c,
-                          min_epsilon=min_epsilon, max_interpenetration_cm3=max_interpenetration_cm3)
+        plan = plan_grasps(
+            hand,
+            obj,
+            cfg_baseline,
+            seed=int(seed) * 1000 + c,
+            initial_q=q0,
+            initial_pose=surface_facing_poses(hand, obj, standoff, jitter=jitter),
+            joint_limits=limits,
+        )
+        sg = score_staged(
+            hand,
+            obj,
+            plan.poses,
+            plan.q,
+            cfg_grasp,
+            cfg_labels,
+            c,
+            min_epsilon=min_epsilon,
+            max_interpenetration_cm3=max_interpenetration_cm3,
+        )
         rule, fc, ok = sg["rule"], sg["force_closure"], sg["keep"]
         # Epsilon order (descending), ties by the planner's energy.
-        order = (torch.as_tensor(rank_order(sg["epsilon"], plan.energies)) if len(plan)
-                 else torch.zeros(0, dtype=torch.long))
+        order = (
+            torch.as_tensor(rank_order(sg["epsilon"], plan.energies))
+            if len(plan)
+            else torch.zeros(0, dtype=torch.long)
+        )
         ok_sorted = order[ok[order]]
         rec = sg
         idx = ok_sorted
@@ -210,16 +284,28 @@ def label_object(hand, obj, cfg_baseline, cfg_grasp, cfg_labels, *, seed: int, c
         parts["eps"].append(rec["epsilon"][idx].float())
         parts["pen"].append(rec["interpenetration_cm3"][idx].float())
         parts["nc"].append(rec["n_contacts"][idx].long())
-        stats[name] = {"tried": len(plan), "rule": int(rule.sum()), "force_closure": int(fc.sum()),
-                       "rule_and_fc": int((rule & fc).sum()), "kept": int(len(idx)),
-                       "seconds": time.perf_counter() - start}
+        stats[name] = {
+            "tried": len(plan),
+            "rule": int(rule.sum()),
+            "force_closure": int(fc.sum()),
+            "rule_and_fc": int((rule & fc).sum()),
+            "kept": int(len(idx)),
+            "seconds": time.perf_counter() - start,
+        }
     cat = lambda k, shape, dt: torch.cat(parts[k]) if parts[k] else torch.zeros(shape, dtype=dt)  # noqa: E731
     cls = cat("cls", (0,), torch.long)
     feasible = torch.bincount(cls, minlength=NUM_CLASSES) > 0
-    return LabelledGrasps(pose=cat("pose", (0, 4, 4), torch.float32), q=cat("q", (0, 7), torch.float32),
-                          q_open=cat("q_open", (0, 7), torch.float32), grasp_class=cls,
-                          epsilon=cat("eps", (0,), torch.float32), interpenetration_cm3=cat("pen", (0,), torch.float32),
-                          n_contacts=cat("nc", (0,), torch.long), feasible=feasible, stats=stats)
+    return LabelledGrasps(
+        pose=cat("pose", (0, 4, 4), torch.float32),
+        q=cat("q", (0, 7), torch.float32),
+        q_open=cat("q_open", (0, 7), torch.float32),
+        grasp_class=cls,
+        epsilon=cat("eps", (0,), torch.float32),
+        interpenetration_cm3=cat("pen", (0,), torch.float32),
+        n_contacts=cat("nc", (0,), torch.long),
+        feasible=feasible,
+        stats=stats,
+    )
 
 
 def class_joint_means(grasp_q: list[np.ndarray], grasp_class: list[np.ndarray], cfg_labels) -> np.ndarray:

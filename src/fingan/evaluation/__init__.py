@@ -16,5 +16,13 @@ from .protocol import (
     run_evaluate,
 )
 
-__all__ = ["EVALUATE_OUTPUTS", "AnnealingMethod", "MultiFinGANMethod", "evaluation_inputs", "evaluation_objects",
-           "make_method", "object_seed", "run_evaluate"]
+__all__ = [
+    "EVALUATE_OUTPUTS",
+    "AnnealingMethod",
+    "MultiFinGANMethod",
+    "evaluation_inputs",
+    "evaluation_objects",
+    "make_method",
+    "object_seed",
+    "run_evaluate",
+]

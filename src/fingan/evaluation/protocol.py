@@ -65,8 +65,14 @@ from ..model.refinement import with_overrides
 from ..model.sampling import sample_grasps
 from ..objects import ObjectLoadError, load_dataset, select_names
 from ..results import GRASP_COLUMNS, empty_table, grasp_table, rank_per_view, summarize
-from ..runtime import (atomic_path, atomic_write_text, output_dir, remove_stale_temporaries, seed_everything,
-                       write_run_record)
+from ..runtime import (
+    atomic_path,
+    atomic_write_text,
+    output_dir,
+    remove_stale_temporaries,
+    seed_everything,
+    write_run_record,
+)
 from ..schemas import TrainConfig
 from ..tracking import Tracker, run_name_from_overrides
 
@@ -93,6 +99,7 @@ def object_seed(seed: int, name: str) -> int:
 # Methods
 # ----------------------------------------------------------------------------------------------
 
+
 @dataclass
 class ViewResult:
     """The grasps one method produced for one (object, view): record (GraspRecord, producer order),
@@ -118,12 +125,28 @@ class AnnealingMethod:
 
     def run(self, obj, seed: int) -> list[ViewResult]:
         t = time.perf_counter()
-        sc = plan_and_score(self.hand, obj, self.cfg.baseline, self.cfg.grasp, seed=int(seed),
-                            eval_batch=self.cfg.eval.get("eval_batch", 128))
+        sc = plan_and_score(
+            self.hand,
+            obj,
+            self.cfg.baseline,
+            self.cfg.grasp,
+            seed=int(seed),
+            eval_batch=self.cfg.eval.get("eval_batch", 128),
+        )
         dt = time.perf_counter() - t
-        return [ViewResult(view=-1, record=sc.record, classes=[""] * len(sc), time_s=dt,
-                           timings={"plan_s": sc.plan_s, "score_s": sc.score_s,
-                                    "n_evaluations": float(sc.plan.n_evaluations)})]
+        return [
+            ViewResult(
+                view=-1,
+                record=sc.record,
+                classes=[""] * len(sc),
+                time_s=dt,
+                timings={
+                    "plan_s": sc.plan_s,
+                    "score_s": sc.score_s,
+                    "n_evaluations": float(sc.plan.n_evaluations),
+                },
+            )
+        ]
 
     def warmup(self, obj) -> None:
         """Untimed: close and score two grasps, so one-off per-process set-up (the hand's cached
@@ -132,8 +155,13 @@ class AnnealingMethod:
 
     def describe(self) -> dict[str, Any]:
         b = self.cfg.baseline
-        return {"method": self.name, "steps": int(b.steps), "k0": int(b.get("k0", 0)),
-                "n_chains": int(b.n_chains), "keep_best": int(b.keep_best)}
+        return {
+            "method": self.name,
+            "steps": int(b.steps),
+            "k0": int(b.get("k0", 0)),
+            "n_chains": int(b.n_chains),
+            "keep_best": int(b.keep_best),
+        }
 
 
 class MultiFinGANMethod:
@@ -143,8 +171,10 @@ class MultiFinGANMethod:
 
     def __init__(self, cfg: DictConfig):
         if not cfg.get("checkpoint"):
-            raise ValueError("method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "
-                             "(train one with `python -m fingan.train`), or use method=annealing")
+            raise ValueError(
+                "method=multifingan needs checkpoint=<training run folder or checkpoints/last.pt> "
+                "(train one with `python -m fingan.train`), or use method=annealing"
+            )
         self.cfg = cfg
         self.model, self.ck = load_checkpoint(cfg.checkpoint)
         tcfg = self.ck["config"]
@@ -175,7 +205,11 @@ class MultiFinGANMethod:
                 base = None
         if base is None:
             base = OmegaConf.to_container(self.cfg.render, resolve=True)
-        over = OmegaConf.to_container(self.cfg.method.render, resolve=True) if self.cfg.method.get("render") else {}
+        over = (
+            OmegaConf.to_container(self.cfg.method.render, resolve=True)
+            if self.cfg.method.get("render")
+            else {}
+        )
         return OmegaConf.create({**base, **over}), seed, source
 
     def view_seed(self, name: str) -> int:
@@ -190,16 +224,35 @@ class MultiFinGANMethod:
         views = render_object(obj, rcfg, self.view_seed(obj.name))
         out = []
         for v in range(len(views)):
-            one = {"rgb": views.rgb[v], "depth": views.depth[v], "mask": views.mask[v],
-                   "T_world_camera": views.T_world_camera[v]}
+            one = {
+                "rgb": views.rgb[v],
+                "depth": views.depth[v],
+                "mask": views.mask[v],
+                "T_world_camera": views.T_world_camera[v],
+            }
             t = time.perf_counter()
-            rec, classes, tm = sample_grasps(self.model, self.hand, obj, one, self.n, int(seed) + v,
-                                             grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                                             class_choice=self.cfg.method.get("class_choice"),
-                                             t_init_mode=self.t_init_mode)
+            rec, classes, tm = sample_grasps(
+                self.model,
+                self.hand,
+                obj,
+                one,
+                self.n,
+                int(seed) + v,
+                grasp_cfg=self.cfg.grasp,
+                refine_cfg=self.refine_cfg,
+                class_choice=self.cfg.method.get("class_choice"),
+                t_init_mode=self.t_init_mode,
+            )
             dt = time.perf_counter() - t
-            out.append(ViewResult(view=v, record=rec, classes=[GRASP_CLASSES[int(c)] for c in classes], time_s=dt,
-                                  timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")}))
+            out.append(
+                ViewResult(
+                    view=v,
+                    record=rec,
+                    classes=[GRASP_CLASSES[int(c)] for c in classes],
+                    time_s=dt,
+                    timings={k: float(x) for k, x in tm.items() if not k.startswith("score.")},
+                )
+            )
         return out
 
     def warmup(self, obj) -> None:
@@ -207,22 +260,45 @@ class MultiFinGANMethod:
         rcfg = self.render_cfg.copy()
         rcfg.n_views = 1
         views = render_object(obj, rcfg, None)
-        one = {"rgb": views.rgb[0], "depth": views.depth[0], "mask": views.mask[0],
-               "T_world_camera": views.T_world_camera[0]}
-        sample_grasps(self.model, self.hand, obj, one, 2, 0, grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg,
-                      t_init_mode=self.t_init_mode)
+        one = {
+            "rgb": views.rgb[0],
+            "depth": views.depth[0],
+            "mask": views.mask[0],
+            "T_world_camera": views.T_world_camera[0],
+        }
+        sample_grasps(
+            self.model,
+            self.hand,
+            obj,
+            one,
+            2,
+            0,
+            grasp_cfg=self.cfg.grasp,
+            refine_cfg=self.refine_cfg,
+            t_init_mode=self.t_init_mode,
+        )
 
     def describe(self) -> dict[str, Any]:
-        return {"method": self.name, "checkpoint": self.ck.get("path"), "variant": self.variant,
-                "epoch": int(self.ck.get("epoch", -1)), "n_views": self.n_views, "grasps_per_view": self.n,
-                "render_from": self.render_source,
-                "render": OmegaConf.to_container(self.render_cfg, resolve=True)}
+        return {
+            "method": self.name,
+            "checkpoint": self.ck.get("path"),
+            "variant": self.variant,
+            "epoch": int(self.ck.get("epoch", -1)),
+            "n_views": self.n_views,
+            "grasps_per_view": self.n,
+            "render_from": self.render_source,
+            "render": OmegaConf.to_container(self.render_cfg, resolve=True),
+        }
 
 
 def _warm_scores(hand, obj, cfg_grasp) -> None:
     c = obj.center_of_mass.detach().cpu().float()
-    t = torch.stack([c + torch.tensor([0.0, 0.0, -(float(obj.max_radius) + 0.09)]),
-                     c + torch.tensor([0.0, 0.0, float(obj.max_radius) + 0.09])])
+    t = torch.stack(
+        [
+            c + torch.tensor([0.0, 0.0, -(float(obj.max_radius) + 0.09)]),
+            c + torch.tensor([0.0, 0.0, float(obj.max_radius) + 0.09]),
+        ]
+    )
     r = torch.tensor([[0.0, 0.0, 0.0], [math.pi, 0.0, 0.0]])  # palm normal (+z) towards the centre
     evaluate_grasps(hand, obj, pose_matrix(t, r), torch.zeros(2, 7), cfg_grasp)
 
@@ -241,6 +317,7 @@ def make_method(cfg: DictConfig):
 # Objects
 # ----------------------------------------------------------------------------------------------
 
+
 def _split_cap(max_objects: Any, split: str) -> int | None:
     if max_objects is None:
         return None
@@ -250,8 +327,9 @@ def _split_cap(max_objects: Any, split: str) -> int | None:
     return int(max_objects)
 
 
-def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects: Any = None,
-                       names: Any = None) -> Iterator[tuple[str, Any]]:
+def evaluation_objects(
+    cfg_dataset: DictConfig, split: str = "all", max_objects: Any = None, names: Any = None
+) -> Iterator[tuple[str, Any]]:
     """(split name, ObjectSet) for every split evaluated: `split` is a key of `dataset.splits` or
     "all" (each split in turn; an object is listed under the first split that holds it).
     max_objects: None (the dataset's own cap), an int, or {split: int}; names: explicit object
@@ -263,7 +341,9 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
     elif str(split) in keys:
         wanted = [str(split)]
     else:
-        raise ValueError(f"eval.split={split} is not a split of dataset {cfg_dataset.name} (have {keys}, or all)")
+        raise ValueError(
+            f"eval.split={split} is not a split of dataset {cfg_dataset.name} (have {keys}, or all)"
+        )
     pool = None
     if names:
         pats = [str(names)] if isinstance(names, str) else [str(n) for n in names]
@@ -291,16 +371,30 @@ def evaluation_objects(cfg_dataset: DictConfig, split: str = "all", max_objects:
 # Rows
 # ----------------------------------------------------------------------------------------------
 
-def view_frame(vr: ViewResult, *, method: str, variant: str, dataset: str, split: str, obj: str) -> pd.DataFrame:
+
+def view_frame(
+    vr: ViewResult, *, method: str, variant: str, dataset: str, split: str, obj: str
+) -> pd.DataFrame:
     """One (object, view)'s grasps as rows of the grasps.parquet schema (GRASP_COLUMNS; rank still -1)."""
-    return grasp_table(vr.record, GRASP_COLUMNS, method=method, variant=variant, dataset=dataset, split=split,
-                       object=obj, view=int(vr.view), rank=-1, time_s=float(vr.time_s),
-                       **{"class": [str(c) for c in vr.classes]})
+    return grasp_table(
+        vr.record,
+        GRASP_COLUMNS,
+        method=method,
+        variant=variant,
+        dataset=dataset,
+        split=split,
+        object=obj,
+        view=int(vr.view),
+        rank=-1,
+        time_s=float(vr.time_s),
+        **{"class": [str(c) for c in vr.classes]},
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # The command
 # ----------------------------------------------------------------------------------------------
+
 
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+=-]", "_", name)
@@ -369,10 +463,15 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
     skipped: dict[str, str] = {}
     warmed = False
     tags = {"command": "evaluate", "method": method.name, "dataset": dataset, "variant": method.variant}
-    with Tracker(cfg.get("tracking"), cfg, run_name=f"evaluate-{method.name}-{dataset}:{run_name_from_overrides()}",
-                 tags=tags) as tracker:
-        for split, objs in evaluation_objects(cfg.dataset, str(cfg.eval.split), cfg.eval.get("max_objects"),
-                                              cfg.eval.get("objects")):
+    with Tracker(
+        cfg.get("tracking"),
+        cfg,
+        run_name=f"evaluate-{method.name}-{dataset}:{run_name_from_overrides()}",
+        tags=tags,
+    ) as tracker:
+        for split, objs in evaluation_objects(
+            cfg.dataset, str(cfg.eval.split), cfg.eval.get("max_objects"), cfg.eval.get("objects")
+        ):
             for n, _p, why in objs.skipped:
                 skipped[f"{split}/{n}"] = str(why)
             for i, entry in enumerate(objs.entries):
@@ -386,8 +485,13 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                         objects[key] = done_info
                         continue
                     except Exception as exc:  # noqa: BLE001 - a truncated or foreign file: evaluate it again
-                        log.warning("evaluate %s: unreadable finished object %s (%s: %s), evaluating it again",
-                                    key, pq, type(exc).__name__, exc)
+                        log.warning(
+                            "evaluate %s: unreadable finished object %s (%s: %s), evaluating it again",
+                            key,
+                            pq,
+                            type(exc).__name__,
+                            exc,
+                        )
                 t_obj = time.perf_counter()
                 try:
                     obj = objs.load(i)
@@ -396,18 +500,41 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                         warmed = True
                     seed = object_seed(int(cfg.seed), entry.name)
                     results = method.run(obj, seed)
-                    df = pd.concat([view_frame(vr, method=method.name, variant=method.variant, dataset=dataset,
-                                               split=split, obj=entry.name) for vr in results], ignore_index=True)
+                    df = pd.concat(
+                        [
+                            view_frame(
+                                vr,
+                                method=method.name,
+                                variant=method.variant,
+                                dataset=dataset,
+                                split=split,
+                                obj=entry.name,
+                            )
+                            for vr in results
+                        ],
+                        ignore_index=True,
+                    )
                     df["rank"] = rank_per_view(df).to_numpy()
-                    info = {"status": "done", "seed": seed, "n_grasps": int(len(df)), "seconds": 0.0,
-                            "views": [{"view": vr.view, "n": len(vr.record), "time_s": vr.time_s, **vr.timings}
-                                      for vr in results]}
+                    info = {
+                        "status": "done",
+                        "seed": seed,
+                        "n_grasps": int(len(df)),
+                        "seconds": 0.0,
+                        "views": [
+                            {"view": vr.view, "n": len(vr.record), "time_s": vr.time_s, **vr.timings}
+                            for vr in results
+                        ],
+                    }
                 except ObjectLoadError as exc:
                     skipped[key] = str(exc)
                     continue
                 except Exception as exc:  # noqa: BLE001 - one bad object never sinks the run
                     failed[key] = f"{type(exc).__name__}: {exc}"
-                    objects[key] = {"status": "failed", "error": failed[key], "traceback": traceback.format_exc()}
+                    objects[key] = {
+                        "status": "failed",
+                        "error": failed[key],
+                        "traceback": traceback.format_exc(),
+                    }
                     log.error("evaluate %s %s failed: %s", method.name, key, failed[key])
                     continue
                 info["seconds"] = time.perf_counter() - t_obj
@@ -417,8 +544,14 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                 frames.append(df)
                 objects[key] = info
                 eps = df.loc[df["rank"] < top_k, "epsilon"]
-                log.info("evaluate %s %s: %d grasps, %.1f s, best eps %.4f", method.name, key, len(df),
-                         info["seconds"], float(eps.max()) if len(eps) else float("nan"))
+                log.info(
+                    "evaluate %s %s: %d grasps, %.1f s, best eps %.4f",
+                    method.name,
+                    key,
+                    len(df),
+                    info["seconds"],
+                    float(eps.max()) if len(eps) else float("nan"),
+                )
 
         frames = [f for f in frames if len(f)]
         grasps = pd.concat(frames, ignore_index=True)[list(GRASP_COLUMNS)] if frames else empty_table()
@@ -433,23 +566,39 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
             summary.to_csv(tmp, index=False)
         means = _split_means(summary)
         metrics: dict[str, Any] = {
-            **method.describe(), "dataset": dataset, "split": str(cfg.eval.split), "top_k": top_k,
-            "n_objects": int(len(summary)), "n_grasps": int(len(grasps)), "n_failed": len(failed),
-            "n_skipped": len(skipped), "failed": failed, "skipped": skipped, "means": means,
-            "seconds": time.perf_counter() - t_start, "torch_threads": torch.get_num_threads(),
-            "grasps": str(gpath), "summary": str(spath),
+            **method.describe(),
+            "dataset": dataset,
+            "split": str(cfg.eval.split),
+            "top_k": top_k,
+            "n_objects": int(len(summary)),
+            "n_grasps": int(len(grasps)),
+            "n_failed": len(failed),
+            "n_skipped": len(skipped),
+            "failed": failed,
+            "skipped": skipped,
+            "means": means,
+            "seconds": time.perf_counter() - t_start,
+            "torch_threads": torch.get_num_threads(),
+            "grasps": str(gpath),
+            "summary": str(spath),
             "objects": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"} for k, v in objects.items()},
         }
         if failed:
-            metrics["tracebacks"] = {k: v.get("traceback", "") for k, v in objects.items() if v.get("status") == "failed"}
+            metrics["tracebacks"] = {
+                k: v.get("traceback", "") for k, v in objects.items() if v.get("status") == "failed"
+            }
         record = write_run_record(cfg, out, metrics)
-        tracker.log_metrics({k.replace("/", "_"): v for k, v in means.items()}
-                            | {"n_objects": len(summary), "n_failed": len(failed), "n_grasps": len(grasps)})
+        tracker.log_metrics(
+            {k.replace("/", "_"): v for k, v in means.items()}
+            | {"n_objects": len(summary), "n_failed": len(failed), "n_grasps": len(grasps)}
+        )
         for p in (gpath, spath, record):
             tracker.log_artifact(p)
-    print(f"evaluate {method.name}{'/' + method.variant if method.variant else ''} on {dataset} "
-          f"(split {cfg.eval.split}): {len(summary)} objects, {len(grasps)} grasps, {len(failed)} failed, "
-          f"{len(skipped)} skipped; top-{top_k} mean eps {means.get('all/epsilon', float('nan')):.4f}, "
-          f"interpenetration {means.get('all/interpenetration_cm3', float('nan')):.3f} cm3, "
-          f"time {means.get('all/time_s', float('nan')):.2f} s per view -> {out}")
+    print(
+        f"evaluate {method.name}{'/' + method.variant if method.variant else ''} on {dataset} "
+        f"(split {cfg.eval.split}): {len(summary)} objects, {len(grasps)} grasps, {len(failed)} failed, "
+        f"{len(skipped)} skipped; top-{top_k} mean eps {means.get('all/epsilon', float('nan')):.4f}, "
+        f"interpenetration {means.get('all/interpenetration_cm3', float('nan')):.3f} cm3, "
+        f"time {means.get('all/time_s', float('nan')):.2f} s per view -> {out}"
+    )
     return {k: v for k, v in metrics.items() if k not in ("objects", "tracebacks")}

@@ -10,12 +10,30 @@ from .scoring import GraspRecord, evaluate_grasps
 from .fields import MultiObjectField, SingleObjectField, as_field
 from .interpenetration import interpenetration_volume
 from .legacy import legacy_epsilon, legacy_epsilon_batch
-from .quality import (contact_wrenches, epsilon_quality, epsilon_quality_batch, volume_quality,
-                      wrench_space_quality)
+from .quality import (
+    contact_wrenches,
+    epsilon_quality,
+    epsilon_quality_batch,
+    volume_quality,
+    wrench_space_quality,
+)
 
 __all__ = [
-    "close_fingers", "finger_geometry", "Contacts", "find_contacts", "GraspRecord", "evaluate_grasps",
-    "MultiObjectField", "SingleObjectField", "as_field", "interpenetration_volume",
-    "legacy_epsilon", "legacy_epsilon_batch", "contact_wrenches", "epsilon_quality",
-    "epsilon_quality_batch", "volume_quality", "wrench_space_quality",
+    "close_fingers",
+    "finger_geometry",
+    "Contacts",
+    "find_contacts",
+    "GraspRecord",
+    "evaluate_grasps",
+    "MultiObjectField",
+    "SingleObjectField",
+    "as_field",
+    "interpenetration_volume",
+    "legacy_epsilon",
+    "legacy_epsilon_batch",
+    "contact_wrenches",
+    "epsilon_quality",
+    "epsilon_quality_batch",
+    "volume_quality",
+    "wrench_space_quality",
 ]

@@ -35,26 +35,27 @@ Tensor = torch.Tensor
 class _FingerGeometry:
     """Per hand, the fixed facts the sweep needs (F fingers, P/D padded sample counts)."""
 
-    prox_link: Tensor      # (F,) link index of each proximal link
-    dist_link: Tensor      # (F,) link index of each distal link
-    prox_q: Tensor         # (F,) q index of each proximal joint
-    dist_q: Tensor         # (F,) q index of each distal joint
-    axis_prox: Tensor      # (F, 3) unit axis, proximal link frame, of increasing q
-    axis_dist: Tensor      # (F, 3) unit axis, distal link frame
-    prox_pts: Tensor       # (F, P, 3) samples on the proximal link, link frame
-    prox_valid: Tensor     # (F, P) bool
-    dist_pts: Tensor       # (F, D, 3) samples on the distal link, link frame
-    dist_valid: Tensor     # (F, D) bool
-    prox_center: Tensor    # (F, 3) bounding-sphere centre of each proximal link, link frame
-    prox_radius: Tensor    # (F,)
-    dist_center: Tensor    # (F, 3)
-    dist_radius: Tensor    # (F,)
-    one: Tensor            # (F, 1) True, the validity mask of a single point
-    prox_groups: tuple     # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
-    dist_groups: tuple     #   sphere centres (F,G,3), radii (F,G) (-inf = padding), counts (F,G) (valid = first counts)
-    link_groups: tuple     # both links' groups, distal first: points (F,Gd+Gp,M,3), valid, is_distal (Gd+Gp,)
+    prox_link: Tensor  # (F,) link index of each proximal link
+    dist_link: Tensor  # (F,) link index of each distal link
+    prox_q: Tensor  # (F,) q index of each proximal joint
+    dist_q: Tensor  # (F,) q index of each distal joint
+    axis_prox: Tensor  # (F, 3) unit axis, proximal link frame, of increasing q
+    axis_dist: Tensor  # (F, 3) unit axis, distal link frame
+    prox_pts: Tensor  # (F, P, 3) samples on the proximal link, link frame
+    prox_valid: Tensor  # (F, P) bool
+    dist_pts: Tensor  # (F, D, 3) samples on the distal link, link frame
+    dist_valid: Tensor  # (F, D) bool
+    prox_center: Tensor  # (F, 3) bounding-sphere centre of each proximal link, link frame
+    prox_radius: Tensor  # (F,)
+    dist_center: Tensor  # (F, 3)
+    dist_radius: Tensor  # (F,)
+    one: Tensor  # (F, 1) True, the validity mask of a single point
+    prox_groups: tuple  # dense samples in spatial groups: points (F,G,M,3), valid (F,G,M),
+    dist_groups: (
+        tuple  #   sphere centres (F,G,3), radii (F,G) (-inf = padding), counts (F,G) (valid = first counts)
+    )
+    link_groups: tuple  # both links' groups, distal first: points (F,Gd+Gp,M,3), valid, is_distal (Gd+Gp,)
     sample_spacing: float  # largest distance from a link's surface to its nearest dense sample (m)
-
 
 
 def _joint_axis(hand, link: int, qi: int, dtype) -> Tensor:
@@ -67,8 +68,10 @@ def _joint_axis(hand, link: int, qi: int, dtype) -> Tensor:
     T1 = hand.link_transforms(eye, q1)[0, link]
     rel = invert_pose(T0) @ T1
     if rel[:3, 3].abs().max() > 1e-6:
-        raise ValueError(f"joint q[{qi}] does not rotate link {hand.link_names[link]} about its frame origin; "
-                         "the close primitive needs the link frame on the joint axis (URDF convention)")
+        raise ValueError(
+            f"joint q[{qi}] does not rotate link {hand.link_names[link]} about its frame origin; "
+            "the close primitive needs the link frame on the joint axis (URDF convention)"
+        )
     r = matrix_to_axis_angle(rel[:3, :3])
     return r / r.norm()
 
@@ -122,7 +125,11 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
             ds.append(pts)
         dense[role] = pad(ds)
         raw[role] = ds
-        spheres[role] = (torch.as_tensor(np.array(cs), dtype=dtype), torch.as_tensor(np.array(rs), dtype=dtype))
+        spheres[role] = (
+            torch.as_tensor(np.array(cs), dtype=dtype),
+            torch.as_tensor(np.array(rs), dtype=dtype),
+        )
+
     def grouped(sets, size=0.015):
         """Per finger, split its dense samples into cubes of side `size` (padded tensors)."""
         per = []
@@ -152,19 +159,32 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
         return torch.nn.functional.pad(x, (0, 0, 0, M - x.shape[2]) if x.dim() == 4 else (0, M - x.shape[2]))
 
     geo = _FingerGeometry(
-        prox_link=torch.tensor(prox_link), dist_link=torch.tensor(dist_link),
+        prox_link=torch.tensor(prox_link),
+        dist_link=torch.tensor(dist_link),
         prox_q=torch.tensor([f.proximal_q for f in hand.fingers]),
         dist_q=torch.tensor([f.distal_q for f in hand.fingers]),
-        axis_prox=torch.stack([_joint_axis(hand, prox_link[i], hand.fingers[i].proximal_q, dtype) for i in range(F)]),
-        axis_dist=torch.stack([_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]),
-        prox_pts=dense["prox"][0], prox_valid=dense["prox"][1],
-        dist_pts=dense["dist"][0], dist_valid=dense["dist"][1],
-        prox_center=spheres["prox"][0], prox_radius=spheres["prox"][1],
-        dist_center=spheres["dist"][0], dist_radius=spheres["dist"][1], one=torch.ones(F, 1, dtype=torch.bool),
-        prox_groups=prox_groups, dist_groups=dist_groups,
-        link_groups=(torch.cat([pad_m(dist_groups[0]), pad_m(prox_groups[0])], 1),
-                     torch.cat([pad_m(dist_groups[1]), pad_m(prox_groups[1])], 1),
-                     torch.arange(dist_groups[0].shape[1] + prox_groups[0].shape[1]) < dist_groups[0].shape[1]),
+        axis_prox=torch.stack(
+            [_joint_axis(hand, prox_link[i], hand.fingers[i].proximal_q, dtype) for i in range(F)]
+        ),
+        axis_dist=torch.stack(
+            [_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]
+        ),
+        prox_pts=dense["prox"][0],
+        prox_valid=dense["prox"][1],
+        dist_pts=dense["dist"][0],
+        dist_valid=dense["dist"][1],
+        prox_center=spheres["prox"][0],
+        prox_radius=spheres["prox"][1],
+        dist_center=spheres["dist"][0],
+        dist_radius=spheres["dist"][1],
+        one=torch.ones(F, 1, dtype=torch.bool),
+        prox_groups=prox_groups,
+        dist_groups=dist_groups,
+        link_groups=(
+            torch.cat([pad_m(dist_groups[0]), pad_m(prox_groups[0])], 1),
+            torch.cat([pad_m(dist_groups[1]), pad_m(prox_groups[1])], 1),
+            torch.arange(dist_groups[0].shape[1] + prox_groups[0].shape[1]) < dist_groups[0].shape[1],
+        ),
         sample_spacing=dense_gap,
     )
     cache[key] = geo
@@ -181,10 +201,27 @@ def _rot4(axis: Tensor, angle: Tensor) -> Tensor:
     xC, yC, zC = x * C, y * C, z * C
     xyC, yzC, zxC = x * yC, y * zC, z * xC
     o, i = torch.zeros_like(angle), torch.ones_like(angle)
-    return torch.stack([x * xC + c, xyC - zs, zxC + ys, o,
-                        xyC + zs, y * yC + c, yzC - xs, o,
-                        zxC - ys, yzC + xs, z * zC + c, o,
-                        o, o, o, i], -1).reshape(angle.shape + (4, 4))
+    return torch.stack(
+        [
+            x * xC + c,
+            xyC - zs,
+            zxC + ys,
+            o,
+            xyC + zs,
+            y * yC + c,
+            yzC - xs,
+            o,
+            zxC - ys,
+            yzC + xs,
+            z * zC + c,
+            o,
+            o,
+            o,
+            o,
+            i,
+        ],
+        -1,
+    ).reshape(angle.shape + (4, 4))
 
 
 def _apply(T: Tensor, p: Tensor) -> Tensor:
@@ -204,8 +241,9 @@ class _Sweep:
         d = self.field.distance(p, b[:, None].expand(p.shape[:-1]))
         return torch.where(valid, d, torch.full_like(d, float("inf"))).min(-1).values
 
-    def nearest_samples(self, b, f, d_prox, d_dist, *, with_proximal: bool, k: int,
-                        n_groups: int = 3) -> tuple[Tensor, Tensor]:
+    def nearest_samples(
+        self, b, f, d_prox, d_dist, *, with_proximal: bool, k: int, n_groups: int = 3
+    ) -> tuple[Tensor, Tensor]:
         """Local coordinates (S, k, 3) and link flags (S, k) (True = distal) of each row's k dense
         samples nearest the object at the given angles, chosen among the samples of the
         `n_groups` sample groups whose bounding spheres come nearest (a sample's distance is at
@@ -213,12 +251,14 @@ class _Sweep:
         g = self.geo
         A, D = self._frames(b, f, d_prox, d_dist)
         bounds = []
-        for frames, (_, _, gc, gr, _) in [(D, g.dist_groups), (A, g.prox_groups)][: 2 if with_proximal else 1]:
+        for frames, (_, _, gc, gr, _) in [(D, g.dist_groups), (A, g.prox_groups)][
+            : 2 if with_proximal else 1
+        ]:
             c = gc[f] @ frames[:, :3, :3].transpose(-1, -2) + frames[:, None, :3, 3]  # (S, G, 3)
             bounds.append(self.field.distance(c, b[:, None].expand(c.shape[:-1])) - gr[f])
-        bound = torch.cat(bounds, 1)                       # (S, G'): distal groups, then proximal
+        bound = torch.cat(bounds, 1)  # (S, G'): distal groups, then proximal
         n = min(n_groups, bound.shape[1])
-        gi = bound.topk(n, dim=1, largest=False).indices   # (S, n) into `link_groups`
+        gi = bound.topk(n, dim=1, largest=False).indices  # (S, n) into `link_groups`
         gpts, gvalid, gdist = g.link_groups
         S, M = b.shape[0], gpts.shape[2]
         local = gpts[f[:, None], gi].reshape(S, n * M, 3)
@@ -257,8 +297,13 @@ class _Sweep:
         lower bound (which is > stop).  The native kernel where the field is SDF grids, else
         `_grouped_min_torch`."""
         gpts, _, gc, gr, counts = groups
-        out = per_grid(self.field, b, lambda grid, fr, ff: native_grouped_min(grid, fr, ff, gc, gr, gpts, counts, stop),
-                       frames, f)
+        out = per_grid(
+            self.field,
+            b,
+            lambda grid, fr, ff: native_grouped_min(grid, fr, ff, gc, gr, gpts, counts, stop),
+            frames,
+            f,
+        )
         return out if out is not None else self._grouped_min_torch(b, f, frames, groups, stop)
 
     def _grouped_min_torch(self, b, f, frames, groups, stop: float) -> Tensor:
@@ -266,12 +311,12 @@ class _Sweep:
         gpts, gvalid, gc, gr, _ = groups
         R, t = frames[:, :3, :3], frames[:, :3, 3]
         S, G = b.shape[0], gc.shape[1]
-        c = gc[f] @ R.transpose(-1, -2) + t[:, None]                             # (S, G, 3)
+        c = gc[f] @ R.transpose(-1, -2) + t[:, None]  # (S, G, 3)
         bound = self.field.distance(c, b[:, None].expand(S, G)) - gr[f]
         out = bound.min(-1).values
         s, gi = (bound <= stop).nonzero(as_tuple=True)
         if s.numel():
-            p = gpts[f[s], gi] @ R[s].transpose(-1, -2) + t[s][:, None]         # (N, M, 3)
+            p = gpts[f[s], gi] @ R[s].transpose(-1, -2) + t[s][:, None]  # (N, M, 3)
             d = self.field.distance(p, b[s][:, None].expand(p.shape[:-1]))
             d = torch.where(gvalid[f[s], gi], d, torch.full_like(d, float("inf"))).min(-1).values
             far = torch.where(bound <= stop, torch.full_like(bound, float("inf")), bound).min(-1).values
@@ -279,8 +324,17 @@ class _Sweep:
             out = torch.minimum(exact, far)
         return out
 
-    def clearance(self, b: Tensor, f: Tensor, d_prox: Tensor, d_dist: Tensor, *, with_proximal: bool,
-                  level: str = "dense", stop: float = 0.0) -> Tensor:
+    def clearance(
+        self,
+        b: Tensor,
+        f: Tensor,
+        d_prox: Tensor,
+        d_dist: Tensor,
+        *,
+        with_proximal: bool,
+        level: str = "dense",
+        stop: float = 0.0,
+    ) -> Tensor:
         """(S,) clearance for S rows (grasp b, finger f, absolute swept angles d_prox, d_dist).
 
         level "dense": the minimum over the dense samples (exact where it is <= `stop`; above it
@@ -309,9 +363,21 @@ class _Sweep:
         return m
 
 
-def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tensor, *, moving: str,
-                 coupling: float, dist_room: Tensor, stop: float, steps: int, bisect: int,
-                 window: int = 1, active_k: int = 24) -> Tensor:
+def _sweep_joint(
+    sweep: _Sweep,
+    span: Tensor,
+    base_prox: Tensor,
+    base_dist: Tensor,
+    *,
+    moving: str,
+    coupling: float,
+    dist_room: Tensor,
+    stop: float,
+    steps: int,
+    bisect: int,
+    window: int = 1,
+    active_k: int = 24,
+) -> Tensor:
     """Sweep one joint per finger from 0 to `span` (B, F); returns the swept angle (B, F).
 
     moving = "proximal": the proximal angle sweeps (distal follows by `coupling`, capped at
@@ -351,14 +417,14 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
     ff = ff[..., None].expand(B, F, K1).reshape(-1)
     maybe = (clear(bb, ff, delta.reshape(-1), "sphere") <= stop).reshape(B, F, K1)
     ar = torch.arange(K1)
-    first = torch.full((B, F), K1, dtype=torch.long)        # first dense-confirmed touching index
+    first = torch.full((B, F), K1, dtype=torch.long)  # first dense-confirmed touching index
     cursor = torch.where(maybe.any(-1), maybe.float().argmax(-1), torch.full_like(first, K1))
     pending = cursor < K1
     while pending.any():
         # the next `window` candidates the sphere bound cannot rule out (one at a time measured
         # fastest: a dense check costs more than a round of these small tensor operations)
         b, f = pending.nonzero(as_tuple=True)
-        open_ = maybe[b, f] & (ar[None] >= cursor[b, f][:, None])           # (S, K+1)
+        open_ = maybe[b, f] & (ar[None] >= cursor[b, f][:, None])  # (S, K+1)
         sel = open_ & (open_.cumsum(1) <= window)
         r, sk = sel.nonzero(as_tuple=True)
         sb, sf = b[r], f[r]
@@ -367,7 +433,7 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         hit = torch.zeros_like(sel)
         hit[r[hit_rows], sk[hit_rows]] = True
         found = hit.any(-1)
-        first[b[found], f[found]] = hit.float().argmax(-1)[found]       # earlier ones are all free
+        first[b[found], f[found]] = hit.float().argmax(-1)[found]  # earlier ones are all free
         # none touched: continue after the last candidate examined
         last = torch.where(sel, ar[None], torch.full_like(sel, -1, dtype=torch.long)).max(-1).values
         later = maybe[b, f] & (ar[None] > last[:, None])
@@ -377,11 +443,11 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
 
     touched = first < K1
     result = torch.where(touched, torch.zeros_like(span), span)  # untouched: full span (the limit)
-    need = touched & (first > 0)                                 # first == 0: already touching, stay
+    need = touched & (first > 0)  # first == 0: already touching, stay
     if need.any():
         b, f = need.nonzero(as_tuple=True)
-        lo = delta[b, f, first[b, f] - 1]   # verified free (dense check, or sphere bound > stop)
-        hi = delta[b, f, first[b, f]]       # verified touching
+        lo = delta[b, f, first[b, f] - 1]  # verified free (dense check, or sphere bound > stop)
+        hi = delta[b, f, first[b, f]]  # verified touching
         # Bisect with the `active` samples nearest the object at `hi` only: a sample farther than
         # the others can still be the first to touch, so the result is checked with all of them
         # and, where it fails (~3% of rows), the bisection is redone with all of them.
@@ -391,16 +457,28 @@ def _sweep_joint(sweep: _Sweep, span: Tensor, base_prox: Tensor, base_dist: Tens
         if not bool(ok.all()):
             # a sample outside the active set touches first: bisect those rows with all samples
             r = (~ok).nonzero(as_tuple=True)[0]
-            lo[r] = bisect_free(delta[b[r], f[r], first[b[r], f[r]] - 1], lo[r],
-                                lambda a: clear(b[r], f[r], a, "dense") > stop)
+            lo[r] = bisect_free(
+                delta[b[r], f[r], first[b[r], f[r]] - 1],
+                lo[r],
+                lambda a: clear(b[r], f[r], a, "dense") > stop,
+            )
         result[b, f] = lo
     return result
 
 
 @torch.no_grad()
-def close_fingers(hand, obj_or_field, pose: Tensor, q: Tensor, *, stop_distance: float = 0.0,
-                  distal_coupling: float = 0.344, steps: int = 32, bisect: int = 7,
-                  sample_spacing: float = 0.005) -> Tensor:
+def close_fingers(
+    hand,
+    obj_or_field,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    stop_distance: float = 0.0,
+    distal_coupling: float = 0.344,
+    steps: int = 32,
+    bisect: int = 7,
+    sample_spacing: float = 0.005,
+) -> Tensor:
     """Close every finger of every grasp until contact or joint limit.
 
     hand: HandModel; obj_or_field: GraspObject, SDFGrid or a DistanceField (fields.py);
@@ -423,11 +501,31 @@ def close_fingers(hand, obj_or_field, pose: Tensor, q: Tensor, *, stop_distance:
     room_d = hand.joint_upper[geo.dist_q] - qd
     sweep = _Sweep(geo, field, T_prox, T_pd)
     zeros = torch.zeros_like(qp)
-    dp = _sweep_joint(sweep, room_p, zeros, zeros, moving="proximal", coupling=distal_coupling,
-                      dist_room=room_d, stop=stop_distance, steps=steps, bisect=bisect)
+    dp = _sweep_joint(
+        sweep,
+        room_p,
+        zeros,
+        zeros,
+        moving="proximal",
+        coupling=distal_coupling,
+        dist_room=room_d,
+        stop=stop_distance,
+        steps=steps,
+        bisect=bisect,
+    )
     dd_follow = torch.minimum(distal_coupling * dp, room_d)
-    dd = _sweep_joint(sweep, room_d - dd_follow, dp, dd_follow, moving="distal", coupling=0.0,
-                      dist_room=room_d, stop=stop_distance, steps=steps, bisect=bisect)
+    dd = _sweep_joint(
+        sweep,
+        room_d - dd_follow,
+        dp,
+        dd_follow,
+        moving="distal",
+        coupling=0.0,
+        dist_room=room_d,
+        stop=stop_distance,
+        steps=steps,
+        bisect=bisect,
+    )
     out = q.clone()
     out[:, geo.prox_q] = qp + dp
     out[:, geo.dist_q] = qd + dd_follow + dd

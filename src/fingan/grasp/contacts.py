@@ -49,9 +49,12 @@ class Contacts:
     @staticmethod
     def concat(parts: "Sequence[Contacts]") -> "Contacts":
         """The contacts of several batches, one after the other (same C)."""
-        return Contacts(*(torch.cat([getattr(p, f) for p in parts]) for f in ("points", "normals", "link", "depth",
-                                                                             "mask")))
-
+        return Contacts(
+            *(
+                torch.cat([getattr(p, f) for p in parts])
+                for f in ("points", "normals", "link", "depth", "mask")
+            )
+        )
 
 
 def _group(points: "np.ndarray", size: float):
@@ -94,20 +97,29 @@ def contact_samples(hand, *, spacing: float = 0.004, group: float = 0.02, seed: 
 
 
 @torch.no_grad()
-def find_contacts(hand, obj_or_field, pose: Tensor, q: Tensor, *, tolerance: float = 0.002,
-                  cluster_radius: float = 0.01, max_per_link: int = 2, spacing: float = 0.004) -> Contacts:
+def find_contacts(
+    hand,
+    obj_or_field,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    tolerance: float = 0.002,
+    cluster_radius: float = 0.01,
+    max_per_link: int = 2,
+    spacing: float = 0.004,
+) -> Contacts:
     """Contacts of the hand at (pose (B, 4, 4), q (B, 7)) with the object (see module docstring).
 
     Only sample groups whose bounding sphere comes within `tolerance` of the object are queried."""
     field: DistanceField = as_field(obj_or_field)
     local, valid, centre, radius = contact_samples(hand, spacing=spacing)
-    T = hand.link_transforms(pose, q)                                    # (B, L, 4, 4)
+    T = hand.link_transforms(pose, q)  # (B, L, 4, 4)
     B, L = T.shape[:2]
     G, M = local.shape[1:3]
     R, t = T[..., :3, :3], T[..., :3, 3]
-    cw = (centre[None] @ R.transpose(-1, -2)) + t[:, :, None]           # (B, L, G, 3)
+    cw = (centre[None] @ R.transpose(-1, -2)) + t[:, :, None]  # (B, L, G, 3)
     bidx = torch.arange(B)[:, None, None].expand(B, L, G)
-    near = field.distance(cw, bidx) - radius[None] <= tolerance         # (B, L, G)
+    near = field.distance(cw, bidx) - radius[None] <= tolerance  # (B, L, G)
     K = max_per_link
     out_p = torch.zeros(B, L, K, 3, dtype=hand.dtype)
     out_n = torch.zeros(B, L, K, 3, dtype=hand.dtype)
@@ -115,13 +127,13 @@ def find_contacts(hand, obj_or_field, pose: Tensor, q: Tensor, *, tolerance: flo
     out_m = torch.zeros(B, L, K, dtype=torch.bool)
     b, li, gi = near.nonzero(as_tuple=True)
     if b.numel():
-        p = local[li, gi] @ R[b, li].transpose(-1, -2) + t[b, li][:, None]     # (S, M, 3)
+        p = local[li, gi] @ R[b, li].transpose(-1, -2) + t[b, li][:, None]  # (S, M, 3)
         dd = field.distance(p, b[:, None].expand(p.shape[:-1]))
         hit = valid[li, gi] & (dd <= tolerance)
         rows, cols = hit.nonzero(as_tuple=True)
-        key = b[rows] * L + li[rows]                       # (grasp, link) of each touching sample
+        key = b[rows] * L + li[rows]  # (grasp, link) of each touching sample
         pts = p[rows, cols]
-        dist, grad = field.query(pts, b[rows])             # normals only where a sample touches
+        dist, grad = field.query(pts, b[rows])  # normals only where a sample touches
         for k in range(K):
             if not key.numel():
                 break

@@ -41,22 +41,21 @@ Tensor = torch.Tensor
 
 @dataclass
 class _CellTable:
-    centre: Tensor      # (L, Cmax, 3) cell centres, link frame
-    link_frac: Tensor   # (L, Cmax) fraction of the cell inside the link (0 for padding)
-    sub_dl: Tensor      # (L, Cmax, s^3) link signed distance at the sub-cell centres (m)
+    centre: Tensor  # (L, Cmax, 3) cell centres, link frame
+    link_frac: Tensor  # (L, Cmax) fraction of the cell inside the link (0 for padding)
+    sub_dl: Tensor  # (L, Cmax, s^3) link signed distance at the sub-cell centres (m)
     sub_offset: Tensor  # (s^3, 3) sub-cell centre offsets from the cell centre
-    sphere_c: Tensor    # (L, 3) bounding-sphere centre, link frame
-    sphere_r: Tensor    # (L,)
+    sphere_c: Tensor  # (L, 3) bounding-sphere centre, link frame
+    sphere_r: Tensor  # (L,)
     h: float
     s: int
-    owners: list        # owners[j]: earlier links that can overlap link j
-    link_sdf: list      # SDFGrid of each link solid, link frame
-    prone: Tensor       # (L, Cmax) bool: the cell came within h of an owner in some configuration
-    group_c: Tensor     # (L, G, 3) bounding-sphere centres of cell groups (cubes of 4 x 4 x 4 cells), link frame
-    group_r: Tensor     # (L, G) radii, reaching the cells' corners (-inf for padding)
+    owners: list  # owners[j]: earlier links that can overlap link j
+    link_sdf: list  # SDFGrid of each link solid, link frame
+    prone: Tensor  # (L, Cmax) bool: the cell came within h of an owner in some configuration
+    group_c: Tensor  # (L, G, 3) bounding-sphere centres of cell groups (cubes of 4 x 4 x 4 cells), link frame
+    group_r: Tensor  # (L, G) radii, reaching the cells' corners (-inf for padding)
     group_cells: Tensor  # (L, G, M) long: the cells of each group (0 for padding)
     group_valid: Tensor  # (L, G, M) bool: False for padding
-
 
 
 def cell_table_file(hand, *, cell: float = 0.005, sub: int = 4):
@@ -86,11 +85,17 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     if disk.exists():
         try:
             cached = torch.load(disk, weights_only=True)
-            cached = {"centres": [c.numpy() for c in cached["centres"]], "dls": list(cached["dls"]),
-                      "prone": cached["prone"]}
+            cached = {
+                "centres": [c.numpy() for c in cached["centres"]],
+                "dls": list(cached["dls"]),
+                "prone": cached["prone"],
+            }
         except Exception as exc:  # corrupt, foreign or pickled-code file: never run it, rebuild below
-            warnings.warn(f"unusable hand cell-table cache {disk} ({type(exc).__name__}: {str(exc)[:120]}); "
-                          "rebuilding it", stacklevel=2)
+            warnings.warn(
+                f"unusable hand cell-table cache {disk} ({type(exc).__name__}: {str(exc)[:120]}); "
+                "rebuilding it",
+                stacklevel=2,
+            )
             cached = None
 
     h, s = float(cell), int(sub)
@@ -101,8 +106,12 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     grids, centres, dls, sc, sr = [], [], [], [], []
     for li, name in enumerate(hand.link_names):
         mesh = hand.link_meshes[name]
-        grid = get_sdf(np.asarray(mesh.vertices), np.asarray(mesh.faces), SDFSettings(pitch=0.0015, margin=0.006),
-                       label=f"hand link {name}")
+        grid = get_sdf(
+            np.asarray(mesh.vertices),
+            np.asarray(mesh.faces),
+            SDFSettings(pitch=0.0015, margin=0.006),
+            label=f"hand link {name}",
+        )
         grids.append(grid)
         lo, hi = mesh.bounds
         if cached is not None:
@@ -128,8 +137,9 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     link_frac = (0.5 - D / a).clamp(0.0, 1.0).mean(-1)
     # Links that can overlap: bounding spheres intersect in some of 256 random configurations.
     gen = torch.Generator().manual_seed(0)
-    qs = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(256, hand.dof, generator=gen,
-                                                                                  dtype=hand.dtype)
+    qs = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(
+        256, hand.dof, generator=gen, dtype=hand.dtype
+    )
     Tq = hand.link_transforms(torch.eye(4, dtype=hand.dtype).expand(256, 4, 4), qs)
     scw, srw = t(np.array(sc)), t(np.array(sr))
     cw = (Tq[..., :3, :3] @ scw[None, :, :, None]).squeeze(-1) + Tq[..., :3, 3]
@@ -144,13 +154,19 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
         prone = torch.zeros(L, cmax, dtype=torch.bool)
         for j in range(L):
             for p in owners[j]:
-                Tr = torch.linalg.inv(Tq[:64, p]) @ Tq[:64, j]              # (64, 4, 4) link j -> p
+                Tr = torch.linalg.inv(Tq[:64, p]) @ Tq[:64, j]  # (64, 4, 4) link j -> p
                 local = C[j][None] @ Tr[:, :3, :3].transpose(-1, -2) + Tr[:, None, :3, 3]
                 d = grids[p].distance(local.reshape(-1, 3)).reshape(64, -1)
                 prone[j] |= (d < h).any(0)
         try:
-            atomic_torch_save({"centres": [torch.from_numpy(np.ascontiguousarray(c)) for c in centres],
-                               "dls": dls, "prone": prone}, disk)
+            atomic_torch_save(
+                {
+                    "centres": [torch.from_numpy(np.ascontiguousarray(c)) for c in centres],
+                    "dls": dls,
+                    "prone": prone,
+                },
+                disk,
+            )
         except OSError as exc:  # read-only or missing FINGAN_CACHE: the table lives in memory only
             cache_write_failed("hand cell-table", disk, exc)
     # Groups of cells, so a query skips whole groups far from the object.
@@ -176,19 +192,21 @@ def cell_table(hand, *, cell: float = 0.005, sub: int = 4) -> _CellTable:
     for i, ms in enumerate(members):
         for k, m in enumerate(ms):
             group_cells[i, k, : len(m)], group_valid[i, k, : len(m)] = torch.as_tensor(m), True
-    table = _CellTable(C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, gc, gr,
-                       group_cells, group_valid)
+    table = _CellTable(
+        C, link_frac, D, t(off), scw, srw, h, s, owners, grids, prone, gc, gr, group_cells, group_valid
+    )
     cache[key] = table
     return table
 
 
 @torch.no_grad()
-def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell: float = 0.005,
-                            sub: int = 4) -> Tensor:
+def interpenetration_volume(
+    hand, obj_or_field, pose: Tensor, q: Tensor, *, cell: float = 0.005, sub: int = 4
+) -> Tensor:
     """Volume (B,) in m^3 of the hand's links inside the object, at pose (B, 4, 4) and q (B, 7)."""
     field: DistanceField = as_field(obj_or_field)
     tab = cell_table(hand, cell=cell, sub=sub)
-    T = hand.link_transforms(pose, q)                                   # (B, L, 4, 4)
+    T = hand.link_transforms(pose, q)  # (B, L, 4, 4)
     B, L = T.shape[:2]
     R, t = T[..., :3, :3], T[..., :3, 3]
     c = (R @ tab.sphere_c[None, :, :, None]).squeeze(-1) + t
@@ -201,7 +219,7 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     b, li = near
     Rn, tn = R[b, li], t[b, li]
     # groups of cells whose bounding sphere reaches into the object
-    gw = tab.group_c[li] @ Rn.transpose(-1, -2) + tn[:, None]             # (S, G, 3)
+    gw = tab.group_c[li] @ Rn.transpose(-1, -2) + tn[:, None]  # (S, G, 3)
     g_near = field.distance(gw, b[:, None].expand(gw.shape[:-1])) < tab.group_r[li]
     gs, gi = g_near.nonzero(as_tuple=True)
     if not gs.numel():
@@ -209,18 +227,24 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
     # the cells of the near groups (every stored cell has link_frac > 0); flat indices into the
     # (L * Cmax) cell tables, since index_select on one dimension is several times cheaper than
     # advanced indexing with two index tensors
-    slots = tab.group_valid[li[gs], gi]                                    # (N, M)
+    slots = tab.group_valid[li[gs], gi]  # (N, M)
     r = gs[:, None].expand(slots.shape)[slots]
     cell = li.index_select(0, r) * tab.centre.shape[1] + tab.group_cells[li[gs], gi][slots]
     bb = b.index_select(0, r)
     p = _rotate(Rn.index_select(0, r), tab.centre.view(-1, 3).index_select(0, cell)) + tn.index_select(0, r)
-    d = field.distance(p, bb)                                              # (Q,) at the cell centres
+    d = field.distance(p, bb)  # (Q,) at the cell centres
     half_diag = 0.5 * 3**0.5 * tab.h
     full = (d < -half_diag).nonzero().squeeze(-1)
     if full.numel():
         fc = cell.index_select(0, full)
-        owned = _owned_elsewhere(tab, T, bb[full], fc // tab.centre.shape[1], p[full][:, None],
-                                 tab.prone.view(-1).index_select(0, fc)[:, None])[:, 0]
+        owned = _owned_elsewhere(
+            tab,
+            T,
+            bb[full],
+            fc // tab.centre.shape[1],
+            p[full][:, None],
+            tab.prone.view(-1).index_select(0, fc)[:, None],
+        )[:, 0]
         out.index_add_(0, bb[full], (tab.link_frac.view(-1).index_select(0, fc) * ~owned).double() * tab.h**3)
     cross = (d.abs() <= half_diag).nonzero().squeeze(-1)
     if cross.numel():
@@ -230,18 +254,31 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
         a = tab.h / tab.s
         n_sub = tab.sub_offset.shape[0]
         cc = cell.index_select(0, cross)
-        dl = tab.sub_dl.view(-1, n_sub).index_select(0, cc)                      # (N, s^3)
-        reach = tab.sub_offset.norm(dim=-1)                                       # (s^3,)
+        dl = tab.sub_dl.view(-1, n_sub).index_select(0, cc)  # (N, s^3)
+        reach = tab.sub_offset.norm(dim=-1)  # (s^3,)
         cb, rot = bb.index_select(0, cross), Rn.index_select(0, r.index_select(0, cross))
         pc, dc = p.index_select(0, cross), d.index_select(0, cross)
-        shares = per_grid(field, cb, lambda grid, *x: native_subcell_shares(grid, *x, tab.sub_offset, reach, a),
-                          pc, rot, dc, dl)
+        shares = per_grid(
+            field,
+            cb,
+            lambda grid, *x: native_subcell_shares(grid, *x, tab.sub_offset, reach, a),
+            pc,
+            rot,
+            dc,
+            dl,
+        )
         if shares is not None:  # the native kernel did the sub-cells; the union rule stays here
             i, j = ((shares > 0) & tab.prone.view(-1).index_select(0, cc)[:, None]).nonzero(as_tuple=True)
             if i.numel():
                 sp = pc[i] + _rotate(rot[i], tab.sub_offset[j])
-                owned = _owned_elsewhere(tab, T, cb[i], cc[i] // tab.centre.shape[1], sp[:, None],
-                                         torch.ones(i.numel(), 1, dtype=torch.bool))[:, 0]
+                owned = _owned_elsewhere(
+                    tab,
+                    T,
+                    cb[i],
+                    cc[i] // tab.centre.shape[1],
+                    sp[:, None],
+                    torch.ones(i.numel(), 1, dtype=torch.bool),
+                )[:, 0]
                 shares[i, j] = shares[i, j] * ~owned
             out.index_add_(0, cb, shares.double().sum(1) * a**3)
             return out.to(hand.dtype)
@@ -261,8 +298,14 @@ def interpenetration_volume(hand, obj_or_field, pose: Tensor, q: Tensor, *, cell
             sc = cc.index_select(0, n)
             hit = ((share > 0) & tab.prone.view(-1).index_select(0, sc)).nonzero().squeeze(-1)
             if hit.numel():
-                owned = _owned_elsewhere(tab, T, sb[hit], sc[hit] // tab.centre.shape[1], sp[hit][:, None],
-                                         torch.ones(hit.numel(), 1, dtype=torch.bool))[:, 0]
+                owned = _owned_elsewhere(
+                    tab,
+                    T,
+                    sb[hit],
+                    sc[hit] // tab.centre.shape[1],
+                    sp[hit][:, None],
+                    torch.ones(hit.numel(), 1, dtype=torch.bool),
+                )[:, 0]
                 share[hit] = share[hit] * ~owned
             out.index_add_(0, sb, share.double() * a**3)
     return out.to(hand.dtype)
@@ -288,7 +331,7 @@ def _owned_elsewhere(tab: _CellTable, T: Tensor, b: Tensor, li: Tensor, pts: Ten
         hit = torch.zeros(len(sel), dtype=torch.bool)
         for p in tab.owners[j]:
             Tp = T[b[rows[sel]], p]
-            local = ((x[sel] - Tp[:, :3, 3])[:, None] @ Tp[:, :3, :3]).squeeze(1)   # world -> link p
+            local = ((x[sel] - Tp[:, :3, 3])[:, None] @ Tp[:, :3, :3]).squeeze(1)  # world -> link p
             hit |= tab.link_sdf[p].distance(local) < 0
         out[rows[sel], cols[sel]] = hit
     return out

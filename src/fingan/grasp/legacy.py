@@ -59,7 +59,9 @@ def legacy_epsilon(normals: Any, points: Any | None = None) -> float:
     paper ranked grasps HIGHEST-first by this number.  0 contacts give 0.0.
     """
     del points
-    N = np.asarray(normals.detach().cpu().numpy() if isinstance(normals, torch.Tensor) else normals, np.float64)
+    N = np.asarray(
+        normals.detach().cpu().numpy() if isinstance(normals, torch.Tensor) else normals, np.float64
+    )
     N = N.reshape(-1, 3)
     if N.shape[0] == 0:
         return 0.0
@@ -70,7 +72,9 @@ def legacy_epsilon(normals: Any, points: Any | None = None) -> float:
     return float(np.linalg.norm(x))
 
 
-def legacy_epsilon_batch(normals: torch.Tensor, mask: torch.Tensor | None = None, *, tol: float = 1e-9) -> torch.Tensor:
+def legacy_epsilon_batch(
+    normals: torch.Tensor, mask: torch.Tensor | None = None, *, tol: float = 1e-9
+) -> torch.Tensor:
     """Batched, vectorised :func:`legacy_epsilon` in torch (exact, no iterations).
 
     normals (B, C, 3) contact normals (normalised here), mask (B, C) bool of real contacts ->

@@ -109,7 +109,9 @@ def _as_numpy(x: Any, name: str) -> np.ndarray:
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
-        raise ValueError(f"{name} has a zero-length vector; normals must be non-zero (they are normalised here)")
+        raise ValueError(
+            f"{name} has a zero-length vector; normals must be non-zero (they are normalised here)"
+        )
     return v / n
 
 
@@ -234,7 +236,9 @@ class _GrowingHull:
         pts = np.ascontiguousarray(points, dtype=np.float64)
         if _Qhull is not None:
             try:
-                self._raw = _Qhull(b"i", pts, _QHULL_OPTIONS.encode(), required_options=b"Qt", incremental=True)
+                self._raw = _Qhull(
+                    b"i", pts, _QHULL_OPTIONS.encode(), required_options=b"Qt", incremental=True
+                )
                 self._hull = None
                 return
             except TypeError:  # another scipy's signature
@@ -253,7 +257,9 @@ class _GrowingHull:
         (self._hull if self._raw is None else self._raw).close()
 
 
-def nearest_facet_epsilon(wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *, per_round: int = 4) -> float:
+def nearest_facet_epsilon(
+    wrenches: Any, cone_edges: int = DEFAULT_CONE_EDGES, *, per_round: int = 4
+) -> float:
     """Epsilon of conv(wrenches) without building the whole hull (exact; module docstring).
 
     wrenches (K, 6) float, contact-major (K = C * cone_edges: the edges of one cone are
@@ -306,12 +312,21 @@ def _one_grasp_wrenches(points, normals, *, friction, torque_radius, center, con
     (two point contacts cannot resist torque about the line joining them)."""
     p = _as_numpy(points, "points")
     if p.ndim != 2 or p.shape[-1] != 3:
-        raise ValueError(f"points must be (C, 3) for one grasp (use epsilon_quality_batch for many); got {p.shape}")
+        raise ValueError(
+            f"points must be (C, 3) for one grasp (use epsilon_quality_batch for many); got {p.shape}"
+        )
     if p.shape[0] < 3:
         _as_numpy(normals, "normals")
         return None
-    w = contact_wrenches(p, normals, friction=friction, torque_radius=torque_radius, center=center,
-                         cone_edges=cone_edges, tangents=tangents)
+    w = contact_wrenches(
+        p,
+        normals,
+        friction=friction,
+        torque_radius=torque_radius,
+        center=center,
+        cone_edges=cone_edges,
+        tangents=tangents,
+    )
     return w.reshape(-1, 6)
 
 
@@ -331,8 +346,15 @@ def wrench_space_quality(
     docstring for the definitions and units.  C < 3 gives (0, 0) without building a hull: two
     point contacts cannot resist torque about the line joining them.
     """
-    w = _one_grasp_wrenches(points, normals, friction=friction, torque_radius=torque_radius, center=center,
-                            cone_edges=cone_edges, tangents=tangents)
+    w = _one_grasp_wrenches(
+        points,
+        normals,
+        friction=friction,
+        torque_radius=torque_radius,
+        center=center,
+        cone_edges=cone_edges,
+        tangents=tangents,
+    )
     return (0.0, 0.0) if w is None else hull_quality(w)
 
 
@@ -354,8 +376,15 @@ def epsilon_quality(
     Returns the distance from the origin to the nearest facet of the hull of the contact
     wrenches (unit total normal force), 0.0 when not force-closure or degenerate.
     """
-    w = _one_grasp_wrenches(points, normals, friction=friction, torque_radius=torque_radius, center=center,
-                            cone_edges=cone_edges, tangents=tangents)
+    w = _one_grasp_wrenches(
+        points,
+        normals,
+        friction=friction,
+        torque_radius=torque_radius,
+        center=center,
+        cone_edges=cone_edges,
+        tangents=tangents,
+    )
     # a cheap separation certificate saves the hull for most non-force-closure grasps
     if w is None or _separated(w[None], np.ones((1, len(w)), bool))[0]:
         return 0.0
@@ -379,8 +408,15 @@ def volume_quality(
     Same arguments as :func:`epsilon_quality`.  Like GraspIt, the volume is reported whether or
     not the grasp is force-closure.
     """
-    return wrench_space_quality(points, normals, friction=friction, torque_radius=torque_radius,
-                                center=center, cone_edges=cone_edges, tangents=tangents)[1]
+    return wrench_space_quality(
+        points,
+        normals,
+        friction=friction,
+        torque_radius=torque_radius,
+        center=center,
+        cone_edges=cone_edges,
+        tangents=tangents,
+    )[1]
 
 
 # ----------------------------------------------------------------------------- batch
@@ -414,7 +450,8 @@ def _dedupe(p: np.ndarray, n: np.ndarray, valid: np.ndarray, tol: float) -> np.n
     wrenches do not change the hull but cost qhull time.  (B, C, 3) x2, (B, C) -> new valid."""
     nu = n / np.linalg.norm(n, axis=-1, keepdims=True).clip(min=1e-300)
     close = (np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) <= tol) & (
-        np.linalg.norm(nu[:, :, None] - nu[:, None], axis=-1) <= tol)
+        np.linalg.norm(nu[:, :, None] - nu[:, None], axis=-1) <= tol
+    )
     close &= valid[:, :, None] & valid[:, None, :]
     earlier = np.tril(close, k=-1).any(2)  # contact j duplicates some i < j
     return valid & ~earlier
@@ -444,8 +481,11 @@ def _pad(points: Any, normals: Any, mask: Any | None) -> tuple[np.ndarray, np.nd
     N = _as_numpy(normals, "normals")
     if P.ndim != 3 or P.shape != N.shape or P.shape[-1] != 3:
         raise ValueError(f"padded input must be points and normals (B, C, 3); got {P.shape} and {N.shape}")
-    valid = np.ones(P.shape[:2], bool) if mask is None else np.asarray(
-        mask.detach().cpu().numpy() if isinstance(mask, torch.Tensor) else mask, bool)
+    valid = (
+        np.ones(P.shape[:2], bool)
+        if mask is None
+        else np.asarray(mask.detach().cpu().numpy() if isinstance(mask, torch.Tensor) else mask, bool)
+    )
     if valid.shape != P.shape[:2]:
         raise ValueError(f"mask must be (B, C) = {P.shape[:2]}; got {valid.shape}")
     N = N.copy()
@@ -459,8 +499,9 @@ def _hull_chunk(wrench_sets: list[np.ndarray], cone_edges: int, full_hull: bool)
     return [(nearest_facet_epsilon(w, cone_edges), math.nan) for w in wrench_sets]
 
 
-def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int,
-                    full_hull: bool) -> list[tuple[float, float]]:
+def _parallel_hulls(
+    sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int, full_hull: bool
+) -> list[tuple[float, float]]:
     """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers, each given
     an equal share of the estimated cost (greedy, largest first).  The caller computing its own
     share, rather than sleeping on a pool of `jobs` workers, is what makes two processes pay on two
@@ -473,8 +514,11 @@ def _parallel_hulls(sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_ed
         loads[j] += cost[i]
     executor = get_reusable_executor(max_workers=jobs - 1, **_stop_with_this_process())
     _start_worker(executor)
-    futures = [(c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
-               for c in shares[1:] if c]
+    futures = [
+        (c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
+        for c in shares[1:]
+        if c
+    ]
     res: list = [None] * len(sets)
     for i, v in zip(shares[0], _hull_chunk([sets[i] for i in shares[0]], cone_edges, full_hull)):
         res[i] = v
@@ -568,8 +612,9 @@ def epsilon_quality_batch(
     if B == 0 or P.shape[1] == 0:
         return eps, vol
     valid = _dedupe(P, N, valid, dedupe_tol)
-    W = contact_wrenches(P, N, friction=friction, torque_radius=torque_radius, center=center,
-                         cone_edges=cone_edges)  # (B, C, E, 6)
+    W = contact_wrenches(
+        P, N, friction=friction, torque_radius=torque_radius, center=center, cone_edges=cone_edges
+    )  # (B, C, E, 6)
     E = W.shape[2]
     W = W.reshape(B, -1, 6)
     wvalid = np.repeat(valid, E, axis=1)

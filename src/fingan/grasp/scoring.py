@@ -26,6 +26,7 @@ from .quality import VOLUME_MODES, epsilon_quality_batch
 
 Tensor = torch.Tensor
 
+
 def _settings(cfg: Mapping | None) -> dict[str, Any]:
     """The `grasp` config as a dict: keys it lacks take `fingan.schemas.GraspConfig`'s defaults."""
     return dataclasses.asdict(settings(GraspConfig, cfg))
@@ -76,26 +77,44 @@ class GraspRecord:
 
     def select(self, idx: Tensor) -> "GraspRecord":
         """The grasps `idx` (an index or mask tensor), in that order."""
-        return GraspRecord(pose=self.pose[idx], q=self.q[idx], q_closed=self.q_closed[idx], contacts=self.contacts[idx],
-                           epsilon=self.epsilon[idx], volume=self.volume[idx], legacy_epsilon=self.legacy_epsilon[idx],
-                           interpenetration_cm3=self.interpenetration_cm3[idx], n_contacts=self.n_contacts[idx],
-                           friction=self.friction, timings=dict(self.timings))
+        return GraspRecord(
+            pose=self.pose[idx],
+            q=self.q[idx],
+            q_closed=self.q_closed[idx],
+            contacts=self.contacts[idx],
+            epsilon=self.epsilon[idx],
+            volume=self.volume[idx],
+            legacy_epsilon=self.legacy_epsilon[idx],
+            interpenetration_cm3=self.interpenetration_cm3[idx],
+            n_contacts=self.n_contacts[idx],
+            friction=self.friction,
+            timings=dict(self.timings),
+        )
 
     @staticmethod
     def concat(parts: "list[GraspRecord]") -> "GraspRecord":
         """The grasps of several records of one object, one after the other; timings summed."""
         cat = lambda name: torch.cat([getattr(p, name) for p in parts])  # noqa: E731
         timings = {k: sum(p.timings.get(k, 0.0) for p in parts) for k in parts[0].timings}
-        return GraspRecord(pose=cat("pose"), q=cat("q"), q_closed=cat("q_closed"),
-                           contacts=Contacts.concat([p.contacts for p in parts]), epsilon=cat("epsilon"),
-                           volume=cat("volume"), legacy_epsilon=cat("legacy_epsilon"),
-                           interpenetration_cm3=cat("interpenetration_cm3"), n_contacts=cat("n_contacts"),
-                           friction=parts[0].friction, timings=timings)
+        return GraspRecord(
+            pose=cat("pose"),
+            q=cat("q"),
+            q_closed=cat("q_closed"),
+            contacts=Contacts.concat([p.contacts for p in parts]),
+            epsilon=cat("epsilon"),
+            volume=cat("volume"),
+            legacy_epsilon=cat("legacy_epsilon"),
+            interpenetration_cm3=cat("interpenetration_cm3"),
+            n_contacts=cat("n_contacts"),
+            friction=parts[0].friction,
+            timings=timings,
+        )
 
 
 @torch.no_grad()
-def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = None, *,
-                    close: bool = True, field=None) -> GraspRecord:
+def evaluate_grasps(
+    hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = None, *, close: bool = True, field=None
+) -> GraspRecord:
     """Close (optionally), find contacts and score B grasps on one object.
 
     hand: HandModel; obj: GraspObject (mesh, sdf, center_of_mass, max_radius); pose (B, 4, 4)
@@ -113,16 +132,30 @@ def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = No
     qc = close_fingers(hand, field, pose, q, **s["close"]) if close else hand.clamp_joints(q)
     t["close_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    contacts = find_contacts(hand, field, pose, qc, tolerance=float(s["contact_tolerance"]),
-                             cluster_radius=float(s["cluster_radius"]), max_per_link=int(s["max_contacts_per_link"]))
+    contacts = find_contacts(
+        hand,
+        field,
+        pose,
+        qc,
+        tolerance=float(s["contact_tolerance"]),
+        cluster_radius=float(s["cluster_radius"]),
+        max_per_link=int(s["max_contacts_per_link"]),
+    )
     t["contacts_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     radius = float(s["torque_radius"]) if s["torque_radius"] is not None else float(obj.max_radius)
     centre = obj.center_of_mass.detach().cpu().numpy().astype(np.float64)
-    eps, vol = epsilon_quality_batch(contacts.points.double().numpy(), contacts.normals.double().numpy(),
-                                     contacts.mask.numpy(), friction=float(s["friction"]), torque_radius=radius,
-                                     center=centre, cone_edges=int(s["cone_edges"]), n_jobs=s["quality_n_jobs"],
-                                     volume=str(s["volume_for"]))
+    eps, vol = epsilon_quality_batch(
+        contacts.points.double().numpy(),
+        contacts.normals.double().numpy(),
+        contacts.mask.numpy(),
+        friction=float(s["friction"]),
+        torque_radius=radius,
+        center=centre,
+        cone_edges=int(s["cone_edges"]),
+        n_jobs=s["quality_n_jobs"],
+        volume=str(s["volume_for"]),
+    )
     t["epsilon_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     legacy = legacy_epsilon_batch(contacts.normals.double(), contacts.mask).float()
@@ -131,8 +164,15 @@ def evaluate_grasps(hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = No
     inter = interpenetration_volume(hand, field, pose, qc) * 1e6
     t["interpenetration_s"] = time.perf_counter() - t0
     return GraspRecord(
-        pose=pose.cpu(), q=q.cpu(), q_closed=qc.cpu(), contacts=contacts,
+        pose=pose.cpu(),
+        q=q.cpu(),
+        q_closed=qc.cpu(),
+        contacts=contacts,
         epsilon=torch.as_tensor(np.asarray(eps), dtype=torch.float32),
         volume=torch.as_tensor(np.asarray(vol), dtype=torch.float32),
-        legacy_epsilon=legacy.cpu(), interpenetration_cm3=inter.float().cpu(),
-        n_contacts=contacts.count.cpu(), friction=float(s["friction"]), timings=t)
+        legacy_epsilon=legacy.cpu(),
+        interpenetration_cm3=inter.float().cpu(),
+        n_contacts=contacts.count.cpu(),
+        friction=float(s["friction"]),
+        timings=t,
+    )

@@ -8,6 +8,13 @@ the one instance of that config in this process;
 from .draw import draw_hand, save_hand_picture
 from .model import Finger, HandModel, cached_hand, hand_description_sha256, load_hand, resolve_urdf
 
-__all__ = ["Finger", "HandModel", "cached_hand", "hand_description_sha256", "load_hand", "resolve_urdf", "draw_hand",
-           "save_hand_picture"]
-
+__all__ = [
+    "Finger",
+    "HandModel",
+    "cached_hand",
+    "hand_description_sha256",
+    "load_hand",
+    "resolve_urdf",
+    "draw_hand",
+    "save_hand_picture",
+]

@@ -39,14 +39,14 @@ from ..runtime import atomic_write_text, cache_write_failed, process_temp_dir
 from .urdf import part_mesh, union_meshes
 
 # ---- kinematic constants (metres, radians) -------------------------------------------------------
-AW = 0.025            # palm axis to the finger-1/2 spread axes (+-x)
-A1 = 0.050            # spread axis to proximal joint
-A2_OFFSET = (-0.069936, 0.003, 0.0)   # proximal -> distal joint, |.| = A2 = 0.070
-PHI3 = math.radians(42.0)             # distal link's inward bend
-A3 = 0.049            # distal joint to the centre of the fingertip's rounded end
-KNUCKLE_Z = 0.0415    # height of the knuckle (spread) link frames
-PROXIMAL_Z = 0.0754   # height of the proximal joints
-PALM_Z = 0.0795       # palm surface
+AW = 0.025  # palm axis to the finger-1/2 spread axes (+-x)
+A1 = 0.050  # spread axis to proximal joint
+A2_OFFSET = (-0.069936, 0.003, 0.0)  # proximal -> distal joint, |.| = A2 = 0.070
+PHI3 = math.radians(42.0)  # distal link's inward bend
+A3 = 0.049  # distal joint to the centre of the fingertip's rounded end
+KNUCKLE_Z = 0.0415  # height of the knuckle (spread) link frames
+PROXIMAL_Z = 0.0754  # height of the proximal joints
+PALM_Z = 0.0795  # palm surface
 SPREAD_MAX = 3.1416
 PROX_MAX = 2.44
 DIST_MAX = 0.84
@@ -54,20 +54,21 @@ HALF_PI = math.pi / 2
 
 # ---- link geometry (sized to the reference meshes' bounding boxes in the link frames) ------------
 PALM_RADIUS = 0.045
-KNUCKLE_HALF_W = 0.0123   # knuckle / finger-3 mount half width across the finger
-BOSS_RADIUS = 0.015       # the proximal-joint boss
-PROX_RADIUS = 0.0133      # proximal link: stadium prism, rounded ends of this radius
-PROX_Y = 0.0012           # ... centred slightly to the inner side
-PROX_LEN = 0.0657         # ... between the end centres
+KNUCKLE_HALF_W = 0.0123  # knuckle / finger-3 mount half width across the finger
+BOSS_RADIUS = 0.015  # the proximal-joint boss
+PROX_RADIUS = 0.0133  # proximal link: stadium prism, rounded ends of this radius
+PROX_Y = 0.0012  # ... centred slightly to the inner side
+PROX_LEN = 0.0657  # ... between the end centres
 PROX_Z = (-0.0097, 0.0113)
-DIST_RADIUS = 0.0097      # distal link: stadium prism bent by PHI3
+DIST_RADIUS = 0.0097  # distal link: stadium prism bent by PHI3
 DIST_Z = (-0.0105, 0.0119)
-DENSITY = 1200.0          # kg/m^3 for the inertials (plastic-like; mass of the real hand ~1.2 kg)
+DENSITY = 1200.0  # kg/m^3 for the inertials (plastic-like; mass of the real hand ~1.2 kg)
 
 
 @dataclass
 class Part:
     """One convex primitive of a link, in the link frame: 'box' (size) or 'cylinder' (radius, length)."""
+
     kind: str
     xyz: tuple[float, float, float]
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -100,19 +101,28 @@ def _palm_parts() -> list[Part]:
         # palm body: one cylinder from the wrist flange (z = 0) to the palm surface
         Part("cylinder", (0.0, 0.0, PALM_Z / 2), radius=PALM_RADIUS, length=PALM_Z),
         # finger-3 fixed knuckle: block from the knuckle height up to the joint, plus the joint boss
-        Part("box", (0.0, sum(mount_y) / 2, (KNUCKLE_Z + PROXIMAL_Z) / 2),
-             size=(2 * KNUCKLE_HALF_W, mount_y[1] - mount_y[0], PROXIMAL_Z - KNUCKLE_Z)),
-        Part("cylinder", (0.0, -A1, PROXIMAL_Z), rpy=(0.0, HALF_PI, 0.0),
-             radius=BOSS_RADIUS, length=2 * KNUCKLE_HALF_W),
+        Part(
+            "box",
+            (0.0, sum(mount_y) / 2, (KNUCKLE_Z + PROXIMAL_Z) / 2),
+            size=(2 * KNUCKLE_HALF_W, mount_y[1] - mount_y[0], PROXIMAL_Z - KNUCKLE_Z),
+        ),
+        Part(
+            "cylinder",
+            (0.0, -A1, PROXIMAL_Z),
+            rpy=(0.0, HALF_PI, 0.0),
+            radius=BOSS_RADIUS,
+            length=2 * KNUCKLE_HALF_W,
+        ),
     ]
 
 
 def _knuckle_parts() -> list[Part]:
-    h = PROXIMAL_Z - KNUCKLE_Z   # knuckle frame to proximal joint, vertically
+    h = PROXIMAL_Z - KNUCKLE_Z  # knuckle frame to proximal joint, vertically
     return [
         Part("box", (-A1, 0.0, h / 2), size=(2 * BOSS_RADIUS, 2 * KNUCKLE_HALF_W, h)),
-        Part("cylinder", (-A1, 0.0, h), rpy=(HALF_PI, 0.0, 0.0), radius=BOSS_RADIUS,
-             length=2 * KNUCKLE_HALF_W),
+        Part(
+            "cylinder", (-A1, 0.0, h), rpy=(HALF_PI, 0.0, 0.0), radius=BOSS_RADIUS, length=2 * KNUCKLE_HALF_W
+        ),
     ]
 
 
@@ -152,23 +162,66 @@ def bh280_spec() -> tuple[list[LinkSpec], list[JointSpec]]:
     for f, sx, spread_axis in ((1, AW, (0.0, 0.0, -1.0)), (2, -AW, (0.0, 0.0, 1.0))):
         # Both knuckles point to +y at spread 0; opposite axes make one spread value open them
         # symmetrically (finger 1 towards +x, finger 2 towards -x).
-        links += [LinkSpec(f"bh_finger_{f}1", _knuckle_parts()), LinkSpec(f"bh_finger_{f}2", _proximal_parts()),
-                  LinkSpec(f"bh_finger_{f}3", _distal_parts())]
+        links += [
+            LinkSpec(f"bh_finger_{f}1", _knuckle_parts()),
+            LinkSpec(f"bh_finger_{f}2", _proximal_parts()),
+            LinkSpec(f"bh_finger_{f}3", _distal_parts()),
+        ]
         joints += [
-            JointSpec(f"bh_j{f}1_joint", "bh_palm", f"bh_finger_{f}1", (sx, 0.0, KNUCKLE_Z), (0.0, 0.0, -HALF_PI),
-                      spread_axis, 0.0, SPREAD_MAX),
-            JointSpec(f"bh_j{f}2_joint", f"bh_finger_{f}1", f"bh_finger_{f}2", (-A1, 0.0, h), (HALF_PI, 0.0, 0.0),
-                      (0.0, 0.0, -1.0), 0.0, PROX_MAX),
-            JointSpec(f"bh_j{f}3_joint", f"bh_finger_{f}2", f"bh_finger_{f}3", A2_OFFSET, (0.0, 0.0, 0.0),
-                      (0.0, 0.0, -1.0), 0.0, DIST_MAX),
+            JointSpec(
+                f"bh_j{f}1_joint",
+                "bh_palm",
+                f"bh_finger_{f}1",
+                (sx, 0.0, KNUCKLE_Z),
+                (0.0, 0.0, -HALF_PI),
+                spread_axis,
+                0.0,
+                SPREAD_MAX,
+            ),
+            JointSpec(
+                f"bh_j{f}2_joint",
+                f"bh_finger_{f}1",
+                f"bh_finger_{f}2",
+                (-A1, 0.0, h),
+                (HALF_PI, 0.0, 0.0),
+                (0.0, 0.0, -1.0),
+                0.0,
+                PROX_MAX,
+            ),
+            JointSpec(
+                f"bh_j{f}3_joint",
+                f"bh_finger_{f}2",
+                f"bh_finger_{f}3",
+                A2_OFFSET,
+                (0.0, 0.0, 0.0),
+                (0.0, 0.0, -1.0),
+                0.0,
+                DIST_MAX,
+            ),
         ]
     links += [LinkSpec("bh_finger_32", _proximal_parts()), LinkSpec("bh_finger_33", _distal_parts())]
     joints += [
         # finger 3 points to -y: its link x axis is palm +y, link z (joint axis) palm +x
-        JointSpec("bh_j32_joint", "bh_palm", "bh_finger_32", (0.0, -A1, PROXIMAL_Z), (HALF_PI, 0.0, HALF_PI),
-                  (0.0, 0.0, -1.0), 0.0, PROX_MAX),
-        JointSpec("bh_j33_joint", "bh_finger_32", "bh_finger_33", A2_OFFSET, (0.0, 0.0, 0.0),
-                  (0.0, 0.0, -1.0), 0.0, DIST_MAX),
+        JointSpec(
+            "bh_j32_joint",
+            "bh_palm",
+            "bh_finger_32",
+            (0.0, -A1, PROXIMAL_Z),
+            (HALF_PI, 0.0, HALF_PI),
+            (0.0, 0.0, -1.0),
+            0.0,
+            PROX_MAX,
+        ),
+        JointSpec(
+            "bh_j33_joint",
+            "bh_finger_32",
+            "bh_finger_33",
+            A2_OFFSET,
+            (0.0, 0.0, 0.0),
+            (0.0, 0.0, -1.0),
+            0.0,
+            DIST_MAX,
+        ),
     ]
     return links, joints
 
@@ -188,12 +241,18 @@ def _geometry_xml(p: Part) -> str:
 def bh280_urdf_text() -> str:
     """The URDF text of the project's BH8-280 (primitives only, inertials from the link solids)."""
     links, joints = bh280_spec()
-    out = ['<?xml version="1.0"?>',
-           "<!-- Generated by `python -m fingan.hand.bh280` from the BH8-280 kinematic facts; do not edit. -->",
-           '<robot name="fingan_bh280">']
+    out = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by `python -m fingan.hand.bh280` from the BH8-280 kinematic facts; do not edit. -->",
+        '<robot name="fingan_bh280">',
+    ]
     for link in links:
-        solid = union_meshes([part_mesh(p.kind, p.xyz, p.rpy, size=p.size, radius=p.radius, length=p.length)
-                              for p in link.parts])
+        solid = union_meshes(
+            [
+                part_mesh(p.kind, p.xyz, p.rpy, size=p.size, radius=p.radius, length=p.length)
+                for p in link.parts
+            ]
+        )
         mass = DENSITY * solid.volume
         com = solid.center_mass
         inertia = solid.moment_inertia * DENSITY  # about the centre of mass, link axes
@@ -201,8 +260,11 @@ def bh280_urdf_text() -> str:
         out.append("    <inertial>")
         out.append(f'      <origin xyz="{_fmt(com)}" rpy="0 0 0"/>')
         out.append(f'      <mass value="{mass:.6g}"/>')
-        out.append('      <inertia ixx="{:.6g}" ixy="{:.6g}" ixz="{:.6g}" iyy="{:.6g}" iyz="{:.6g}" izz="{:.6g}"/>'
-                   .format(inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]))
+        out.append(
+            '      <inertia ixx="{:.6g}" ixy="{:.6g}" ixz="{:.6g}" iyy="{:.6g}" iyz="{:.6g}" izz="{:.6g}"/>'.format(
+                inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]
+            )
+        )
         out.append("    </inertial>")
         for tag in ("visual", "collision"):
             for p in link.parts:
@@ -212,13 +274,15 @@ def bh280_urdf_text() -> str:
                 out.append(f"    </{tag}>")
         out.append("  </link>")
     for j in joints:
-        out += [f'  <joint name="{j.name}" type="revolute">',
-                f'    <parent link="{j.parent}"/>',
-                f'    <child link="{j.child}"/>',
-                f'    <origin xyz="{_fmt(j.xyz)}" rpy="{_fmt(j.rpy)}"/>',
-                f'    <axis xyz="{_fmt(j.axis)}"/>',
-                f'    <limit lower="{j.lower:.10g}" upper="{j.upper:.10g}" effort="30" velocity="2"/>',
-                "  </joint>"]
+        out += [
+            f'  <joint name="{j.name}" type="revolute">',
+            f'    <parent link="{j.parent}"/>',
+            f'    <child link="{j.child}"/>',
+            f'    <origin xyz="{_fmt(j.xyz)}" rpy="{_fmt(j.rpy)}"/>',
+            f'    <axis xyz="{_fmt(j.axis)}"/>',
+            f'    <limit lower="{j.lower:.10g}" upper="{j.upper:.10g}" effort="30" velocity="2"/>',
+            "  </joint>",
+        ]
     out.append("</robot>")
     return "\n".join(out) + "\n"
 

@@ -11,8 +11,12 @@ import torch
 from .model import HandModel, Pose
 
 # One colour per role: palm grey, knuckles dark, proximal / distal links lighter.
-_COLOURS = {"palm": (0.62, 0.64, 0.68), "knuckle": (0.35, 0.37, 0.42), "proximal": (0.80, 0.55, 0.25),
-            "distal": (0.93, 0.75, 0.40)}
+_COLOURS = {
+    "palm": (0.62, 0.64, 0.68),
+    "knuckle": (0.35, 0.37, 0.42),
+    "proximal": (0.80, 0.55, 0.25),
+    "distal": (0.93, 0.75, 0.40),
+}
 
 OPEN_Q = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 SPREAD_Q = [1.2, 0.6, 0.6, 0.6, 0.3, 0.3, 0.3]
@@ -29,8 +33,9 @@ def _role_colours(hand: HandModel) -> dict[str, tuple]:
     return out
 
 
-def hand_triangles(hand: HandModel, pose: Pose | None = None, q=None, index: int = 0,
-                   detailed: bool = False) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def hand_triangles(
+    hand: HandModel, pose: Pose | None = None, q=None, index: int = 0, detailed: bool = False
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """Posed link triangles: [(link, vertices (V, 3), faces (F, 3))] for one hand of the batch.
 
     `detailed` uses the surface (e.g. visual) meshes instead of the watertight solids."""
@@ -49,9 +54,19 @@ def hand_triangles(hand: HandModel, pose: Pose | None = None, q=None, index: int
     return out
 
 
-def draw_hand(ax, hand: HandModel, pose: Pose | None = None, q=None, *, index: int = 0, alpha: float = 1.0,
-              light: Sequence[float] = (0.4, -0.5, 0.8), detailed: bool = False, contacts: bool = False,
-              edgecolor=None) -> list:
+def draw_hand(
+    ax,
+    hand: HandModel,
+    pose: Pose | None = None,
+    q=None,
+    *,
+    index: int = 0,
+    alpha: float = 1.0,
+    light: Sequence[float] = (0.4, -0.5, 0.8),
+    detailed: bool = False,
+    contacts: bool = False,
+    edgecolor=None,
+) -> list:
     """Draw one hand (batch element `index` of pose (B,4,4)/(t,r) and q (B,7) or (7,)) on a 3-D axis.
 
     Faces are flat-shaded by a directional light; returns the added artists. With `contacts`, the
@@ -69,8 +84,9 @@ def draw_hand(ax, hand: HandModel, pose: Pose | None = None, q=None, *, index: i
         shade = 0.45 + 0.55 * np.clip(n @ L, 0, 1)
         base = np.asarray(colours[name])
         fc = np.clip(shade[:, None] * base[None], 0, 1)
-        coll = Poly3DCollection(tri, facecolors=np.c_[fc, np.full(len(fc), alpha)],
-                                edgecolors=edgecolor or "none", linewidths=0.1)
+        coll = Poly3DCollection(
+            tri, facecolors=np.c_[fc, np.full(len(fc), alpha)], edgecolors=edgecolor or "none", linewidths=0.1
+        )
         ax.add_collection3d(coll)
         artists.append(coll)
     if contacts and len(hand.virtual_contact_link):
@@ -95,9 +111,16 @@ def set_equal_axes(ax, points: np.ndarray, margin: float = 0.01) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
-def save_hand_picture(hand: HandModel, path: str | Path, configs: Sequence[tuple[str, Sequence[float]]] | None = None,
-                      *, views: Sequence[tuple[float, float]] = ((25, -60),), detailed: bool = False,
-                      contacts: bool = True, dpi: int = 130) -> Path:
+def save_hand_picture(
+    hand: HandModel,
+    path: str | Path,
+    configs: Sequence[tuple[str, Sequence[float]]] | None = None,
+    *,
+    views: Sequence[tuple[float, float]] = ((25, -60),),
+    detailed: bool = False,
+    contacts: bool = True,
+    dpi: int = 130,
+) -> Path:
     """Write a PNG of the hand alone: one panel per (title, q) config (default open / spread / closed)
     and per (elevation, azimuth) view. Returns the path."""
     import matplotlib
@@ -105,8 +128,11 @@ def save_hand_picture(hand: HandModel, path: str | Path, configs: Sequence[tuple
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    configs = configs or [("open  q = 0", OPEN_Q), ("spread 1.2, half closed", SPREAD_Q),
-                          ("closed (prox 1.6, dist 0.8)", CLOSED_Q)]
+    configs = configs or [
+        ("open  q = 0", OPEN_Q),
+        ("spread 1.2, half closed", SPREAD_Q),
+        ("closed (prox 1.6, dist 0.8)", CLOSED_Q),
+    ]
     nr, nc = len(views), len(configs)
     fig = plt.figure(figsize=(4.2 * nc, 4.0 * nr))
     for r, (elev, azim) in enumerate(views):
@@ -129,8 +155,15 @@ def save_hand_picture(hand: HandModel, path: str | Path, configs: Sequence[tuple
     return path
 
 
-def draw_mesh(ax, mesh, *, color=(0.55, 0.7, 0.9), alpha: float = 0.6, light: Sequence[float] = (0.4, -0.5, 0.8),
-              max_faces: int = 6000) -> object:
+def draw_mesh(
+    ax,
+    mesh,
+    *,
+    color=(0.55, 0.7, 0.9),
+    alpha: float = 0.6,
+    light: Sequence[float] = (0.4, -0.5, 0.8),
+    max_faces: int = 6000,
+) -> object:
     """Draw a trimesh (e.g. the object) flat-shaded on a 3-D axis; big meshes are decimated by
     face subsampling for speed. Returns the artist."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -148,8 +181,18 @@ def draw_mesh(ax, mesh, *, color=(0.55, 0.7, 0.9), alpha: float = 0.6, light: Se
     return coll
 
 
-def draw_grasp(ax, hand: HandModel, mesh, pose, q, *, contacts=None, index: int = 0, normal_length: float = 0.02,
-               title: str | None = None) -> None:
+def draw_grasp(
+    ax,
+    hand: HandModel,
+    mesh,
+    pose,
+    q,
+    *,
+    contacts=None,
+    index: int = 0,
+    normal_length: float = 0.02,
+    title: str | None = None,
+) -> None:
     """Hand (pose (B,4,4), q (B,7), batch element `index`) beside an object mesh, with optional
     contacts (`fingan.grasp.Contacts`): points in red and the object's outward normals as arrows."""
     draw_mesh(ax, mesh)
@@ -168,9 +211,18 @@ def draw_grasp(ax, hand: HandModel, mesh, pose, q, *, contacts=None, index: int 
         ax.set_title(title, fontsize=8)
 
 
-def save_grasps_picture(hand: HandModel, mesh, pose, q, path: str | Path, *, contacts=None,
-                        titles: Sequence[str] | None = None, views: Sequence[tuple[float, float]] = ((25, -60),),
-                        dpi: int = 120) -> Path:
+def save_grasps_picture(
+    hand: HandModel,
+    mesh,
+    pose,
+    q,
+    path: str | Path,
+    *,
+    contacts=None,
+    titles: Sequence[str] | None = None,
+    views: Sequence[tuple[float, float]] = ((25, -60),),
+    dpi: int = 120,
+) -> Path:
     """PNG of B grasps on one object (one column per grasp, one row per view); returns the path."""
     import matplotlib
 
@@ -182,8 +234,16 @@ def save_grasps_picture(hand: HandModel, mesh, pose, q, path: str | Path, *, con
     for r, (elev, azim) in enumerate(views):
         for b in range(B):
             ax = fig.add_subplot(len(views), B, r * B + b + 1, projection="3d")
-            draw_grasp(ax, hand, mesh, pose, q, contacts=contacts, index=b,
-                       title=titles[b] if titles and r == 0 else None)
+            draw_grasp(
+                ax,
+                hand,
+                mesh,
+                pose,
+                q,
+                contacts=contacts,
+                index=b,
+                title=titles[b] if titles and r == 0 else None,
+            )
             ax.view_init(elev=elev, azim=azim)
     fig.tight_layout()
     path = Path(path)

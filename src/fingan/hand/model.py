@@ -48,6 +48,7 @@ class Finger:
     with the proximal joint (proximal + distal link) and with the distal joint (distal link only),
     which is what a close-hand primitive sweeps.
     """
+
     name: str
     proximal_q: int
     distal_q: int
@@ -72,8 +73,9 @@ def resolve_urdf(urdf: str | None) -> Path:
     try:
         return resolve(urdf, what="hand URDF")
     except FileNotFoundError as exc:
-        raise FileNotFoundError(f"{exc}; set hand.urdf to an existing file, or FINGAN_SHARED to the shared "
-                                "data folder") from None
+        raise FileNotFoundError(
+            f"{exc}; set hand.urdf to an existing file, or FINGAN_SHARED to the shared data folder"
+        ) from None
 
 
 def _farthest_point_subsample(pts: np.ndarray, k: int) -> np.ndarray:
@@ -126,8 +128,16 @@ def sample_interior(mesh: trimesh.Trimesh, n: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def _geometry(urdf_path: str, link_names: tuple[str, ...] | None, solid_source: str, surface_source: str,
-              n_surface: int, n_interior: int, chunk: int, seed: int):
+def _geometry(
+    urdf_path: str,
+    link_names: tuple[str, ...] | None,
+    solid_source: str,
+    surface_source: str,
+    n_surface: int,
+    n_interior: int,
+    chunk: int,
+    seed: int,
+):
     """Per-link meshes and samples (numpy, link frames); cached per process (building is ~1 s)."""
     solid_parts = link_geometry(urdf_path, solid_source, convex_meshes=True)
     if not solid_parts:
@@ -161,7 +171,9 @@ def _geometry(urdf_path: str, link_names: tuple[str, ...] | None, solid_source: 
     return (names, solids, surf_meshes, cat(sp), cat(sn), cat(sa), cat(sl), cat(ip), cat(iv), cat(il))
 
 
-def _transform_grouped(T: Tensor, pts: Tensor, slices: Sequence[tuple[int, int, int]], rotate_only=False) -> Tensor:
+def _transform_grouped(
+    T: Tensor, pts: Tensor, slices: Sequence[tuple[int, int, int]], rotate_only=False
+) -> Tensor:
     """Apply per-link transforms to link-sorted points.
 
     T (B, L, 4, 4); pts (N, 3) sorted by link; slices [(link, start, stop)] -> (B, N, 3).
@@ -172,11 +184,11 @@ def _transform_grouped(T: Tensor, pts: Tensor, slices: Sequence[tuple[int, int, 
     `.view`, or `.contiguous()` where a flat layout is needed).
     """
     B, L = T.shape[:2]
-    M = T[:, :, :3, :3] if rotate_only else T[:, :, :3, :]                  # (B, L, 3, k)
-    M = M.permute(1, 3, 0, 2).reshape(L, M.shape[-1], B * 3)               # (L, k, B*3)
+    M = T[:, :, :3, :3] if rotate_only else T[:, :, :3, :]  # (B, L, 3, k)
+    M = M.permute(1, 3, 0, 2).reshape(L, M.shape[-1], B * 3)  # (L, k, B*3)
     if not rotate_only:
         pts = torch.cat([pts, torch.ones_like(pts[:, :1])], dim=1)
-    outs = [pts[a:b] @ M[li] for li, a, b in slices]                      # (n_l, B*3) each
+    outs = [pts[a:b] @ M[li] for li, a, b in slices]  # (n_l, B*3) each
     out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)
     return out.view(-1, B, 3).transpose(0, 1)
 
@@ -201,28 +213,40 @@ class HandModel:
         self.joint_lower = torch.tensor(s.joint_lower, **kw)
         self.joint_upper = torch.tensor(s.joint_upper, **kw)
         if self.joint_lower.shape != (self.dof,) or self.joint_upper.shape != (self.dof,):
-            raise ValueError(f"hand.joint_lower/joint_upper must have {self.dof} entries (one per joint_names)")
+            raise ValueError(
+                f"hand.joint_lower/joint_upper must have {self.dof} entries (one per joint_names)"
+            )
         urdf_joints = self.chain.get_joint_parameter_names()
         A = torch.zeros(len(urdf_joints), self.dof, dtype=torch.float64)
         off = torch.zeros(len(urdf_joints), dtype=torch.float64)
         for entry in s.joint_map:
             jname, qi, mult = entry[0], int(entry[1]), float(entry[2])
             if jname not in urdf_joints:
-                raise ValueError(f"hand.joint_map names {jname!r}, which is not a movable joint of "
-                                 f"{self.urdf_path.name} (joints: {urdf_joints})")
+                raise ValueError(
+                    f"hand.joint_map names {jname!r}, which is not a movable joint of "
+                    f"{self.urdf_path.name} (joints: {urdf_joints})"
+                )
             if not 0 <= qi < self.dof:
                 raise ValueError(f"hand.joint_map entry {entry}: q index must be in [0, {self.dof})")
             A[urdf_joints.index(jname), qi] = mult
             off[urdf_joints.index(jname)] = float(entry[3]) if len(entry) > 3 else 0.0
         self.urdf_joint_names = urdf_joints
-        self.joint_map_matrix = A.to(**kw)      # (J, dof): urdf joint values = q @ A^T + offset
-        self.joint_map_offset = off.to(**kw)    # (J,)
+        self.joint_map_matrix = A.to(**kw)  # (J, dof): urdf joint values = q @ A^T + offset
+        self.joint_map_offset = off.to(**kw)  # (J,)
 
         # ---- geometry ----------------------------------------------------------------------
         solid_source = s.solid_source
         surface_source = s.surface_source or solid_source
-        geo = _geometry(str(self.urdf_path), tuple(s.links) if s.links else None, solid_source, surface_source,
-                        s.n_surface_points, s.n_interior_points, s.surface_chunk, s.seed)
+        geo = _geometry(
+            str(self.urdf_path),
+            tuple(s.links) if s.links else None,
+            solid_source,
+            surface_source,
+            s.n_surface_points,
+            s.n_interior_points,
+            s.surface_chunk,
+            s.seed,
+        )
         names, solids, surf_meshes, sp, sn, sa, sl, ip, iv, il = geo
         self.link_names = list(names)
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: solids[n] for n in names}
@@ -261,18 +285,26 @@ class HandModel:
             links = tuple(x for x in (kn, f["proximal"], f["distal"]) if x)
             idx = lambda ls: [self.link_names.index(x) for x in ls]  # noqa: E731
             lm = lambda lab, ls: torch.isin(lab, torch.tensor(idx(ls), device=self.device))  # noqa: E731
-            self.fingers.append(Finger(
-                name=str(f["name"]), proximal_q=int(f["proximal_q"]), distal_q=int(f["distal_q"]),
-                knuckle_link=kn, proximal_link=f["proximal"], distal_link=f["distal"], links=links,
-                surface_mask=lm(self.surface_link, links),
-                surface_mask_proximal=lm(self.surface_link, (f["proximal"], f["distal"])),
-                surface_mask_distal=lm(self.surface_link, (f["distal"],)),
-                interior_mask=lm(self.interior_link, links),
-                interior_mask_proximal=lm(self.interior_link, (f["proximal"], f["distal"])),
-                interior_mask_distal=lm(self.interior_link, (f["distal"],)),
-                contact_mask=lm(self.virtual_contact_link, links)))
+            self.fingers.append(
+                Finger(
+                    name=str(f["name"]),
+                    proximal_q=int(f["proximal_q"]),
+                    distal_q=int(f["distal_q"]),
+                    knuckle_link=kn,
+                    proximal_link=f["proximal"],
+                    distal_link=f["distal"],
+                    links=links,
+                    surface_mask=lm(self.surface_link, links),
+                    surface_mask_proximal=lm(self.surface_link, (f["proximal"], f["distal"])),
+                    surface_mask_distal=lm(self.surface_link, (f["distal"],)),
+                    interior_mask=lm(self.interior_link, links),
+                    interior_mask_proximal=lm(self.interior_link, (f["proximal"], f["distal"])),
+                    interior_mask_distal=lm(self.interior_link, (f["distal"],)),
+                    contact_mask=lm(self.virtual_contact_link, links),
+                )
+            )
             tips.append(self._fingertip_local(f["distal"], tip_cfg))
-        self._tip_local = torch.stack(tips)                           # (F, 3) in distal frames
+        self._tip_local = torch.stack(tips)  # (F, 3) in distal frames
         self._tip_link = [self.link_names.index(f.distal_link) for f in self.fingers]
 
     # ---- construction helpers -----------------------------------------------------------------
@@ -281,7 +313,7 @@ class HandModel:
         out, start = [], 0
         for li in range(int(labels.max()) + 1 if len(labels) else 0):
             n = int((labels == li).sum())
-            if np.any(labels[start:start + n] != li):
+            if np.any(labels[start : start + n] != li):
                 raise AssertionError("samples must be sorted by link")
             if n:
                 out.append((li, start, start + n))
@@ -325,7 +357,9 @@ class HandModel:
             origins = rows[:, :3] + 0.2 * d
             loc, ray_idx, tri = mesh.ray.intersects_location(origins, -d, multiple_hits=False)
             if len(set(ray_idx.tolist())) != len(rows):
-                raise ValueError(f"a virtual contact ray of link {link!r} misses the link: check hand.virtual_contacts")
+                raise ValueError(
+                    f"a virtual contact ray of link {link!r} misses the link: check hand.virtual_contacts"
+                )
             order = np.argsort(ray_idx)
             pts.append(loc[order])
             nrm.append(mesh.face_normals[tri[order]])
@@ -387,8 +421,10 @@ class HandModel:
 
         Per-sample area weights are `surface_area` (N,) m^2, link indices `surface_link` (N,)."""
         T = self.link_transforms(pose, q)
-        return (_transform_grouped(T, self._surf_local, self._surf_slices),
-                _transform_grouped(T, self._surf_normal_local, self._surf_slices, rotate_only=True))
+        return (
+            _transform_grouped(T, self._surf_local, self._surf_slices),
+            _transform_grouped(T, self._surf_normal_local, self._surf_slices, rotate_only=True),
+        )
 
     def surface_positions(self, pose: Pose, q: Tensor) -> Tensor:
         """Surface sample positions only, (B, N, 3) m (half the work of `surface_points`)."""
@@ -402,8 +438,10 @@ class HandModel:
         """GraspIt-style virtual contacts on the grasping faces: points (B, V, 3), outward normals (B, V, 3);
         their links are `virtual_contact_link` (V,)."""
         T = self.link_transforms(pose, q)
-        return (_transform_grouped(T, self._vc_local, self._vc_slices),
-                _transform_grouped(T, self._vc_normal_local, self._vc_slices, rotate_only=True))
+        return (
+            _transform_grouped(T, self._vc_local, self._vc_slices),
+            _transform_grouped(T, self._vc_normal_local, self._vc_slices, rotate_only=True),
+        )
 
     def approach_direction(self, pose: Pose) -> Tensor:
         """Palm normal (approach direction) in the object frame (B, 3), unit."""
@@ -416,7 +454,7 @@ class HandModel:
 
     def fingertips(self, pose: Pose, q: Tensor) -> Tensor:
         """Fingertip points (B, F=3, 3) m in finger order (`fingers`)."""
-        T = self.link_transforms(pose, q)[:, self._tip_link]           # (B, F, 4, 4)
+        T = self.link_transforms(pose, q)[:, self._tip_link]  # (B, F, 4, 4)
         return (T[..., :3, :3] @ self._tip_local[..., None]).squeeze(-1) + T[..., :3, 3]
 
     def link_masks(self) -> dict[str, Tensor]:
@@ -428,16 +466,20 @@ class HandModel:
         return float(sum(m.volume for m in self.link_meshes.values()))
 
     def __repr__(self) -> str:
-        return (f"HandModel({self.name!r}, urdf={self.urdf_path.name}, dof={self.dof}, links={len(self.link_names)}, "
-                f"surface={len(self.surface_area)}, interior={len(self.interior_volume)}, "
-                f"contacts={len(self.virtual_contact_link)}, dtype={self.dtype})")
+        return (
+            f"HandModel({self.name!r}, urdf={self.urdf_path.name}, dof={self.dof}, links={len(self.link_names)}, "
+            f"surface={len(self.surface_area)}, interior={len(self.interior_volume)}, "
+            f"contacts={len(self.virtual_contact_link)}, dtype={self.dtype})"
+        )
 
 
 def hand_config(name: str):
     """The composed `conf/hand/<name>.yaml` (its defaults list applied: bh280_reference inherits bh280)."""
     if not (CONF_DIR / "hand" / f"{name}.yaml").exists():
-        raise FileNotFoundError(f"no hand config {CONF_DIR / 'hand' / f'{name}.yaml'}; available: "
-                                f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}")
+        raise FileNotFoundError(
+            f"no hand config {CONF_DIR / 'hand' / f'{name}.yaml'}; available: "
+            f"{sorted(p.stem for p in (CONF_DIR / 'hand').glob('*.yaml'))}"
+        )
     return group_config("hand", name)
 
 

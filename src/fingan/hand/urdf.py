@@ -29,9 +29,13 @@ def rpy_matrix(rpy) -> np.ndarray:
     """URDF roll-pitch-yaw (fixed axes X, Y, Z) -> (3, 3) rotation R = Rz(y) Ry(p) Rx(r)."""
     r, p, y = (float(v) for v in rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def origin_matrix(xyz, rpy) -> np.ndarray:
@@ -41,7 +45,9 @@ def origin_matrix(xyz, rpy) -> np.ndarray:
     return T
 
 
-def part_mesh(kind: str, xyz, rpy, *, size=None, radius=None, length=None, sections: int = 48) -> trimesh.Trimesh:
+def part_mesh(
+    kind: str, xyz, rpy, *, size=None, radius=None, length=None, sections: int = 48
+) -> trimesh.Trimesh:
     """A watertight primitive ('box', 'cylinder', 'sphere') placed by URDF origin (xyz, rpy)."""
     if kind == "box":
         m = trimesh.creation.box(extents=[float(s) for s in size])
@@ -75,14 +81,16 @@ def resolve_mesh_path(filename: str, urdf_dir: Path) -> Path:
     `<dir>/pkg/rel`), which covers the usual ROS package layouts without a ROS install.
     """
     if filename.startswith("file://"):
-        filename = filename[len("file://"):]
+        filename = filename[len("file://") :]
     if filename.startswith("package://"):
-        pkg, _, rel = filename[len("package://"):].partition("/")
+        pkg, _, rel = filename[len("package://") :].partition("/")
         for d in [urdf_dir, *urdf_dir.parents]:
             for cand in (d / rel, d / pkg / rel):
                 if cand.exists():
                     return cand
-        raise FileNotFoundError(f"cannot resolve {filename!r} from {urdf_dir}: put the package beside the URDF")
+        raise FileNotFoundError(
+            f"cannot resolve {filename!r} from {urdf_dir}: put the package beside the URDF"
+        )
     p = Path(filename)
     p = p if p.is_absolute() else urdf_dir / p
     if not p.exists():
@@ -97,8 +105,9 @@ def _load_mesh_file(path: Path, scale) -> trimesh.Trimesh:
     return m
 
 
-def link_geometry(urdf_path: str | Path, tag: str = "collision", *, convex_meshes: bool = True
-                  ) -> dict[str, list[trimesh.Trimesh]]:
+def link_geometry(
+    urdf_path: str | Path, tag: str = "collision", *, convex_meshes: bool = True
+) -> dict[str, list[trimesh.Trimesh]]:
     """Per link, the list of geometry elements `tag` ('collision' or 'visual') as meshes in the link frame.
 
     With `convex_meshes`, mesh elements are replaced by their convex hulls (how Drake and PyBullet

@@ -47,10 +47,12 @@ def load_weights(model: torch.nn.Module, state: dict, path: Path) -> None:
         model.load_state_dict(state)
     except RuntimeError as exc:
         lines = [ln.strip() for ln in str(exc).splitlines()[1:] if ln.strip()]
-        raise CheckpointError(f"the weights in {path} do not fit the model its config builds ({len(lines)} "
-                              f"problem(s), first: {lines[0] if lines else exc}): the checkpoint comes from another "
-                              "model config or version of the model code; retrain with `python -m fingan.train`, or "
-                              "use the code and config it was trained with") from None
+        raise CheckpointError(
+            f"the weights in {path} do not fit the model its config builds ({len(lines)} "
+            f"problem(s), first: {lines[0] if lines else exc}): the checkpoint comes from another "
+            "model config or version of the model code; retrain with `python -m fingan.train`, or "
+            "use the code and config it was trained with"
+        ) from None
 
 
 def read_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> dict[str, Any]:
@@ -62,26 +64,41 @@ def read_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> 
     retrain = "retrain with `python -m fingan.train`"
     want, have = read_sha256_sidecar(path), file_sha256(path)
     if want is None:
-        log.warning("checkpoint %s has no checksum file %s beside it: loading it unverified", path,
-                    sha256_sidecar(path).name)
+        log.warning(
+            "checkpoint %s has no checksum file %s beside it: loading it unverified",
+            path,
+            sha256_sidecar(path).name,
+        )
     elif have != want:
-        raise CheckpointError(f"checkpoint {path} does not match its checksum {sha256_sidecar(path).name} (changed or "
-                              f"damaged after it was saved): restore the file or {retrain}")
+        raise CheckpointError(
+            f"checkpoint {path} does not match its checksum {sha256_sidecar(path).name} (changed or "
+            f"damaged after it was saved): restore the file or {retrain}"
+        )
     try:
         ck = torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as exc:
         wanted = re.search(r"GLOBAL ([\w.]+)", str(exc))
-        raise CheckpointError(f"refusing to load {path}: it holds pickled Python objects besides tensors and plain "
-                              f"data ({'it asks for ' + wanted.group(1) if wanted else 'torch: ' + str(exc)[:80]}), "
-                              "and fingan never runs code from a file; it is a checkpoint of an older fingan, "
-                              f"format 1, or a crafted file: {retrain}") from None
+        raise CheckpointError(
+            f"refusing to load {path}: it holds pickled Python objects besides tensors and plain "
+            f"data ({'it asks for ' + wanted.group(1) if wanted else 'torch: ' + str(exc)[:80]}), "
+            "and fingan never runs code from a file; it is a checkpoint of an older fingan, "
+            f"format 1, or a crafted file: {retrain}"
+        ) from None
     except Exception as exc:  # noqa: BLE001 - truncated zip, not a torch file, ...
-        raise CheckpointError(f"cannot read checkpoint {path} ({type(exc).__name__}: {str(exc)[:160]}): the file is "
-                              f"damaged or not a torch file; restore it or {retrain}") from None
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT or ck.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"cannot read checkpoint {path} ({type(exc).__name__}: {str(exc)[:160]}): the file is "
+            f"damaged or not a torch file; restore it or {retrain}"
+        ) from None
+    if (
+        not isinstance(ck, dict)
+        or ck.get("format") != CHECKPOINT_FORMAT
+        or ck.get("version") != CHECKPOINT_VERSION
+    ):
         found = ck.get("version") if isinstance(ck, dict) else type(ck).__name__
-        raise CheckpointError(f"{path} is not a fingan checkpoint of format {CHECKPOINT_VERSION} (found version "
-                              f"{found}): {retrain}")
+        raise CheckpointError(
+            f"{path} is not a fingan checkpoint of format {CHECKPOINT_VERSION} (found version "
+            f"{found}): {retrain}"
+        )
     ck["sha256"] = have
     return ck
 
@@ -91,7 +108,11 @@ def checkpoint_file(path: str | Path) -> Path:
     (<run>/checkpoints/last.pt, else <folder>/last.pt); it may not exist."""
     path = _resolve_path(path)
     if path.is_dir():
-        path = path / "checkpoints" / "last.pt" if (path / "checkpoints" / "last.pt").exists() else path / "last.pt"
+        path = (
+            path / "checkpoints" / "last.pt"
+            if (path / "checkpoints" / "last.pt").exists()
+            else path / "last.pt"
+        )
     return path
 
 
@@ -101,8 +122,10 @@ def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> 
     checked by `read_checkpoint` (sha256, tensors and plain data only)."""
     path = checkpoint_file(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} not found: pass checkpoint=<run folder or .pt file> of "
-                                "`python -m fingan.train`")
+        raise FileNotFoundError(
+            f"checkpoint {path} not found: pass checkpoint=<run folder or .pt file> of "
+            "`python -m fingan.train`"
+        )
     ck = read_checkpoint(path, device=device)
     cfg = ck["config"]
     model = build_model(cfg["model"], cfg["encoder"]).to(device)

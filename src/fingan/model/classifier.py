@@ -21,11 +21,21 @@ CLASS_CHOICES = ("random", "most_likely")
 class GraspTypeClassifier(nn.Module):
     """MLP `in_dim -> hidden... -> num_classes` logits. `hidden=()` is the released code's linear head."""
 
-    def __init__(self, in_dim: int, *, num_classes: int = NUM_CLASSES, hidden: Sequence[int] = (),
-                 dropout: float = 0.0, threshold: float = 0.5, class_choice: str = "random"):
+    def __init__(
+        self,
+        in_dim: int,
+        *,
+        num_classes: int = NUM_CLASSES,
+        hidden: Sequence[int] = (),
+        dropout: float = 0.0,
+        threshold: float = 0.5,
+        class_choice: str = "random",
+    ):
         super().__init__()
         if class_choice not in CLASS_CHOICES:
-            raise ValueError(f"model.classifier.class_choice must be one of {CLASS_CHOICES}, got {class_choice!r}")
+            raise ValueError(
+                f"model.classifier.class_choice must be one of {CLASS_CHOICES}, got {class_choice!r}"
+            )
         layers: list[nn.Module] = []
         d = int(in_dim)
         for h in hidden:
@@ -41,11 +51,13 @@ class GraspTypeClassifier(nn.Module):
         """(B, in_dim) image feature -> (B, num_classes) logits (apply sigmoid for probabilities)."""
         return self.net(feature)
 
-    def choose(self, logits: Tensor, *, generator: torch.Generator | None = None,
-               mode: str | None = None) -> Tensor:
+    def choose(
+        self, logits: Tensor, *, generator: torch.Generator | None = None, mode: str | None = None
+    ) -> Tensor:
         """(B, C) logits -> (B,) long class index, with this classifier's threshold and choice mode."""
-        return choose_classes(logits, mode=mode or self.class_choice, threshold=self.threshold,
-                              generator=generator)
+        return choose_classes(
+            logits, mode=mode or self.class_choice, threshold=self.threshold, generator=generator
+        )
 
 
 def valid_classes(logits: Tensor, threshold: float = 0.5) -> Tensor:
@@ -55,8 +67,9 @@ def valid_classes(logits: Tensor, threshold: float = 0.5) -> Tensor:
     return torch.where(valid.any(-1, keepdim=True), valid, best)
 
 
-def choose_classes(logits: Tensor, *, mode: str = "random", threshold: float = 0.5,
-                   generator: torch.Generator | None = None) -> Tensor:
+def choose_classes(
+    logits: Tensor, *, mode: str = "random", threshold: float = 0.5, generator: torch.Generator | None = None
+) -> Tensor:
     """One class per row of (B, C) logits -> (B,) long.
 
     `random`: uniform among the valid classes (seeded by `generator`); `most_likely`: argmax.

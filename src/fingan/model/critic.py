@@ -29,9 +29,18 @@ class GraspCritic(nn.Module):
     concatenated; the caller decides whether it is detached.
     """
 
-    def __init__(self, *, dof: int = 7, hidden: Sequence[int] = (48, 32, 16), layer_norm: bool = True,
-                 joints: str = "all", rotation: str = "axis_angle", t_scale: float = 0.1,
-                 context_dim: int = 0, context_proj: int = 32):
+    def __init__(
+        self,
+        *,
+        dof: int = 7,
+        hidden: Sequence[int] = (48, 32, 16),
+        layer_norm: bool = True,
+        joints: str = "all",
+        rotation: str = "axis_angle",
+        t_scale: float = 0.1,
+        context_dim: int = 0,
+        context_proj: int = 32,
+    ):
         super().__init__()
         if joints not in CRITIC_JOINTS:
             raise ValueError(f"model.critic.joints must be one of {CRITIC_JOINTS}, got {joints!r}")
@@ -62,12 +71,15 @@ class GraspCritic(nn.Module):
         """x (B, in_dim) grasp vector, context (B, context_dim) or None -> (B,) critic score."""
         if self.context_fc is not None:
             if context is None:
-                raise ValueError("this critic is conditioned on the image (model.critic.condition_on_image=true): "
-                                 "pass context=<image feature (B, F)>")
+                raise ValueError(
+                    "this critic is conditioned on the image (model.critic.condition_on_image=true): "
+                    "pass context=<image feature (B, F)>"
+                )
             x = torch.cat([x, torch.relu(self.context_fc(context))], dim=-1)
         return self.net(x).squeeze(-1)
 
-    def score(self, q: Tensor, t: Tensor, r: Tensor, t_init: Tensor | None = None,
-              context: Tensor | None = None) -> Tensor:
+    def score(
+        self, q: Tensor, t: Tensor, r: Tensor, t_init: Tensor | None = None, context: Tensor | None = None
+    ) -> Tensor:
         """Convenience: `forward(grasp_features(q, t, r, t_init), context)` -> (B,)."""
         return self.forward(self.grasp_features(q, t, r, t_init), context)

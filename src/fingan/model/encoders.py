@@ -41,6 +41,7 @@ RESNET50_WEIGHTS_HINT = (
 # Shared preprocessing helpers
 # ----------------------------------------------------------------------------------------------
 
+
 def _as_tensor(x: Any, device: torch.device) -> Tensor:
     if isinstance(x, np.ndarray):
         x = torch.from_numpy(np.ascontiguousarray(x))
@@ -49,8 +50,9 @@ def _as_tensor(x: Any, device: torch.device) -> Tensor:
     return x.to(device)
 
 
-def _batch_images(rgb: Any, depth: Any, mask: Any, device: torch.device
-                  ) -> tuple[Tensor, Tensor | None, Tensor | None]:
+def _batch_images(
+    rgb: Any, depth: Any, mask: Any, device: torch.device
+) -> tuple[Tensor, Tensor | None, Tensor | None]:
     """Tensors rgb (B, H, W, 3), depth (B, H, W), mask (B, H, W) bool; a single image gets B = 1."""
     rgb = _as_tensor(rgb, device)
     if rgb.dim() == 3:
@@ -91,6 +93,7 @@ def _resize(x: Tensor, size: int, mode: str) -> Tensor:
 # ----------------------------------------------------------------------------------------------
 # ResNet-50 (torchvision-compatible names)
 # ----------------------------------------------------------------------------------------------
+
 
 class Bottleneck(nn.Module):
     """torchvision's ResNet v1.5 bottleneck: the stride sits in the 3x3 conv (conv2)."""
@@ -152,8 +155,9 @@ class ResNet50(nn.Module):
         out = planes * Bottleneck.expansion
         downsample = None
         if stride != 1 or self.inplanes != out:
-            downsample = nn.Sequential(nn.Conv2d(self.inplanes, out, 1, stride=stride, bias=False),
-                                       nn.BatchNorm2d(out))
+            downsample = nn.Sequential(
+                nn.Conv2d(self.inplanes, out, 1, stride=stride, bias=False), nn.BatchNorm2d(out)
+            )
         layers = [Bottleneck(self.inplanes, planes, stride, downsample)]
         self.inplanes = out
         layers += [Bottleneck(out, planes) for _ in range(1, blocks)]
@@ -173,8 +177,9 @@ def _resolve_weights_path(path: str | Path, config_key: str) -> Path:
     try:
         p = resolve(path, what=config_key)
     except FileNotFoundError as exc:
-        raise FileNotFoundError(f"{config_key}={path!s}: no such file ({exc}). To fix: {RESNET50_WEIGHTS_HINT}.") \
-            from None
+        raise FileNotFoundError(
+            f"{config_key}={path!s}: no such file ({exc}). To fix: {RESNET50_WEIGHTS_HINT}."
+        ) from None
     if not p.is_file():
         raise FileNotFoundError(f"{config_key}={path!s}: {p} is not a file. To fix: {RESNET50_WEIGHTS_HINT}.")
     return p
@@ -194,16 +199,20 @@ def load_resnet50_weights(model: ResNet50, path: str | Path, *, config_key: str 
     try:
         sd = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt file, pickled module, ...
-        raise ValueError(f"{config_key}={path!s}: could not read a state dict from {p} ({exc}). "
-                         f"To fix: {RESNET50_WEIGHTS_HINT}.") from exc
+        raise ValueError(
+            f"{config_key}={path!s}: could not read a state dict from {p} ({exc}). "
+            f"To fix: {RESNET50_WEIGHTS_HINT}."
+        ) from exc
     if isinstance(sd, Mapping) and "state_dict" in sd and isinstance(sd["state_dict"], Mapping):
         sd = sd["state_dict"]
     if not isinstance(sd, Mapping):
-        raise ValueError(f"{config_key}={path!s}: {p} holds a {type(sd).__name__}, not a state dict. "
-                         f"To fix: {RESNET50_WEIGHTS_HINT}.")
+        raise ValueError(
+            f"{config_key}={path!s}: {p} holds a {type(sd).__name__}, not a state dict. "
+            f"To fix: {RESNET50_WEIGHTS_HINT}."
+        )
     sd = dict(sd)
     if sd and all(k.startswith("module.") for k in sd):
-        sd = {k[len("module."):]: v for k, v in sd.items()}
+        sd = {k[len("module.") :]: v for k, v in sd.items()}
     expected = model.state_dict()
     if model.fc is None:
         sd = {k: v for k, v in sd.items() if not k.startswith("fc.")}
@@ -212,11 +221,16 @@ def load_resnet50_weights(model: ResNet50, path: str | Path, *, config_key: str 
         sd[k] = torch.zeros_like(expected[k])
     missing = [k for k in expected if k not in sd]
     unexpected = [k for k in sd if k not in expected]
-    shapes = [f"{k}: file {tuple(sd[k].shape)} vs model {tuple(v.shape)}"
-              for k, v in expected.items() if k in sd and tuple(sd[k].shape) != tuple(v.shape)]
+    shapes = [
+        f"{k}: file {tuple(sd[k].shape)} vs model {tuple(v.shape)}"
+        for k, v in expected.items()
+        if k in sd and tuple(sd[k].shape) != tuple(v.shape)
+    ]
     if missing or unexpected or shapes:
+
         def head(items: list[str]) -> str:
             return ", ".join(items[:8]) + (f", ... ({len(items)} in all)" if len(items) > 8 else "")
+
         parts = []
         if missing:
             parts.append(f"missing keys: {head(missing)}")
@@ -224,8 +238,11 @@ def load_resnet50_weights(model: ResNet50, path: str | Path, *, config_key: str 
             parts.append(f"unexpected keys: {head(unexpected)}")
         if shapes:
             parts.append(f"shape mismatches: {head(shapes)}")
-        raise ValueError(f"{config_key}={path!s}: {p} is not a torchvision resnet50 state dict ("
-                         + "; ".join(parts) + f"). To fix: {RESNET50_WEIGHTS_HINT}.")
+        raise ValueError(
+            f"{config_key}={path!s}: {p} is not a torchvision resnet50 state dict ("
+            + "; ".join(parts)
+            + f"). To fix: {RESNET50_WEIGHTS_HINT}."
+        )
     model.load_state_dict(sd, strict=True)
     return p
 
@@ -239,8 +256,16 @@ class ResNet50Encoder(ResNet50):
     stages keep their BatchNorm statistics fixed (eval mode) even while the model trains.
     """
 
-    def __init__(self, *, weights: str | None = None, freeze: bool = False, trainable_layers: int = 5,
-                 resolution: int = 256, mask_background: bool = False, channels_last: bool = True):
+    def __init__(
+        self,
+        *,
+        weights: str | None = None,
+        freeze: bool = False,
+        trainable_layers: int = 5,
+        resolution: int = 256,
+        mask_background: bool = False,
+        channels_last: bool = True,
+    ):
         super().__init__(include_fc=False)
         self.resolution = int(resolution)
         self.mask_background = bool(mask_background)
@@ -297,6 +322,7 @@ class ResNet50Encoder(ResNet50):
 # Small RGB-D CNN for CPU training
 # ----------------------------------------------------------------------------------------------
 
+
 class SmallEncoder(nn.Module):
     """A small CNN on RGB-D (4 channels) or RGB (3) at `resolution` px -> (B, out_dim) feature.
 
@@ -307,10 +333,21 @@ class SmallEncoder(nn.Module):
     `depth_background` outside the mask and where depth is not finite.
     """
 
-    def __init__(self, *, resolution: int = 96, channels: tuple[int, ...] | list[int] = (16, 32, 64, 128),
-                 out_dim: int = 128, use_depth: bool = True, head: str = "flatten", dropout: float = 0.0,
-                 depth_scale: float = 0.1, depth_clip: float = 1.0, depth_background: float = 1.0,
-                 mask_background: bool = True, channels_last: bool = True):
+    def __init__(
+        self,
+        *,
+        resolution: int = 96,
+        channels: tuple[int, ...] | list[int] = (16, 32, 64, 128),
+        out_dim: int = 128,
+        use_depth: bool = True,
+        head: str = "flatten",
+        dropout: float = 0.0,
+        depth_scale: float = 0.1,
+        depth_clip: float = 1.0,
+        depth_background: float = 1.0,
+        mask_background: bool = True,
+        channels_last: bool = True,
+    ):
         super().__init__()
         if head not in ("flatten", "avg"):
             raise ValueError(f"encoder.head must be 'flatten' or 'avg', got {head!r}")
@@ -328,16 +365,28 @@ class SmallEncoder(nn.Module):
         c_in, size = self.in_channels, self.resolution
         for i, c in enumerate(channels):
             k = 5 if i == 0 else 3  # a wider first kernel sees more of the downsampled input
-            layers += [nn.Conv2d(c_in, int(c), k, stride=2, padding=k // 2, bias=False),
-                       nn.BatchNorm2d(int(c)), nn.ReLU(inplace=True)]
+            layers += [
+                nn.Conv2d(c_in, int(c), k, stride=2, padding=k // 2, bias=False),
+                nn.BatchNorm2d(int(c)),
+                nn.ReLU(inplace=True),
+            ]
             c_in, size = int(c), (size + 1) // 2
         self.body = nn.Sequential(*layers)
         if head == "avg":
-            self.head = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(dropout),
-                                      nn.Linear(c_in, self.out_dim), nn.ReLU(inplace=True))
+            self.head = nn.Sequential(
+                nn.AdaptiveAvgPool2d(1),
+                nn.Flatten(),
+                nn.Dropout(dropout),
+                nn.Linear(c_in, self.out_dim),
+                nn.ReLU(inplace=True),
+            )
         else:
-            self.head = nn.Sequential(nn.Flatten(), nn.Dropout(dropout),
-                                      nn.Linear(c_in * size * size, self.out_dim), nn.ReLU(inplace=True))
+            self.head = nn.Sequential(
+                nn.Flatten(),
+                nn.Dropout(dropout),
+                nn.Linear(c_in * size * size, self.out_dim),
+                nn.ReLU(inplace=True),
+            )
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
@@ -348,8 +397,10 @@ class SmallEncoder(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """(B, in_channels, resolution, resolution) -> (B, out_dim)."""
         if x.shape[1] != self.in_channels or x.shape[-2:] != (self.resolution, self.resolution):
-            raise ValueError(f"SmallEncoder expects (B, {self.in_channels}, {self.resolution}, "
-                             f"{self.resolution}) (use .preprocess), got {tuple(x.shape)}")
+            raise ValueError(
+                f"SmallEncoder expects (B, {self.in_channels}, {self.resolution}, "
+                f"{self.resolution}) (use .preprocess), got {tuple(x.shape)}"
+            )
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
         return self.head(self.body(x))
@@ -373,8 +424,10 @@ class SmallEncoder(nn.Module):
         if not self.use_depth:
             return x
         if depth is None:
-            raise ValueError("encoder=small with use_depth=true needs a depth image (B, H, W) in metres; "
-                             "pass depth or set encoder.use_depth=false")
+            raise ValueError(
+                "encoder=small with use_depth=true needs a depth image (B, H, W) in metres; "
+                "pass depth or set encoder.use_depth=false"
+            )
         d = depth.float()
         valid = torch.isfinite(d) & (d > 0)
         if mask is not None:
@@ -393,6 +446,7 @@ class SmallEncoder(nn.Module):
 # Factory
 # ----------------------------------------------------------------------------------------------
 
+
 def build_encoder(cfg_encoder: Any) -> nn.Module:
     """`cfg.encoder` (DictConfig or dict with `name: resnet50|small`) -> encoder module.
 
@@ -403,11 +457,24 @@ def build_encoder(cfg_encoder: Any) -> nn.Module:
 
     s = encoder_settings(cfg_encoder)
     if isinstance(s, ResNet50EncoderConfig):
-        return ResNet50Encoder(weights=s.weights, freeze=s.freeze, trainable_layers=s.trainable_layers,
-                               resolution=s.resolution, mask_background=s.mask_background,
-                               channels_last=s.channels_last)
-    return SmallEncoder(resolution=s.resolution, channels=tuple(s.channels), out_dim=s.out_dim,
-                        use_depth=s.use_depth, head=s.head, dropout=s.dropout, depth_scale=s.depth_scale,
-                        depth_clip=s.depth_clip, depth_background=s.depth_background,
-                        mask_background=s.mask_background, channels_last=s.channels_last)
-
+        return ResNet50Encoder(
+            weights=s.weights,
+            freeze=s.freeze,
+            trainable_layers=s.trainable_layers,
+            resolution=s.resolution,
+            mask_background=s.mask_background,
+            channels_last=s.channels_last,
+        )
+    return SmallEncoder(
+        resolution=s.resolution,
+        channels=tuple(s.channels),
+        out_dim=s.out_dim,
+        use_depth=s.use_depth,
+        head=s.head,
+        dropout=s.dropout,
+        depth_scale=s.depth_scale,
+        depth_clip=s.depth_clip,
+        depth_background=s.depth_background,
+        mask_background=s.mask_background,
+        channels_last=s.channels_last,
+    )

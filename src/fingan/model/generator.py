@@ -57,8 +57,9 @@ def sample_r0_train(r_gt: Tensor, sigma: float, *, generator: torch.Generator | 
     return wrap_axis_angle(r_gt + sigma * noise)
 
 
-def sample_r0_test(n: int, *, generator: torch.Generator | None = None, dtype=torch.float32,
-                   device=None) -> Tensor:
+def sample_r0_test(
+    n: int, *, generator: torch.Generator | None = None, dtype=torch.float32, device=None
+) -> Tensor:
     """Test r0: n rotations uniform on SO(3) as axis-angle (n, 3), angle in [0, pi]."""
     gen_device = generator.device if generator is not None else device
     R = random_rotations(n, generator=generator, dtype=dtype, device=gen_device)
@@ -99,14 +100,30 @@ class GraspGenerator(nn.Module):
     `feature_proj=0` feeds E(I) unprojected.
     """
 
-    def __init__(self, feature_dim: int, *, dof: int = 7, feature_proj: int = 128, hidden: int = 512,
-                 n_blocks: int = 2, dropout: float = 0.0, rot_input: str = "axis_angle",
-                 rot_update: str = "add", joint_residual: str = "all", t_scale: float = 0.1,
-                 delta_scale_q: float = 1.0, delta_scale_t: float = 0.1, delta_scale_r: float = 1.0,
-                 out_init_scale: float = 1e-3):
+    def __init__(
+        self,
+        feature_dim: int,
+        *,
+        dof: int = 7,
+        feature_proj: int = 128,
+        hidden: int = 512,
+        n_blocks: int = 2,
+        dropout: float = 0.0,
+        rot_input: str = "axis_angle",
+        rot_update: str = "add",
+        joint_residual: str = "all",
+        t_scale: float = 0.1,
+        delta_scale_q: float = 1.0,
+        delta_scale_t: float = 0.1,
+        delta_scale_r: float = 1.0,
+        out_init_scale: float = 1e-3,
+    ):
         super().__init__()
-        for key, val, allowed in (("rot_input", rot_input, ROT_INPUTS), ("rot_update", rot_update, ROT_UPDATES),
-                                  ("joint_residual", joint_residual, JOINT_RESIDUALS)):
+        for key, val, allowed in (
+            ("rot_input", rot_input, ROT_INPUTS),
+            ("rot_update", rot_update, ROT_UPDATES),
+            ("joint_residual", joint_residual, JOINT_RESIDUALS),
+        ):
             if val not in allowed:
                 raise ValueError(f"model.generator.{key} must be one of {allowed}, got {val!r}")
         self.dof = int(dof)
@@ -121,10 +138,15 @@ class GraspGenerator(nn.Module):
         self.fc_out = nn.Linear(int(hidden), self.dof + 6)
         nn.init.uniform_(self.fc_out.weight, -out_init_scale, out_init_scale)
         nn.init.zeros_(self.fc_out.bias)
-        scale = torch.cat([torch.full((self.dof,), float(delta_scale_q)),
-                           torch.full((3,), float(delta_scale_t)), torch.full((3,), float(delta_scale_r))])
+        scale = torch.cat(
+            [
+                torch.full((self.dof,), float(delta_scale_q)),
+                torch.full((3,), float(delta_scale_t)),
+                torch.full((3,), float(delta_scale_r)),
+            ]
+        )
         if joint_residual == "spread":
-            scale[1:self.dof] = 0.0  # spread is q[0] (docs/conventions.md)
+            scale[1 : self.dof] = 0.0  # spread is q[0] (docs/conventions.md)
         self.register_buffer("out_scale", scale)
 
     def forward(self, feature: Tensor, q_c: Tensor, t_init: Tensor, r0: Tensor) -> GeneratorOutput:

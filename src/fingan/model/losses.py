@@ -102,9 +102,19 @@ def _cont_area(hand, v_cont: Tensor):
     return a[v].sum() if bool(v.any()) else a.sum()
 
 
-def generator_losses(weights: LossWeights, *, hand, field, pose: Tensor, q: Tensor, center: Tensor,
-                     v_cont: Tensor, d_fake: Tensor | None = None, logits: Tensor | None = None,
-                     labels: Tensor | None = None) -> dict[str, Tensor]:
+def generator_losses(
+    weights: LossWeights,
+    *,
+    hand,
+    field,
+    pose: Tensor,
+    q: Tensor,
+    center: Tensor,
+    v_cont: Tensor,
+    d_fake: Tensor | None = None,
+    logits: Tensor | None = None,
+    labels: Tensor | None = None,
+) -> dict[str, Tensor]:
     """The generator-side terms and their weighted `total` (scalars).
 
     pose (B, 4, 4) T_object_palm and q (B, 7) the refined grasp in the object frame (gradient to
@@ -135,8 +145,15 @@ def generator_losses(weights: LossWeights, *, hand, field, pose: Tensor, q: Tens
     return out
 
 
-def critic_losses(weights: LossWeights, critic, real: Tensor, fake: Tensor, *,
-                  generator: torch.Generator | None = None, context: Tensor | None = None) -> dict[str, Tensor]:
+def critic_losses(
+    weights: LossWeights,
+    critic,
+    real: Tensor,
+    fake: Tensor,
+    *,
+    generator: torch.Generator | None = None,
+    context: Tensor | None = None,
+) -> dict[str, Tensor]:
     """Critic step: real/fake (B, D) critic inputs (`GraspCritic.grasp_features`, fake detached here).
 
     Returns `L_critic` = E[D(fake)] - E[D(real)], `L_gp` and `total` = L_critic + w_gp L_gp, plus
@@ -145,14 +162,25 @@ def critic_losses(weights: LossWeights, critic, real: Tensor, fake: Tensor, *,
     d_real = critic(real) if context is None else critic(real, context)
     d_fake = critic(fake) if context is None else critic(fake, context)
     lc = critic_loss(d_real, d_fake)
-    gp = gradient_penalty(critic, real, fake, generator=generator, context=context) if weights.w_gp != 0.0 \
+    gp = (
+        gradient_penalty(critic, real, fake, generator=generator, context=context)
+        if weights.w_gp != 0.0
         else lc.new_zeros(())
+    )
     return {"L_critic": lc, "L_gp": gp, "total": lc + weights.w_gp * gp, "wasserstein": (-lc).detach()}
 
 
 @torch.no_grad()
-def contact_prone_mask(hand, field, pose: Tensor, q: Tensor, *, threshold: float = 0.005,
-                       fraction: float = 0.08, chunk: int = 256) -> tuple[Tensor, Tensor]:
+def contact_prone_mask(
+    hand,
+    field,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    threshold: float = 0.005,
+    fraction: float = 0.08,
+    chunk: int = 256,
+) -> tuple[Tensor, Tensor]:
     """V_cont: the hand surface samples within `threshold` (m, |SDF|) of the object in at least
     `fraction` of the given grasps.
 

@@ -34,7 +34,6 @@ from ..grasp import as_field, close_fingers
 from ..schemas import RefineConfig, RefineOverrides, settings
 
 
-
 class Refined(NamedTuple):
     """q (B, 7) rad: q* (value = q_closed, gradient identity to q_r); q_closed (B, 7) detached; dq (B, 7)."""
 
@@ -76,9 +75,17 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
             q_start[:, fingers] = hand.joint_lower[fingers]
         elif s["start"] != "coarse":
             raise ValueError(f"refine.start must be 'open' or 'coarse', got {s['start']!r}")
-        q_closed = close_fingers(hand, field, pose.detach().to(hand.dtype), q_start,
-                                 stop_distance=float(s["offset"]), distal_coupling=0.0, steps=int(s["steps"]),
-                                 bisect=int(s["bisect"]), sample_spacing=float(s["sample_spacing"]))
+        q_closed = close_fingers(
+            hand,
+            field,
+            pose.detach().to(hand.dtype),
+            q_start,
+            stop_distance=float(s["offset"]),
+            distal_coupling=0.0,
+            steps=int(s["steps"]),
+            bisect=int(s["bisect"]),
+            sample_spacing=float(s["sample_spacing"]),
+        )
         q_closed = q_closed.to(q_r.dtype)
         dq = q_closed - q_r.detach()
     # Straight-through only where q* depends on q_r: within the joint limits (a sweep starts from

@@ -81,7 +81,9 @@ def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
     need = ("rgb", "T_world_camera")
     missing = [k for k in need if k not in views or views[k] is None]
     if missing:
-        raise ValueError(f"sample_grasps: views need {list(need)} (+ depth, mask for RGB-D encoders); missing {missing}")
+        raise ValueError(
+            f"sample_grasps: views need {list(need)} (+ depth, mask for RGB-D encoders); missing {missing}"
+        )
     T = torch.as_tensor(np.asarray(views["T_world_camera"]), dtype=torch.float32)
     rgb = np.asarray(views["rgb"])
     single = rgb.ndim == 3
@@ -93,9 +95,20 @@ def _views_tensors(views: Mapping[str, Any]) -> dict[str, Any]:
 
 
 @torch.no_grad()
-def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
-                grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                class_choice: str | None = None, score: bool = True, t_init_mode: Any = TrainConfig.t0) -> dict[str, Any]:
+def sample_core(
+    model,
+    hand,
+    obj,
+    views: Mapping[str, Any],
+    n: int = 110,
+    seed: int = 0,
+    *,
+    grasp_cfg: Mapping | None = None,
+    refine_cfg: Mapping | None = None,
+    class_choice: str | None = None,
+    score: bool = True,
+    t_init_mode: Any = TrainConfig.t0,
+) -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
     `q_coarse` (V*n, 7) q_r, `q_refined` (V*n, 7) q*, `view` (V*n,) long, `timings` (s per stage)."""
@@ -137,15 +150,31 @@ def sample_core(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: 
         tm["total_s"] = time.perf_counter() - t_start
     finally:
         model.train(was_training)
-    return {"record": record, "classes": classes.cpu(), "logits": logits.cpu(), "pose": pose.cpu(),
-            "q_coarse": out.q.cpu(), "q_refined": ref.q.cpu(),
-            "view": torch.arange(V).repeat_interleave(n), "timings": tm}
+    return {
+        "record": record,
+        "classes": classes.cpu(),
+        "logits": logits.cpu(),
+        "pose": pose.cpu(),
+        "q_coarse": out.q.cpu(),
+        "q_refined": ref.q.cpu(),
+        "view": torch.arange(V).repeat_interleave(n),
+        "timings": tm,
+    }
 
 
-def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed: int = 0, *,
-                  grasp_cfg: Mapping | None = None, refine_cfg: Mapping | None = None,
-                  class_choice: str | None = None, t_init_mode: Any = TrainConfig.t0
-                  ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
+def sample_grasps(
+    model,
+    hand,
+    obj,
+    views: Mapping[str, Any],
+    n: int = 110,
+    seed: int = 0,
+    *,
+    grasp_cfg: Mapping | None = None,
+    refine_cfg: Mapping | None = None,
+    class_choice: str | None = None,
+    t_init_mode: Any = TrainConfig.t0,
+) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
     model: MultiFinGAN (class joints set); hand: HandModel; obj: GraspObject (its SDF, centre of
@@ -159,6 +188,16 @@ def sample_grasps(model, hand, obj, views: Mapping[str, Any], n: int = 110, seed
     (with the score's own split) and total). t_init_mode: how the generator's t_init was built in
     training (the checkpoint's `train.t0`: "approach", "center" or a standoff in metres).
     """
-    out = sample_core(model, hand, obj, views, n, seed, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg,
-                      class_choice=class_choice, t_init_mode=t_init_mode)
+    out = sample_core(
+        model,
+        hand,
+        obj,
+        views,
+        n,
+        seed,
+        grasp_cfg=grasp_cfg,
+        refine_cfg=refine_cfg,
+        class_choice=class_choice,
+        t_init_mode=t_init_mode,
+    )
     return out["record"], out["classes"], out["timings"]

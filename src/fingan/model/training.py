@@ -59,17 +59,36 @@ from ..grasp import MultiObjectField
 from ..hand import cached_hand
 from ..jobs import run_job
 from ..results import record_ranks
-from ..runtime import (atomic_torch_save, output_dir, remove_stale_temporaries, seed_everything, sha256_sidecar,
-                       write_run_record, write_sha256_sidecar)
+from ..runtime import (
+    atomic_torch_save,
+    output_dir,
+    remove_stale_temporaries,
+    seed_everything,
+    sha256_sidecar,
+    write_run_record,
+    write_sha256_sidecar,
+)
 from ..tracking import Tracker, run_name_from_overrides
-from .checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, config_differences, load_weights,
-                         read_checkpoint)
+from .checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    CheckpointError,
+    config_differences,
+    load_weights,
+    read_checkpoint,
+)
 from .classifier import multilabel_metrics
 from .losses import LossWeights, contact_loss, contact_prone_mask, critic_losses, generator_losses
 from .network import MultiFinGAN, build_model
 from .refinement import refine_fingers
-from .sampling import (center_in_camera, grasp_to_camera, grasp_to_object, initial_standoff, initial_translation,
-                       sample_core)
+from .sampling import (
+    center_in_camera,
+    grasp_to_camera,
+    grasp_to_object,
+    initial_standoff,
+    initial_translation,
+    sample_core,
+)
 
 log = logging.getLogger(__name__)
 
@@ -98,20 +117,30 @@ class Trainer:
         seed_everything(int(cfg.seed))
         self.gen = torch.Generator().manual_seed(int(cfg.seed) + 1)
         self.root = resolve_dataset_root(cfg) if data is None else data.root
-        self.data = data or GraspDataset(self.root, split=str(cfg.data.get("split", "train")), views="train",
-                                         dataset_cfg=cfg.dataset, val_views=cfg.data.get("val_views"),
-                                         max_objects=cfg.data.get("max_objects"))
+        self.data = data or GraspDataset(
+            self.root,
+            split=str(cfg.data.get("split", "train")),
+            views="train",
+            dataset_cfg=cfg.dataset,
+            val_views=cfg.data.get("val_views"),
+            max_objects=cfg.data.get("max_objects"),
+        )
         self.hand = hand or cached_hand(cfg.hand)
         self.weights = LossWeights.from_cfg(cfg.loss)
         self.refine_cfg = OmegaConf.to_container(cfg.refine, resolve=True)
         self.model: MultiFinGAN = build_model(cfg.model, cfg.encoder).to(self.device)
         self.model.set_class_joints(self.data.class_joint_means)
-        g_params = [p for m in (self.model.encoder, self.model.classifier, self.model.generator)
-                    for p in m.parameters() if p.requires_grad]
+        g_params = [
+            p
+            for m in (self.model.encoder, self.model.classifier, self.model.generator)
+            for p in m.parameters()
+            if p.requires_grad
+        ]
         betas = tuple(float(b) for b in self.tc.betas)
         self.opt_g = torch.optim.Adam(g_params, lr=float(self.tc.lr), betas=betas)
-        self.opt_d = torch.optim.Adam(self.model.critic.parameters(), lr=float(self.tc.lr_critic or self.tc.lr),
-                                      betas=betas)
+        self.opt_d = torch.optim.Adam(
+            self.model.critic.parameters(), lr=float(self.tc.lr_critic or self.tc.lr), betas=betas
+        )
         E, D = int(self.tc.epochs), int(self.tc.lr_decay_epochs)
         self.sched_g = torch.optim.lr_scheduler.LambdaLR(self.opt_g, lambda e: _lr_factor(e, E, D))
         self.sched_d = torch.optim.lr_scheduler.LambdaLR(self.opt_d, lambda e: _lr_factor(e, E, D))
@@ -130,8 +159,11 @@ class Trainer:
         if self._images is None:
             chunks, enc, n = [], self.model.encoder, 64
             for s in range(0, len(self.data.rgb), n):
-                chunks.append(enc.preprocess(self.data.rgb[s:s + n], self.data.depth[s:s + n],
-                                             self.data.mask[s:s + n]).cpu())
+                chunks.append(
+                    enc.preprocess(
+                        self.data.rgb[s : s + n], self.data.depth[s : s + n], self.data.mask[s : s + n]
+                    ).cpu()
+                )
             self._images = torch.cat(chunks)
         return self._images
 
@@ -139,10 +171,18 @@ class Trainer:
         d = self.data
         field = MultiObjectField(d.grids, d.grasp_object)
         self.v_cont, self.v_cont_rate = contact_prone_mask(
-            self.hand, field, d.grasp_pose, d.grasp_q, threshold=self.weights.contact_threshold,
-            fraction=self.weights.contact_fraction)
-        log.info("V_cont: %d of %d hand surface samples are contact-prone", int(self.v_cont.sum()),
-                 self.v_cont.numel())
+            self.hand,
+            field,
+            d.grasp_pose,
+            d.grasp_q,
+            threshold=self.weights.contact_threshold,
+            fraction=self.weights.contact_fraction,
+        )
+        log.info(
+            "V_cont: %d of %d hand surface samples are contact-prone",
+            int(self.v_cont.sum()),
+            self.v_cont.numel(),
+        )
 
     def compute_q_real(self) -> None:
         """The critic's real joints: with `train.critic_real_q: refined` (default) each training
@@ -158,26 +198,44 @@ class Trainer:
         if mode != "refined":
             raise ValueError(f"train.critic_real_q must be 'refined' or 'raw', got {mode!r}")
         field = MultiObjectField(d.grids, d.grasp_object)
-        self.q_real = refine_fingers(self.hand, field, d.grasp_pose, d.grasp_q, self.refine_cfg).q_closed.detach()
+        self.q_real = refine_fingers(
+            self.hand, field, d.grasp_pose, d.grasp_q, self.refine_cfg
+        ).q_closed.detach()
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint: tensors and plain data only (format 2, loadable with weights_only=True)."""
         kind, keys, pos, has_gauss, gauss = np.random.get_state()
         return {
-            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
             "loss_variant": str(self.cfg.loss.get("variant", "")),
             "config": OmegaConf.to_container(self.cfg, resolve=True),
-            "data_root": str(self.root), "object_names": self.data.object_names,
+            "data_root": str(self.root),
+            "object_names": self.data.object_names,
             "dataset_config": (self.data.manifest.get("config") or {}).get("dataset"),
             "model": self.model.state_dict(),
-            "opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
-            "sched_g": self.sched_g.state_dict(), "sched_d": self.sched_d.state_dict(),
-            "epoch": self.epoch, "step": self.step, "history": self.history,
-            "v_cont": self.v_cont, "v_cont_rate": self.v_cont_rate,
-            "rng": {"python": random.getstate(), "torch": torch.get_rng_state(), "loop": self.gen.get_state(),
-                    "numpy": {"kind": str(kind), "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
-                              "pos": int(pos), "has_gauss": int(has_gauss), "gauss": float(gauss)}},
+            "opt_g": self.opt_g.state_dict(),
+            "opt_d": self.opt_d.state_dict(),
+            "sched_g": self.sched_g.state_dict(),
+            "sched_d": self.sched_d.state_dict(),
+            "epoch": self.epoch,
+            "step": self.step,
+            "history": self.history,
+            "v_cont": self.v_cont,
+            "v_cont_rate": self.v_cont_rate,
+            "rng": {
+                "python": random.getstate(),
+                "torch": torch.get_rng_state(),
+                "loop": self.gen.get_state(),
+                "numpy": {
+                    "kind": str(kind),
+                    "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
+                    "pos": int(pos),
+                    "has_gauss": int(has_gauss),
+                    "gauss": float(gauss),
+                },
+            },
         }
 
     def save(self, path: Path) -> Path:
@@ -198,14 +256,24 @@ class Trainer:
             if not diff:
                 continue
             if key in RESUME_WARNED or force:
-                log.warning("resuming %s with a different `%s` config than it was trained with: %s", path, key,
-                            "; ".join(diff))
+                log.warning(
+                    "resuming %s with a different `%s` config than it was trained with: %s",
+                    path,
+                    key,
+                    "; ".join(diff),
+                )
                 continue
-            why = (f"the resumed model, trained partly with loss {ck.get('loss_variant')!r}, would be reported as "
-                   f"{str(self.cfg.loss.get('variant', ''))!r}" if key == "loss" else "its weights belong to that model")
-            raise CheckpointError(f"cannot resume {path}: it was trained with a different `{key}` config "
-                                  f"({'; '.join(diff)}) and {why}; resume with the checkpoint's `{key}`, train in a "
-                                  "new run folder, or set resume_force=true")
+            why = (
+                f"the resumed model, trained partly with loss {ck.get('loss_variant')!r}, would be reported as "
+                f"{str(self.cfg.loss.get('variant', ''))!r}"
+                if key == "loss"
+                else "its weights belong to that model"
+            )
+            raise CheckpointError(
+                f"cannot resume {path}: it was trained with a different `{key}` config "
+                f"({'; '.join(diff)}) and {why}; resume with the checkpoint's `{key}`, train in a "
+                "new run folder, or set resume_force=true"
+            )
         load_weights(self.model, ck["model"], path)
         self.opt_g.load_state_dict(ck["opt_g"])
         self.opt_d.load_state_dict(ck["opt_d"])
@@ -216,7 +284,9 @@ class Trainer:
         rng = ck["rng"]
         n = rng["numpy"]
         random.setstate(_as_tuples(rng["python"]))
-        np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+        np.random.set_state(
+            (n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"])
+        )
         torch.set_rng_state(rng["torch"])
         self.gen.set_state(rng["loop"])
 
@@ -230,10 +300,21 @@ class Trainer:
         v = torch.stack([self._train_views[o][k] for o, k in zip(obj.tolist(), pick.tolist())])
         T_wc = d.T_world_camera[v]
         t_gt, r_gt = grasp_to_camera(T_wc, d.grasp_pose[g])
-        return {"g": g, "v": v, "obj": obj, "T_wc": T_wc, "t_gt": t_gt, "r_gt": r_gt, "q_gt": d.grasp_q[g],
-                "t_center": center_in_camera(T_wc, d.center[obj]), "center": d.center[obj],
-                "radius": self._radius[obj],
-                "cls": d.grasp_class[g], "labels": d.feasible[obj], "img": self.images()[v]}
+        return {
+            "g": g,
+            "v": v,
+            "obj": obj,
+            "T_wc": T_wc,
+            "t_gt": t_gt,
+            "r_gt": r_gt,
+            "q_gt": d.grasp_q[g],
+            "t_center": center_in_camera(T_wc, d.center[obj]),
+            "center": d.center[obj],
+            "radius": self._radius[obj],
+            "cls": d.grasp_class[g],
+            "labels": d.feasible[obj],
+            "img": self.images()[v],
+        }
 
     def train_step(self, g: torch.Tensor) -> dict[str, float]:
         m, dev = self.model, self.device
@@ -242,7 +323,9 @@ class Trainer:
         b = {k: v.to(dev) for k, v in self._batch(g).items()}
         g_step = (self.step + 1) % int(self.tc.n_critic) == 0
         r0 = m.training_r0(b["r_gt"], generator=self.gen)
-        t_init = initial_translation(self.hand, b["t_center"], r0, initial_standoff(self.tc.get("t0"), b["radius"]))
+        t_init = initial_translation(
+            self.hand, b["t_center"], r0, initial_standoff(self.tc.get("t0"), b["radius"])
+        )
         b["t_init"] = t_init
         cond = m.critic.context_fc is not None
         with torch.set_grad_enabled(g_step):
@@ -262,9 +345,18 @@ class Trainer:
         logs = {"critic/" + k: float(v.detach()) for k, v in cl.items()}
         if g_step:
             d_fake = m.critic(fake, ctx) if cond else m.critic(fake)
-            gl = generator_losses(self.weights, hand=self.hand, field=field, pose=pose, q=ref.q,
-                                  center=b["center"], v_cont=self.v_cont, d_fake=d_fake, logits=logits,
-                                  labels=b["labels"])
+            gl = generator_losses(
+                self.weights,
+                hand=self.hand,
+                field=field,
+                pose=pose,
+                q=ref.q,
+                center=b["center"],
+                v_cont=self.v_cont,
+                d_fake=d_fake,
+                logits=logits,
+                labels=b["labels"],
+            )
             self.opt_g.zero_grad(set_to_none=True)
             gl["total"].backward()
             self.opt_g.step()
@@ -281,7 +373,7 @@ class Trainer:
             n_steps = min(n_steps, int(self.tc.max_steps_per_epoch))
         sums: dict[str, list[float]] = {}
         for i in range(n_steps):
-            idx = perm[i * bs:(i + 1) * bs]
+            idx = perm[i * bs : (i + 1) * bs]
             if len(idx) == 0:
                 break
             for k, v in self.train_step(idx).items():
@@ -317,17 +409,35 @@ class Trainer:
             return out
         # views spread over the objects: round-robin over objects, deterministic
         by_obj = [val_idx[d.view_object[val_idx] == o] for o in range(len(d.object_names))]
-        chosen = [by_obj[o][j] for j in range(max(len(x) for x in by_obj)) for o in range(len(by_obj))
-                  if j < len(by_obj[o])][:n_views]
+        chosen = [
+            by_obj[o][j]
+            for j in range(max(len(x) for x in by_obj))
+            for o in range(len(by_obj))
+            if j < len(by_obj[o])
+        ][:n_views]
         k = int(vc.top_k)
         eps_top, eps_all, inter, ncon, cdist, fc = [], [], [], [], [], []
         for j, v in enumerate(chosen):
             v = int(v)
             o = int(d.view_object[v])
             obj = d.objects[o]
-            views = {"rgb": d.rgb[v], "depth": d.depth[v], "mask": d.mask[v], "T_world_camera": d.T_world_camera[v]}
-            res = sample_core(m, self.hand, obj, views, int(vc.grasps_per_view), seed=int(self.cfg.seed) + 1000 * j + v,
-                              grasp_cfg=self.cfg.grasp, refine_cfg=self.refine_cfg, t_init_mode=self.tc.get("t0"))
+            views = {
+                "rgb": d.rgb[v],
+                "depth": d.depth[v],
+                "mask": d.mask[v],
+                "T_world_camera": d.T_world_camera[v],
+            }
+            res = sample_core(
+                m,
+                self.hand,
+                obj,
+                views,
+                int(vc.grasps_per_view),
+                seed=int(self.cfg.seed) + 1000 * j + v,
+                grasp_cfg=self.cfg.grasp,
+                refine_cfg=self.refine_cfg,
+                t_init_mode=self.tc.get("t0"),
+            )
             rec = res["record"]
             pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
             dist = obj.sdf.query(pts)[0]
@@ -338,9 +448,16 @@ class Trainer:
             fc.append(float((rec.epsilon > 0).float().mean()))
             inter.append(float(rec.interpenetration_cm3.mean()))
             ncon.append(float(rec.n_contacts.float().mean()))
-        out.update({f"val/epsilon_top{k}": float(np.mean(eps_top)), "val/epsilon_mean": float(np.mean(eps_all)),
-                    "val/force_closure": float(np.mean(fc)), "val/interpenetration_cm3": float(np.mean(inter)),
-                    "val/n_contacts": float(np.mean(ncon)), "val/contact_distance_mm": float(np.mean(cdist))})
+        out.update(
+            {
+                f"val/epsilon_top{k}": float(np.mean(eps_top)),
+                "val/epsilon_mean": float(np.mean(eps_all)),
+                "val/force_closure": float(np.mean(fc)),
+                "val/interpenetration_cm3": float(np.mean(inter)),
+                "val/n_contacts": float(np.mean(ncon)),
+                "val/contact_distance_mm": float(np.mean(cdist)),
+            }
+        )
         return out
 
     # -- the loop -----------------------------------------------------------------------------
@@ -354,8 +471,14 @@ class Trainer:
         every = int(self.tc.checkpoint_every)
         val_every = int(self.cfg.val.every)
         last: dict[str, float] = {}
-        bar = tqdm(total=E, initial=self.epoch, desc="train", unit="epoch", disable=not self.cfg.get("progress", True),
-                   dynamic_ncols=True)
+        bar = tqdm(
+            total=E,
+            initial=self.epoch,
+            desc="train",
+            unit="epoch",
+            disable=not self.cfg.get("progress", True),
+            dynamic_ncols=True,
+        )
         t_start = time.perf_counter()
         if val_every > 0 and self.epoch == 0 and self.cfg.val.get("at_start", True) and not self.history:
             # the untrained model's numbers, the baseline every later validation is read against
@@ -383,8 +506,19 @@ class Trainer:
                 if self.epoch % every == 0 or self.epoch == stop:
                     self.save(ck_dir / "last.pt")
                 bar.update(1)
-                bar.set_postfix({k.split("/")[-1]: f"{v:.3g}" for k, v in metrics.items()
-                                 if k in ("gen/total", "critic/wasserstein", "val/f1", f"val/epsilon_top{self.cfg.val.top_k}")})
+                bar.set_postfix(
+                    {
+                        k.split("/")[-1]: f"{v:.3g}"
+                        for k, v in metrics.items()
+                        if k
+                        in (
+                            "gen/total",
+                            "critic/wasserstein",
+                            "val/f1",
+                            f"val/epsilon_top{self.cfg.val.top_k}",
+                        )
+                    }
+                )
         finally:
             bar.close()
         last = dict(last)
@@ -401,6 +535,7 @@ def _as_tuples(x: Any) -> Any:
 # Command
 # ----------------------------------------------------------------------------------------------
 
+
 def _resume_path(cfg: DictConfig, out_dir: Path) -> Path | None:
     r = cfg.get("resume")
     if r is None or r is False or str(r).lower() in ("false", "none", "null", ""):
@@ -412,8 +547,10 @@ def _resume_path(cfg: DictConfig, out_dir: Path) -> Path | None:
         if p.is_dir():
             p = p / "checkpoints" / "last.pt"
     if not p.is_file():
-        raise FileNotFoundError(f"resume={r}: no checkpoint at {p} (resume=true reads <output dir>/checkpoints/"
-                                "last.pt: fix hydra.run.dir / output_dir, or pass resume=<path to last.pt>)")
+        raise FileNotFoundError(
+            f"resume={r}: no checkpoint at {p} (resume=true reads <output dir>/checkpoints/"
+            "last.pt: fix hydra.run.dir / output_dir, or pass resume=<path to last.pt>)"
+        )
     return p
 
 
@@ -436,8 +573,15 @@ def train(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         tr.log_artifact(last, "checkpoints")
         if sha256_sidecar(last).is_file():
             tr.log_artifact(sha256_sidecar(last), "checkpoints")  # travels with it, checked on load
-        metrics.update({"epoch": trainer.epoch, "step": trainer.step, "checkpoint": str(last),
-                        "data_root": str(trainer.root), "v_cont": int(trainer.v_cont.sum())})
+        metrics.update(
+            {
+                "epoch": trainer.epoch,
+                "step": trainer.step,
+                "checkpoint": str(last),
+                "data_root": str(trainer.root),
+                "v_cont": int(trainer.v_cont.sum()),
+            }
+        )
         rec = write_run_record(cfg, out_dir, metrics)
         tr.log_artifact(rec)
     return metrics

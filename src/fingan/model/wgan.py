@@ -23,8 +23,14 @@ def generator_adversarial_loss(d_fake: Tensor) -> Tensor:
     return -d_fake.mean()
 
 
-def gradient_penalty(critic: Callable[..., Tensor], real: Tensor, fake: Tensor, *,
-                     generator: torch.Generator | None = None, context: Tensor | None = None) -> Tensor:
+def gradient_penalty(
+    critic: Callable[..., Tensor],
+    real: Tensor,
+    fake: Tensor,
+    *,
+    generator: torch.Generator | None = None,
+    context: Tensor | None = None,
+) -> Tensor:
     """WGAN-GP penalty E[(||grad_x D(x)||_2 - 1)^2] at x = eps * real + (1 - eps) * fake.
 
     real, fake: (B, D...) critic inputs (same layout, e.g. `GraspCritic.grasp_features`); one
@@ -37,8 +43,9 @@ def gradient_penalty(critic: Callable[..., Tensor], real: Tensor, fake: Tensor, 
         raise ValueError(f"gradient_penalty: real {tuple(real.shape)} and fake {tuple(fake.shape)} differ")
     B = real.shape[0]
     gen_device = generator.device if generator is not None else real.device
-    eps = torch.rand((B,) + (1,) * (real.dim() - 1), generator=generator, device=gen_device,
-                     dtype=real.dtype).to(real.device)
+    eps = torch.rand(
+        (B,) + (1,) * (real.dim() - 1), generator=generator, device=gen_device, dtype=real.dtype
+    ).to(real.device)
     x = (eps * real.detach() + (1 - eps) * fake.detach()).requires_grad_(True)
     out = critic(x) if context is None else critic(x, context)
     (grad,) = torch.autograd.grad(out.sum(), x, create_graph=True)

@@ -14,11 +14,26 @@ from .primitives import PrimitiveSpec, primitive_mesh, primitive_specs
 from .sdf import SDFGrid, SDFSettings, build_sdf, get_sdf
 
 __all__ = [
-    "GraspObject", "build_object", "load_object", "read_urdf_mesh",
-    "LoadOptions", "ObjectEntry", "ObjectSet", "discover", "load_dataset", "select_names",
-    "ObjectLoadError", "RepairReport", "make_watertight", "resolve_units",
-    "PrimitiveSpec", "primitive_mesh", "primitive_specs",
-    "SDFGrid", "SDFSettings", "build_sdf", "get_sdf",
+    "GraspObject",
+    "build_object",
+    "load_object",
+    "read_urdf_mesh",
+    "LoadOptions",
+    "ObjectEntry",
+    "ObjectSet",
+    "discover",
+    "load_dataset",
+    "select_names",
+    "ObjectLoadError",
+    "RepairReport",
+    "make_watertight",
+    "resolve_units",
+    "PrimitiveSpec",
+    "primitive_mesh",
+    "primitive_specs",
+    "SDFGrid",
+    "SDFSettings",
+    "build_sdf",
+    "get_sdf",
     "run_objects",
 ]
-

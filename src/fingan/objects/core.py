@@ -13,7 +13,14 @@ import numpy as np
 import torch
 import trimesh
 
-from .mesh import DEFAULT_EXTENT_RANGE, MIN_VOLUME, ObjectLoadError, make_watertight, read_mesh_arrays, resolve_units
+from .mesh import (
+    DEFAULT_EXTENT_RANGE,
+    MIN_VOLUME,
+    ObjectLoadError,
+    make_watertight,
+    read_mesh_arrays,
+    resolve_units,
+)
 from .sdf import SDFGrid, SDFSettings, get_sdf
 
 log = logging.getLogger(__name__)
@@ -60,16 +67,30 @@ class GraspObject:
 
     def __repr__(self) -> str:
         ext = np.round(self.extents, 3).tolist()
-        return (f"GraspObject({self.dataset}/{self.name}, extents={ext} m, "
-                f"faces={len(self.mesh.faces)}, repair={self.info.get('repair_method')})")
+        return (
+            f"GraspObject({self.dataset}/{self.name}, extents={ext} m, "
+            f"faces={len(self.mesh.faces)}, repair={self.info.get('repair_method')})"
+        )
 
 
-def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset: str = "custom",
-                 path: str = "", units: str = "auto", scale: float = 1.0,
-                 sdf: SDFSettings | dict | None = None, surface_samples: int = 2048,
-                 sample_seed: int = 0, cache: bool = True, cache_dir: str | os.PathLike | None = None,
-                 remesh_pitch: float = 0.002, allow_remesh: bool = True,
-                 extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> GraspObject:
+def build_object(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    name: str,
+    dataset: str = "custom",
+    path: str = "",
+    units: str = "auto",
+    scale: float = 1.0,
+    sdf: SDFSettings | dict | None = None,
+    surface_samples: int = 2048,
+    sample_seed: int = 0,
+    cache: bool = True,
+    cache_dir: str | os.PathLike | None = None,
+    remesh_pitch: float = 0.002,
+    allow_remesh: bool = True,
+    extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE,
+) -> GraspObject:
     """A GraspObject from raw vertex/face arrays (any units; see `load_object`)."""
     label = path or name
     vertices = np.asarray(vertices, dtype=np.float64)
@@ -85,8 +106,9 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
     raw_ext = (vertices.max(0) - vertices.min(0)) * factor
     if float(raw_ext.max()) <= 0:
         raise ObjectLoadError(f"{label}: zero extent (all vertices coincide)")
-    mesh, rep = make_watertight(vertices * factor, faces, remesh_pitch=remesh_pitch,
-                                allow_remesh=allow_remesh, label=label)
+    mesh, rep = make_watertight(
+        vertices * factor, faces, remesh_pitch=remesh_pitch, allow_remesh=allow_remesh, label=label
+    )
     volume = float(mesh.volume)
     if not np.isfinite(volume) or volume < MIN_VOLUME:
         raise ObjectLoadError(f"{label}: zero volume ({volume:.3g} m^3) after repair")
@@ -96,31 +118,56 @@ def build_object(vertices: np.ndarray, faces: np.ndarray, *, name: str, dataset:
     pts, fid = trimesh.sample.sample_surface(mesh, int(surface_samples), seed=int(sample_seed))
     nrm = mesh.face_normals[fid]
     settings = sdf if isinstance(sdf, SDFSettings) else SDFSettings.from_cfg(sdf)
-    grid = get_sdf(mesh.vertices, mesh.faces, settings, cache_dir=cache_dir, use_cache=cache,
-                   label=label)
+    grid = get_sdf(mesh.vertices, mesh.faces, settings, cache_dir=cache_dir, use_cache=cache, label=label)
     info = {
-        "units": unit, "unit_factor": factor, "scale": scale,
+        "units": unit,
+        "unit_factor": factor,
+        "scale": scale,
         "extents": [float(x) for x in mesh.extents],
-        "faces_in": int(len(faces)), "faces": int(len(mesh.faces)), "vertices_in": int(len(vertices)),
+        "faces_in": int(len(faces)),
+        "faces": int(len(mesh.faces)),
+        "vertices_in": int(len(vertices)),
         "vertices": int(len(mesh.vertices)),
-        "watertight_before": rep.watertight_before, "watertight_after": rep.watertight_after,
-        "repair_method": rep.method, "repair_steps": list(rep.steps),
-        "sdf_shape": list(grid.shape), "sdf_pitch": grid.pitch, "sdf_cache": grid.build_info.get("cache"),
+        "watertight_before": rep.watertight_before,
+        "watertight_after": rep.watertight_after,
+        "repair_method": rep.method,
+        "repair_steps": list(rep.steps),
+        "sdf_shape": list(grid.shape),
+        "sdf_pitch": grid.pitch,
+        "sdf_cache": grid.build_info.get("cache"),
         "sdf_build_s": grid.build_info.get("time_total_s"),
     }
     return GraspObject(
-        name=name, dataset=dataset, path=str(path), mesh=mesh,
-        center_of_mass=torch.tensor(com, dtype=torch.float32), max_radius=max_radius,
-        volume=volume, surface_points=torch.tensor(pts, dtype=torch.float32),
-        surface_normals=torch.tensor(nrm, dtype=torch.float32), sdf=grid, info=info)
+        name=name,
+        dataset=dataset,
+        path=str(path),
+        mesh=mesh,
+        center_of_mass=torch.tensor(com, dtype=torch.float32),
+        max_radius=max_radius,
+        volume=volume,
+        surface_points=torch.tensor(pts, dtype=torch.float32),
+        surface_normals=torch.tensor(nrm, dtype=torch.float32),
+        sdf=grid,
+        info=info,
+    )
 
 
-def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: str = "custom",
-                units: str = "auto", scale: float = 1.0, sdf: SDFSettings | dict | None = None,
-                surface_samples: int = 2048, sample_seed: int = 0, cache: bool = True,
-                cache_dir: str | os.PathLike | None = None, remesh_pitch: float = 0.002,
-                allow_remesh: bool = True,
-                extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> GraspObject:
+def load_object(
+    path: str | os.PathLike,
+    *,
+    name: str | None = None,
+    dataset: str = "custom",
+    units: str = "auto",
+    scale: float = 1.0,
+    sdf: SDFSettings | dict | None = None,
+    surface_samples: int = 2048,
+    sample_seed: int = 0,
+    cache: bool = True,
+    cache_dir: str | os.PathLike | None = None,
+    remesh_pitch: float = 0.002,
+    allow_remesh: bool = True,
+    extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE,
+) -> GraspObject:
     """Load one mesh file (OBJ/STL/PLY/... or a URDF with one mesh) as a GraspObject.
 
     units: "auto" (max extent > 2 m -> millimetres, with a warning), "m" or "mm"; `scale`
@@ -135,10 +182,23 @@ def load_object(path: str | os.PathLike, *, name: str | None = None, dataset: st
         mesh_path, urdf_scale = read_urdf_mesh(path)
         path, scale = mesh_path, scale * urdf_scale
     vertices, faces = read_mesh_arrays(path)
-    return build_object(vertices, faces, name=name or path.stem, dataset=dataset, path=str(path),
-                        units=units, scale=scale, sdf=sdf, surface_samples=surface_samples,
-                        sample_seed=sample_seed, cache=cache, cache_dir=cache_dir,
-                        remesh_pitch=remesh_pitch, allow_remesh=allow_remesh, extent_range=extent_range)
+    return build_object(
+        vertices,
+        faces,
+        name=name or path.stem,
+        dataset=dataset,
+        path=str(path),
+        units=units,
+        scale=scale,
+        sdf=sdf,
+        surface_samples=surface_samples,
+        sample_seed=sample_seed,
+        cache=cache,
+        cache_dir=cache_dir,
+        remesh_pitch=remesh_pitch,
+        allow_remesh=allow_remesh,
+        extent_range=extent_range,
+    )
 
 
 def read_urdf_mesh(urdf: str | os.PathLike) -> tuple[Path, float]:

@@ -68,10 +68,19 @@ class LoadOptions:
 
 def load_entry(entry: ObjectEntry, opts: LoadOptions) -> GraspObject:
     """Load one entry; raises ObjectLoadError (file + reason) when it is unusable."""
-    kw = dict(dataset=entry.dataset, units=entry.units, scale=entry.scale, sdf=opts.sdf,
-              surface_samples=opts.surface_samples, sample_seed=opts.sample_seed, cache=opts.cache,
-              cache_dir=opts.cache_dir, remesh_pitch=opts.remesh_pitch, allow_remesh=opts.allow_remesh,
-              extent_range=opts.extent_range)
+    kw = dict(
+        dataset=entry.dataset,
+        units=entry.units,
+        scale=entry.scale,
+        sdf=opts.sdf,
+        surface_samples=opts.surface_samples,
+        sample_seed=opts.sample_seed,
+        cache=opts.cache,
+        cache_dir=opts.cache_dir,
+        remesh_pitch=opts.remesh_pitch,
+        allow_remesh=opts.allow_remesh,
+        extent_range=opts.extent_range,
+    )
     if entry.spec is not None:
         mesh = primitive_mesh(entry.spec)
         obj = build_object(mesh.vertices, mesh.faces, name=entry.name, path=entry.path, **kw)
@@ -105,9 +114,15 @@ class ObjectSet:
     was found but is unusable (discovery or load), each also warned about.
     """
 
-    def __init__(self, dataset: str, entries: list[ObjectEntry], opts: LoadOptions,
-                 skipped: list[tuple[str, str, str]] | None = None, n_jobs: int = 1,
-                 progress: bool = False):
+    def __init__(
+        self,
+        dataset: str,
+        entries: list[ObjectEntry],
+        opts: LoadOptions,
+        skipped: list[tuple[str, str, str]] | None = None,
+        n_jobs: int = 1,
+        progress: bool = False,
+    ):
         self.dataset = dataset
         self.entries = entries
         self.opts = opts
@@ -154,7 +169,8 @@ class ObjectSet:
         todo = [i for i in range(len(self.entries)) if i not in self._loaded and i not in self._failed]
         if todo and self.n_jobs != 1:
             results = Parallel(n_jobs=self.n_jobs, return_as="generator")(
-                delayed(_timed_load)(self.entries[i], self.opts) for i in todo)
+                delayed(_timed_load)(self.entries[i], self.opts) for i in todo
+            )
             for i, res in zip(todo, self._bar(results, len(todo))):
                 self._record(i, *res)
         else:
@@ -190,8 +206,10 @@ class ObjectSet:
         return "ok" if i in self._loaded else "skipped" if i in self._failed else "pending"
 
     def __repr__(self) -> str:
-        return (f"ObjectSet({self.dataset}, entries={len(self.entries)}, loaded={len(self._loaded)}, "
-                f"skipped={len(self.skipped)})")
+        return (
+            f"ObjectSet({self.dataset}, entries={len(self.entries)}, loaded={len(self._loaded)}, "
+            f"skipped={len(self.skipped)})"
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -206,15 +224,21 @@ def resolve_root(cfg: Any, loader: str) -> Path:
             import pybullet_data
 
             return Path(pybullet_data.getDataPath()) / "random_urdfs"
-        hint = {"ycb": "the folder holding <id>_<name>/google_16k/textured.obj, "
-                       "e.g. dataset.root=../shared/datasets/ycb",
-                "egad": "the folder holding egad_eval_set/*.obj, e.g. dataset.root=../shared/datasets/egad"}
-        raise FileNotFoundError(f"dataset '{loader}' needs its data folder: set dataset.root=... "
-                                f"({hint.get(loader, 'the dataset folder')})")
+        hint = {
+            "ycb": "the folder holding <id>_<name>/google_16k/textured.obj, "
+            "e.g. dataset.root=../shared/datasets/ycb",
+            "egad": "the folder holding egad_eval_set/*.obj, e.g. dataset.root=../shared/datasets/egad",
+        }
+        raise FileNotFoundError(
+            f"dataset '{loader}' needs its data folder: set dataset.root=... "
+            f"({hint.get(loader, 'the dataset folder')})"
+        )
     path = resolve(root, must_exist=False)
     if not path.is_dir():
-        raise FileNotFoundError(f"dataset.root={root} does not exist (resolved to {path}); "
-                                f"set dataset.root=... to the {loader} data folder")
+        raise FileNotFoundError(
+            f"dataset.root={root} does not exist (resolved to {path}); "
+            f"set dataset.root=... to the {loader} data folder"
+        )
     return path
 
 
@@ -248,8 +272,9 @@ def discover(cfg: Any) -> tuple[list[ObjectEntry], list[tuple[str, str, str]]]:
     else:
         raise ValueError(f"dataset.loader={loader!r} is not one of {list(LOADERS)}")
     if not entries:
-        raise FileNotFoundError(f"dataset '{name}': no objects found under {root} "
-                                f"(check dataset.root and the {loader} layout)")
+        raise FileNotFoundError(
+            f"dataset '{name}': no objects found under {root} (check dataset.root and the {loader} layout)"
+        )
     return entries, bad
 
 
@@ -266,8 +291,11 @@ def _matches(name: str, splits: Any, split: str, _seen: tuple[str, ...] = ()) ->
         p = str(p)
         neg = p.startswith("!")
         body = p[1:] if neg else p
-        hit = (_matches(name, splits, body[1:], _seen + (split,)) if body.startswith("@")
-               else fnmatch.fnmatchcase(name, body))
+        hit = (
+            _matches(name, splits, body[1:], _seen + (split,))
+            if body.startswith("@")
+            else fnmatch.fnmatchcase(name, body)
+        )
         if hit and neg:
             exc = True
         elif hit:
@@ -285,9 +313,16 @@ def select_names(names: list[str], splits: Any, split: str | None) -> list[str]:
 def load_options(cfg: Any) -> LoadOptions:
     d = dataset_settings(cfg)
     cache_dir = None if d.cache_dir is None else str(resolve(d.cache_dir, must_exist=False))
-    return LoadOptions(sdf=d.sdf, surface_samples=d.surface_samples, sample_seed=d.sample_seed, cache=d.cache,
-                       cache_dir=cache_dir, remesh_pitch=d.remesh_pitch, allow_remesh=d.allow_remesh,
-                       extent_range=extent_range(d))
+    return LoadOptions(
+        sdf=d.sdf,
+        surface_samples=d.surface_samples,
+        sample_seed=d.sample_seed,
+        cache=d.cache,
+        cache_dir=cache_dir,
+        remesh_pitch=d.remesh_pitch,
+        allow_remesh=d.allow_remesh,
+        extent_range=extent_range(d),
+    )
 
 
 def extent_range(cfg: Any) -> tuple[float, float]:
@@ -295,13 +330,22 @@ def extent_range(cfg: Any) -> tuple[float, float]:
     d = dataset_settings(cfg)
     lo, hi = d.min_extent, d.max_extent
     if not 0 < lo < hi:
-        raise ValueError(f"dataset.min_extent and dataset.max_extent must satisfy 0 < min < max (metres), "
-                         f"got {lo:g} and {hi:g}")
+        raise ValueError(
+            f"dataset.min_extent and dataset.max_extent must satisfy 0 < min < max (metres), "
+            f"got {lo:g} and {hi:g}"
+        )
     return lo, hi
 
 
-def load_dataset(cfg_dataset: Any, split: str | None = None, names: list[str] | None = None, *,
-                 lazy: bool = True, n_jobs: int | None = None, progress: bool = False) -> ObjectSet:
+def load_dataset(
+    cfg_dataset: Any,
+    split: str | None = None,
+    names: list[str] | None = None,
+    *,
+    lazy: bool = True,
+    n_jobs: int | None = None,
+    progress: bool = False,
+) -> ObjectSet:
     """The ObjectSet of `cfg.dataset` (a DictConfig or mapping; see conf/dataset/*.yaml).
 
     split: a key of `dataset.splits` (e.g. "train", "unseen") or None for all; names: explicit
@@ -330,9 +374,14 @@ def load_dataset(cfg_dataset: Any, split: str | None = None, names: list[str] | 
     bad = [b for b in bad if b[0] in keep]
     for n, p, why in bad:
         warnings.warn(f"skipping object {n} ({p}): {why}")
-    objset = ObjectSet(d.name, entries, load_options(d),
-                       skipped=bad, n_jobs=int(n_jobs if n_jobs is not None else d.n_jobs),
-                       progress=progress)
+    objset = ObjectSet(
+        d.name,
+        entries,
+        load_options(d),
+        skipped=bad,
+        n_jobs=int(n_jobs if n_jobs is not None else d.n_jobs),
+        progress=progress,
+    )
     if not lazy:
         objset.load_all()
     return objset

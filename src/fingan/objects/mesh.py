@@ -75,8 +75,13 @@ def read_mesh_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return vertices.reshape(-1, 3), faces.reshape(-1, 3)
 
 
-def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str,
-                  extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE) -> tuple[float, str]:
+def resolve_units(
+    vertices: np.ndarray,
+    units: str,
+    scale: float,
+    label: str,
+    extent_range: tuple[float, float] | None = DEFAULT_EXTENT_RANGE,
+) -> tuple[float, str]:
     """The factor that brings `vertices * scale` to metres, and the unit it assumed.
 
     units: "m", "mm" or "auto" (auto: a max extent above AUTO_MM_THRESHOLD metres means
@@ -94,8 +99,10 @@ def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str,
         factor, unit = scale, "m"
     elif units == "auto":
         if ext > AUTO_MM_THRESHOLD:
-            warnings.warn(f"{label}: max extent {ext:.1f} > {AUTO_MM_THRESHOLD} m, assuming "
-                          f"millimetres (declare units=mm or units=m to silence this)")
+            warnings.warn(
+                f"{label}: max extent {ext:.1f} > {AUTO_MM_THRESHOLD} m, assuming "
+                f"millimetres (declare units=mm or units=m to silence this)"
+            )
             factor, unit = scale * 1e-3, "mm"
         else:
             factor, unit = scale, "m"
@@ -106,8 +113,15 @@ def resolve_units(vertices: np.ndarray, units: str, scale: float, label: str,
     return factor, unit
 
 
-def check_extent(extent: float, extent_range: tuple[float, float], *, label: str, units: str = "m",
-                 unit: str = "m", scale: float = 1.0) -> None:
+def check_extent(
+    extent: float,
+    extent_range: tuple[float, float],
+    *,
+    label: str,
+    units: str = "m",
+    unit: str = "m",
+    scale: float = 1.0,
+) -> None:
     """ObjectLoadError when the max extent `extent` (m) lies outside `extent_range` (min, max) m,
     with the unit hint (units=mm / units=m, or the dataset.scale factor that would fit)."""
     lo, hi = (float(x) for x in extent_range)
@@ -120,9 +134,11 @@ def check_extent(extent: float, extent_range: tuple[float, float], *, label: str
     else:
         factor = 10.0 ** round(math.log10(0.1 / extent))  # to about 10 cm
         hint = f"check its units; dataset.scale={scale * factor:g} would make it {extent * factor:.3g} m"
-    raise ObjectLoadError(f"{label}: max extent {extent:.4g} m (units={units}, read as {unit}, scale={scale:g}) is "
-                          f"outside the plausible range [{lo:g}, {hi:g}] m (dataset.min_extent, dataset.max_extent); "
-                          f"{hint}")
+    raise ObjectLoadError(
+        f"{label}: max extent {extent:.4g} m (units={units}, read as {unit}, scale={scale:g}) is "
+        f"outside the plausible range [{lo:g}, {hi:g}] m (dataset.min_extent, dataset.max_extent); "
+        f"{hint}"
+    )
 
 
 def merge_by_position(vertices: np.ndarray, faces: np.ndarray):
@@ -148,7 +164,7 @@ def _clean(mesh) -> int:
         same = np.array([_same_winding(ref, faces[i]) for i in g])
         net = int(same.sum()) - int((~same).sum())
         drop[g] = True
-        if net > 0:            # keep one face with the majority winding
+        if net > 0:  # keep one face with the majority winding
             drop[g[np.flatnonzero(same)[0]]] = False
         elif net < 0:
             drop[g[np.flatnonzero(~same)[0]]] = False
@@ -170,6 +186,7 @@ def _ok(mesh) -> bool:
 def voxel_remesh(mesh, pitch: float):
     """Watertight manifold approximation of any triangle soup (see module docstring)."""
     import manifold3d
+
     vox = mesh.voxelized(pitch)  # surface voxels (subdivision-based)
     surf = np.pad(vox.matrix, 3)
     # Close one-voxel gaps, fill enclosed cells, then undo the dilation.
@@ -216,8 +233,14 @@ def voxel_remesh(mesh, pitch: float):
     return result
 
 
-def make_watertight(vertices: np.ndarray, faces: np.ndarray, *, remesh_pitch: float = 0.002,
-                    allow_remesh: bool = True, label: str = ""):
+def make_watertight(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    remesh_pitch: float = 0.002,
+    allow_remesh: bool = True,
+    label: str = "",
+):
     """(mesh, RepairReport): a watertight, outward-wound trimesh from raw arrays (metres).
 
     Raises ObjectLoadError when nothing in the repair ladder yields a closed mesh.
@@ -241,8 +264,9 @@ def make_watertight(vertices: np.ndarray, faces: np.ndarray, *, remesh_pitch: fl
             trimesh.repair.fix_winding(mesh)
     if not _ok(mesh):
         if not allow_remesh:
-            raise ObjectLoadError(f"{label}: not watertight after merge/clean/fill_holes "
-                                  f"and voxel remeshing is disabled")
+            raise ObjectLoadError(
+                f"{label}: not watertight after merge/clean/fill_holes and voxel remeshing is disabled"
+            )
         try:
             mesh = voxel_remesh(merge_by_position(vertices, faces), remesh_pitch)
         except ObjectLoadError:

@@ -17,6 +17,7 @@ kernel's; outside it the added distance to the box may differ in the last bit (t
 differently), a few 1e-8 m in float32.  The fused kernels pose points with another order of float
 operations than torch's matrix products: ~1e-8 m.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -34,7 +35,13 @@ import torch
 from ..paths import cache_dir
 from ..runtime import atomic_path, cache_write_failed, process_temp_dir
 
-__all__ = ["native_available", "native_distance", "native_grouped_min", "native_posed_min", "native_subcell_shares"]
+__all__ = [
+    "native_available",
+    "native_distance",
+    "native_grouped_min",
+    "native_posed_min",
+    "native_subcell_shares",
+]
 
 _SOURCE = Path(__file__).with_name("trilinear.c")
 _FLAGS = ["-O3", "-std=c99", "-fPIC", "-shared", "-pthread", "-ffp-contract=off"]
@@ -48,8 +55,9 @@ _LOCK = threading.Lock()
 
 def _build(cc: str, out: Path) -> None:
     with atomic_path(out) as tmp:  # a half-written library never sits under the final name
-        res = subprocess.run([cc, *_FLAGS, str(_SOURCE), "-o", str(tmp), "-lm"], capture_output=True, text=True,
-                             timeout=120)
+        res = subprocess.run(
+            [cc, *_FLAGS, str(_SOURCE), "-o", str(tmp), "-lm"], capture_output=True, text=True, timeout=120
+        )
         if res.returncode != 0:
             raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:500]}")
 
@@ -82,19 +90,52 @@ def _load():
                 fn.argtypes = [ptr, i64, ptr, ptr, ptr, ptr, ctypes.c_int, i64]
             fn = lib.fingan_grouped_min_f32
             fn.restype = ctypes.c_int
-            fn.argtypes = [ptr, ptr, i64, ptr, ptr, ptr, ptr, i64, i64, ptr, ptr, ptr, ctypes.c_float, ptr,
-                           ctypes.c_int, i64]
+            fn.argtypes = [
+                ptr,
+                ptr,
+                i64,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                i64,
+                i64,
+                ptr,
+                ptr,
+                ptr,
+                ctypes.c_float,
+                ptr,
+                ctypes.c_int,
+                i64,
+            ]
             fn = lib.fingan_posed_min_f32
             fn.restype = ctypes.c_int
             fn.argtypes = [ptr, ptr, ptr, ptr, i64, i64, ptr, ptr, ptr, ptr, ctypes.c_int, i64]
             fn = lib.fingan_subcell_shares_f32
             fn.restype = ctypes.c_int
-            fn.argtypes = [ptr, ptr, ptr, ptr, i64, ptr, ptr, i64, ctypes.c_float, ptr, ptr, ptr, ptr,
-                           ctypes.c_int, i64]
+            fn.argtypes = [
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                i64,
+                ptr,
+                ptr,
+                i64,
+                ctypes.c_float,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ctypes.c_int,
+                i64,
+            ]
             _STATE["lib"] = lib
         except Exception as exc:  # no compiler, read-only cache, foreign platform: stay in torch
-            warnings.warn(f"native SDF kernel unavailable ({exc}); using eager torch "
-                          "(set FINGAN_NATIVE=0 to silence)", stacklevel=3)
+            warnings.warn(
+                f"native SDF kernel unavailable ({exc}); using eager torch (set FINGAN_NATIVE=0 to silence)",
+                stacklevel=3,
+            )
         return _STATE["lib"]
 
 
@@ -115,8 +156,9 @@ def native_available() -> bool:
     return _load() is not None
 
 
-def native_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor,
-                    strides: torch.Tensor) -> torch.Tensor | None:
+def native_distance(
+    points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor, strides: torch.Tensor
+) -> torch.Tensor | None:
     """Distances (P,) at points (P, 3), or None when the kernel cannot serve this call (not
     built, not CPU, not float32/float64, or mixed dtypes).  Arguments as `_trilinear_distance`."""
     if points.device.type != "cpu" or points.dtype not in (torch.float32, torch.float64):
@@ -126,19 +168,38 @@ def native_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tens
     lib = _load()
     if lib is None:
         return None
-    fn = lib.fingan_trilinear_distance_f32 if points.dtype == torch.float32 else lib.fingan_trilinear_distance_f64
+    fn = (
+        lib.fingan_trilinear_distance_f32
+        if points.dtype == torch.float32
+        else lib.fingan_trilinear_distance_f64
+    )
     pts = points.contiguous()
     vals, m, st = values.contiguous(), meta.contiguous(), strides.contiguous()
     out = torch.empty(pts.shape[0], dtype=pts.dtype)
     if pts.shape[0]:
-        fn(pts.data_ptr(), pts.shape[0], vals.data_ptr(), m.data_ptr(), st.data_ptr(), out.data_ptr(),
-           torch.get_num_threads(), MIN_POINTS_PER_THREAD)
+        fn(
+            pts.data_ptr(),
+            pts.shape[0],
+            vals.data_ptr(),
+            m.data_ptr(),
+            st.data_ptr(),
+            out.data_ptr(),
+            torch.get_num_threads(),
+            MIN_POINTS_PER_THREAD,
+        )
     return out
 
 
-def native_grouped_min(grid, frames: torch.Tensor, finger: torch.Tensor, centres: torch.Tensor,
-                       radii: torch.Tensor, points: torch.Tensor, counts: torch.Tensor,
-                       stop: float) -> torch.Tensor | None:
+def native_grouped_min(
+    grid,
+    frames: torch.Tensor,
+    finger: torch.Tensor,
+    centres: torch.Tensor,
+    radii: torch.Tensor,
+    points: torch.Tensor,
+    counts: torch.Tensor,
+    stop: float,
+) -> torch.Tensor | None:
     """The fused `_Sweep._grouped_min` (see trilinear.c) for rows on one SDFGrid `grid`, or None
     when the kernel cannot serve (not built, not CPU float32).
 
@@ -151,19 +212,39 @@ def native_grouped_min(grid, frames: torch.Tensor, finger: torch.Tensor, centres
         return None
     lib, values, meta, strides = serving
     fr, fi = frames.contiguous(), finger.to(torch.int64).contiguous()
-    c, r, p, n = centres.contiguous(), radii.contiguous(), points.contiguous(), counts.to(torch.int64).contiguous()
+    c, r, p, n = (
+        centres.contiguous(),
+        radii.contiguous(),
+        points.contiguous(),
+        counts.to(torch.int64).contiguous(),
+    )
     S = fr.shape[0]
     out = torch.empty(S, dtype=torch.float32)
     if S:
-        lib.fingan_grouped_min_f32(fr.data_ptr(), fi.data_ptr(), S, c.data_ptr(), r.data_ptr(), p.data_ptr(),
-                                   n.data_ptr(), c.shape[1], p.shape[2], values.data_ptr(), meta.data_ptr(),
-                                   strides.data_ptr(), float(stop), out.data_ptr(),
-                                   torch.get_num_threads(), MIN_ROWS_PER_THREAD)
+        lib.fingan_grouped_min_f32(
+            fr.data_ptr(),
+            fi.data_ptr(),
+            S,
+            c.data_ptr(),
+            r.data_ptr(),
+            p.data_ptr(),
+            n.data_ptr(),
+            c.shape[1],
+            p.shape[2],
+            values.data_ptr(),
+            meta.data_ptr(),
+            strides.data_ptr(),
+            float(stop),
+            out.data_ptr(),
+            torch.get_num_threads(),
+            MIN_ROWS_PER_THREAD,
+        )
     return out
 
 
-def native_posed_min(grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: torch.Tensor,
-                     use_a: torch.Tensor) -> torch.Tensor | None:
+def native_posed_min(
+    grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: torch.Tensor, use_a: torch.Tensor
+) -> torch.Tensor | None:
     """(S,) float32 minimum distance on one SDFGrid of k points per row, given in link
     coordinates (S, k, 3) and posed by frame_a (S, 4, 4) where use_a (S, k) bool, else by
     frame_b; None when the kernel cannot serve (not built, not CPU float32)."""
@@ -176,14 +257,33 @@ def native_posed_min(grid, frame_a: torch.Tensor, frame_b: torch.Tensor, local: 
     S, k = lc.shape[0], lc.shape[1]
     out = torch.empty(S, dtype=torch.float32)
     if S:
-        lib.fingan_posed_min_f32(fa.data_ptr(), fb.data_ptr(), lc.data_ptr(), ua.data_ptr(), S, k, values.data_ptr(),
-                                 meta.data_ptr(), strides.data_ptr(), out.data_ptr(),
-                                 torch.get_num_threads(), MIN_ROWS_PER_THREAD)
+        lib.fingan_posed_min_f32(
+            fa.data_ptr(),
+            fb.data_ptr(),
+            lc.data_ptr(),
+            ua.data_ptr(),
+            S,
+            k,
+            values.data_ptr(),
+            meta.data_ptr(),
+            strides.data_ptr(),
+            out.data_ptr(),
+            torch.get_num_threads(),
+            MIN_ROWS_PER_THREAD,
+        )
     return out
 
 
-def native_subcell_shares(grid, centre: torch.Tensor, rot: torch.Tensor, d: torch.Tensor, dl: torch.Tensor,
-                          offset: torch.Tensor, reach: torch.Tensor, a: float) -> torch.Tensor | None:
+def native_subcell_shares(
+    grid,
+    centre: torch.Tensor,
+    rot: torch.Tensor,
+    d: torch.Tensor,
+    dl: torch.Tensor,
+    offset: torch.Tensor,
+    reach: torch.Tensor,
+    a: float,
+) -> torch.Tensor | None:
     """Sub-cell overlap shares (N, s^3) float32 of N cells on one SDFGrid (see trilinear.c):
     centre (N, 3) world, rot (N, 3, 3) link rotations, d (N,) object distance at the centres,
     dl (N, s^3) link distances at the sub-cell centres, offset (s^3, 3) link frame and reach
@@ -197,8 +297,21 @@ def native_subcell_shares(grid, centre: torch.Tensor, rot: torch.Tensor, d: torc
     N, n_sub = l.shape
     out = torch.empty(N, n_sub, dtype=torch.float32)
     if N:
-        lib.fingan_subcell_shares_f32(c.data_ptr(), r.data_ptr(), dd.data_ptr(), l.data_ptr(), N, o.data_ptr(),
-                                      re.data_ptr(), n_sub, float(a), values.data_ptr(), meta.data_ptr(),
-                                      strides.data_ptr(), out.data_ptr(), torch.get_num_threads(),
-                                      MIN_ROWS_PER_THREAD)
+        lib.fingan_subcell_shares_f32(
+            c.data_ptr(),
+            r.data_ptr(),
+            dd.data_ptr(),
+            l.data_ptr(),
+            N,
+            o.data_ptr(),
+            re.data_ptr(),
+            n_sub,
+            float(a),
+            values.data_ptr(),
+            meta.data_ptr(),
+            strides.data_ptr(),
+            out.data_ptr(),
+            torch.get_num_threads(),
+            MIN_ROWS_PER_THREAD,
+        )
     return out

@@ -26,8 +26,9 @@ class PrimitiveSpec:
         return f"{self.kind}(" + ", ".join(f"{d * 100:.1f}cm" for d in self.dims) + ")"
 
 
-def primitive_specs(counts: dict[str, int] | None = None, size_range=(0.04, 0.12),
-                    seed: int = 0) -> list[PrimitiveSpec]:
+def primitive_specs(
+    counts: dict[str, int] | None = None, size_range=(0.04, 0.12), seed: int = 0
+) -> list[PrimitiveSpec]:
     """Deterministic specs. counts: per kind (default 4 each); size_range: (min, max) metres of
     every characteristic size (box sides; cylinder/capsule diameter and length; sphere diameter).
     """

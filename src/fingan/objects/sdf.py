@@ -58,8 +58,9 @@ SDF_VERSION = 3
 # Query kernel
 
 
-def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Tensor,
-                      strides: torch.Tensor, exact: bool = False):
+def _trilinear_kernel(
+    points: torch.Tensor, packed: torch.Tensor, meta: torch.Tensor, strides: torch.Tensor, exact: bool = False
+):
     """Distance, gradient field (and optionally the exact derivative) at points (P, 3).
 
     packed (N, 4): (distance, gradient xyz) per node; meta (7,) float: origin (3), 1/pitch,
@@ -70,8 +71,8 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
     origin = meta[0:3]
     inv_pitch = meta[3]
     nmax = meta[4:7]
-    u = (points - origin) * inv_pitch                       # node coordinates (P, 3)
-    uc = torch.minimum(torch.clamp(u, min=0.0), nmax)       # clamped onto the grid box
+    u = (points - origin) * inv_pitch  # node coordinates (P, 3)
+    uc = torch.minimum(torch.clamp(u, min=0.0), nmax)  # clamped onto the grid box
     i0 = torch.minimum(uc.floor(), (nmax - 1.0).clamp(min=0.0))
     f = uc - i0
     base = (i0.long() * strides).sum(-1)
@@ -90,9 +91,9 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
     c0 = c00 * gy + c01 * fy
     c1 = c10 * gy + c11 * fy
     out = c0 * gx + c1 * fx
-    off = (u - uc) / inv_pitch                              # (P, 3) metres outside the box
+    off = (u - uc) / inv_pitch  # (P, 3) metres outside the box
     d_out = off.norm(dim=-1)
-    unit_out = off / d_out.clamp(min=1e-30)[:, None]        # zero inside the box
+    unit_out = off / d_out.clamp(min=1e-30)[:, None]  # zero inside the box
     inside_axis = off == 0
     zero = torch.zeros_like(off)
     grad = torch.where(inside_axis, out[:, 1:4], zero) + unit_out
@@ -106,19 +107,32 @@ def _trilinear_kernel(points: torch.Tensor, packed: torch.Tensor, meta: torch.Te
         v110, v111 = v[base + sx + sy], v[base + sx + sy + sz]
         ax, ay, az = fx[:, 0], fy[:, 0], fz[:, 0]
         bx, by, bz = 1.0 - ax, 1.0 - ay, 1.0 - az
-        ddx = ((v100 - v000) * by * bz + (v101 - v001) * by * az
-               + (v110 - v010) * ay * bz + (v111 - v011) * ay * az)
-        ddy = ((v010 - v000) * bx * bz + (v011 - v001) * bx * az
-               + (v110 - v100) * ax * bz + (v111 - v101) * ax * az)
-        ddz = ((v001 - v000) * bx * by + (v011 - v010) * bx * ay
-               + (v101 - v100) * ax * by + (v111 - v110) * ax * ay)
+        ddx = (
+            (v100 - v000) * by * bz
+            + (v101 - v001) * by * az
+            + (v110 - v010) * ay * bz
+            + (v111 - v011) * ay * az
+        )
+        ddy = (
+            (v010 - v000) * bx * bz
+            + (v011 - v001) * bx * az
+            + (v110 - v100) * ax * bz
+            + (v111 - v101) * ax * az
+        )
+        ddz = (
+            (v001 - v000) * bx * by
+            + (v011 - v010) * bx * ay
+            + (v101 - v100) * ax * by
+            + (v111 - v110) * ax * ay
+        )
         tri = torch.stack([ddx, ddy, ddz], -1) * inv_pitch
         exact_grad = torch.where(inside_axis, tri, zero) + unit_out
     return out[:, 0] + d_out, grad, exact_grad
 
 
-def _trilinear_distance(points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor,
-                        strides: torch.Tensor) -> torch.Tensor:
+def _trilinear_distance(
+    points: torch.Tensor, values: torch.Tensor, meta: torch.Tensor, strides: torch.Tensor
+) -> torch.Tensor:
     """Distance only (P,) at points (P, 3): `_trilinear_kernel`'s first output from the distance
     channel `values` (N,) alone, ~4x cheaper in eager torch (8 scalar gathers, no gradient)."""
     origin, inv_pitch, nmax = meta[0:3], meta[3], meta[4:7]
@@ -166,8 +180,10 @@ def _run_kernel(points, packed, meta, strides, backend: str, exact: bool):
             try:
                 return fn(points, packed, meta, strides, exact)
             except Exception as exc:
-                warnings.warn(f"SDF query: compiled kernel failed ({type(exc).__name__}: {exc}); "
-                              "falling back to eager torch (set FINGAN_SDF_COMPILE=0 to skip)")
+                warnings.warn(
+                    f"SDF query: compiled kernel failed ({type(exc).__name__}: {exc}); "
+                    "falling back to eager torch (set FINGAN_SDF_COMPILE=0 to skip)"
+                )
                 _COMPILED["failed"] = True
     elif backend != "eager":
         raise ValueError(f"SDFGrid.query: backend must be 'auto', 'eager' or 'compiled', got {backend!r}")
@@ -211,14 +227,23 @@ class SDFGrid:
     # Point count from which `query(backend="auto")` uses the torch.compile'd kernel.
     compile_threshold: int = 262_144
 
-    def __init__(self, values: np.ndarray, gradient: np.ndarray, origin: np.ndarray, pitch: float,
-                 key: str = "", settings: SDFSettings | None = None,
-                 build_info: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        values: np.ndarray,
+        gradient: np.ndarray,
+        origin: np.ndarray,
+        pitch: float,
+        key: str = "",
+        settings: SDFSettings | None = None,
+        build_info: dict[str, Any] | None = None,
+    ):
         values = np.asarray(values, dtype=np.float32)
         gradient = np.asarray(gradient, dtype=np.float32)
         if values.ndim != 3 or gradient.shape != values.shape + (3,) or min(values.shape) < 2:
-            raise ValueError(f"SDFGrid: values (nx,ny,nz>=2) and gradient (nx,ny,nz,3) expected, "
-                             f"got {values.shape} and {gradient.shape}")
+            raise ValueError(
+                f"SDFGrid: values (nx,ny,nz>=2) and gradient (nx,ny,nz,3) expected, "
+                f"got {values.shape} and {gradient.shape}"
+            )
         self.shape = tuple(int(s) for s in values.shape)
         self.origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.pitch = float(pitch)
@@ -255,15 +280,16 @@ class SDFGrid:
     def _tensors(self, dtype: torch.dtype, device: torch.device):
         k = (dtype, device)
         if k not in self._cache:
-            meta = torch.tensor([*self.origin, 1.0 / self.pitch, *(np.array(self.shape) - 1.0)],
-                                dtype=dtype, device=device)
-            self._cache[k] = (self.packed.to(device=device, dtype=dtype), meta,
-                              self._strides.to(device))
+            meta = torch.tensor(
+                [*self.origin, 1.0 / self.pitch, *(np.array(self.shape) - 1.0)], dtype=dtype, device=device
+            )
+            self._cache[k] = (self.packed.to(device=device, dtype=dtype), meta, self._strides.to(device))
         return self._cache[k]
 
     # -- queries ------------------------------------------------------------------------------
-    def query(self, points: torch.Tensor, backend: str = "auto",
-              autograd: str = "exact") -> tuple[torch.Tensor, torch.Tensor]:
+    def query(
+        self, points: torch.Tensor, backend: str = "auto", autograd: str = "exact"
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Signed distance and gradient at `points`.
 
         points: (..., 3) metres in the object frame, float32 or float64, any device.
@@ -294,8 +320,9 @@ class SDFGrid:
         (the distance-channel torch kernel) or "compiled" force one ("native" falls back to
         eager where it cannot serve).  Differentiable like `query` when points require grad."""
         if backend not in ("auto", "eager", "compiled", "native"):
-            raise ValueError(f"SDFGrid.distance: backend must be 'auto', 'native', 'eager' or 'compiled', "
-                             f"got {backend!r}")
+            raise ValueError(
+                f"SDFGrid.distance: backend must be 'auto', 'native', 'eager' or 'compiled', got {backend!r}"
+            )
         points = _as_points(points, "distance")
         if (points.requires_grad and torch.is_grad_enabled()) or backend == "compiled":
             return self.query(points, backend="auto" if backend == "native" else backend)[0]
@@ -304,7 +331,11 @@ class SDFGrid:
         values = self._values(flat.dtype, flat.device, packed)
         out = native_distance(flat, values, meta, strides) if backend in ("auto", "native") else None
         if out is None:
-            if backend == "auto" and flat.shape[0] >= self.compile_threshold and _compiled_kernel() is not None:
+            if (
+                backend == "auto"
+                and flat.shape[0] >= self.compile_threshold
+                and _compiled_kernel() is not None
+            ):
                 return self.query(points, backend="compiled")[0]
             with torch.no_grad():
                 out = _trilinear_distance(flat, values, meta, strides)
@@ -322,19 +353,27 @@ class SDFGrid:
         return self
 
     def __repr__(self) -> str:
-        return (f"SDFGrid(shape={self.shape}, pitch={self.pitch * 1000:.2f} mm, "
-                f"origin={np.round(self.origin, 4).tolist()})")
+        return (
+            f"SDFGrid(shape={self.shape}, pitch={self.pitch * 1000:.2f} mm, "
+            f"origin={np.round(self.origin, 4).tolist()})"
+        )
 
     # -- persistence --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write atomically to `path` (.npz)."""
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez(fh, values=self.values, gradient=self.gradient, origin=self.origin,
-                         pitch=np.float64(self.pitch), key=np.array(self.key),
-                         settings=np.array(json.dumps(self.settings.to_dict())),
-                         build_info=np.array(json.dumps(self.build_info, default=str)),
-                         version=np.int64(SDF_VERSION))
+                np.savez(
+                    fh,
+                    values=self.values,
+                    gradient=self.gradient,
+                    origin=self.origin,
+                    pitch=np.float64(self.pitch),
+                    key=np.array(self.key),
+                    settings=np.array(json.dumps(self.settings.to_dict())),
+                    build_info=np.array(json.dumps(self.build_info, default=str)),
+                    version=np.int64(SDF_VERSION),
+                )
 
     @classmethod
     def load(cls, path: str | os.PathLike, expect_key: str | None = None) -> "SDFGrid":
@@ -350,8 +389,15 @@ class SDFGrid:
                 if not (np.isfinite(values).all() and np.isfinite(gradient).all()):
                     raise ValueError("non-finite values")
                 settings = SDFSettings(**json.loads(str(z["settings"])))
-                grid = cls(values, gradient, z["origin"], float(z["pitch"]), key=key,
-                           settings=settings, build_info=json.loads(str(z["build_info"])))
+                grid = cls(
+                    values,
+                    gradient,
+                    z["origin"],
+                    float(z["pitch"]),
+                    key=key,
+                    settings=settings,
+                    build_info=json.loads(str(z["build_info"])),
+                )
         except ValueError as exc:
             raise ValueError(f"corrupt or stale SDF cache file {path}: {exc}") from exc
         except Exception as exc:  # zip/pickle/key errors of a truncated or foreign file
@@ -364,8 +410,9 @@ class SDFGrid:
 # Exact point-triangle distances (batched)
 
 
-def closest_point_on_triangles(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor,
-                               c: torch.Tensor) -> torch.Tensor:
+def closest_point_on_triangles(
+    p: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
+) -> torch.Tensor:
     """Closest point to p on triangle (a, b, c), row-wise; all (N, 3) -> (N, 3).
 
     Ericson, Real-Time Collision Detection 5.1.5 (Voronoi regions), vectorised with torch.where;
@@ -380,29 +427,29 @@ def closest_point_on_triangles(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
     tiny = torch.finfo(p.dtype).tiny
-    denom = (va + vb + vc)
+    denom = va + vb + vc
     denom = torch.where(denom.abs() > tiny, denom, torch.full_like(denom, tiny))
     v, w = vb / denom, vc / denom
-    res = a + ab * v[:, None] + ac * w[:, None]                          # face interior
+    res = a + ab * v[:, None] + ac * w[:, None]  # face interior
 
     def _safe_div(n, d):
         return n / torch.where(d.abs() > tiny, d, torch.full_like(d, tiny))
 
     e43, e56 = d4 - d3, d5 - d6
-    m = (va <= 0) & (e43 >= 0) & (e56 >= 0)                               # edge BC
+    m = (va <= 0) & (e43 >= 0) & (e56 >= 0)  # edge BC
     t = _safe_div(e43, e43 + e56).clamp(0, 1)
     res = torch.where(m[:, None], b + (c - b) * t[:, None], res)
-    m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                                 # edge AC
+    m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)  # edge AC
     t = _safe_div(d2, d2 - d6).clamp(0, 1)
     res = torch.where(m[:, None], a + ac * t[:, None], res)
-    m = (d6 >= 0) & (d5 <= d6)                                            # vertex C
+    m = (d6 >= 0) & (d5 <= d6)  # vertex C
     res = torch.where(m[:, None], c, res)
-    m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                                 # edge AB
+    m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)  # edge AB
     t = _safe_div(d1, d1 - d3).clamp(0, 1)
     res = torch.where(m[:, None], a + ab * t[:, None], res)
-    m = (d3 >= 0) & (d4 <= d3)                                            # vertex B
+    m = (d3 >= 0) & (d4 <= d3)  # vertex B
     res = torch.where(m[:, None], b, res)
-    m = (d1 <= 0) & (d2 <= 0)                                             # vertex A
+    m = (d1 <= 0) & (d2 <= 0)  # vertex A
     res = torch.where(m[:, None], a, res)
     return res
 
@@ -439,8 +486,15 @@ def sdf_cache_key(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings
     return h.hexdigest()[:32]
 
 
-def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pitch: float,
-                    shape: tuple[int, int, int], band: float, max_pairs: int = 1_000_000):
+def _band_distances(
+    verts: np.ndarray,
+    faces: np.ndarray,
+    origin: np.ndarray,
+    pitch: float,
+    shape: tuple[int, int, int],
+    band: float,
+    max_pairs: int = 1_000_000,
+):
     """Exact unsigned squared distance and closest surface point for the nodes near the surface.
 
     Every node within `band * pitch` of a triangle lies in that triangle's padded bounding box.
@@ -454,10 +508,10 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
     N = int(np.prod(n))
     r = band * pitch
     # float32 relative to the grid origin: ~3e-8 m resolution over a 0.5 m grid, 2x faster.
-    tri = verts[faces] - origin                                  # (T, 3, 3)
+    tri = verts[faces] - origin  # (T, 3, 3)
     lo = np.clip(np.floor((tri.min(1) - r) / pitch), 0, n - 1).astype(np.int64)
     hi = np.clip(np.ceil((tri.max(1) + r) / pitch), 0, n - 1).astype(np.int64)
-    size = hi - lo + 1                                            # (T, 3) nodes per axis
+    size = hi - lo + 1  # (T, 3) nodes per axis
     cen = tri.mean(1)
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
@@ -476,15 +530,16 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
     order = np.argsort(inv, kind="stable")
     edges = np.searchsorted(inv[order], np.arange(len(keys) + 1))
     for g, sz in enumerate(keys):
-        ids = torch.from_numpy(order[edges[g]:edges[g + 1]])
-        off = torch.from_numpy(np.stack(np.meshgrid(*[np.arange(k) for k in sz], indexing="ij"),
-                                        -1).reshape(-1, 3))
+        ids = torch.from_numpy(order[edges[g] : edges[g + 1]])
+        off = torch.from_numpy(
+            np.stack(np.meshgrid(*[np.arange(k) for k in sz], indexing="ij"), -1).reshape(-1, 3)
+        )
         off_m = off.to(f32) * pitch
         step = max(1, max_pairs // len(off))
         for s0 in range(0, len(ids), step):
-            tid = ids[s0:s0 + step]
+            tid = ids[s0 : s0 + step]
             rel = (pitch * lo_t[tid].to(f32) - cen_t[tid])[:, None, :] + off_m
-            keep = ((rel * nrm_t[tid][:, None, :]).sum(-1).abs() <= r)
+            keep = (rel * nrm_t[tid][:, None, :]).sum(-1).abs() <= r
             keep &= (rel * rel).sum(-1) <= ((rad_t[tid] + r) ** 2)[:, None]
             ti, ki = keep.nonzero(as_tuple=True)
             if len(ti) == 0:
@@ -501,8 +556,7 @@ def _band_distances(verts: np.ndarray, faces: np.ndarray, origin: np.ndarray, pi
             win = d2 <= best[flat]
             closest[flat[win]] = q[win]
             closest_tri[flat[win]] = tt[win]
-    return (best.numpy().astype(np.float64), closest.numpy().astype(np.float64) + origin,
-            closest_tri.numpy())
+    return (best.numpy().astype(np.float64), closest.numpy().astype(np.float64) + origin, closest_tri.numpy())
 
 
 def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None) -> SDFGrid:
@@ -533,7 +587,7 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
     # closest point is on that triangle, and never worse than its closest point.
     tri = torch.from_numpy((verts[faces] - origin).astype(np.float32))
     for c0 in range(0, len(far), 1_000_000):
-        sel = far[c0:c0 + 1_000_000]
+        sel = far[c0 : c0 + 1_000_000]
         t3 = tri[torch.from_numpy(closest_tri[near[sel]])]
         p = torch.from_numpy((nodes[sel] - origin).astype(np.float32))
         q = closest_point_on_triangles(p, t3[:, 0], t3[:, 1], t3[:, 2])
@@ -548,18 +602,34 @@ def build_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | N
 
     grad = np.stack(np.gradient(values, pitch), axis=-1)
     if s.smooth_gradient > 0:
-        grad = np.stack([ndimage.gaussian_filter(grad[..., i], s.smooth_gradient, mode="nearest")
-                         for i in range(3)], axis=-1)
+        grad = np.stack(
+            [ndimage.gaussian_filter(grad[..., i], s.smooth_gradient, mode="nearest") for i in range(3)],
+            axis=-1,
+        )
     t1 = time.perf_counter()
-    info = {"nodes": int(np.prod(shape)), "band_nodes": int(band.sum()), "sign": "winding_number",
-            "time_band_s": t_band - t_start, "time_far_s": t_far - t_band, "time_sign_s": t_sign - t_far,
-            "time_total_s": t1 - t_start, "cache": "built"}
-    return SDFGrid(values, grad, origin, pitch, key=sdf_cache_key(verts, faces, s), settings=s,
-                   build_info=info)
+    info = {
+        "nodes": int(np.prod(shape)),
+        "band_nodes": int(band.sum()),
+        "sign": "winding_number",
+        "time_band_s": t_band - t_start,
+        "time_far_s": t_far - t_band,
+        "time_sign_s": t_sign - t_far,
+        "time_total_s": t1 - t_start,
+        "cache": "built",
+    }
+    return SDFGrid(
+        values, grad, origin, pitch, key=sdf_cache_key(verts, faces, s), settings=s, build_info=info
+    )
 
 
-def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | None = None,
-            cache_dir: str | os.PathLike | None = None, use_cache: bool = True, label: str = "") -> SDFGrid:
+def get_sdf(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    settings: SDFSettings | None = None,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+    label: str = "",
+) -> SDFGrid:
     """The mesh's SDF grid from the disk cache, building (and caching) it when missing or corrupt.
 
     Cache file: `<cache_dir or fingan.paths.cache_dir()/sdf>/<key>.npz`, key = hash of the mesh
@@ -586,8 +656,9 @@ def get_sdf(vertices: np.ndarray, faces: np.ndarray, settings: SDFSettings | Non
     return grid
 
 
-def sign_check(grid: SDFGrid, vertices: np.ndarray, faces: np.ndarray, within: float = 0.003,
-               on_surface: float = 1e-6) -> dict[str, int]:
+def sign_check(
+    grid: SDFGrid, vertices: np.ndarray, faces: np.ndarray, within: float = 0.003, on_surface: float = 1e-6
+) -> dict[str, int]:
     """Check the grid's signs against the exact winding number near the surface.
 
     Nodes with `on_surface` <= |distance| < `within` (metres) are compared with
@@ -601,5 +672,8 @@ def sign_check(grid: SDFGrid, vertices: np.ndarray, faces: np.ndarray, within: f
     near = np.flatnonzero((np.abs(values) < within) & (np.abs(values) >= on_surface))
     w = winding_number_exact(vertices, faces, grid.nodes().reshape(-1, 3)[near])
     flips = (values[near] < 0) != (w > INSIDE_THRESHOLD)
-    return {"near_nodes": int(len(near)), "sign_flips": int(flips.sum()),
-            "sign_uncertain": int((np.abs(w - INSIDE_THRESHOLD) < 0.25).sum())}
+    return {
+        "near_nodes": int(len(near)),
+        "sign_flips": int(flips.sum()),
+        "sign_uncertain": int((np.abs(w - INSIDE_THRESHOLD) < 0.25).sum()),
+    }

@@ -19,7 +19,18 @@ from .camera import (
 from .renderer import LightConfig, Renderer, RenderSet, write_obj
 
 __all__ = [
-    "LightConfig", "Renderer", "RenderSet", "write_obj", "depth_buffer_to_metres", "depth_to_points",
-    "distance_for_fill", "fibonacci_sphere", "intrinsics", "invert_transform", "look_at",
-    "opengl_projection_matrix", "opengl_view_matrix", "project_points",
+    "LightConfig",
+    "Renderer",
+    "RenderSet",
+    "write_obj",
+    "depth_buffer_to_metres",
+    "depth_to_points",
+    "distance_for_fill",
+    "fibonacci_sphere",
+    "intrinsics",
+    "invert_transform",
+    "look_at",
+    "opengl_projection_matrix",
+    "opengl_view_matrix",
+    "project_points",
 ]

@@ -45,12 +45,14 @@ def opengl_projection_matrix(width: int, height: int, fov_deg: float, near: floa
     """PyBullet's column-major 16-list projection for (vertical fov, aspect W/H, near, far)."""
     f = 1.0 / math.tan(math.radians(fov_deg) / 2.0)
     aspect = width / height
-    P = np.array([
-        [f / aspect, 0.0, 0.0, 0.0],
-        [0.0, f, 0.0, 0.0],
-        [0.0, 0.0, (far + near) / (near - far), 2.0 * far * near / (near - far)],
-        [0.0, 0.0, -1.0, 0.0],
-    ])
+    P = np.array(
+        [
+            [f / aspect, 0.0, 0.0, 0.0],
+            [0.0, f, 0.0, 0.0],
+            [0.0, 0.0, (far + near) / (near - far), 2.0 * far * near / (near - far)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
     return P.T.reshape(-1).tolist()  # same as pybullet.computeProjectionMatrixFOV
 
 
@@ -95,8 +97,9 @@ def fibonacci_sphere(n: int, *, seed: int | None = 0) -> np.ndarray:
     return dirs
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None,
-            *, pole_cos: float = 0.99) -> np.ndarray:
+def look_at(
+    eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None, *, pole_cos: float = 0.99
+) -> np.ndarray:
     """(..., 4, 4) OpenCV-convention T_world_camera for cameras at `eye` looking at `target`.
 
     eye, target (..., 3) metres; up (3,) world up (default +z): image "up" (-y_camera) is the
@@ -153,7 +156,9 @@ def depth_buffer_to_metres(zbuf: np.ndarray, near: float, far: float) -> np.ndar
     return np.where(zb < 1.0 - 1e-7, depth, 0.0).astype(np.float32)
 
 
-def project_points(points: np.ndarray, K: np.ndarray, T_world_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def project_points(
+    points: np.ndarray, K: np.ndarray, T_world_camera: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Project world points into pixels.
 
     points (..., N, 3) metres; K (3, 3); T_world_camera (..., 4, 4) (broadcast against points'
@@ -169,8 +174,9 @@ def project_points(points: np.ndarray, K: np.ndarray, T_world_camera: np.ndarray
     return uv, z
 
 
-def depth_to_points(depth: np.ndarray, mask: np.ndarray | None, K: np.ndarray,
-                    T_world_camera: np.ndarray) -> np.ndarray:
+def depth_to_points(
+    depth: np.ndarray, mask: np.ndarray | None, K: np.ndarray, T_world_camera: np.ndarray
+) -> np.ndarray:
     """Back-project depth pixels into world (object-frame) points.
 
     depth (H, W) or (V, H, W) metres (camera z); mask same shape, bool, or None for
@@ -189,7 +195,9 @@ def depth_to_points(depth: np.ndarray, mask: np.ndarray | None, K: np.ndarray,
         raise ValueError(f"depth must be (H, W) or (V, H, W), got shape {depth.shape}")
     T_world_camera = np.asarray(T_world_camera, dtype=np.float64)
     if T_world_camera.shape != (depth.shape[0], 4, 4):
-        raise ValueError(f"T_world_camera must be (V, 4, 4) = ({depth.shape[0]}, 4, 4), got {T_world_camera.shape}")
+        raise ValueError(
+            f"T_world_camera must be (V, 4, 4) = ({depth.shape[0]}, 4, 4), got {T_world_camera.shape}"
+        )
     sel = depth > 0 if mask is None else (np.asarray(mask, dtype=bool) & (depth > 0))
     view, row, col = np.nonzero(sel)
     z = depth[view, row, col].astype(np.float64)

@@ -97,11 +97,18 @@ class RenderSet:
         """Write all arrays to one compressed .npz, atomically (a crash leaves no half file)."""
         path = Path(path)
         arrays = dict(
-            rgb=self.rgb, depth=self.depth, mask=self.mask, K=self.K,
-            T_world_camera=self.T_world_camera, T_camera_world=self.T_camera_world,
-            near=np.float64(self.near), far=np.float64(self.far), distance=np.float64(self.distance),
+            rgb=self.rgb,
+            depth=self.depth,
+            mask=self.mask,
+            K=self.K,
+            T_world_camera=self.T_world_camera,
+            T_camera_world=self.T_camera_world,
+            near=np.float64(self.near),
+            far=np.float64(self.far),
+            distance=np.float64(self.distance),
             target=np.asarray(self.target, dtype=np.float64),
-            seed=np.int64(-1 if self.seed is None else self.seed), textured=np.bool_(self.textured),
+            seed=np.int64(-1 if self.seed is None else self.seed),
+            textured=np.bool_(self.textured),
         )
         with atomic_path(path) as tmp:
             # A file handle, because np.savez would append ".npz" to the temporary's name.
@@ -114,10 +121,19 @@ class RenderSet:
         """Read a file written by `save_npz`."""
         with np.load(path) as z:
             seed = int(z["seed"])
-            return cls(rgb=z["rgb"], depth=z["depth"], mask=z["mask"], K=z["K"],
-                       T_world_camera=z["T_world_camera"], near=float(z["near"]), far=float(z["far"]),
-                       distance=float(z["distance"]), target=z["target"],
-                       seed=None if seed < 0 else seed, textured=bool(z["textured"]))
+            return cls(
+                rgb=z["rgb"],
+                depth=z["depth"],
+                mask=z["mask"],
+                K=z["K"],
+                T_world_camera=z["T_world_camera"],
+                near=float(z["near"]),
+                far=float(z["far"]),
+                distance=float(z["distance"]),
+                target=z["target"],
+                seed=None if seed < 0 else seed,
+                textured=bool(z["textured"]),
+            )
 
 
 def _texture_image(mesh: trimesh.Trimesh, texture: Any):
@@ -158,8 +174,10 @@ def write_obj(mesh: trimesh.Trimesh, path: Path, texture: Any = None) -> bool:
     uv = getattr(mesh.visual, "uv", None)
     image = _texture_image(mesh, texture)
     if image is not None and (uv is None or len(uv) != len(mesh.vertices)):
-        raise ValueError("a texture needs per-vertex UVs (mesh.visual.uv, one row per vertex); "
-                         "this mesh has none: load it with its UVs or render it untextured")
+        raise ValueError(
+            "a texture needs per-vertex UVs (mesh.visual.uv, one row per vertex); "
+            "this mesh has none: load it with its UVs or render it untextured"
+        )
     v = np.asarray(mesh.vertices, dtype=np.float64)
     vn = np.asarray(mesh.vertex_normals, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64) + 1
@@ -168,7 +186,8 @@ def write_obj(mesh: trimesh.Trimesh, path: Path, texture: Any = None) -> bool:
             stem = path.stem
             image.save(path.with_name(stem + ".png"))
             path.with_name(stem + ".mtl").write_text(
-                f"newmtl material_0\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {stem}.png\n")
+                f"newmtl material_0\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {stem}.png\n"
+            )
             fh.write(f"mtllib {stem}.mtl\nusemtl material_0\n")
         np.savetxt(fh, v, fmt="v %.9g %.9g %.9g")
         np.savetxt(fh, vn, fmt="vn %.6f %.6f %.6f")
@@ -189,10 +208,20 @@ class Renderer:
     is given (see `distance_for_fill`); color the RGB(A) in [0, 1] of untextured meshes.
     """
 
-    def __init__(self, width: int = 256, height: int = 256, fov_deg: float = 45.0, near: float = 0.01,
-                 far: float = 10.0, *, fill: float = 0.85, distance: float | None = None,
-                 color: tuple[float, ...] = (0.75, 0.75, 0.75), light: LightConfig | Mapping | None = None,
-                 n_views: int = 100):
+    def __init__(
+        self,
+        width: int = 256,
+        height: int = 256,
+        fov_deg: float = 45.0,
+        near: float = 0.01,
+        far: float = 10.0,
+        *,
+        fill: float = 0.85,
+        distance: float | None = None,
+        color: tuple[float, ...] = (0.75, 0.75, 0.75),
+        light: LightConfig | Mapping | None = None,
+        n_views: int = 100,
+    ):
         import pybullet
 
         if not 0.0 < near < far:
@@ -219,8 +248,18 @@ class Renderer:
         """Build from the `render` config group (conf/render/default.yaml); a DictConfig or dict (keys it
         lacks: the defaults of `fingan.schemas.RenderConfig`)."""
         c = settings(RenderConfig, cfg)
-        return cls(width=c.width, height=c.height, fov_deg=c.fov_deg, near=c.near, far=c.far, fill=c.fill,
-                   distance=c.distance, color=tuple(c.color), light=dataclasses.asdict(c.light), n_views=c.n_views)
+        return cls(
+            width=c.width,
+            height=c.height,
+            fov_deg=c.fov_deg,
+            near=c.near,
+            far=c.far,
+            fill=c.fill,
+            distance=c.distance,
+            color=tuple(c.color),
+            light=dataclasses.asdict(c.light),
+            n_views=c.n_views,
+        )
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:
@@ -277,13 +316,16 @@ class Renderer:
             file_name, mesh_scale, textured = self._write(mesh, texture)
             vertices = np.asarray(mesh.vertices, dtype=np.float64)
         else:
-            raise TypeError(f"render_views takes a trimesh.Trimesh or a mesh file path, got "
-                            f"{type(mesh_or_path).__name__} (for a trimesh.Scene pass scene.to_geometry())")
+            raise TypeError(
+                f"render_views takes a trimesh.Trimesh or a mesh file path, got "
+                f"{type(mesh_or_path).__name__} (for a trimesh.Scene pass scene.to_geometry())"
+            )
         if len(vertices) == 0 or not np.isfinite(vertices).all():
             raise ValueError("the mesh has no vertices or non-finite ones; repair it before rendering")
         rgba = [1.0, 1.0, 1.0, 1.0] if textured else list(self.color)  # white: don't tint textures
-        vs = p.createVisualShape(p.GEOM_MESH, fileName=file_name, meshScale=mesh_scale, rgbaColor=rgba,
-                                 physicsClientId=cid)
+        vs = p.createVisualShape(
+            p.GEOM_MESH, fileName=file_name, meshScale=mesh_scale, rgbaColor=rgba, physicsClientId=cid
+        )
         if vs < 0:
             raise RuntimeError(f"PyBullet could not load the mesh {file_name}")
         body = p.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vs, physicsClientId=cid)
@@ -297,14 +339,24 @@ class Renderer:
         return str(obj), [1.0, 1.0, 1.0], textured
 
     # -- rendering --------------------------------------------------------------------------
-    def camera_poses(self, n_views: int, *, seed: int | None, distance: float, target: np.ndarray) -> np.ndarray:
+    def camera_poses(
+        self, n_views: int, *, seed: int | None, distance: float, target: np.ndarray
+    ) -> np.ndarray:
         """(V, 4, 4) T_world_camera on a sphere of radius `distance` around `target`, looking at it."""
         dirs = fibonacci_sphere(n_views, seed=seed)
         return look_at(np.asarray(target) + distance * dirs, target)
 
-    def render_views(self, mesh_or_path, n_views: int | None = None, *, seed: int | None = 0,
-                     distance: float | None = None, texture=None, scale: float = 1.0,
-                     target: np.ndarray | None = None) -> RenderSet:
+    def render_views(
+        self,
+        mesh_or_path,
+        n_views: int | None = None,
+        *,
+        seed: int | None = 0,
+        distance: float | None = None,
+        texture=None,
+        scale: float = 1.0,
+        target: np.ndarray | None = None,
+    ) -> RenderSet:
         """Render one object from `n_views` viewpoints on a sphere around it.
 
         mesh_or_path: trimesh.Trimesh in metres (its UV texture is used if it has one) or a mesh
@@ -326,15 +378,17 @@ class Renderer:
         if distance - radius <= self.near or distance + radius >= self.far:
             raise ValueError(
                 f"object (radius {radius:.3f} m about the target) at camera distance {distance:.3f} m "
-                f"crosses the clip planes near={self.near}, far={self.far}; change distance or near/far")
+                f"crosses the clip planes near={self.near}, far={self.far}; change distance or near/far"
+            )
         T = self.camera_poses(n_views, seed=seed, distance=distance, target=target)
         rs = self._render_body(body, T, textured)
         rs.distance, rs.target, rs.seed = distance, target, seed
         rs.info.update(radius=radius)
         return rs
 
-    def render_poses(self, mesh_or_path, T_world_camera: np.ndarray, *, texture=None,
-                     scale: float = 1.0) -> RenderSet:
+    def render_poses(
+        self, mesh_or_path, T_world_camera: np.ndarray, *, texture=None, scale: float = 1.0
+    ) -> RenderSet:
         """Render one object from explicit camera poses (V, 4, 4) OpenCV T_world_camera.
 
         The returned `distance` is the mean camera distance from the world origin; `target` is 0.
@@ -354,13 +408,32 @@ class Renderer:
         for k in range(V):  # one TinyRenderer call per view; the scene stays loaded
             light_dir = T[k, :3, 3] if L.follow_camera else np.asarray(L.direction, dtype=np.float64)
             _, _, img, zbuf, seg = p.getCameraImage(
-                W, H, viewMatrix=opengl_view_matrix(T[k]), projectionMatrix=self._proj,
-                lightDirection=list(map(float, light_dir)), lightColor=list(L.color),
-                lightDistance=float(L.distance), shadow=int(L.shadow), lightAmbientCoeff=float(L.ambient),
-                lightDiffuseCoeff=float(L.diffuse), lightSpecularCoeff=float(L.specular),
-                renderer=p.ER_TINY_RENDERER, physicsClientId=cid)
+                W,
+                H,
+                viewMatrix=opengl_view_matrix(T[k]),
+                projectionMatrix=self._proj,
+                lightDirection=list(map(float, light_dir)),
+                lightColor=list(L.color),
+                lightDistance=float(L.distance),
+                shadow=int(L.shadow),
+                lightAmbientCoeff=float(L.ambient),
+                lightDiffuseCoeff=float(L.diffuse),
+                lightSpecularCoeff=float(L.specular),
+                renderer=p.ER_TINY_RENDERER,
+                physicsClientId=cid,
+            )
             rgb[k] = np.asarray(img, dtype=np.uint8).reshape(H, W, 4)[..., :3]
             depth[k] = depth_buffer_to_metres(np.asarray(zbuf).reshape(H, W), self.near, self.far)
             mask[k] = np.asarray(seg).reshape(H, W) == body
-        return RenderSet(rgb=rgb, depth=depth, mask=mask, K=self.K.copy(), T_world_camera=T, near=self.near,
-                         far=self.far, distance=math.nan, target=np.zeros(3), textured=textured)
+        return RenderSet(
+            rgb=rgb,
+            depth=depth,
+            mask=mask,
+            K=self.K.copy(),
+            T_world_camera=T,
+            near=self.near,
+            far=self.far,
+            distance=math.nan,
+            target=np.zeros(3),
+            textured=textured,
+        )

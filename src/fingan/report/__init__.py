@@ -7,5 +7,13 @@
 from .build import ReportOptions, ReportResult, build_report, run_report
 from .stats import WilcoxonResult, benjamini_hochberg, wilcoxon_signed_rank, wilson_interval
 
-__all__ = ["ReportOptions", "ReportResult", "build_report", "run_report", "WilcoxonResult", "benjamini_hochberg",
-           "wilcoxon_signed_rank", "wilson_interval"]
+__all__ = [
+    "ReportOptions",
+    "ReportResult",
+    "build_report",
+    "run_report",
+    "WilcoxonResult",
+    "benjamini_hochberg",
+    "wilcoxon_signed_rank",
+    "wilson_interval",
+]

@@ -43,8 +43,11 @@ def dataset_labels(df: pd.DataFrame, mixed_mu: bool | None = None) -> dict[tuple
     for ds, sp, _ in triples:
         splits.setdefault(ds, set()).add(sp)
     mixed = len({mu for *_, mu in triples}) > 1 if mixed_mu is None else mixed_mu
-    return {(ds, sp, mu): (f"{ds}:{sp}" if len(splits[ds]) > 1 and sp else ds) + (f"@{mu or '?'}" if mixed else "")
-            for ds, sp, mu in triples}
+    return {
+        (ds, sp, mu): (f"{ds}:{sp}" if len(splits[ds]) > 1 and sp else ds)
+        + (f"@{mu or '?'}" if mixed else "")
+        for ds, sp, mu in triples
+    }
 
 
 def row_labels(df: pd.DataFrame, labels: dict[tuple[str, str, str], str]) -> list[str]:
@@ -80,9 +83,16 @@ def per_object_means(df: pd.DataFrame, top_k: int = 10, rank_by: str = "epsilon"
     df = _normalized(df)
     _check_ranking(df, top_k, rank_by)
     per_run = results.summarize(df, top_k, ["run", *KEY], rank_by)
-    out = per_run.groupby(KEY, sort=True).agg(
-        **{m: (m, "mean") for m in OBJECT_METRICS}, n_topk=("n_topk", "min"),
-        n_grasps=("n_grasps", "sum"), n_runs=("run", "nunique")).reset_index()
+    out = (
+        per_run.groupby(KEY, sort=True)
+        .agg(
+            **{m: (m, "mean") for m in OBJECT_METRICS},
+            n_topk=("n_topk", "min"),
+            n_grasps=("n_grasps", "sum"),
+            n_runs=("run", "nunique"),
+        )
+        .reset_index()
+    )
     out["label"] = row_labels(out, dataset_labels(df))
     return out
 
@@ -102,8 +112,15 @@ def summary_top_k(run_dir: Path) -> int | None:
         return None
 
 
-def check_summaries(df: pd.DataFrame, summary_files: list[Path], *, top_k: int = 10, rank_by: str = "epsilon",
-                    run_dirs: dict[str, Path] | None = None, tol: float = 1e-6) -> list[str]:
+def check_summaries(
+    df: pd.DataFrame,
+    summary_files: list[Path],
+    *,
+    top_k: int = 10,
+    rank_by: str = "epsilon",
+    run_dirs: dict[str, Path] | None = None,
+    tol: float = 1e-6,
+) -> list[str]:
     """Compare each evaluation run's own `summary.csv` top-k means with the ones recomputed from its
     rows (`df`, the run found through `run_dirs`: run name -> folder); return notes on disagreements.
 
@@ -136,24 +153,36 @@ def check_summaries(df: pd.DataFrame, summary_files: list[Path], *, top_k: int =
         for col in ("epsilon", "interpenetration_cm3"):
             if f"{col}_summary" not in merged.columns:
                 continue
-            off = merged[~np.isclose(merged[f"{col}_summary"], merged[col], rtol=tol, atol=tol, equal_nan=True)]
+            off = merged[
+                ~np.isclose(merged[f"{col}_summary"], merged[col], rtol=tol, atol=tol, equal_nan=True)
+            ]
             bad += [(col, r) for _, r in off.iterrows()]
         if not bad:
             continue
         k_summary = summary_top_k(path.parent)
         causes = []
         if k_summary is not None and k_summary != top_k:
-            causes.append(f"top_k: summary.csv averages each object's {k_summary} best grasps (eval.top_k={k_summary}), "
-                          f"this report its {top_k} best (report.top_k={top_k})")
+            causes.append(
+                f"top_k: summary.csv averages each object's {k_summary} best grasps (eval.top_k={k_summary}), "
+                f"this report its {top_k} best (report.top_k={top_k})"
+            )
         if rank_by != "epsilon":
             causes.append(f"rank_by: summary.csv ranks by epsilon, this report by {rank_by} (report.rank_by)")
         if causes:
-            notes.append(f"{name}/summary.csv: {len(bad)} per-object mean(s) differ from the recomputed ones because of "
-                         + "; and because of ".join(causes) + "; the report's own means are used")
+            notes.append(
+                f"{name}/summary.csv: {len(bad)} per-object mean(s) differ from the recomputed ones because of "
+                + "; and because of ".join(causes)
+                + "; the report's own means are used"
+            )
             continue
-        same = (f"both with top_k={top_k}" if k_summary is not None else
-                f"summary.csv's top_k is not recorded in its run.json; report.top_k={top_k}")
+        same = (
+            f"both with top_k={top_k}"
+            if k_summary is not None
+            else f"summary.csv's top_k is not recorded in its run.json; report.top_k={top_k}"
+        )
         for col, r in bad:
-            notes.append(f"summary.csv disagrees on {col} for {r['method']}/{r['variant']}/{r['dataset']}/"
-                         f"{r['object']}: {r[f'{col}_summary']:.6g} there vs {r[col]:.6g} recomputed (used; {same})")
+            notes.append(
+                f"summary.csv disagrees on {col} for {r['method']}/{r['variant']}/{r['dataset']}/"
+                f"{r['object']}: {r[f'{col}_summary']:.6g} there vs {r[col]:.6g} recomputed (used; {same})"
+            )
     return notes

@@ -20,19 +20,40 @@ from omegaconf import DictConfig
 
 from ..paths import display_path, resolve
 from ..schemas import ReportOptions
-from ..runtime import atomic_path, atomic_write_text, git_revision, output_dir, seed_everything, write_run_record
+from ..runtime import (
+    atomic_path,
+    atomic_write_text,
+    git_revision,
+    output_dir,
+    seed_everything,
+    write_run_record,
+)
 from . import figures, tables
 from .aggregate import check_summaries, dataset_labels, per_object_means, row_labels, select_top_k
 from .compare import PairedTest, run_tests
-from .inputs import (RunInfo, find_grasp_files, find_sim_files, load_frame, load_results, read_parquet_or_reason,
-                     run_folders)
+from .inputs import (
+    RunInfo,
+    find_grasp_files,
+    find_sim_files,
+    load_frame,
+    load_results,
+    read_parquet_or_reason,
+    run_folders,
+)
 from .readme import render_readme
 
 log = logging.getLogger(__name__)
 
 # Files this stage owns in out_dir: stale ones from an earlier build are removed.
-OWNED_PATTERNS = ("table*.md", "table*.tex", "statistics.*", "per_object.csv", "figure3_*.png", "best_grasps_*.png",
-                  "README.md")
+OWNED_PATTERNS = (
+    "table*.md",
+    "table*.tex",
+    "statistics.*",
+    "per_object.csv",
+    "figure3_*.png",
+    "best_grasps_*.png",
+    "README.md",
+)
 
 
 @dataclass
@@ -53,11 +74,18 @@ def _write(path: Path, text: str, written: list[Path]) -> None:
     written.append(path)
 
 
-def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os.PathLike,
-                 options: ReportOptions | None = None, *, summary_files: list[Path] | None = None,
-                 drawer: figures.GraspDrawer | None = None, run_dirs: dict | None = None,
-                 sim_df: pd.DataFrame | None = None, skipped_inputs: list[tuple[str, str]] | None = None
-                 ) -> ReportResult:
+def build_report(
+    df: pd.DataFrame,
+    runs: list[RunInfo] | None,
+    out_dir: str | os.PathLike,
+    options: ReportOptions | None = None,
+    *,
+    summary_files: list[Path] | None = None,
+    drawer: figures.GraspDrawer | None = None,
+    run_dirs: dict | None = None,
+    sim_df: pd.DataFrame | None = None,
+    skipped_inputs: list[tuple[str, str]] | None = None,
+) -> ReportResult:
     """Build every table, figure and the README from a results frame (one row per grasp).
 
     `runs`: provenance for the README (None: one anonymous run). `drawer`: the best-grasp picture
@@ -89,41 +117,77 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
     top = select_top_k(df, opts.top_k, opts.rank_by)
     short = per_obj[per_obj["n_topk"] < opts.top_k]
     if len(short):
-        notes.append(f"{len(short)} object(s) had fewer than {opts.top_k} grasps; their means use all they had: "
-                     + ", ".join(f"{r.method}/{r.variant}/{r.label}/{r.object} ({r.n_topk})" for r in short.itertuples()))
+        notes.append(
+            f"{len(short)} object(s) had fewer than {opts.top_k} grasps; their means use all they had: "
+            + ", ".join(
+                f"{r.method}/{r.variant}/{r.label}/{r.object} ({r.n_topk})" for r in short.itertuples()
+            )
+        )
     if opts.check_summary and summary_files:
         notes += check_summaries(df, summary_files, top_k=opts.top_k, rank_by=opts.rank_by, run_dirs=run_dirs)
 
     labels = tables.order_labels(per_obj["label"])
     variants = tables.order_variants(per_obj["variant"])
-    tests = run_tests(per_obj, labels=labels, treatment=opts.treatment, baseline=opts.baseline,
-                      metrics=list(opts.test_metrics), ablation_method=opts.ablation_method, variants=variants,
-                      ablation_metrics=list(opts.ablation_test_metrics), zero_method=opts.zero_method,
-                      min_pairs=opts.min_pairs, full_variant=opts.full_variant)
+    tests = run_tests(
+        per_obj,
+        labels=labels,
+        treatment=opts.treatment,
+        baseline=opts.baseline,
+        metrics=list(opts.test_metrics),
+        ablation_method=opts.ablation_method,
+        variants=variants,
+        ablation_metrics=list(opts.ablation_test_metrics),
+        zero_method=opts.zero_method,
+        min_pairs=opts.min_pairs,
+        full_variant=opts.full_variant,
+    )
     seen: set[tuple[str, str, str, str]] = set()
     for t in tests:
         if t.n_unpaired and (t.family, t.label, t.treatment, t.baseline) not in seen:
             seen.add((t.family, t.label, t.treatment, t.baseline))
-            notes.append(f"{t.family} {t.label} {t.treatment} vs {t.baseline}: {t.n_unpaired} object(s) lack a "
-                         f"partner and are left out of the tests ({t.result.n_pairs} pairs)")
+            notes.append(
+                f"{t.family} {t.label} {t.treatment} vs {t.baseline}: {t.n_unpaired} object(s) lack a "
+                f"partner and are left out of the tests ({t.result.n_pairs} pairs)"
+            )
     if mixed_mu:
-        mus = sorted(set(df["mu"]) | (set(sim["mu"]) if sim is not None else set()),
-                     key=lambda m: float(m) if m else math.inf)
-        notes.append(f"results mix friction coefficients μ = {', '.join(m or 'not recorded' for m in mus)}: "
-                     "ε is only comparable at equal μ, so every table block, test and bold mark is within one μ "
-                     "(column groups '…, μ = …'); nothing is compared across μ")
+        mus = sorted(
+            set(df["mu"]) | (set(sim["mu"]) if sim is not None else set()),
+            key=lambda m: float(m) if m else math.inf,
+        )
+        notes.append(
+            f"results mix friction coefficients μ = {', '.join(m or 'not recorded' for m in mus)}: "
+            "ε is only comparable at equal μ, so every table block, test and bold mark is within one μ "
+            "(column groups '…, μ = …'); nothing is compared across μ"
+        )
 
     tabs = {
-        "table1": tables.table1(per_obj, tests, metrics=list(opts.table1_metrics), baseline=opts.baseline,
-                                treatment=opts.treatment, top_k=opts.top_k, friction=tables.friction_note(df),
-                                full_variant=opts.full_variant),
-        "table2": tables.table2(per_obj, tests, ablation_method=opts.ablation_method,
-                                metrics=list(opts.ablation_metrics), test_metrics=list(opts.ablation_test_metrics),
-                                top_k=opts.top_k, full_variant=opts.full_variant),
-        "table3": tables.table3(_sim_frame(sim, labels_map, mixed_mu) if sim is not None else df,
-                                baseline=opts.baseline, treatment=opts.treatment),
-        "statistics": tables.stats_table(tests, alpha=opts.alpha, zero_method=opts.zero_method,
-                                         full_variant=opts.full_variant),
+        "table1": tables.table1(
+            per_obj,
+            tests,
+            metrics=list(opts.table1_metrics),
+            baseline=opts.baseline,
+            treatment=opts.treatment,
+            top_k=opts.top_k,
+            friction=tables.friction_note(df),
+            full_variant=opts.full_variant,
+        ),
+        "table2": tables.table2(
+            per_obj,
+            tests,
+            ablation_method=opts.ablation_method,
+            metrics=list(opts.ablation_metrics),
+            test_metrics=list(opts.ablation_test_metrics),
+            top_k=opts.top_k,
+            full_variant=opts.full_variant,
+        ),
+        "table3": tables.table3(
+            _sim_frame(sim, labels_map, mixed_mu) if sim is not None else df,
+            baseline=opts.baseline,
+            treatment=opts.treatment,
+        ),
+        "statistics": tables.stats_table(
+            tests, alpha=opts.alpha, zero_method=opts.zero_method, full_variant=opts.full_variant
+        ),
     }
     written: list[Path] = []
     for key, tab in tabs.items():
@@ -136,18 +200,41 @@ def build_report(df: pd.DataFrame, runs: list[RunInfo] | None, out_dir: str | os
 
     figs: list[Path] = []
     if opts.figures:
-        figs += figures.figure3(top, out, baseline=opts.baseline, treatment=opts.treatment, top_k=opts.top_k,
-                                full_variant=opts.full_variant, bins=opts.hist_bins)
-        pics, note = figures.best_grasp_pictures(top, out, baseline=opts.baseline, treatment=opts.treatment,
-                                                 draw=drawer, n_objects=opts.n_picture_objects,
-                                                 full_variant=opts.full_variant, run_dirs=run_dirs)
+        figs += figures.figure3(
+            top,
+            out,
+            baseline=opts.baseline,
+            treatment=opts.treatment,
+            top_k=opts.top_k,
+            full_variant=opts.full_variant,
+            bins=opts.hist_bins,
+        )
+        pics, note = figures.best_grasp_pictures(
+            top,
+            out,
+            baseline=opts.baseline,
+            treatment=opts.treatment,
+            draw=drawer,
+            n_objects=opts.n_picture_objects,
+            full_variant=opts.full_variant,
+            run_dirs=run_dirs,
+        )
         figs += pics
         if note:
             notes.append(note)
     written += figs
 
-    readme = render_readme(tabs, figs=[f.name for f in figs], runs=runs, df=df, tests=tests, notes=notes,
-                           options=opts, report_revision=report_revision, skipped_inputs=skipped_inputs or [])
+    readme = render_readme(
+        tabs,
+        figs=[f.name for f in figs],
+        runs=runs,
+        df=df,
+        tests=tests,
+        notes=notes,
+        options=opts,
+        report_revision=report_revision,
+        skipped_inputs=skipped_inputs or [],
+    )
     _write(out / "README.md", readme, written)
     _remove_stale(out, written)
     return ReportResult(out, sorted(written), tabs, tests, per_obj, notes)
@@ -162,14 +249,49 @@ def _sim_frame(sim: pd.DataFrame, labels_map: dict, mixed_mu: bool) -> pd.DataFr
 
 
 def _stats_csv(tests: list[PairedTest], alpha: float) -> str:
-    rows = [{"table": t.family, "dataset": t.label, "metric": t.metric, "treatment": t.treatment,
-             "baseline": t.baseline, "alternative": t.result.alternative, "zero_method": t.result.zero_method,
-             "n_pairs": t.result.n_pairs, "n_zero": t.result.n_zero, "n_used": t.result.n_used,
-             "n_unpaired": t.n_unpaired, "statistic": t.result.statistic, "pvalue": t.result.pvalue,
-             "method": t.result.method, "qvalue_bh": t.qvalue, "reject": t.reject(alpha),
-             "reject_bh": t.reject_bh(alpha), "reason": t.result.reason} for t in tests]
-    cols = ["table", "dataset", "metric", "treatment", "baseline", "alternative", "zero_method", "n_pairs", "n_zero",
-            "n_used", "n_unpaired", "statistic", "pvalue", "method", "qvalue_bh", "reject", "reject_bh", "reason"]
+    rows = [
+        {
+            "table": t.family,
+            "dataset": t.label,
+            "metric": t.metric,
+            "treatment": t.treatment,
+            "baseline": t.baseline,
+            "alternative": t.result.alternative,
+            "zero_method": t.result.zero_method,
+            "n_pairs": t.result.n_pairs,
+            "n_zero": t.result.n_zero,
+            "n_used": t.result.n_used,
+            "n_unpaired": t.n_unpaired,
+            "statistic": t.result.statistic,
+            "pvalue": t.result.pvalue,
+            "method": t.result.method,
+            "qvalue_bh": t.qvalue,
+            "reject": t.reject(alpha),
+            "reject_bh": t.reject_bh(alpha),
+            "reason": t.result.reason,
+        }
+        for t in tests
+    ]
+    cols = [
+        "table",
+        "dataset",
+        "metric",
+        "treatment",
+        "baseline",
+        "alternative",
+        "zero_method",
+        "n_pairs",
+        "n_zero",
+        "n_used",
+        "n_unpaired",
+        "statistic",
+        "pvalue",
+        "method",
+        "qvalue_bh",
+        "reject",
+        "reject_bh",
+        "reason",
+    ]
     return pd.DataFrame(rows, columns=cols).to_csv(index=False, float_format="%.10g", lineterminator="\n")
 
 
@@ -191,8 +313,11 @@ def run_report(cfg: DictConfig) -> ReportResult:
     root = resolve(opts.sweep_dir, must_exist=False) if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)
     skipped_dirs = {run_folders(files, root)[r.run] for r in runs if r.skipped}
-    summaries = [f.parent / "summary.csv" for f in files
-                 if (f.parent / "summary.csv").is_file() and f.parent not in skipped_dirs]
+    summaries = [
+        f.parent / "summary.csv"
+        for f in files
+        if (f.parent / "summary.csv").is_file() and f.parent not in skipped_dirs
+    ]
 
     sim_frames, skipped_inputs = [], []
     for f in find_sim_files(opts.sim_inputs):
@@ -203,16 +328,31 @@ def run_report(cfg: DictConfig) -> ReportResult:
             sim_frames.append(frame)
     sim_df = pd.concat(sim_frames, ignore_index=True) if sim_frames else None
     run_dir = output_dir(cfg)
-    result = build_report(df, runs, opts.out_dir or run_dir, opts, summary_files=summaries,
-                          run_dirs=run_folders(files, root), sim_df=sim_df, skipped_inputs=skipped_inputs)
+    result = build_report(
+        df,
+        runs,
+        opts.out_dir or run_dir,
+        opts,
+        summary_files=summaries,
+        run_dirs=run_folders(files, root),
+        sim_df=sim_df,
+        skipped_inputs=skipped_inputs,
+    )
     metrics: dict[str, Any] = {
-        "n_runs": sum(not r.skipped for r in runs), "skipped_runs": [r.run for r in runs if r.skipped],
+        "n_runs": sum(not r.skipped for r in runs),
+        "skipped_runs": [r.run for r in runs if r.skipped],
         "skipped_inputs": [p for p, _ in skipped_inputs],
-        "n_grasps": int(len(df)), "n_objects": int(len(result.per_object)),
-        "n_tests": len(result.tests), "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
+        "n_grasps": int(len(df)),
+        "n_objects": int(len(result.per_object)),
+        "n_tests": len(result.tests),
+        "n_reject": sum(t.reject(opts.alpha) for t in result.tests),
         "n_reject_bh": sum(t.reject_bh(opts.alpha) for t in result.tests),
-        "out_dir": str(result.out_dir), "files": [p.name for p in result.files], "command": opts.command(),
+        "out_dir": str(result.out_dir),
+        "files": [p.name for p in result.files],
+        "command": opts.command(),
     }
     write_run_record(cfg, run_dir, metrics)
-    print(f"report: tables and figures in {result.out_dir}/ (README.md, table1.md, table2.md, table3.md, statistics.md)")
+    print(
+        f"report: tables and figures in {result.out_dir}/ (README.md, table1.md, table2.md, table3.md, statistics.md)"
+    )
     return result

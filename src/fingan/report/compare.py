@@ -87,15 +87,29 @@ def paired_differences(a: pd.DataFrame, b: pd.DataFrame, column: str) -> tuple[p
 def _test(family, label, m, treat_name, base_name, treat, base, *, zero_method, min_pairs) -> PairedTest:
     spec = metric(m)
     pairs, unpaired = paired_differences(treat, base, spec.column)
-    res = wilcoxon_signed_rank(pairs["d"].to_numpy(), alternative="greater" if spec.higher else "less",
-                               zero_method=zero_method, min_pairs=min_pairs)
-    return PairedTest(family, label, m, treat_name, base_name, res, unpaired,
-                      objects=tuple(pairs["object"]))
+    res = wilcoxon_signed_rank(
+        pairs["d"].to_numpy(),
+        alternative="greater" if spec.higher else "less",
+        zero_method=zero_method,
+        min_pairs=min_pairs,
+    )
+    return PairedTest(family, label, m, treat_name, base_name, res, unpaired, objects=tuple(pairs["object"]))
 
 
-def run_tests(per_obj: pd.DataFrame, *, labels: list[str], treatment: str, baseline: str, metrics: list[str],
-              ablation_method: str, variants: list[str], ablation_metrics: list[str], zero_method: str = "wilcox",
-              min_pairs: int = 5, full_variant: str = "none") -> list[PairedTest]:
+def run_tests(
+    per_obj: pd.DataFrame,
+    *,
+    labels: list[str],
+    treatment: str,
+    baseline: str,
+    metrics: list[str],
+    ablation_method: str,
+    variants: list[str],
+    ablation_metrics: list[str],
+    zero_method: str = "wilcox",
+    min_pairs: int = 5,
+    full_variant: str = "none",
+) -> list[PairedTest]:
     """All tests of a report, in a fixed order, BH-adjusted over the whole family.
 
     Table I: per dataset label where both methods exist (variant `full_variant`), one test per metric.
@@ -108,8 +122,19 @@ def run_tests(per_obj: pd.DataFrame, *, labels: list[str], treatment: str, basel
         if t.empty or b.empty:
             continue
         for m in metrics:
-            tests.append(_test("Table I", label, m, treatment, baseline, t, b, zero_method=zero_method,
-                               min_pairs=min_pairs))
+            tests.append(
+                _test(
+                    "Table I",
+                    label,
+                    m,
+                    treatment,
+                    baseline,
+                    t,
+                    b,
+                    zero_method=zero_method,
+                    min_pairs=min_pairs,
+                )
+            )
     abl = per_obj[per_obj["method"] == ablation_method]
     for label in labels:
         here = abl[abl["label"] == label]
@@ -123,8 +148,19 @@ def run_tests(per_obj: pd.DataFrame, *, labels: list[str], treatment: str, basel
             if other.empty:
                 continue
             for m in ablation_metrics:
-                tests.append(_test("Table II", label, m, full_variant, v, ref, other, zero_method=zero_method,
-                                   min_pairs=min_pairs))
+                tests.append(
+                    _test(
+                        "Table II",
+                        label,
+                        m,
+                        full_variant,
+                        v,
+                        ref,
+                        other,
+                        zero_method=zero_method,
+                        min_pairs=min_pairs,
+                    )
+                )
     return adjust(tests)
 
 

@@ -56,8 +56,16 @@ def _bins(values: list[np.ndarray], n: int = 20) -> np.ndarray:
     return np.linspace(lo, hi, n + 1)
 
 
-def figure3(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str, top_k: int,
-            full_variant: str = "none", bins: int = 20) -> list[Path]:
+def figure3(
+    top: pd.DataFrame,
+    out_dir: Path,
+    *,
+    baseline: str,
+    treatment: str,
+    top_k: int,
+    full_variant: str = "none",
+    bins: int = 20,
+) -> list[Path]:
     """Per dataset label, `figure3_<label>.png`: histograms of ε and interpenetration (cm³) of the
     top-k grasps per object, one colour per method, shared bin edges per panel. Returns the files."""
     files = []
@@ -68,12 +76,20 @@ def figure3(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str, 
         with matplotlib.style.context("default"):
             fig = Figure(figsize=(8.0, 3.2), dpi=DPI)
             axes = fig.subplots(1, 2)
-            for ax, col, xlabel in ((axes[0], "epsilon", "ε-quality (Ferrari–Canny)"),
-                                    (axes[1], "interpenetration_cm3", "interpenetration (cm³)")):
+            for ax, col, xlabel in (
+                (axes[0], "epsilon", "ε-quality (Ferrari–Canny)"),
+                (axes[1], "interpenetration_cm3", "interpenetration (cm³)"),
+            ):
                 vals = [here.loc[here["method"] == m, col].dropna().to_numpy(dtype=float) for m in methods]
                 edges = _bins(vals, bins)
                 for i, (m, v) in enumerate(zip(methods, vals)):
-                    ax.hist(v, bins=edges, alpha=0.5, color=COLORS[i % len(COLORS)], label=f"{method_name(m)} (n={v.size})")
+                    ax.hist(
+                        v,
+                        bins=edges,
+                        alpha=0.5,
+                        color=COLORS[i % len(COLORS)],
+                        label=f"{method_name(m)} (n={v.size})",
+                    )
                 ax.set_xlabel(xlabel)
                 ax.set_ylabel("grasps")
                 ax.legend(fontsize=8)
@@ -105,24 +121,36 @@ def find_drawer(run_dirs: dict | None = None) -> GraspDrawer | None:
         if key not in cache:
             objs = load_dataset(cfg["dataset"], names=[str(row["object"])])
             cache[key] = objs.load(0).mesh
-        pose = pose_matrix(torch.tensor([list(row["pose_t"])], dtype=torch.float32),
-                           torch.tensor([list(row["pose_r"])], dtype=torch.float32))
+        pose = pose_matrix(
+            torch.tensor([list(row["pose_t"])], dtype=torch.float32),
+            torch.tensor([list(row["pose_r"])], dtype=torch.float32),
+        )
         draw.draw_grasp(ax, hand, cache[key], pose, torch.tensor([list(row["q"])], dtype=torch.float32))
 
     return drawer
 
 
-def best_grasp_pictures(top: pd.DataFrame, out_dir: Path, *, baseline: str, treatment: str,
-                        draw: GraspDrawer | None = None, n_objects: int = 3,
-                        full_variant: str = "none", run_dirs: dict | None = None) -> tuple[list[Path], str]:
+def best_grasp_pictures(
+    top: pd.DataFrame,
+    out_dir: Path,
+    *,
+    baseline: str,
+    treatment: str,
+    draw: GraspDrawer | None = None,
+    n_objects: int = 3,
+    full_variant: str = "none",
+    run_dirs: dict | None = None,
+) -> tuple[list[Path], str]:
     """Per dataset label, `best_grasps_<label>.png`: the best grasp of each method on the first
     `n_objects` objects (by name) that every method has. `draw(ax, row)` renders one grasp on a 3-D
     Axes; default `fingan.hand.draw.draw_grasp`. Returns (files, note); without a drawer, or when it
     fails, no file is written and the note says why (the report goes on)."""
     draw = draw or find_drawer(run_dirs)
     if draw is None:
-        return [], ("Pictures of the best grasps skipped: no drawer (the evaluation run folders with their "
-                    "run.json are needed to load the hand and objects).")
+        return [], (
+            "Pictures of the best grasps skipped: no drawer (the evaluation run folders with their "
+            "run.json are needed to load the hand and objects)."
+        )
     if n_objects < 1:
         return [], "Pictures of the best grasps skipped: report.n_picture_objects < 1."
     full = top[(top["variant"] == full_variant) & (top["topk_rank"] == 0)]
@@ -138,14 +166,21 @@ def best_grasp_pictures(top: pd.DataFrame, out_dir: Path, *, baseline: str, trea
             fig = Figure(figsize=(3.0 * len(methods), 3.0 * len(objects)), dpi=DPI)
             for i, obj in enumerate(objects):
                 for j, m in enumerate(methods):
-                    rows = here[(here["object"] == obj) & (here["method"] == m)].sort_values("run", kind="stable")
+                    rows = here[(here["object"] == obj) & (here["method"] == m)].sort_values(
+                        "run", kind="stable"
+                    )
                     row = rows.iloc[0]
-                    ax = fig.add_subplot(len(objects), len(methods), i * len(methods) + j + 1, projection="3d")
+                    ax = fig.add_subplot(
+                        len(objects), len(methods), i * len(methods) + j + 1, projection="3d"
+                    )
                     try:
                         draw(ax, row)
                     except Exception as exc:  # a drawing bug must not lose the tables
                         log.warning("best-grasp drawing failed: %s", exc)
-                        return files, f"Pictures of the best grasps skipped: the drawer failed ({type(exc).__name__}: {exc})."
+                        return (
+                            files,
+                            f"Pictures of the best grasps skipped: the drawer failed ({type(exc).__name__}: {exc}).",
+                        )
                     ax.set_title(f"{obj}\n{method_name(m)}, ε = {row['epsilon']:.3f}", fontsize=8)
             fig.tight_layout()
             files.append(save_png(fig, out_dir / f"best_grasps_{file_label(label)}.png"))

@@ -25,11 +25,26 @@ from ..paths import resolve
 GRASPS_FILE = "grasps.parquet"
 SIM_FILE = "grasps_sim.parquet"  # written by `python -m fingan.simulate`
 
-REQUIRED_COLUMNS = ("method", "dataset", "object", "view", "epsilon", "legacy_epsilon",
-                    "interpenetration_cm3", "time_s")
+REQUIRED_COLUMNS = (
+    "method",
+    "dataset",
+    "object",
+    "view",
+    "epsilon",
+    "legacy_epsilon",
+    "interpenetration_cm3",
+    "time_s",
+)
 # Optional columns and the value a missing one means.
-OPTIONAL_DEFAULTS = {"split": "", "variant": "none", "rank": -1, "n_contacts": np.nan, "class": "",
-                     "friction": np.nan, "volume": np.nan}
+OPTIONAL_DEFAULTS = {
+    "split": "",
+    "variant": "none",
+    "rank": -1,
+    "n_contacts": np.nan,
+    "class": "",
+    "friction": np.nan,
+    "volume": np.nan,
+}
 # Ablation names: the evaluation stage may write the full model as "none", "full", "" or nothing.
 FULL_VARIANT_ALIASES = {"", "none", "full", "nan", "None"}
 
@@ -65,20 +80,25 @@ def _files_named(item, filename: str, key: str, hint: str) -> list[Path]:
     raise FileNotFoundError(f"{key} {path} does not exist; {hint}")
 
 
-def find_grasp_files(inputs: Iterable[str | os.PathLike] = (), sweep_dir: str | os.PathLike | None = None) -> list[Path]:
+def find_grasp_files(
+    inputs: Iterable[str | os.PathLike] = (), sweep_dir: str | os.PathLike | None = None
+) -> list[Path]:
     """All `grasps.parquet` files: each input is a run folder or a parquet file; `sweep_dir` is
     searched recursively. Returns resolved, de-duplicated paths in sorted order."""
     found: set[Path] = set()
     for item in inputs or ():
-        found.update(_files_named(item, GRASPS_FILE, "report input", "pass evaluation run folders (report.inputs)"))
+        found.update(
+            _files_named(item, GRASPS_FILE, "report input", "pass evaluation run folders (report.inputs)")
+        )
     if sweep_dir:
         root = resolve(sweep_dir, must_exist=False)
         if not root.is_dir():
             raise FileNotFoundError(f"report.sweep_dir {root} is not a folder")
-        found.update(_files_named(root, GRASPS_FILE, "report.sweep_dir",
-                                  "did the evaluation jobs finish?"))
+        found.update(_files_named(root, GRASPS_FILE, "report.sweep_dir", "did the evaluation jobs finish?"))
     if not found:
-        raise ValueError("nothing to report: set report.inputs=[run folders] or report.sweep_dir=<sweep folder>")
+        raise ValueError(
+            "nothing to report: set report.inputs=[run folders] or report.sweep_dir=<sweep folder>"
+        )
     return sorted(found)
 
 
@@ -86,8 +106,14 @@ def find_sim_files(inputs: Iterable[str | os.PathLike]) -> list[Path]:
     """`grasps_sim.parquet` files: each input is the file or a folder searched recursively."""
     found: set[Path] = set()
     for item in inputs or ():
-        found.update(_files_named(item, SIM_FILE, "report.sim_inputs",
-                                  f"run `python -m fingan.simulate input=<evaluation run>` to write {SIM_FILE}"))
+        found.update(
+            _files_named(
+                item,
+                SIM_FILE,
+                "report.sim_inputs",
+                f"run `python -m fingan.simulate input=<evaluation run>` to write {SIM_FILE}",
+            )
+        )
     return sorted(found)
 
 
@@ -105,7 +131,9 @@ def _read_provenance(run_dir: Path) -> tuple[str, tuple[str, ...], str]:
         try:
             data = json.loads(record.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{record} is not valid JSON ({exc}); re-run the evaluation or remove it") from exc
+            raise ValueError(
+                f"{record} is not valid JSON ({exc}); re-run the evaluation or remove it"
+            ) from exc
         rev = str(data.get("git_revision", "unknown"))
         cfg = data.get("config") or {}
         command = str(data.get("command", "") or (cfg.get("command", "") if isinstance(cfg, dict) else ""))
@@ -163,26 +191,37 @@ def load_results(files: list[Path], root: Path | None = None) -> tuple[pd.DataFr
     """
     frames, runs = [], []
     for run_name, run_dir in run_folders(files, root).items():
-        f = run_dir / "grasps.parquet" if (run_dir / "grasps.parquet").exists() else next(
-            x for x in sorted(Path(y) for y in files) if Path(x).parent == run_dir)
+        f = (
+            run_dir / "grasps.parquet"
+            if (run_dir / "grasps.parquet").exists()
+            else next(x for x in sorted(Path(y) for y in files) if Path(x).parent == run_dir)
+        )
         df, why = read_parquet_or_reason(f)
         if df is None:
             rev, overrides, command = _read_provenance(run_dir)
-            runs.append(RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, skipped=why))
+            runs.append(
+                RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, skipped=why)
+            )
             continue
         missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
         if missing:
-            raise ValueError(f"{f} lacks columns {missing}; it must follow the evaluation schema "
-                             f"(docs/conventions.md, 'Results')")
+            raise ValueError(
+                f"{f} lacks columns {missing}; it must follow the evaluation schema "
+                f"(docs/conventions.md, 'Results')"
+            )
         rev, overrides, command = _read_provenance(run_dir)
         df = load_frame(df)
         df["run"] = run_name
         df["git_revision"] = rev
         frames.append(df)
-        runs.append(RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, n_rows=len(df)))
+        runs.append(
+            RunInfo(run=run_name, git_revision=rev, overrides=overrides, command=command, n_rows=len(df))
+        )
     if not frames:
-        raise ValueError("no readable grasps.parquet among the report inputs: "
-                         + "; ".join(f"{r.run}: {r.skipped}" for r in runs))
+        raise ValueError(
+            "no readable grasps.parquet among the report inputs: "
+            + "; ".join(f"{r.run}: {r.skipped}" for r in runs)
+        )
     return pd.concat(frames, ignore_index=True), runs
 
 

@@ -63,8 +63,15 @@ class WilcoxonResult:
         return asdict(self)
 
 
-def wilcoxon_signed_rank(d, *, alternative: str = "greater", zero_method: str = "wilcox",
-                         min_pairs: int = 5, exact_max_n: int = 50, decimals: int = 12) -> WilcoxonResult:
+def wilcoxon_signed_rank(
+    d,
+    *,
+    alternative: str = "greater",
+    zero_method: str = "wilcox",
+    min_pairs: int = 5,
+    exact_max_n: int = 50,
+    decimals: int = 12,
+) -> WilcoxonResult:
     """Paired Wilcoxon signed-rank test on explicit differences `d` (n,) = treatment - baseline.
 
     `alternative`: "greater" (treatment larger), "less" or "two-sided". NaN differences are
@@ -87,22 +94,40 @@ def wilcoxon_signed_rank(d, *, alternative: str = "greater", zero_method: str = 
     nonzero = d[d != 0]
     # Ties among the zeros themselves are the zero_method's business, not a tie in the ranking.
     has_ties = bool(np.unique(np.abs(nonzero)).size < nonzero.size)
-    min_p = 2.0 ** -nonzero.size
-    common = dict(alternative=alternative, zero_method=zero_method, n_pairs=n_pairs, n_zero=n_zero,
-                  n_used=n_used, has_ties=has_ties, min_p=min_p)
+    min_p = 2.0**-nonzero.size
+    common = dict(
+        alternative=alternative,
+        zero_method=zero_method,
+        n_pairs=n_pairs,
+        n_zero=n_zero,
+        n_used=n_used,
+        has_ties=has_ties,
+        min_p=min_p,
+    )
 
     if n_pairs < min_pairs:
-        return WilcoxonResult(statistic=math.nan, pvalue=math.nan, method="none",
-                              reason=f"too few pairs: n={n_pairs} < min_pairs={min_pairs}", **common)
+        return WilcoxonResult(
+            statistic=math.nan,
+            pvalue=math.nan,
+            method="none",
+            reason=f"too few pairs: n={n_pairs} < min_pairs={min_pairs}",
+            **common,
+        )
     if n_zero == n_pairs:
         # scipy returns nan here ("wilcox"/"pratt"); identical samples are no evidence of a difference.
-        return WilcoxonResult(statistic=0.0, pvalue=1.0, method="none",
-                              reason="all differences are zero: p = 1, no difference", **common)
+        return WilcoxonResult(
+            statistic=0.0,
+            pvalue=1.0,
+            method="none",
+            reason="all differences are zero: p = 1, no difference",
+            **common,
+        )
 
     exact = (not has_ties) and n_used <= exact_max_n and (zero_method == "wilcox" or n_zero == 0)
     method = "exact" if exact else "asymptotic"
-    res = scipy.stats.wilcoxon(d, zero_method=zero_method, alternative=alternative, method=method,
-                               correction=False)
+    res = scipy.stats.wilcoxon(
+        d, zero_method=zero_method, alternative=alternative, method=method, correction=False
+    )
     reasons = []
     if not exact:
         why = []
@@ -121,8 +146,13 @@ def wilcoxon_signed_rank(d, *, alternative: str = "greater", zero_method: str = 
             stat += float(ranks[ranked == 0].sum()) / 2
     else:
         stat = float(res.statistic)
-    return WilcoxonResult(statistic=stat, pvalue=float(res.pvalue), method="exact" if exact else "normal",
-                          reason="; ".join(reasons), **common)
+    return WilcoxonResult(
+        statistic=stat,
+        pvalue=float(res.pvalue),
+        method="exact" if exact else "normal",
+        reason="; ".join(reasons),
+        **common,
+    )
 
 
 def benjamini_hochberg(pvalues) -> np.ndarray:
@@ -154,6 +184,7 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
         return (math.nan, math.nan)
     if not 0 <= successes <= n:
         raise ValueError(f"successes must be in [0, n={n}], got {successes}")
-    ci = scipy.stats.binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence,
-                                                                     method="wilson")
+    ci = scipy.stats.binomtest(int(successes), int(n)).proportion_ci(
+        confidence_level=confidence, method="wilson"
+    )
     return (float(ci.low), float(ci.high))

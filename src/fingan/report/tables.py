@@ -78,6 +78,7 @@ class Table:
 
 # ----------------------------------------------------------------------------- formatting
 
+
 def fmt(x: float | None, decimals: int) -> str:
     """Fixed-point text; nan -> '—'; never '-0.00'."""
     if x is None or not math.isfinite(x):
@@ -105,7 +106,9 @@ def mean_std_cell(values: pd.Series, decimals: int) -> Cell:
 
 def bold_best(cells: list[Cell], higher: bool, decimals: int) -> list[Cell]:
     """Bold the best of `cells` by their rounded values (all tied best are bolded); needs >= 2 numbers."""
-    vals = [round(c.value, decimals) if c.value is not None and math.isfinite(c.value) else None for c in cells]
+    vals = [
+        round(c.value, decimals) if c.value is not None and math.isfinite(c.value) else None for c in cells
+    ]
     finite = [v for v in vals if v is not None]
     if len(finite) < 2:
         return cells
@@ -141,8 +144,13 @@ def label_name(label: str) -> str:
 def order_labels(labels) -> list[str]:
     def key(label):
         ds, split, mu = parse_label(label)
-        return (DATASET_ORDER.index(ds) if ds in DATASET_ORDER else len(DATASET_ORDER), ds, split,
-                float(mu) if mu not in (None, "?") else math.inf)
+        return (
+            DATASET_ORDER.index(ds) if ds in DATASET_ORDER else len(DATASET_ORDER),
+            ds,
+            split,
+            float(mu) if mu not in (None, "?") else math.inf,
+        )
+
     return sorted(set(labels), key=key)
 
 
@@ -169,8 +177,18 @@ def friction_note(df: pd.DataFrame) -> str:
 
 # ----------------------------------------------------------------------------- tables
 
-def table1(per_obj: pd.DataFrame, tests: list[PairedTest], *, metrics: list[str], baseline: str, treatment: str,
-           top_k: int, friction: str = "", full_variant: str = "none") -> Table:
+
+def table1(
+    per_obj: pd.DataFrame,
+    tests: list[PairedTest],
+    *,
+    metrics: list[str],
+    baseline: str,
+    treatment: str,
+    top_k: int,
+    friction: str = "",
+    full_variant: str = "none",
+) -> Table:
     """Table I: rows = metrics (+ objects), columns = dataset × method (+ a p (n pairs) column per dataset
     where both compared methods exist); cells mean ± sample std over objects of the per-object top-k means."""
     full = per_obj[per_obj["variant"] == full_variant]
@@ -183,8 +201,9 @@ def table1(per_obj: pd.DataFrame, tests: list[PairedTest], *, metrics: list[str]
         blocks.append((label, methods, with_p))
         columns += [method_name(m) for m in methods] + (["p (n pairs)"] if with_p else [])
         groups.append((label_name(label), len(methods) + int(with_p)))
-    table = Table("table1", f"Table I: top-{top_k} means per object, mean ± std over objects", columns,
-                  groups=groups)
+    table = Table(
+        "table1", f"Table I: top-{top_k} means per object, mean ± std over objects", columns, groups=groups
+    )
     if full.empty:
         table.empty = "No full-model results in the inputs: Table I needs evaluation runs."
         return table
@@ -194,7 +213,10 @@ def table1(per_obj: pd.DataFrame, tests: list[PairedTest], *, metrics: list[str]
         row = [Cell(label_text)]
         for label, methods, with_p in blocks:
             here = full[full["label"] == label]
-            cells = [mean_std_cell(here.loc[here["method"] == meth, spec.column], spec.decimals) for meth in methods]
+            cells = [
+                mean_std_cell(here.loc[here["method"] == meth, spec.column], spec.decimals)
+                for meth in methods
+            ]
             row += bold_best(cells, spec.higher, spec.decimals)
             if with_p:
                 row.append(test_cell(by_key.get((label, m))))
@@ -202,38 +224,63 @@ def table1(per_obj: pd.DataFrame, tests: list[PairedTest], *, metrics: list[str]
     row = [Cell("objects")]
     for label, methods, with_p in blocks:
         here = full[full["label"] == label]
-        row += [Cell(str(int((here["method"] == meth).sum())), value=float((here["method"] == meth).sum()))
-                for meth in methods]
+        row += [
+            Cell(str(int((here["method"] == meth).sum())), value=float((here["method"] == meth).sum()))
+            for meth in methods
+        ]
         if with_p:
             ts = [t for t in tests if t.family == "Table I" and t.label == label]
             row.append(Cell(f"{ts[0].result.n_pairs} pairs" if ts else DASH))
     table.rows.append(row)
-    table.notes.append(f"Per object: mean of its {top_k} best grasps by ε over all views (time: mean over views). "
-                       "Cells: mean ± sample std (ddof = 1) over objects; best per dataset and row in bold "
-                       "(higher ε, legacy ε and force-closure rate; lower interpenetration and time).")
+    table.notes.append(
+        f"Per object: mean of its {top_k} best grasps by ε over all views (time: mean over views). "
+        "Cells: mean ± sample std (ddof = 1) over objects; best per dataset and row in bold "
+        "(higher ε, legacy ε and force-closure rate; lower interpenetration and time)."
+    )
     if any(with_p for _, _, with_p in blocks):
-        table.notes.append(f"p: one-sided paired Wilcoxon signed-rank over objects, {treatment} vs {baseline}; "
-                           "see the statistics table for the method, BH q-values and decisions.")
+        table.notes.append(
+            f"p: one-sided paired Wilcoxon signed-rank over objects, {treatment} vs {baseline}; "
+            "see the statistics table for the method, BH q-values and decisions."
+        )
     return table
 
 
-def table2(per_obj: pd.DataFrame, tests: list[PairedTest], *, ablation_method: str, metrics: list[str],
-           test_metrics: list[str], top_k: int, full_variant: str = "none") -> Table:
+def table2(
+    per_obj: pd.DataFrame,
+    tests: list[PairedTest],
+    *,
+    ablation_method: str,
+    metrics: list[str],
+    test_metrics: list[str],
+    top_k: int,
+    full_variant: str = "none",
+) -> Table:
     """Table II: rows = loss variants of `ablation_method`, columns per dataset = metrics + one p (n pairs)
     column per tested metric (full model vs that row's variant); best per column in bold."""
     abl = per_obj[per_obj["method"] == ablation_method]
-    labels = [lb for lb in order_labels(abl["label"])
-              if (abl.loc[abl["label"] == lb, "variant"] != full_variant).any()]
+    labels = [
+        lb
+        for lb in order_labels(abl["label"])
+        if (abl.loc[abl["label"] == lb, "variant"] != full_variant).any()
+    ]
     columns, groups = ["variant"], [("", 1)]
     by_key = {(t.label, t.baseline, t.metric): t for t in tests if t.family == "Table II"}
     for label in labels:
-        columns += [metric(m).label for m in metrics] + [f"p {metric(m).label.split(' (')[0]} (n)" for m in test_metrics]
+        columns += [metric(m).label for m in metrics] + [
+            f"p {metric(m).label.split(' (')[0]} (n)" for m in test_metrics
+        ]
         groups.append((label_name(label), len(metrics) + len(test_metrics)))
-    table = Table("table2", f"Table II: loss ablation of {method_name(ablation_method)} (top-{top_k} means)",
-                  columns, groups=groups)
+    table = Table(
+        "table2",
+        f"Table II: loss ablation of {method_name(ablation_method)} (top-{top_k} means)",
+        columns,
+        groups=groups,
+    )
     if not labels:
-        table.empty = (f"No ablation results in the inputs (no {ablation_method} runs with a variant other than "
-                       f"{full_variant!r}): run sweeps/loss_ablation.yaml and evaluate its checkpoints.")
+        table.empty = (
+            f"No ablation results in the inputs (no {ablation_method} runs with a variant other than "
+            f"{full_variant!r}): run sweeps/loss_ablation.yaml and evaluate its checkpoints."
+        )
         return table
     variants = order_variants(abl.loc[abl["label"].isin(labels), "variant"])
     grid: dict[tuple[str, str], list[Cell]] = {}
@@ -241,17 +288,24 @@ def table2(per_obj: pd.DataFrame, tests: list[PairedTest], *, ablation_method: s
         here = abl[abl["label"] == label]
         for m in metrics:
             spec = metric(m)
-            cells = [mean_std_cell(here.loc[here["variant"] == v, spec.column], spec.decimals) for v in variants]
+            cells = [
+                mean_std_cell(here.loc[here["variant"] == v, spec.column], spec.decimals) for v in variants
+            ]
             for v, c in zip(variants, bold_best(cells, spec.higher, spec.decimals)):
                 grid[(v, f"{label}/{m}")] = [c]
     for v in variants:
         row = [Cell(variant_name(v))]
         for label in labels:
             row += [grid[(v, f"{label}/{m}")][0] for m in metrics]
-            row += [Cell(DASH) if v == full_variant else test_cell(by_key.get((label, v, m))) for m in test_metrics]
+            row += [
+                Cell(DASH) if v == full_variant else test_cell(by_key.get((label, v, m)))
+                for m in test_metrics
+            ]
         table.rows.append(row)
-    table.notes.append("Cells: mean ± sample std over objects of per-object top-k means; best per column in bold. "
-                       "p: one-sided paired Wilcoxon over objects, full model better than the row's variant.")
+    table.notes.append(
+        "Cells: mean ± sample std over objects of per-object top-k means; best per column in bold. "
+        "p: one-sided paired Wilcoxon over objects, full model better than the row's variant."
+    )
     return table
 
 
@@ -259,12 +313,24 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
     """Table III: simulated grasp success per dataset × method (× variant, × protocol) with a 95% Wilson
     interval, over every grasp with a `sim_success` value; rows that could not be simulated (`sim_error`)
     are counted in `errors` and left out of grasps, successes and the rate. One line when there are none."""
-    columns = ["dataset", "method", "protocol", "objects", "grasps", "errors", "successes", "success rate",
-               "95% Wilson CI", "top failure reason"]
+    columns = [
+        "dataset",
+        "method",
+        "protocol",
+        "objects",
+        "grasps",
+        "errors",
+        "successes",
+        "success rate",
+        "95% Wilson CI",
+        "top failure reason",
+    ]
     table = Table("table3", "Table III: grasp success in simulation", columns)
     if "sim_success" not in df.columns or df["sim_success"].isna().all():
-        table.empty = ("No simulation results in the inputs (no sim_success column): Table III appears once "
-                       "the simulation stage adds sim_success to grasps.parquet.")
+        table.empty = (
+            "No simulation results in the inputs (no sim_success column): Table III appears once "
+            "the simulation stage adds sim_success to grasps.parquet."
+        )
         return table
     sim = df[df["sim_success"].notna()].copy()
     sim["sim_success"] = sim["sim_success"].astype(bool)
@@ -285,59 +351,132 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
                     fails = Counter(r for r in g.loc[~g["sim_success"], "sim_reason"] if r)
                     top = min(fails.items(), key=lambda kv: (-kv[1], kv[0])) if fails else None
                     name = method_name(meth) + ("" if v == "none" else f" ({v})")
-                    rows.append([Cell(label_name(label)), Cell(name), Cell(proto or DASH),
-                                 Cell(str(g["object"].nunique())), Cell(str(n)), Cell(str(int(g_all["_error"].sum()))),
-                                 Cell(str(k))])
+                    rows.append(
+                        [
+                            Cell(label_name(label)),
+                            Cell(name),
+                            Cell(proto or DASH),
+                            Cell(str(g["object"].nunique())),
+                            Cell(str(n)),
+                            Cell(str(int(g_all["_error"].sum()))),
+                            Cell(str(k)),
+                        ]
+                    )
                     rate = Cell(fmt(k / n, 3), value=k / n) if n else Cell(DASH)
                     ci = Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]") if n else Cell(DASH)
                     cells.append((rate, ci, Cell(f"{top[0]} ({top[1]})" if top else DASH)))
         rates = bold_best([c[0] for c in cells], True, 3)
         for r, c, rate in zip(rows, cells, rates):
             table.rows.append(r + [rate, c[1], c[2]])
-    table.notes.append("Over every grasp the simulation stage executed (rows with sim_success); errors: rows that "
-                       "could not be simulated (sim_error: bad pose, joints outside the hand's limits, unknown "
-                       "object), not counted in grasps or the rate. Wilson score interval at 95%; best rate per "
-                       "dataset in bold.")
+    table.notes.append(
+        "Over every grasp the simulation stage executed (rows with sim_success); errors: rows that "
+        "could not be simulated (sim_error: bad pose, joints outside the hand's limits, unknown "
+        "object), not counted in grasps or the rate. Wilson score interval at 95%; best rate per "
+        "dataset in bold."
+    )
     return table
 
 
-def stats_table(tests: list[PairedTest], *, alpha: float, zero_method: str, full_variant: str = "none") -> Table:
+def stats_table(
+    tests: list[PairedTest], *, alpha: float, zero_method: str, full_variant: str = "none"
+) -> Table:
     """Every test of the family: H1, pairs, zeros, W+, p and its method, BH q, decisions at `alpha`."""
-    columns = ["table", "dataset", "metric", "H1", "n pairs", "zero diffs", "unpaired", "W+", "p", "p method",
-               "BH q", "p ≤ α", "BH q ≤ α", "note"]
-    table = Table("statistics", f"Statistics: one-sided paired Wilcoxon signed-rank tests over objects "
-                  f"(α = {alpha:g}, zero_method = {zero_method})", columns)
+    columns = [
+        "table",
+        "dataset",
+        "metric",
+        "H1",
+        "n pairs",
+        "zero diffs",
+        "unpaired",
+        "W+",
+        "p",
+        "p method",
+        "BH q",
+        "p ≤ α",
+        "BH q ≤ α",
+        "note",
+    ]
+    table = Table(
+        "statistics",
+        f"Statistics: one-sided paired Wilcoxon signed-rank tests over objects "
+        f"(α = {alpha:g}, zero_method = {zero_method})",
+        columns,
+    )
     if not tests:
-        table.empty = "No paired tests: the inputs hold no pair of compared methods or variants on a common dataset."
+        table.empty = (
+            "No paired tests: the inputs hold no pair of compared methods or variants on a common dataset."
+        )
         return table
     for t in tests:
         r = t.result
-        h1 = t.hypothesis.replace(f"{full_variant} ", "full ", 1) if t.family == "Table II" else \
-            f"{method_name(t.treatment)} {'>' if METRICS[t.metric].higher else '<'} {method_name(t.baseline)}"
+        h1 = (
+            t.hypothesis.replace(f"{full_variant} ", "full ", 1)
+            if t.family == "Table II"
+            else f"{method_name(t.treatment)} {'>' if METRICS[t.metric].higher else '<'} {method_name(t.baseline)}"
+        )
         notes = [r.reason] if r.reason else []
         if r.method == "exact" and r.min_p > alpha:
-            notes.append(f"α unreachable: smallest exact p with {r.n_pairs - r.n_zero} non-zero pairs is {r.min_p:.3g}")
-        table.rows.append([
-            Cell(t.family), Cell(label_name(t.label)), Cell(METRICS[t.metric].label), Cell(h1),
-            Cell(str(r.n_pairs), value=r.n_pairs), Cell(str(r.n_zero)), Cell(str(t.n_unpaired)),
-            Cell(fmt(r.statistic, 1), value=r.statistic), Cell(fmt_p(r.pvalue), value=r.pvalue), Cell(r.method),
-            Cell(fmt_p(t.qvalue), value=t.qvalue), Cell("yes" if t.reject(alpha) else "no"),
-            Cell("yes" if t.reject_bh(alpha) else "no"), Cell("; ".join(notes) or DASH)])
-    table.notes.append(f"d = first − second per object (pairs: inner join on object); alternative from the metric's "
-                       f"direction. zero_method = {zero_method}: {ZERO_METHOD_DOC[zero_method]}. "
-                       "p method: exact null distribution of W+ when the ranked differences have no ties and no "
-                       "ranked zeros (n ≤ 50), else the normal approximation with tie correction, no continuity "
-                       "correction. All differences zero: p = 1. BH q: Benjamini–Hochberg over all tests listed.")
+            notes.append(
+                f"α unreachable: smallest exact p with {r.n_pairs - r.n_zero} non-zero pairs is {r.min_p:.3g}"
+            )
+        table.rows.append(
+            [
+                Cell(t.family),
+                Cell(label_name(t.label)),
+                Cell(METRICS[t.metric].label),
+                Cell(h1),
+                Cell(str(r.n_pairs), value=r.n_pairs),
+                Cell(str(r.n_zero)),
+                Cell(str(t.n_unpaired)),
+                Cell(fmt(r.statistic, 1), value=r.statistic),
+                Cell(fmt_p(r.pvalue), value=r.pvalue),
+                Cell(r.method),
+                Cell(fmt_p(t.qvalue), value=t.qvalue),
+                Cell("yes" if t.reject(alpha) else "no"),
+                Cell("yes" if t.reject_bh(alpha) else "no"),
+                Cell("; ".join(notes) or DASH),
+            ]
+        )
+    table.notes.append(
+        f"d = first − second per object (pairs: inner join on object); alternative from the metric's "
+        f"direction. zero_method = {zero_method}: {ZERO_METHOD_DOC[zero_method]}. "
+        "p method: exact null distribution of W+ when the ranked differences have no ties and no "
+        "ranked zeros (n ≤ 50), else the normal approximation with tie correction, no continuity "
+        "correction. All differences zero: p = 1. BH q: Benjamini–Hochberg over all tests listed."
+    )
     return table
 
 
 # ----------------------------------------------------------------------------- rendering
 
-_LATEX_SUBS = [("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("$", r"\$"), ("#", r"\#"), ("_", r"\_"),
-               ("{", r"\{"), ("}", r"\}"), ("~", r"\textasciitilde{}"), ("^", r"\textasciicircum{}"),
-               ("|", r"\textbar{}")]
-_LATEX_UNICODE = {"±": r"$\pm$", "ε": r"$\epsilon$", "μ": r"$\mu$", "α": r"$\alpha$", "³": r"$^3$", "–": "--",
-                  "—": "---", "≤": r"$\le$", "−": "$-$", ">": r"$>$", "<": r"$<$", "×": r"$\times$"}
+_LATEX_SUBS = [
+    ("\\", r"\textbackslash{}"),
+    ("&", r"\&"),
+    ("%", r"\%"),
+    ("$", r"\$"),
+    ("#", r"\#"),
+    ("_", r"\_"),
+    ("{", r"\{"),
+    ("}", r"\}"),
+    ("~", r"\textasciitilde{}"),
+    ("^", r"\textasciicircum{}"),
+    ("|", r"\textbar{}"),
+]
+_LATEX_UNICODE = {
+    "±": r"$\pm$",
+    "ε": r"$\epsilon$",
+    "μ": r"$\mu$",
+    "α": r"$\alpha$",
+    "³": r"$^3$",
+    "–": "--",
+    "—": "---",
+    "≤": r"$\le$",
+    "−": "$-$",
+    ">": r"$>$",
+    "<": r"$<$",
+    "×": r"$\times$",
+}
 
 
 def latex_escape(text: str) -> str:
@@ -394,8 +533,15 @@ def to_latex(table: Table) -> str:
     cap = latex_escape(table.title)
     if table.empty:
         return f"% {cap}\n% {latex_escape(table.empty)}\n"
-    lines = [r"\begin{table}[t]", r"\centering", r"\small", f"\\caption{{{cap}}}", f"\\label{{tab:{table.key}}}",
-             r"\begin{tabular}{" + "".join(column_alignment(table)) + "}", r"\toprule"]
+    lines = [
+        r"\begin{table}[t]",
+        r"\centering",
+        r"\small",
+        f"\\caption{{{cap}}}",
+        f"\\label{{tab:{table.key}}}",
+        r"\begin{tabular}{" + "".join(column_alignment(table)) + "}",
+        r"\toprule",
+    ]
     if table.groups and any(g for g, _ in table.groups):
         cells, rules, start = [], [], 1
         for name, span in table.groups:
@@ -426,5 +572,17 @@ def to_csv_frame(table: Table) -> pd.DataFrame:
     return pd.DataFrame([[c.text for c in r] for r in table.rows], columns=cols)
 
 
-__all__ = ["Cell", "Table", "table1", "table2", "table3", "stats_table", "to_markdown", "to_latex", "latex_escape",
-           "fmt", "fmt_p", "bold_best"]
+__all__ = [
+    "Cell",
+    "Table",
+    "table1",
+    "table2",
+    "table3",
+    "stats_table",
+    "to_markdown",
+    "to_latex",
+    "latex_escape",
+    "fmt",
+    "fmt_p",
+    "bold_best",
+]

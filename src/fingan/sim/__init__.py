@@ -14,7 +14,24 @@ from .protocols import SimResult, grasp_matrix, simulate_grasp
 from .scene import GraspScene, get_client
 from .settings import DIRECTIONS, REASONS, Disturbance, HandDrive, SimSettings
 
-__all__ = ["HandSpec", "SimObject", "vhacd_file", "write_obj", "OUTCOME_COLUMNS", "simulate_table",
-           "success_table", "SimResult", "grasp_matrix", "simulate_grasp", "GraspScene", "get_client",
-           "DIRECTIONS", "REASONS", "Disturbance", "HandDrive", "SimSettings", "run_simulate", "select_top_k"]
-
+__all__ = [
+    "HandSpec",
+    "SimObject",
+    "vhacd_file",
+    "write_obj",
+    "OUTCOME_COLUMNS",
+    "simulate_table",
+    "success_table",
+    "SimResult",
+    "grasp_matrix",
+    "simulate_grasp",
+    "GraspScene",
+    "get_client",
+    "DIRECTIONS",
+    "REASONS",
+    "Disturbance",
+    "HandDrive",
+    "SimSettings",
+    "run_simulate",
+    "select_top_k",
+]

@@ -37,6 +37,7 @@ class HandSpec:
     `joint_map`: per URDF joint (name, q index, multiplier, offset): URDF value = mult * q[i] + offset.
     `fingers`: per finger (proximal q index, distal q index). `joint_lower`/`joint_upper` (dof,) rad.
     `approach`: the palm-frame approach direction (unit, (3,)); `base_link` must be the URDF's root."""
+
     urdf_path: str
     joint_names: tuple[str, ...]
     joint_lower: tuple[float, ...]
@@ -63,12 +64,21 @@ class HandSpec:
             cfg_hand = hand_config(cfg_hand)
         c = settings(HandConfig, cfg_hand)
         urdf = resolve_urdf(c.urdf)
-        jm = tuple((str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c.joint_map)
+        jm = tuple(
+            (str(e[0]), int(e[1]), float(e[2]), float(e[3]) if len(e) > 3 else 0.0) for e in c.joint_map
+        )
         fingers = tuple((f.proximal_q, f.distal_q) for f in c.fingers)
         a = np.asarray(c.approach, dtype=float)
-        return cls(urdf_path=str(urdf), joint_names=tuple(c.joint_names), joint_lower=tuple(c.joint_lower),
-                   joint_upper=tuple(c.joint_upper), joint_map=jm, fingers=fingers,
-                   approach=tuple((a / np.linalg.norm(a)).tolist()), base_link=c.base_link)
+        return cls(
+            urdf_path=str(urdf),
+            joint_names=tuple(c.joint_names),
+            joint_lower=tuple(c.joint_lower),
+            joint_upper=tuple(c.joint_upper),
+            joint_map=jm,
+            fingers=fingers,
+            approach=tuple((a / np.linalg.norm(a)).tolist()),
+            base_link=c.base_link,
+        )
 
     @classmethod
     def from_model(cls, hand: Any) -> "HandSpec":
@@ -81,6 +91,7 @@ class SimObject:
     """An object for the simulator: `vertices` (V, 3) m and `faces` (F, 3) in the object frame;
     `volume` m^3; `center_of_mass` (3,) m; `inertia` (3, 3) kg m^2 per unit density (kg/m^3) about the
     COM in object axes; `mesh_hash` identifies the geometry (cache key)."""
+
     name: str
     vertices: np.ndarray
     faces: np.ndarray
@@ -91,8 +102,14 @@ class SimObject:
     dataset: str = ""
 
     @classmethod
-    def from_mesh(cls, mesh: trimesh.Trimesh, name: str = "object", dataset: str = "",
-                  volume: float | None = None, center_of_mass: Sequence[float] | None = None) -> "SimObject":
+    def from_mesh(
+        cls,
+        mesh: trimesh.Trimesh,
+        name: str = "object",
+        dataset: str = "",
+        volume: float | None = None,
+        center_of_mass: Sequence[float] | None = None,
+    ) -> "SimObject":
         """From a trimesh in metres. A mesh that does not bound a volume gets the mass properties of
         its convex hull (the only volume it defines)."""
         v = np.asarray(mesh.vertices, dtype=np.float64)
@@ -101,13 +118,23 @@ class SimObject:
             raise ValueError(f"object {name!r}: the mesh has {len(v)} vertices or non-finite coordinates")
         solid = mesh if mesh.is_volume else mesh.convex_hull
         vol = float(volume) if volume is not None else float(solid.volume)
-        com = np.asarray(center_of_mass if center_of_mass is not None else solid.center_mass, dtype=np.float64)
+        com = np.asarray(
+            center_of_mass if center_of_mass is not None else solid.center_mass, dtype=np.float64
+        )
         inertia = np.asarray(solid.moment_inertia, dtype=np.float64) / max(float(solid.density), 1e-12)
         h = hashlib.sha256()
         h.update(np.ascontiguousarray(v).tobytes())
         h.update(np.ascontiguousarray(f).tobytes())
-        return cls(name=name, vertices=v, faces=f, volume=vol, center_of_mass=com, inertia=inertia,
-                   mesh_hash=h.hexdigest(), dataset=dataset)
+        return cls(
+            name=name,
+            vertices=v,
+            faces=f,
+            volume=vol,
+            center_of_mass=com,
+            inertia=inertia,
+            mesh_hash=h.hexdigest(),
+            dataset=dataset,
+        )
 
     @classmethod
     def from_grasp_object(cls, obj: Any) -> "SimObject":
@@ -116,9 +143,13 @@ class SimObject:
         if com is not None and hasattr(com, "detach"):
             com = com.detach().cpu().numpy()
         vol = getattr(obj, "volume", None)
-        return cls.from_mesh(obj.mesh, name=str(getattr(obj, "name", "object")),
-                             dataset=str(getattr(obj, "dataset", "") or ""),
-                             volume=float(vol) if vol is not None else None, center_of_mass=com)
+        return cls.from_mesh(
+            obj.mesh,
+            name=str(getattr(obj, "name", "object")),
+            dataset=str(getattr(obj, "dataset", "") or ""),
+            volume=float(vol) if vol is not None else None,
+            center_of_mass=com,
+        )
 
     def mass(self, density: float, mass_min: float, mass_max: float) -> float:
         return float(np.clip(self.volume * density, mass_min, mass_max))
@@ -157,13 +188,29 @@ def _quiet_stdout():
 def vhacd_key(obj: SimObject, resolution: int, depth: int, concavity: float) -> str:
     h = hashlib.sha256()
     h.update(obj.mesh_hash.encode())
-    h.update(json.dumps({"v": VHACD_VERSION, "resolution": int(resolution), "depth": int(depth),
-                         "concavity": float(concavity)}, sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {
+                "v": VHACD_VERSION,
+                "resolution": int(resolution),
+                "depth": int(depth),
+                "concavity": float(concavity),
+            },
+            sort_keys=True,
+        ).encode()
+    )
     return h.hexdigest()[:32]
 
 
-def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, concavity: float = 0.0025,
-               cache: str | os.PathLike | None = None) -> Path:
+def vhacd_file(
+    obj: SimObject,
+    p,
+    *,
+    resolution: int = 100000,
+    depth: int = 32,
+    concavity: float = 0.0025,
+    cache: str | os.PathLike | None = None,
+) -> Path:
     """The cached VHACD decomposition of `obj` (an OBJ with one convex part per `o` group), made with
     `pybullet.vhacd` on a miss. `p` is the pybullet module. The cache file appears atomically, so
     concurrent workers never read a half-written decomposition (at worst both compute it)."""
@@ -185,9 +232,17 @@ def vhacd_file(obj: SimObject, p, *, resolution: int = 100000, depth: int = 32, 
         write_obj(src, obj.vertices, obj.faces)
         log = Path(tmp) / "log.txt"
         with atomic_path(out) as dst, _quiet_stdout():
-            p.vhacd(str(src), str(dst), str(log), resolution=int(resolution), depth=int(depth),
-                    concavity=float(concavity))
+            p.vhacd(
+                str(src),
+                str(dst),
+                str(log),
+                resolution=int(resolution),
+                depth=int(depth),
+                concavity=float(concavity),
+            )
             if not dst.is_file() or dst.stat().st_size == 0 or "\nv " not in "\n" + dst.read_text()[:4096]:
-                raise RuntimeError(f"VHACD produced no decomposition for object {obj.name!r}; "
-                                   "use sim.collision=hull for this mesh")
+                raise RuntimeError(
+                    f"VHACD produced no decomposition for object {obj.name!r}; "
+                    "use sim.collision=hull for this mesh"
+                )
     return out

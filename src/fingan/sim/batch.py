@@ -30,10 +30,24 @@ from .protocols import SimResult, simulate_grasp
 from .scene import pybullet_module
 from .settings import DIRECTION_COLUMNS, ERROR, SimSettings
 
-OUTCOME_COLUMNS = ("sim_success", "sim_error", "sim_reason", "sim_detail", "sim_protocol", "sim_time_s", "sim_duration_s",
-                   "sim_steps", "sim_translation", "sim_rotation", "sim_penetration", "sim_contact_links",
-                   "sim_mass", "sim_friction", "sim_n_resisted",
-                   *(f"sim_resist_{c}" for c in DIRECTION_COLUMNS))
+OUTCOME_COLUMNS = (
+    "sim_success",
+    "sim_error",
+    "sim_reason",
+    "sim_detail",
+    "sim_protocol",
+    "sim_time_s",
+    "sim_duration_s",
+    "sim_steps",
+    "sim_translation",
+    "sim_rotation",
+    "sim_penetration",
+    "sim_contact_links",
+    "sim_mass",
+    "sim_friction",
+    "sim_n_resisted",
+    *(f"sim_resist_{c}" for c in DIRECTION_COLUMNS),
+)
 GRASP_COLUMNS = ("object", "pose_t", "pose_r", "q")  # what simulate_table reads from each row
 
 
@@ -41,8 +55,10 @@ def require_columns(df: pd.DataFrame, source: str = "the grasp table") -> None:
     """ValueError naming the missing columns when `df` lacks any of GRASP_COLUMNS."""
     missing = [c for c in GRASP_COLUMNS if c not in df.columns]
     if missing:
-        raise ValueError(f"{source} lacks columns {missing}; it needs {', '.join(GRASP_COLUMNS)} "
-                         "(a grasps.parquet from evaluation or planning)")
+        raise ValueError(
+            f"{source} lacks columns {missing}; it needs {', '.join(GRASP_COLUMNS)} "
+            "(a grasps.parquet from evaluation or planning)"
+        )
 
 
 def _vector(x: Any, n: int, what: str) -> np.ndarray:
@@ -52,18 +68,36 @@ def _vector(x: Any, n: int, what: str) -> np.ndarray:
     return v
 
 
-def _simulate_chunk(hand: HandSpec, obj: SimObject, rows: Sequence[tuple[int, Any, Any, Any]],
-                    settings: SimSettings, seed: int) -> list[tuple[int, SimResult]]:
+def _simulate_chunk(
+    hand: HandSpec,
+    obj: SimObject,
+    rows: Sequence[tuple[int, Any, Any, Any]],
+    settings: SimSettings,
+    seed: int,
+) -> list[tuple[int, SimResult]]:
     """Worker task: the grasps (index, pose_t, pose_r, q) of one object."""
     out = []
     for index, t, r, q in rows:
         start = time.perf_counter()
         try:
-            res = simulate_grasp(hand, obj, _vector(t, 3, "pose_t"), _vector(r, 3, "pose_r"),
-                                 _vector(q, hand.dof, "q"), settings, seed=seed, index=index)
+            res = simulate_grasp(
+                hand,
+                obj,
+                _vector(t, 3, "pose_t"),
+                _vector(r, 3, "pose_r"),
+                _vector(q, hand.dof, "q"),
+                settings,
+                seed=seed,
+                index=index,
+            )
         except Exception as exc:  # noqa: BLE001 - malformed rows become error outcomes
-            res = SimResult(False, ERROR, settings.protocol, f"{type(exc).__name__}: {exc}",
-                            time_s=time.perf_counter() - start)
+            res = SimResult(
+                False,
+                ERROR,
+                settings.protocol,
+                f"{type(exc).__name__}: {exc}",
+                time_s=time.perf_counter() - start,
+            )
         out.append((index, res))
     return out
 
@@ -73,8 +107,14 @@ def _prepare_collision(obj: SimObject, settings: SimSettings) -> str | None:
     if settings.collision != "vhacd":
         return None
     try:
-        vhacd_file(obj, pybullet_module(), resolution=settings.vhacd_resolution, depth=settings.vhacd_max_hulls,
-                   concavity=settings.vhacd_concavity, cache=settings.cache_dir)
+        vhacd_file(
+            obj,
+            pybullet_module(),
+            resolution=settings.vhacd_resolution,
+            depth=settings.vhacd_max_hulls,
+            concavity=settings.vhacd_concavity,
+            cache=settings.cache_dir,
+        )
         return None
     except Exception as exc:  # noqa: BLE001
         return f"{type(exc).__name__}: {exc}"
@@ -82,12 +122,23 @@ def _prepare_collision(obj: SimObject, settings: SimSettings) -> str | None:
 
 def result_columns(res: SimResult, friction: float) -> dict[str, Any]:
     """The `sim_*` values of one outcome (per-direction columns are <NA> outside the disturbance test)."""
-    row = {"sim_success": bool(res.success), "sim_error": res.reason == ERROR, "sim_reason": res.reason, "sim_detail": res.detail,
-           "sim_protocol": res.protocol, "sim_time_s": float(res.time_s), "sim_duration_s": float(res.sim_time_s),
-           "sim_steps": int(res.steps), "sim_translation": float(res.translation),
-           "sim_rotation": float(res.rotation), "sim_penetration": float(res.penetration),
-           "sim_contact_links": int(res.n_contact_links), "sim_mass": float(res.mass), "sim_friction": float(friction),
-           "sim_n_resisted": int(sum(res.resisted)) if res.resisted is not None else pd.NA}
+    row = {
+        "sim_success": bool(res.success),
+        "sim_error": res.reason == ERROR,
+        "sim_reason": res.reason,
+        "sim_detail": res.detail,
+        "sim_protocol": res.protocol,
+        "sim_time_s": float(res.time_s),
+        "sim_duration_s": float(res.sim_time_s),
+        "sim_steps": int(res.steps),
+        "sim_translation": float(res.translation),
+        "sim_rotation": float(res.rotation),
+        "sim_penetration": float(res.penetration),
+        "sim_contact_links": int(res.n_contact_links),
+        "sim_mass": float(res.mass),
+        "sim_friction": float(friction),
+        "sim_n_resisted": int(sum(res.resisted)) if res.resisted is not None else pd.NA,
+    }
     for i, c in enumerate(DIRECTION_COLUMNS):
         row[f"sim_resist_{c}"] = bool(res.resisted[i]) if res.resisted is not None else pd.NA
     return row
@@ -95,12 +146,20 @@ def result_columns(res: SimResult, friction: float) -> dict[str, Any]:
 
 def _chunks(indices: list[int], size: int) -> Iterable[list[int]]:
     for i in range(0, len(indices), size):
-        yield indices[i:i + size]
+        yield indices[i : i + size]
 
 
-def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], hand: HandSpec,
-                   settings: SimSettings | None = None, *, seed: int = 0, n_jobs: int | None = None,
-                   progress: bool = False, chunk_size: int | None = None) -> pd.DataFrame:
+def simulate_table(
+    df: pd.DataFrame,
+    objects: Mapping[str, SimObject | str],
+    hand: HandSpec,
+    settings: SimSettings | None = None,
+    *,
+    seed: int = 0,
+    n_jobs: int | None = None,
+    progress: bool = False,
+    chunk_size: int | None = None,
+) -> pd.DataFrame:
     """Simulate every row of `df` and return a copy with the outcome columns (`OUTCOME_COLUMNS`).
 
     df: columns `object`, `pose_t` (3,) m, `pose_r` (3,) axis-angle, `q` (dof,) rad (palm in the
@@ -132,8 +191,11 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
     # Decompositions first (one task per object), so chunks of one object never race to build it.
     if s.collision == "vhacd" and usable:
         names = sorted(usable)
-        errs = (par(delayed(_prepare_collision)(usable[n], s) for n in names) if par is not None
-                else (_prepare_collision(usable[n], s) for n in names))
+        errs = (
+            par(delayed(_prepare_collision)(usable[n], s) for n in names)
+            if par is not None
+            else (_prepare_collision(usable[n], s) for n in names)
+        )
         for name, err in zip(names, errs):
             if err is not None:
                 for i in by_object[name]:
@@ -151,8 +213,11 @@ def simulate_table(df: pd.DataFrame, objects: Mapping[str, SimObject | str], han
     bar = None
     if progress and n_todo:
         bar = tqdm(total=n_todo, desc=f"sim[{s.protocol}]", unit="grasp")
-    outs = (par(delayed(_simulate_chunk)(hand, obj, rows, s, seed) for obj, rows in tasks) if par is not None
-            else (_simulate_chunk(hand, obj, rows, s, seed) for obj, rows in tasks))
+    outs = (
+        par(delayed(_simulate_chunk)(hand, obj, rows, s, seed) for obj, rows in tasks)
+        if par is not None
+        else (_simulate_chunk(hand, obj, rows, s, seed) for obj, rows in tasks)
+    )
     for chunk_out in outs:
         for i, res in chunk_out:
             results[i] = res
@@ -186,10 +251,18 @@ def success_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
         n, k = len(g), int(g["sim_success"].astype(bool).sum())
         lo, hi = wilson_interval(k, n, confidence)
         fails = g.loc[~g["sim_success"].astype(bool), "sim_reason"].value_counts()
-        rows.append({**dict(zip(keys, key if isinstance(key, tuple) else (key,))),
-                     "objects": int(g["object"].nunique()) if "object" in g else 0, "n": n, "successes": k,
-                     "rate": k / n if n else math.nan, "ci_low": lo, "ci_high": hi,
-                     "errors": int(g_all["_error"].sum()),
-                     "time_per_grasp_s": float(g["sim_time_s"].mean()) if n else math.nan,
-                     "failures": ";".join(f"{r}:{c}" for r, c in fails.items())})
+        rows.append(
+            {
+                **dict(zip(keys, key if isinstance(key, tuple) else (key,))),
+                "objects": int(g["object"].nunique()) if "object" in g else 0,
+                "n": n,
+                "successes": k,
+                "rate": k / n if n else math.nan,
+                "ci_low": lo,
+                "ci_high": hi,
+                "errors": int(g_all["_error"].sum()),
+                "time_per_grasp_s": float(g["sim_time_s"].mean()) if n else math.nan,
+                "failures": ";".join(f"{r}:{c}" for r, c in fails.items()),
+            }
+        )
     return pd.DataFrame(rows)

@@ -51,13 +51,16 @@ def resolve_objects(cfg_dataset: Any, names: list[str]) -> dict[str, SimObject |
     try:
         entries, bad = discover(cfg_dataset)
     except Exception as exc:  # noqa: BLE001
-        raise RuntimeError(f"could not open dataset {cfg_dataset.get('name')!r}: {exc}; check dataset= and "
-                           "dataset.root=") from exc
+        raise RuntimeError(
+            f"could not open dataset {cfg_dataset.get('name')!r}: {exc}; check dataset= and dataset.root="
+        ) from exc
     pool = {e.name for e in entries} | {b[0] for b in bad}
     present = [n for n in names if n in pool]
     for name in names:
         if name not in pool:
-            out[name] = f"object {name!r} is not in dataset {cfg_dataset.get('name')} (root {cfg_dataset.get('root')})"
+            out[name] = (
+                f"object {name!r} is not in dataset {cfg_dataset.get('name')} (root {cfg_dataset.get('root')})"
+            )
     if present:
         # Explicit names bypass the dataset's split and max_objects: every named object is wanted.
         objset = load_dataset(cfg_dataset, names=present, lazy=True)
@@ -80,7 +83,9 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     if path.is_dir():
         path = path / "grasps.parquet"
     if not path.is_file():
-        raise FileNotFoundError(f"input {path} does not exist; pass input= a grasps.parquet (or its run folder)")
+        raise FileNotFoundError(
+            f"input {path} does not exist; pass input= a grasps.parquet (or its run folder)"
+        )
     df = pd.read_parquet(path)
     require_columns(df, str(path))
     n_in = len(df)
@@ -89,8 +94,10 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     if "dataset" in df.columns and ds_name:
         keep = df["dataset"].astype(str) == ds_name
         if not keep.any():
-            raise ValueError(f"no rows of dataset {ds_name!r} in {path} (it holds {sorted(df['dataset'].unique())}); "
-                             "pick the matching dataset=")
+            raise ValueError(
+                f"no rows of dataset {ds_name!r} in {path} (it holds {sorted(df['dataset'].unique())}); "
+                "pick the matching dataset="
+            )
         if not keep.all():
             notes.append(f"{int((~keep).sum())} rows of other datasets left out; run once per dataset")
         df = df[keep]
@@ -100,8 +107,15 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     settings = SimSettings.from_cfg(cfg.sim)
     hand = HandSpec.from_cfg(cfg.hand)
     objects = resolve_objects(cfg.dataset, sorted(df["object"].astype(str).unique()))
-    result = simulate_table(df, objects, hand, settings, seed=int(cfg.seed), n_jobs=settings.n_jobs,
-                            progress=bool(cfg.get("progress", True)))
+    result = simulate_table(
+        df,
+        objects,
+        hand,
+        settings,
+        seed=int(cfg.seed),
+        n_jobs=settings.n_jobs,
+        progress=bool(cfg.get("progress", True)),
+    )
     table = success_table(result)
     out = output_dir(cfg)
     with atomic_path(out / "grasps_sim.parquet") as tmp:
@@ -111,17 +125,39 @@ def run_simulate(cfg: DictConfig) -> dict[str, Any]:
     errors = results.error_rows(result)
     n = int((~errors).sum())  # simulated rows: the denominator of the success rate
     k = int(result.loc[~errors, "sim_success"].sum()) if n else 0
-    metrics = {"input": str(path), "rows_in": n_in, "grasps": len(result), "simulated": n,
-               "errors": int(errors.sum()), "successes": k, "success_rate": k / n if n else math.nan,
-               "time_per_grasp_s": float(result.loc[~errors, "sim_time_s"].mean()) if n else math.nan,
-               "wall_s": time.perf_counter() - t_start,
-               "reasons": {str(r): int(c) for r, c in result["sim_reason"].value_counts().items()},
-               "success": table.to_dict(orient="records"), "notes": notes}
+    metrics = {
+        "input": str(path),
+        "rows_in": n_in,
+        "grasps": len(result),
+        "simulated": n,
+        "errors": int(errors.sum()),
+        "successes": k,
+        "success_rate": k / n if n else math.nan,
+        "time_per_grasp_s": float(result.loc[~errors, "sim_time_s"].mean()) if n else math.nan,
+        "wall_s": time.perf_counter() - t_start,
+        "reasons": {str(r): int(c) for r, c in result["sim_reason"].value_counts().items()},
+        "success": table.to_dict(orient="records"),
+        "notes": notes,
+    }
     write_run_record(cfg, out, metrics)
     if errors.any():
-        log.warning("%d of %d rows could not be simulated (sim_error; not counted in the success rates), e.g. %s",
-                    int(errors.sum()), len(result), result.loc[errors, "sim_detail"].iloc[0])
+        log.warning(
+            "%d of %d rows could not be simulated (sim_error; not counted in the success rates), e.g. %s",
+            int(errors.sum()),
+            len(result),
+            result.loc[errors, "sim_detail"].iloc[0],
+        )
     for r in table.itertuples():
-        log.info("%s/%s %s: %d/%d = %.3f [%.3f, %.3f], %d errored rows", r.dataset, r.method, r.sim_protocol,
-                 r.successes, r.n, r.rate, r.ci_low, r.ci_high, r.errors)
+        log.info(
+            "%s/%s %s: %d/%d = %.3f [%.3f, %.3f], %d errored rows",
+            r.dataset,
+            r.method,
+            r.sim_protocol,
+            r.successes,
+            r.n,
+            r.rate,
+            r.ci_low,
+            r.ci_high,
+            r.errors,
+        )
     return {"metrics": metrics, "grasps": result, "success": table, "output_dir": out}

@@ -34,8 +34,19 @@ import torch
 from ..geometry import axis_angle_to_matrix
 from .assets import HandSpec, SimObject
 from .scene import GraspScene, matrix_to_pb, rotation_angle, rotation_between
-from .settings import (DIRECTION_VECTORS, DIRECTIONS, DISTURBANCE, DROPPED_ROTATION, ERROR, INITIAL_COLLISION, MISSED,
-                       SLIPPED_LIFT, SUCCESS, UNSTABLE, SimSettings)
+from .settings import (
+    DIRECTION_VECTORS,
+    DIRECTIONS,
+    DISTURBANCE,
+    DROPPED_ROTATION,
+    ERROR,
+    INITIAL_COLLISION,
+    MISSED,
+    SLIPPED_LIFT,
+    SUCCESS,
+    UNSTABLE,
+    SimSettings,
+)
 
 
 @dataclass
@@ -46,12 +57,13 @@ class SimResult:
     (lift_rotate) or the largest over the six pushes (disturbance), NaN when never measured.
     `resisted`: per direction (`settings.DIRECTIONS` order) for the disturbance protocol, else None.
     `penetration` (m): deepest hand-object penetration of the open hand at the grasp pose."""
+
     success: bool
     reason: str
     protocol: str
     detail: str = ""
-    time_s: float = 0.0          # wall time
-    sim_time_s: float = 0.0      # simulated time
+    time_s: float = 0.0  # wall time
+    sim_time_s: float = 0.0  # simulated time
     steps: int = 0
     translation: float = math.nan
     rotation: float = math.nan
@@ -84,16 +96,14 @@ def _smooth(u: float) -> float:
     return u * u * (3 - 2 * u)
 
 
-
-
 class _Runner:
     """Steps a GraspScene through the phases, watching for the end conditions."""
 
     def __init__(self, scene: GraspScene, settings: SimSettings, started: float):
         self.scene, self.s, self.started = scene, settings, started
         self.steps = 0
-        self.ref: np.ndarray | None = None      # object pose in the palm frame once closed
-        self.palm_target = matrix_to_pb(scene.palm_pose())   # (position, xyzw) commanded now
+        self.ref: np.ndarray | None = None  # object pose in the palm frame once closed
+        self.palm_target = matrix_to_pb(scene.palm_pose())  # (position, xyzw) commanded now
         dof = scene.hand_spec.dof
         self.q_target = np.zeros(dof)
         self.force = np.zeros(dof)
@@ -128,8 +138,14 @@ class _Runner:
         if time.perf_counter() - self.started > s.max_wall_s:
             raise _Stop(UNSTABLE, f"wall-time budget of {s.max_wall_s:g} s exceeded")
 
-    def run(self, duration: float, palm_path=None, push: np.ndarray | None = None,
-            held: tuple[float, float, str] | None = None, until=None) -> None:
+    def run(
+        self,
+        duration: float,
+        palm_path=None,
+        push: np.ndarray | None = None,
+        held: tuple[float, float, str] | None = None,
+        until=None,
+    ) -> None:
         """Step for `duration` s. palm_path(u in [0, 1]) -> palm target (position, xyzw); `push`: a world force applied
         every step; `held`: (max translation, max rotation, reason) checked every `check_every` steps;
         `until()` ends the phase early when it returns True (checked every step)."""
@@ -152,7 +168,10 @@ class _Runner:
                 if held is not None:
                     tr, rot = self.last = self.displacement()
                     if tr > held[0] or rot > held[1]:
-                        raise _Stop(held[2], f"object moved {tr * 100:.1f} cm / {math.degrees(rot):.0f} deg in the hand")
+                        raise _Stop(
+                            held[2],
+                            f"object moved {tr * 100:.1f} cm / {math.degrees(rot):.0f} deg in the hand",
+                        )
 
     def close_hand(self) -> None:
         """The BH8-280's close command, per finger: the proximal joint closes at `close_velocity` with
@@ -191,15 +210,24 @@ class _Runner:
                     still_d[f] = still_d[f] + 1 if abs(dq[di]) < hd.stall_velocity else 0
                     done[f] = done[f] or still_d[f] >= n_stall or q[di] >= upper[di] - 0.01
                 else:
-                    self.q_target[di] = float(np.clip(q0[di] + hd.coupling * (q[pi] - q0[pi]), lower[di], upper[di]))
+                    self.q_target[di] = float(
+                        np.clip(q0[di] + hd.coupling * (q[pi] - q0[pi]), lower[di], upper[di])
+                    )
             self.apply_commands()
             return all(done)
 
         self.run(s.close_time, until=update)
 
 
-def _outcome(runner: _Runner | None, scene: GraspScene | None, settings: SimSettings, reason: str,
-             detail: str, started: float, **kw) -> SimResult:
+def _outcome(
+    runner: _Runner | None,
+    scene: GraspScene | None,
+    settings: SimSettings,
+    reason: str,
+    detail: str,
+    started: float,
+    **kw,
+) -> SimResult:
     tr, rot = runner.last if runner is not None else (math.nan, math.nan)
     steps = runner.steps if runner is not None else 0
     n_links, q = 0, ()
@@ -211,10 +239,19 @@ def _outcome(runner: _Runner | None, scene: GraspScene | None, settings: SimSett
             pass
     kw.setdefault("translation", tr)
     kw.setdefault("rotation", rot)
-    return SimResult(success=reason == SUCCESS, reason=reason, protocol=settings.protocol, detail=detail,
-                     time_s=time.perf_counter() - started, sim_time_s=steps * settings.time_step, steps=steps,
-                     n_contact_links=n_links, mass=scene.mass if scene is not None else math.nan,
-                     final_q=q, **kw)
+    return SimResult(
+        success=reason == SUCCESS,
+        reason=reason,
+        protocol=settings.protocol,
+        detail=detail,
+        time_s=time.perf_counter() - started,
+        sim_time_s=steps * settings.time_step,
+        steps=steps,
+        n_contact_links=n_links,
+        mass=scene.mass if scene is not None else math.nan,
+        final_q=q,
+        **kw,
+    )
 
 
 JOINT_LIMIT_TOLERANCE = 1e-6  # rad: float32 round-off of a joint stored at its limit
@@ -226,14 +263,26 @@ def within_joint_limits(hand: HandSpec, q: np.ndarray, tol: float = JOINT_LIMIT_
     lower, upper = np.asarray(hand.joint_lower), np.asarray(hand.joint_upper)
     bad = np.flatnonzero((q < lower - tol) | (q > upper + tol))
     if len(bad):
-        raise ValueError("joints outside the hand's limits: " + ", ".join(
-            f"{hand.joint_names[i]} = {q[i]:.6g} not in [{lower[i]:g}, {upper[i]:g}] rad" for i in bad))
+        raise ValueError(
+            "joints outside the hand's limits: "
+            + ", ".join(
+                f"{hand.joint_names[i]} = {q[i]:.6g} not in [{lower[i]:g}, {upper[i]:g}] rad" for i in bad
+            )
+        )
     return np.clip(q, lower, upper)
 
 
-def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose_r: Sequence[float],
-                   q: Sequence[float], settings: SimSettings | None = None, *, seed: int = 0,
-                   index: int = 0) -> SimResult:
+def simulate_grasp(
+    hand: HandSpec,
+    obj: SimObject,
+    pose_t: Sequence[float],
+    pose_r: Sequence[float],
+    q: Sequence[float],
+    settings: SimSettings | None = None,
+    *,
+    seed: int = 0,
+    index: int = 0,
+) -> SimResult:
     """Simulate one grasp (pose_t (3,) m, pose_r (3,) axis-angle: the palm in the object frame; q (dof,)
     rad) under `settings.protocol`. Never raises for a bad grasp: failures come back as outcomes, and
     a grasp that cannot be simulated (non-finite pose or q, wrong length, a joint outside the hand's
@@ -258,7 +307,7 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
             jit[:3, :3] = axis_angle_to_matrix(torch.as_tensor(r)).numpy()
             jit[:3, 3] = rng.normal(scale=s.jitter_translation, size=3)
             T_obj_palm = T_obj_palm @ jit
-        lower, upper = np.asarray(hand.joint_lower), np.asarray(hand.joint_upper)
+        lower = np.asarray(hand.joint_lower)
         q = within_joint_limits(hand, q)
         preshape = q.copy()
         if s.preshape == "open":
@@ -269,14 +318,16 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         T_world_obj = np.eye(4)
         if s.gravity_direction == "approach" and s.protocol == "lift_rotate":
             T_world_obj[:3, :3] = rotation_between(approach_obj, np.array([0.0, 0.0, -1.0]))
-        T_world_obj[:3, 3] = -T_world_obj[:3, :3] @ obj.center_of_mass   # COM at the world origin
+        T_world_obj[:3, 3] = -T_world_obj[:3, :3] @ obj.center_of_mass  # COM at the world origin
         T_grasp = T_world_obj @ T_obj_palm
         scene = GraspScene(hand, obj, s, T_world_obj, T_grasp, preshape)
 
         # 1. the open hand at the grasp pose
         penetration = scene.penetration()
         if penetration > s.initial_collision_depth:
-            raise _Stop(INITIAL_COLLISION, f"open hand penetrates {penetration * 1000:.1f} mm at the grasp pose")
+            raise _Stop(
+                INITIAL_COLLISION, f"open hand penetrates {penetration * 1000:.1f} mm at the grasp pose"
+            )
         # 2. pre-grasp -> grasp
         approach_w = T_grasp[:3, :3] @ np.asarray(hand.approach)
         T_pre = T_grasp.copy()
@@ -296,19 +347,22 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
         pre, grasp = matrix_to_pb(T_pre), matrix_to_pb(T_grasp)
         if s.approach_offset > 0:
             d = np.asarray(grasp[0]) - np.asarray(pre[0])
-            runner.run(s.approach_time,
-                       palm_path=lambda u: (tuple(np.asarray(pre[0]) + _smooth(u) * d), grasp[1]))
+            runner.run(
+                s.approach_time, palm_path=lambda u: (tuple(np.asarray(pre[0]) + _smooth(u) * d), grasp[1])
+            )
         runner.palm_target = grasp
         scene.move_palm(grasp)
         # 3. close and squeeze, gravity off
         runner.close_hand()
         runner.run(s.squeeze_time / 2)
-        scene.release_object()           # the fingers alone hold it from here on
+        scene.release_object()  # the fingers alone hold it from here on
         runner.run(s.squeeze_time / 2)
         links = scene.contact_links()
         if len(links) < s.min_contact_links:
-            raise _Stop(MISSED, f"{len(links)} hand link(s) touch the object after closing "
-                                f"(need {s.min_contact_links})")
+            raise _Stop(
+                MISSED,
+                f"{len(links)} hand link(s) touch the object after closing (need {s.min_contact_links})",
+            )
         runner.ref = runner.relative()
         runner.last = (0.0, 0.0)
         if s.protocol == "lift_rotate":
@@ -317,10 +371,14 @@ def simulate_grasp(hand: HandSpec, obj: SimObject, pose_t: Sequence[float], pose
     except _Stop as stop:
         return _outcome(runner, scene, s, stop.reason, stop.detail, started, penetration=penetration)
     except Exception as exc:  # noqa: BLE001 - one bad grasp must not sink the batch
-        return _outcome(runner, scene, s, ERROR, f"{type(exc).__name__}: {exc}", started, penetration=penetration)
+        return _outcome(
+            runner, scene, s, ERROR, f"{type(exc).__name__}: {exc}", started, penetration=penetration
+        )
 
 
-def _lift_rotate(runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float) -> SimResult:
+def _lift_rotate(
+    runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float
+) -> SimResult:
     scene.set_gravity(True)
     p = scene.p
     g_pos, g_orn = runner.palm_target
@@ -332,20 +390,29 @@ def _lift_rotate(runner: _Runner, scene: GraspScene, s: SimSettings, started: fl
     # The wrist axis is the palm's approach axis through the palm origin: turn the palm frame about it
     # (PyBullet's own quaternion algebra, xyzw throughout).
     a_local = list(scene.hand_spec.approach)
-    turn = lambda ang: p.multiplyTransforms(up_pos, up_orn, (0, 0, 0),  # noqa: E731
-                                            p.getQuaternionFromAxisAngle(a_local, ang))
+    turn = lambda ang: p.multiplyTransforms(
+        up_pos,
+        up_orn,
+        (0, 0, 0),  # noqa: E731
+        p.getQuaternionFromAxisAngle(a_local, ang),
+    )
     A = s.rotate_angle
     if A != 0:
         runner.run(s.rotate_time, palm_path=lambda u: turn(_smooth(u) * A), held=(*held, DROPPED_ROTATION))
-        runner.run(2 * s.rotate_time, palm_path=lambda u: turn(A - 2 * A * _smooth(u)),
-                   held=(*held, DROPPED_ROTATION))
+        runner.run(
+            2 * s.rotate_time,
+            palm_path=lambda u: turn(A - 2 * A * _smooth(u)),
+            held=(*held, DROPPED_ROTATION),
+        )
     runner.run(s.hold_time, held=(*held, DROPPED_ROTATION))
     if not scene.contact_links():
         raise _Stop(DROPPED_ROTATION, "no contact with the hand at the end")
     return _outcome(runner, scene, s, SUCCESS, "", started, penetration=penetration)
 
 
-def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float) -> SimResult:
+def _disturbance(
+    runner: _Runner, scene: GraspScene, s: SimSettings, started: float, penetration: float
+) -> SimResult:
     d = s.disturbance
     state = scene.save()
     magnitude = d.force_scale * scene.mass * s.gravity
@@ -367,5 +434,15 @@ def _disturbance(runner: _Runner, scene: GraspScene, s: SimSettings, started: fl
         worst_t, worst_r = max(worst_t, runner.last[0]), max(worst_r, runner.last[1])
     reason = SUCCESS if all(resisted) else DISTURBANCE
     detail = f"lost along {','.join(lost)}" if lost else ""
-    return _outcome(runner, scene, s, reason, detail, started, penetration=penetration, resisted=tuple(resisted),
-                    translation=worst_t, rotation=worst_r)
+    return _outcome(
+        runner,
+        scene,
+        s,
+        reason,
+        detail,
+        started,
+        penetration=penetration,
+        resisted=tuple(resisted),
+        translation=worst_t,
+        rotation=worst_r,
+    )

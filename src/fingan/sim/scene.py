@@ -46,7 +46,9 @@ def get_client(gui: bool = False) -> int:
         return cid
     cid = p.connect(p.GUI if gui else p.DIRECT)
     if cid < 0:
-        raise RuntimeError("could not connect to PyBullet" + (" in GUI mode (is there a display?)" if gui else ""))
+        raise RuntimeError(
+            "could not connect to PyBullet" + (" in GUI mode (is there a display?)" if gui else "")
+        )
     _CLIENTS[gui] = cid
     return cid
 
@@ -94,16 +96,29 @@ class GraspScene:
     `T_world_object` (4, 4) places the object frame in the world; all palm poses passed to and returned
     by this class are world poses (4, 4) of the palm frame."""
 
-    def __init__(self, hand: HandSpec, obj: SimObject, settings: SimSettings, T_world_object: np.ndarray,
-                 T_world_palm: np.ndarray, q_preshape: np.ndarray, client: int | None = None):
+    def __init__(
+        self,
+        hand: HandSpec,
+        obj: SimObject,
+        settings: SimSettings,
+        T_world_object: np.ndarray,
+        T_world_palm: np.ndarray,
+        q_preshape: np.ndarray,
+        client: int | None = None,
+    ):
         p = self.p = pybullet_module()
         s = self.settings = settings
         self.hand_spec, self.obj = hand, obj
         self.cid = cid = get_client(s.gui) if client is None else client
         p.resetSimulation(physicsClientId=cid)
         # Deterministic pair order and a fixed step: the same inputs give the same trajectory.
-        p.setPhysicsEngineParameter(fixedTimeStep=s.time_step, numSolverIterations=s.solver_iterations,
-                                    numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=s.time_step,
+            numSolverIterations=s.solver_iterations,
+            numSubSteps=0,
+            deterministicOverlappingPairs=1,
+            physicsClientId=cid,
+        )
         p.setGravity(0, 0, 0, physicsClientId=cid)
         self.T_world_object = np.asarray(T_world_object, dtype=np.float64)
         self.mass = obj.mass(s.density, s.mass_min, s.mass_max)
@@ -115,13 +130,20 @@ class GraspScene:
     def _collision_shape(self) -> int:
         p, s, obj = self.p, self.settings, self.obj
         if s.collision == "vhacd":
-            path = vhacd_file(obj, p, resolution=s.vhacd_resolution, depth=s.vhacd_max_hulls,
-                              concavity=s.vhacd_concavity, cache=s.cache_dir)
+            path = vhacd_file(
+                obj,
+                p,
+                resolution=s.vhacd_resolution,
+                depth=s.vhacd_max_hulls,
+                concavity=s.vhacd_concavity,
+                cache=s.cache_dir,
+            )
             shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(path), physicsClientId=self.cid)
         else:
             hull = obj.trimesh.convex_hull
-            shape = p.createCollisionShape(p.GEOM_MESH, vertices=np.asarray(hull.vertices).tolist(),
-                                           physicsClientId=self.cid)
+            shape = p.createCollisionShape(
+                p.GEOM_MESH, vertices=np.asarray(hull.vertices).tolist(), physicsClientId=self.cid
+            )
         if shape < 0:
             raise RuntimeError(f"PyBullet could not make a collision shape for object {obj.name!r}")
         return shape
@@ -137,53 +159,90 @@ class GraspScene:
         T_obj_inertial[:3, 3] = obj.center_of_mass
         self._obj_inertial = matrix_to_pb(T_obj_inertial)
         pos, orn = matrix_to_pb(self.T_world_object)
-        self.body = p.createMultiBody(baseMass=self.mass, baseCollisionShapeIndex=self._collision_shape(),
-                                      baseInertialFramePosition=self._obj_inertial[0],
-                                      baseInertialFrameOrientation=self._obj_inertial[1],
-                                      basePosition=pos, baseOrientation=orn, physicsClientId=self.cid)
+        self.body = p.createMultiBody(
+            baseMass=self.mass,
+            baseCollisionShapeIndex=self._collision_shape(),
+            baseInertialFramePosition=self._obj_inertial[0],
+            baseInertialFrameOrientation=self._obj_inertial[1],
+            basePosition=pos,
+            baseOrientation=orn,
+            physicsClientId=self.cid,
+        )
         # Mesh inertia x (mass / volume), floored so degenerate meshes cannot make a zero inertia.
         scale = self.mass / max(obj.volume, 1e-12)
         diag = np.maximum(lam * scale, 1e-7 * self.mass)
         # Bullet multiplies the two bodies' coefficients; the hand's are 1 (lateral) and 0 (spin/roll
         # combine as object x hand lateral), so the object's values are the effective ones.
-        p.changeDynamics(self.body, -1, lateralFriction=s.friction, spinningFriction=s.spinning_friction,
-                         rollingFriction=s.rolling_friction, localInertiaDiagonal=diag.tolist(),
-                         physicsClientId=self.cid)
+        p.changeDynamics(
+            self.body,
+            -1,
+            lateralFriction=s.friction,
+            spinningFriction=s.spinning_friction,
+            rollingFriction=s.rolling_friction,
+            localInertiaDiagonal=diag.tolist(),
+            physicsClientId=self.cid,
+        )
 
     def _build_hand(self, T_world_palm: np.ndarray, q: np.ndarray) -> None:
         p, h, s = self.p, self.hand_spec, self.settings
         pos, orn = matrix_to_pb(T_world_palm)
-        self.hand = p.loadURDF(h.urdf_path, basePosition=pos, baseOrientation=orn, useFixedBase=False,
-                               flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.cid)
+        self.hand = p.loadURDF(
+            h.urdf_path,
+            basePosition=pos,
+            baseOrientation=orn,
+            useFixedBase=False,
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=self.cid,
+        )
         if self.hand < 0:
             raise RuntimeError(f"PyBullet could not load the hand URDF {h.urdf_path}")
         base_name = p.getBodyInfo(self.hand, physicsClientId=self.cid)[0].decode()
         if base_name != h.base_link:
-            raise ValueError(f"hand.base_link={h.base_link!r} but the URDF's root link is {base_name!r}; "
-                             "the simulator drives the root link as the palm")
+            raise ValueError(
+                f"hand.base_link={h.base_link!r} but the URDF's root link is {base_name!r}; "
+                "the simulator drives the root link as the palm"
+            )
         info = p.getDynamicsInfo(self.hand, -1, physicsClientId=self.cid)
-        self._palm_inertial = (tuple(info[3]), tuple(info[4]))       # inertial frame in the palm frame
+        self._palm_inertial = (tuple(info[3]), tuple(info[4]))  # inertial frame in the palm frame
         self._inertial_to_palm = p.invertTransform(*self._palm_inertial)  # palm frame in the inertial frame
-        names = {p.getJointInfo(self.hand, j, physicsClientId=self.cid)[1].decode(): j
-                 for j in range(p.getNumJoints(self.hand, physicsClientId=self.cid))}
-        self.joint_rows = []   # (pybullet index, q index, multiplier, offset)
+        names = {
+            p.getJointInfo(self.hand, j, physicsClientId=self.cid)[1].decode(): j
+            for j in range(p.getNumJoints(self.hand, physicsClientId=self.cid))
+        }
+        self.joint_rows = []  # (pybullet index, q index, multiplier, offset)
         for name, qi, mult, off in h.joint_map:
             if name not in names:
                 raise ValueError(f"hand joint map names {name!r}, not a joint of {h.urdf_path}")
             self.joint_rows.append((names[name], qi, mult, off))
         mapped = {r[0] for r in self.joint_rows}
-        self.unmapped = [j for n, j in names.items() if j not in mapped
-                         and p.getJointInfo(self.hand, j, physicsClientId=self.cid)[2] != p.JOINT_FIXED]
+        self.unmapped = [
+            j
+            for n, j in names.items()
+            if j not in mapped and p.getJointInfo(self.hand, j, physicsClientId=self.cid)[2] != p.JOINT_FIXED
+        ]
         self.q_read = {}
         for j, qi, mult, off in self.joint_rows:
             self.q_read.setdefault(qi, (j, mult, off))
         for j in range(p.getNumJoints(self.hand, physicsClientId=self.cid)):
             # Zero damping: the motors alone decide how the fingers move; no link-link collisions.
-            p.changeDynamics(self.hand, j, lateralFriction=s.hand.lateral_friction, spinningFriction=0.0,
-                             rollingFriction=0.0, linearDamping=0.0, angularDamping=0.0,
-                             physicsClientId=self.cid)
-        p.changeDynamics(self.hand, -1, lateralFriction=s.hand.lateral_friction, spinningFriction=0.0,
-                         rollingFriction=0.0, physicsClientId=self.cid)
+            p.changeDynamics(
+                self.hand,
+                j,
+                lateralFriction=s.hand.lateral_friction,
+                spinningFriction=0.0,
+                rollingFriction=0.0,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                physicsClientId=self.cid,
+            )
+        p.changeDynamics(
+            self.hand,
+            -1,
+            lateralFriction=s.hand.lateral_friction,
+            spinningFriction=0.0,
+            rollingFriction=0.0,
+            physicsClientId=self.cid,
+        )
         self.reset_joints(q)
 
     # ---- hand state ----------------------------------------------------------------------------
@@ -206,12 +265,24 @@ class GraspScene:
         speed limit (rad/s), spread over the URDF joints by the joint map."""
         p = self.p
         for j, qi, mult, off in self.joint_rows:
-            p.setJointMotorControl2(self.hand, j, p.POSITION_CONTROL, targetPosition=mult * float(q_target[qi]) + off,
-                                    force=float(force[qi]), maxVelocity=float(max_velocity[qi]) * abs(mult),
-                                    physicsClientId=self.cid)
+            p.setJointMotorControl2(
+                self.hand,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=mult * float(q_target[qi]) + off,
+                force=float(force[qi]),
+                maxVelocity=float(max_velocity[qi]) * abs(mult),
+                physicsClientId=self.cid,
+            )
         for j in self.unmapped:
-            p.setJointMotorControl2(self.hand, j, p.POSITION_CONTROL, targetPosition=0.0,
-                                    force=self.settings.hand.spread_force, physicsClientId=self.cid)
+            p.setJointMotorControl2(
+                self.hand,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=0.0,
+                force=self.settings.hand.spread_force,
+                physicsClientId=self.cid,
+            )
 
     def palm_pose(self) -> np.ndarray:
         p = self.p
@@ -231,16 +302,31 @@ class GraspScene:
         T = self.palm_pose()
         pos, orn = matrix_to_pb(T)
         self.constraint = p.createConstraint(
-            self.hand, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],
-            parentFramePosition=self._inertial_to_palm[0], childFramePosition=pos,
-            parentFrameOrientation=self._inertial_to_palm[1], childFrameOrientation=orn,
-            physicsClientId=self.cid)
-        p.changeConstraint(self.constraint, maxForce=self.settings.hand.base_max_force, physicsClientId=self.cid)
+            self.hand,
+            -1,
+            -1,
+            -1,
+            p.JOINT_FIXED,
+            [0, 0, 0],
+            parentFramePosition=self._inertial_to_palm[0],
+            childFramePosition=pos,
+            parentFrameOrientation=self._inertial_to_palm[1],
+            childFrameOrientation=orn,
+            physicsClientId=self.cid,
+        )
+        p.changeConstraint(
+            self.constraint, maxForce=self.settings.hand.base_max_force, physicsClientId=self.cid
+        )
 
     def move_palm(self, target: Pb) -> None:
         """Command the palm frame to a world pose (position, quaternion xyzw)."""
-        self.p.changeConstraint(self.constraint, jointChildPivot=target[0], jointChildFrameOrientation=target[1],
-                                maxForce=self.settings.hand.base_max_force, physicsClientId=self.cid)
+        self.p.changeConstraint(
+            self.constraint,
+            jointChildPivot=target[0],
+            jointChildFrameOrientation=target[1],
+            maxForce=self.settings.hand.base_max_force,
+            physicsClientId=self.cid,
+        )
 
     # ---- object state -------------------------------------------------------------------------------
     def object_pose(self) -> np.ndarray:
@@ -271,8 +357,18 @@ class GraspScene:
         """Pin the object where it is with a force-limited JOINT_FIXED constraint (`release_object` ends it)."""
         p = self.p
         pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
-        self.hold = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos,
-                                       childFrameOrientation=orn, physicsClientId=self.cid)
+        self.hold = p.createConstraint(
+            self.body,
+            -1,
+            -1,
+            -1,
+            p.JOINT_FIXED,
+            [0, 0, 0],
+            [0, 0, 0],
+            pos,
+            childFrameOrientation=orn,
+            physicsClientId=self.cid,
+        )
         p.changeConstraint(self.hold, maxForce=float(max_force), physicsClientId=self.cid)
 
     def release_object(self) -> None:
@@ -286,8 +382,14 @@ class GraspScene:
 
     def push(self, force: np.ndarray) -> None:
         """A force (N, world frame) at the object's centre of mass for the next step only."""
-        self.p.applyExternalForce(self.body, -1, [float(x) for x in force], self.object_com().tolist(),
-                                  self.p.WORLD_FRAME, physicsClientId=self.cid)
+        self.p.applyExternalForce(
+            self.body,
+            -1,
+            [float(x) for x in force],
+            self.object_com().tolist(),
+            self.p.WORLD_FRAME,
+            physicsClientId=self.cid,
+        )
 
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.cid)
