@@ -43,7 +43,7 @@ train:               # the paper's optimisation (Lundell et al. 2021; betas from
   checkpoint_every: 10   # epochs between checkpoints (always at the end)
   critic_real_q: refined # the critic's real joints: refined (re-closed by the refinement layer like the
                          # generated ones) | raw (the dataset's closed joints)
-  t0: approach           # generator's t0: approach (palm centre at the object's max radius along r0's
+  t_init: approach       # generator's initial translation t_init: approach (palm centre at the object's max radius along r0's
                          # approach, facing the centre) | center (the paper: the object centre) | metres
   device: cpu
   threads: null          # torch threads; null = torch's default

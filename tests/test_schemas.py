@@ -106,9 +106,9 @@ def test_bad_override_is_refused_at_composition(override, fragment):
 
 
 def test_good_overrides_compose_typed():
-    cfg = compose("train", ["grasp.friction=1", "train.t0=0.05"])
+    cfg = compose("train", ["grasp.friction=1", "train.t_init=0.05"])
     assert cfg.grasp.friction == 1.0 and isinstance(cfg.grasp.friction, float)  # int -> the field's float
-    assert cfg.train.t0 == 0.05
+    assert cfg.train.t_init == 0.05
 
 
 def test_every_group_option_names_its_schema():
@@ -227,6 +227,6 @@ def test_t0_fallback_is_the_train_default():
 
     from fingan.model.sampling import sample_core, sample_grasps
 
-    assert compose("train").train.t0 == schemas.TrainConfig.t0 == "approach"
+    assert compose("train").train.t_init == schemas.TrainConfig.t_init == "approach"
     for fn in (sample_core, sample_grasps):
-        assert inspect.signature(fn).parameters["t_init_mode"].default == schemas.TrainConfig.t0
+        assert inspect.signature(fn).parameters["t_init_mode"].default == schemas.TrainConfig.t_init

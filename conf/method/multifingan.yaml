@@ -1,5 +1,5 @@
 # Multi-FinGAN from a checkpoint (checkpoint=...): the views and grasp counts are in eval
-# (eval.n_views, eval.grasps_per_view); the hand, refinement layer and t0 come from the checkpoint
+# (eval.n_views, eval.grasps_per_view); the hand, refinement layer and t_init come from the checkpoint
 # (refine.* on the command line overrides single refinement settings, as in `python -m fingan.sample`).
 defaults:
   - /schema/method_multifingan@_here_

@@ -153,7 +153,7 @@ def run_sample(cfg) -> dict[str, Any]:
         grasp_cfg=cfg.grasp,
         refine_cfg=refine_cfg,
         class_choice=cfg.get("class_choice"),
-        t_init_mode=tcfg["train"].get("t0", TrainConfig.t0),
+        t_init_mode=tcfg["train"].get("t_init", TrainConfig.t_init),
     )
     V = len(view_ids)
     view_local = torch.arange(V).repeat_interleave(n)

@@ -424,7 +424,7 @@ class TrainConfig:
     epochs_per_run: Optional[int] = None
     checkpoint_every: int = 10
     critic_real_q: str = "refined"
-    t0: Any = "approach"  # approach | center | a standoff in metres
+    t_init: Any = "approach"  # initial translation: approach | center | a standoff in metres
     device: str = "cpu"
     threads: Optional[int] = None
 

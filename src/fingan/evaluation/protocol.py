@@ -181,7 +181,9 @@ class MultiFinGANMethod:
         self.hand = cached_hand(tcfg["hand"])
         self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
         self.refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))  # refine.*: as in sample
-        self.t_init_mode = (tcfg.get("train") or {}).get("t0", TrainConfig.t0)  # the default's one home
+        self.t_init_mode = (tcfg.get("train") or {}).get(
+            "t_init", TrainConfig.t_init
+        )  # the default's one home
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)
         self.n = int(cfg.eval.grasps_per_view)

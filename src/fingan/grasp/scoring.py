@@ -128,10 +128,10 @@ def evaluate_grasps(
     pose = hand.pose_matrix(pose).to(hand.dtype)
     q = q.to(hand.dtype)
     t = {}
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     qc = close_fingers(hand, field, pose, q, **s["close"]) if close else hand.clamp_joints(q)
-    t["close_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t["close_s"] = time.perf_counter() - start
+    start = time.perf_counter()
     contacts = find_contacts(
         hand,
         field,
@@ -141,8 +141,8 @@ def evaluate_grasps(
         cluster_radius=float(s["cluster_radius"]),
         max_per_link=int(s["max_contacts_per_link"]),
     )
-    t["contacts_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t["contacts_s"] = time.perf_counter() - start
+    start = time.perf_counter()
     radius = float(s["torque_radius"]) if s["torque_radius"] is not None else float(obj.max_radius)
     centre = obj.center_of_mass.detach().cpu().numpy().astype(np.float64)
     eps, vol = epsilon_quality_batch(
@@ -156,13 +156,13 @@ def evaluate_grasps(
         n_jobs=s["quality_n_jobs"],
         volume=str(s["volume_for"]),
     )
-    t["epsilon_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t["epsilon_s"] = time.perf_counter() - start
+    start = time.perf_counter()
     legacy = legacy_epsilon_batch(contacts.normals.double(), contacts.mask).float()
-    t["legacy_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t["legacy_s"] = time.perf_counter() - start
+    start = time.perf_counter()
     inter = interpenetration_volume(hand, field, pose, qc) * 1e6
-    t["interpenetration_s"] = time.perf_counter() - t0
+    t["interpenetration_s"] = time.perf_counter() - start
     return GraspRecord(
         pose=pose.cpu(),
         q=q.cpu(),

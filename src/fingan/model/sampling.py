@@ -67,7 +67,7 @@ def initial_translation(hand, t_center: Tensor, r0: Tensor, standoff: Tensor | f
 
 
 def initial_standoff(mode: Any, max_radius: Tensor) -> Tensor | None:
-    """`train.t0` setting (how t_init is built) -> the per-grasp standoff (B,) m or None: "center"
+    """`train.t_init` setting (how t_init is built) -> the per-grasp standoff (B,) m or None: "center"
     (the paper's), "approach" (palm centre at the object's max radius), or a number of metres."""
     if mode is None or str(mode) == "center":
         return None
@@ -107,7 +107,7 @@ def sample_core(
     refine_cfg: Mapping | None = None,
     class_choice: str | None = None,
     score: bool = True,
-    t_init_mode: Any = TrainConfig.t0,
+    t_init_mode: Any = TrainConfig.t_init,
 ) -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
@@ -173,7 +173,7 @@ def sample_grasps(
     grasp_cfg: Mapping | None = None,
     refine_cfg: Mapping | None = None,
     class_choice: str | None = None,
-    t_init_mode: Any = TrainConfig.t0,
+    t_init_mode: Any = TrainConfig.t_init,
 ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
@@ -186,7 +186,7 @@ def sample_grasps(
     Returns (record over V*n grasps, rows grouped per view: view i owns rows i*n .. i*n+n-1;
     classes (V*n,) long; timings (s) per stage: encode, classify, generate, refine, score
     (with the score's own split) and total). t_init_mode: how the generator's t_init was built in
-    training (the checkpoint's `train.t0`: "approach", "center" or a standoff in metres).
+    training (the checkpoint's `train.t_init`: "approach", "center" or a standoff in metres).
     """
     out = sample_core(
         model,

@@ -10,7 +10,7 @@ Data: a generated dataset folder (docs/conventions.md, "Generated dataset"; read
 An item is one training grasp with one random training view of its object; an epoch is one
 pass over the training grasps (in `train.batch_size` batches, capped by `max_steps_per_epoch`).
 
-Initial translation t_init (config `train.t0`): "center" is the paper's, t_init = the object centre; the default
+Initial translation t_init (config `train.t_init`): "center" is the paper's, t_init = the object centre; the default
 "approach" backs the hand off along r0's approach direction until the palm centre is the
 object's max radius from the centre (`fingan.model.sampling.initial_translation`): with the
 palm frame at the centre the palm faces away from it (L_orient = 2, a stationary point) and the
@@ -324,7 +324,7 @@ class Trainer:
         g_step = (self.step + 1) % int(self.tc.n_critic) == 0
         r0 = m.training_r0(b["r_gt"], generator=self.gen)
         t_init = initial_translation(
-            self.hand, b["t_center"], r0, initial_standoff(self.tc.get("t0"), b["radius"])
+            self.hand, b["t_center"], r0, initial_standoff(self.tc.get("t_init"), b["radius"])
         )
         b["t_init"] = t_init
         cond = m.critic.context_fc is not None
@@ -436,7 +436,7 @@ class Trainer:
                 seed=int(self.cfg.seed) + 1000 * j + v,
                 grasp_cfg=self.cfg.grasp,
                 refine_cfg=self.refine_cfg,
-                t_init_mode=self.tc.get("t0"),
+                t_init_mode=self.tc.get("t_init"),
             )
             rec = res["record"]
             pts, _ = self.hand.surface_points(res["pose"], res["q_refined"])
