@@ -33,14 +33,14 @@ def test_display_path_names_repository_and_shared_paths_portably():
     assert display_path(REPO_ROOT / "reports" / "shared") == "reports/shared"
     assert display_path(REPO_ROOT) == "."
     assert display_path(shared_dir() / "datasets" / "egad") == "../shared/datasets/egad"
-    assert display_path("/tmp/exp/ycbint") == "/tmp/exp/ycbint"  # left as given ...
+    assert display_path("/scratch/exp/ycbint") == "/scratch/exp/ycbint"  # left as given ...
     assert display_path("multirun/x") == "multirun/x"  # relative: as given
     assert (
         display_override(f"dataset.root={shared_dir()}/datasets/ycb") == "dataset.root=../shared/datasets/ycb"
     )
-    assert display_override(f"report.inputs=[{REPO_ROOT}/a,/tmp/b]") == "report.inputs=[a,/tmp/b]"
+    assert display_override(f"report.inputs=[{REPO_ROOT}/a,/scratch/b]") == "report.inputs=[a,/scratch/b]"
     assert display_override("eval.threads=1") == "eval.threads=1" and display_override("profile") == "profile"
-    assert machine_paths("checkpoint=/tmp/exp/ycbint") == ["/tmp/exp/ycbint"]  # ... and flagged
+    assert machine_paths("checkpoint=/scratch/exp/ycbint") == ["/scratch/exp/ycbint"]  # ... and flagged
     assert machine_paths(display_override(f"dataset.root={shared_dir()}/d")) == []
 
 

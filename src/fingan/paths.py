@@ -108,7 +108,7 @@ def display_override(override: str) -> str:
 
 def machine_paths(override: str) -> list[str]:
     """The path values of an override that `display_path` cannot name portably (absolute, outside the
-    repository and the shared folder), e.g. ["/tmp/exp/ycbint"] for `checkpoint=/tmp/exp/ycbint`."""
+    repository and the shared folder), e.g. ["/scratch/exp/ycbint"] for `checkpoint=/scratch/exp/ycbint`."""
     parsed = _override_values(override)
     if parsed is None:
         return []
