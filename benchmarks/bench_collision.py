@@ -64,7 +64,20 @@ def measure(
         if cached_only and not existed:
             continue
         t0 = time.perf_counter()
-        parts = read_parts(collision_file(so, s))
+        try:
+            parts = read_parts(collision_file(so, s))
+        except Exception as exc:  # noqa: BLE001 - a timed-out / crashed decomposition keeps its row
+            rows.append(
+                {
+                    "dataset": dataset,
+                    "object": name,
+                    "faces": len(so.faces),
+                    "method": method,
+                    "build_s": round(time.perf_counter() - t0, 2),
+                    "error": f"{type(exc).__name__}: {exc}",
+                }
+            )
+            continue
         build = None if existed else round(time.perf_counter() - t0, 2)
         b = collision_bulge(so, parts, n_samples=samples)
         rows.append(
@@ -89,7 +102,8 @@ def summary(rows: list[dict]) -> list[dict]:
     out = []
     for ds in sorted({r["dataset"] for r in rows}):
         for m in sorted({r["method"] for r in rows}):
-            sel = [r for r in rows if r["dataset"] == ds and r["method"] == m]
+            every = [r for r in rows if r["dataset"] == ds and r["method"] == m]
+            sel = [r for r in every if "error" not in r]
             if not sel:
                 continue
             p90 = np.array([r["bulge_p90_m"] for r in sel])
@@ -98,6 +112,7 @@ def summary(rows: list[dict]) -> list[dict]:
                     "dataset": ds,
                     "method": m,
                     "objects": len(sel),
+                    "failed": len(every) - len(sel),
                     "bulge_median_m_median": float(np.median([r["bulge_median_m"] for r in sel])),
                     "bulge_p90_m_median": float(np.median(p90)),
                     "bulge_p90_m_worst": float(p90.max()),
@@ -146,6 +161,11 @@ def main() -> dict:
     ):
         rows.extend(res)
         for r in res:
+            if "error" in r:
+                print(
+                    f"{r['dataset']:5s} {r['object']:24s} {r['method']:6s} FAILED: {r['error']}", flush=True
+                )
+                continue
             print(
                 f"{r['dataset']:5s} {r['object']:24s} {r['method']:6s} parts {r['n_parts']:4d} "
                 f"build {r['build_s'] if r['build_s'] is not None else 'cached':>7} s  bulge median "

@@ -57,3 +57,8 @@ complete:
 train_data:
   random_urdfs:
     max_objects: 2
+
+# --- pick (fingan.pick; fingan.evaluation.pick): a few grasps, one figure ----------------------
+pick:
+  grasps: 4
+  figures: 1

@@ -9,7 +9,9 @@ order of `COLUMNS`, a producer's own extras after them (`grasp_table`).
   evaluation); `execution` ranks only the grasps a robot could execute, those whose
   penetration_depth_mm is within `RankingLimits.max_penetration_mm` (and, with `force_limit`, whose
   required_force_n is within `max_force_n`), by epsilon; the others are unranked (rank -1) and never
-  selected. `legacy_epsilon` ranks by the released code's metric.
+  selected. A table with a `reachable` column (the pick test, `fingan.evaluation.reachability`)
+  admits only its reachable rows: the paper's "first reachable grasp with lowest intersection and
+  highest quality". `legacy_epsilon` ranks by the released code's metric.
 - Ranks (`rank_order`, `rank_in_groups`, `rank_per_view`, `record_ranks`): within a group (an
   object's view), the ranking's score descending (NaN last), ties by a tiebreak ascending
   (interpenetration for sampled grasps, the planner's energy for its candidates; NaN last), then the
@@ -201,7 +203,7 @@ def ranking_score(
 ) -> pd.Series:
     """(rows,) float: higher is better, NaN is never better than a number (and, under `execution`,
     marks a row that must not be picked). epsilon / legacy_epsilon: that column; execution: epsilon
-    where `admissible`, NaN elsewhere. A table without the columns a ranking needs is refused with
+    where `admissible` (and `reachable`, where the table has that column), NaN elsewhere. A table without the columns a ranking needs is refused with
     the fix (results written before the column existed)."""
     check_rank_by(rank_by)
     need = ["epsilon"] if rank_by == "execution" else [rank_by]
@@ -220,6 +222,8 @@ def ranking_score(
     ok = admissible(
         df["penetration_depth_mm"], df["required_force_n"] if "required_force_n" in df else None, limits
     )
+    if "reachable" in df.columns:  # the pick test's tables: only grasps the robot can reach
+        ok &= df["reachable"].fillna(False).astype(bool).to_numpy()
     return df["epsilon"].astype(float).where(ok)
 
 

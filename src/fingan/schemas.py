@@ -464,6 +464,33 @@ class PerceptionConfig:
 
 
 @dataclass
+class ReachConfig:
+    """`pick.reach`: which grasps a robot at the table could execute (fingan.evaluation.reachability)."""
+
+    table_clearance: float = 0.005  # m: every hand surface sample stays this far above the table top
+    pregrasp_distance: float = 0.1  # m: the open hand backed off along -approach must clear the table too
+    closing_steps: int = 4  # hand configurations checked between the open and the closed fingers
+    workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
+    min_alignment: float = 0.0  # camera: cos of the angle between palm direction and camera, horizontal
+
+
+@dataclass
+class PickConfig:
+    """`pick`: the paper's real-robot test in simulation (`python -m fingan.pick`, fingan.evaluation.pick)."""
+
+    methods: List[str] = field(default_factory=lambda: ["multifingan", "annealing"])
+    # shape each method plans on: a completion method (fingan.perception.COMPLETERS) or "true_mesh" (the
+    # true mesh placed as settled: the cost of perception is the difference)
+    shapes: List[str] = field(default_factory=lambda: ["cnn", "true_mesh"])
+    grasps: int = 20  # per object and method (the paper: 20); the planner keeps its best `grasps`
+    rank_by: str = "execution"  # the ranking among reachable grasps (fingan.results.RANK_BY)
+    reach: ReachConfig = field(default_factory=ReachConfig)
+    simulate: bool = True  # execute the chosen grasp on the true object (sim config group)
+    resume: bool = True  # reuse finished objects in <run>/objects/ when the config is the same
+    figures: int = 6  # objects drawn in figure1.png (input image, completed shape, chosen grasp)
+
+
+@dataclass
 class LabelsConfig:
     spread_bands: Dict[str, List[float]] = MISSING
     wrap_width: List[float] = field(default_factory=lambda: [0.045, 0.085])
@@ -1097,6 +1124,7 @@ class SampleConfig:
     eval: Optional[Dict[str, Any]] = None
     complete: Optional[Dict[str, Any]] = None
     train_data: Optional[Dict[str, Any]] = None
+    pick: Optional[Dict[str, Any]] = None
 
 
 # ============================================================================================
@@ -1131,6 +1159,7 @@ SCHEMAS: dict[str, type] = {
     "camera": CameraConfig,
     "perception": PerceptionConfig,
     "complete_train": CompletionTrainConfig,
+    "pick": PickConfig,
     "labels": LabelsConfig,
     "model": ModelConfig,
     "encoder_small": SmallEncoderConfig,

@@ -185,3 +185,67 @@ def best_grasp_pictures(
             fig.tight_layout()
             files.append(save_png(fig, out_dir / f"best_grasps_{file_label(label)}.png"))
     return files, ""
+
+
+def figure1(
+    rows: pd.DataFrame,
+    views: dict[str, dict],
+    hand,
+    *,
+    shape: str = "cnn",
+    method: str = "multifingan",
+) -> Figure | None:
+    """The paper's Figure 1 for the pick test: per object of `views` (name -> {rgb (H, W, 3) uint8,
+    mask (H, W) bool, vertices (V, 3), faces (F, 3): the `shape` completed mesh, world frame}), the
+    input image with the segmented outline, the completed shape, and the grasp `method` chose on it
+    (its `rows` entry: pose_t, pose_r, q in the world frame) with the pick's outcome. None when no
+    object has a row of that shape and method."""
+    draw = importlib.import_module("fingan.hand.draw")
+    pick = rows[(rows["shape"] == shape) & (rows["method"] == method)]
+    names = [n for n in views if n in set(pick["object"])]
+    if not names:
+        return None
+    with matplotlib.style.context("default"):
+        fig = Figure(figsize=(9.0, 3.0 * len(names)), dpi=DPI)
+        for i, name in enumerate(names):
+            v = views[name]
+            row = pick[pick["object"] == name].iloc[0]
+            ax = fig.add_subplot(len(names), 3, 3 * i + 1)
+            ax.imshow(v["rgb"])
+            ax.contour(v["mask"].astype(float), levels=[0.5], colors=["#d62728"], linewidths=0.8)
+            ys, xs = np.nonzero(v["mask"])
+            if len(xs):
+                pad = 0.6 * max(xs.max() - xs.min(), ys.max() - ys.min()) + 10
+                ax.set_xlim(xs.mean() - pad, xs.mean() + pad)
+                ax.set_ylim(ys.mean() + pad, ys.mean() - pad)
+            ax.set_axis_off()
+            ax.set_title(f"{name}: input view, segmented", fontsize=8)
+            mesh = _Mesh(np.asarray(v["vertices"]), np.asarray(v["faces"]))
+            ax = fig.add_subplot(len(names), 3, 3 * i + 2, projection="3d")
+            draw.draw_mesh(ax, mesh)
+            draw.set_equal_axes(ax, mesh.vertices)
+            ax.set_title(f"completed ({shape})", fontsize=8)
+            ax.tick_params(labelsize=5)
+            ax = fig.add_subplot(len(names), 3, 3 * i + 3, projection="3d")
+            if row["pose_t"] is None:
+                draw.draw_mesh(ax, mesh)
+                draw.set_equal_axes(ax, mesh.vertices)
+                ax.set_title(f"{method_name(method)}: {row['sim_reason']}", fontsize=8)
+            else:
+                pose = pose_matrix(
+                    torch.tensor([list(row["pose_t"])], dtype=torch.float32),
+                    torch.tensor([list(row["pose_r"])], dtype=torch.float32),
+                )
+                draw.draw_grasp(ax, hand, mesh, pose, torch.tensor([list(row["q"])], dtype=torch.float32))
+                outcome = "held" if bool(row["sim_success"]) else str(row["sim_reason"])
+                ax.set_title(f"{method_name(method)}: ε = {row['epsilon']:.3f}, {outcome}", fontsize=8)
+        fig.tight_layout()
+    return fig
+
+
+class _Mesh:
+    """The two fields the drawing functions read from a trimesh (vertices, triangles)."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.vertices, self.faces = vertices, faces
+        self.triangles = vertices[faces]

@@ -423,6 +423,103 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
     return table
 
 
+PICK_SHAPE_NAMES = {
+    "true_mesh": "true mesh",
+    "cnn": "3D CNN",
+    "mirror": "mirrored",
+    "none": "partial (no completion)",
+}
+
+
+def _mean_cell(values: pd.Series, decimals: int) -> Cell:
+    v = pd.to_numeric(values, errors="coerce").dropna()
+    return Cell(fmt(float(v.mean()), decimals), value=float(v.mean())) if len(v) else Cell(DASH)
+
+
+def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
+    """Table III in the paper's form (the pick test, `fingan.evaluation.pick`): per dataset (and all
+    datasets together), shape the grasps were planned on and method: objects, successes over the picks
+    that ran (errors apart), the rate with its 95% Wilson interval, the mean shape-completion time
+    (completion + grasp-object build), the mean grasp-evaluation time (generating and scoring the
+    grasps), the completed shape's IoU and Chamfer distance against the true mesh, and the most common
+    failure. `ranking`: how the executed grasp was chosen; `setup`: grasps, planner budget, protocol."""
+    columns = [
+        "dataset",
+        "shape",
+        "method",
+        "objects",
+        "successes",
+        "success rate",
+        "95% Wilson CI",
+        "completion time (s)",
+        "grasp evaluation time (s)",
+        "shape IoU",
+        "Chamfer (mm)",
+        "errors",
+        "top failure",
+    ]
+    table = Table(
+        "pick", "Table III (the paper's form): one RGB-D view, completion, grasp, execution", columns
+    )
+    if df.empty:
+        table.empty = "No pick results: run `python -m fingan.pick`."
+        return table
+    work = df.copy()
+    work["sim_reason"] = work["sim_reason"].fillna("").astype(str)
+    work["_error"] = work["sim_reason"] == "error"
+    work["sim_success"] = work["sim_success"].fillna(False).astype(bool)
+    groups = [(DATASET_NAMES.get(d, d), work[work["dataset"] == d]) for d in sorted(work["dataset"].unique())]
+    if len(groups) > 1:
+        groups.append(("all", work))
+    shapes = [s for s in ("cnn", "mirror", "none", "true_mesh") if s in set(work["shape"])]
+    shapes += sorted(set(work["shape"]) - set(shapes))
+    for label, here in groups:
+        rows, rates = [], []
+        for shape in shapes:
+            hs = here[here["shape"] == shape]
+            for meth in order_methods(hs["method"], ["multifingan", "annealing"]):
+                g_all = hs[hs["method"] == meth]
+                g = g_all[~g_all["_error"]]
+                n, k = len(g), int(g["sim_success"].sum())
+                lo, hi = wilson_interval(k, n)
+                fails = Counter(r for r in g.loc[~g["sim_success"], "sim_reason"] if r)
+                top = min(fails.items(), key=lambda kv: (-kv[1], kv[0])) if fails else None
+                shape_time = pd.to_numeric(g["complete_s"], errors="coerce").fillna(0.0) + pd.to_numeric(
+                    g["build_s"], errors="coerce"
+                )
+                rates.append(Cell(fmt(k / n, 3), value=k / n) if n else Cell(DASH))
+                rows.append(
+                    [
+                        Cell(label),
+                        Cell(PICK_SHAPE_NAMES.get(shape, shape)),
+                        Cell(method_name(meth)),
+                        Cell(str(g_all["object"].nunique())),
+                        Cell(f"{k}/{n}"),
+                        None,
+                        Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]") if n else Cell(DASH),
+                        _mean_cell(shape_time, 2),
+                        _mean_cell(g["grasp_s"], 2),
+                        _mean_cell(g["shape_iou"], 3) if shape != "true_mesh" else Cell(DASH),
+                        _mean_cell(g["chamfer_mm"], 1) if shape != "true_mesh" else Cell(DASH),
+                        Cell(str(int(g_all["_error"].sum()))),
+                        Cell(f"{top[0]} ({top[1]})" if top else DASH),
+                    ]
+                )
+        for r, rate in zip(rows, bold_best(rates, True, 3)):
+            r[5] = rate
+            table.rows.append(r)
+    table.notes.append(
+        f"One pick per object, shape and method: the executed grasp is {ranking}. {setup} "
+        "Failures: the simulator's reasons, perception_failed (segmentation, completion or the grasp "
+        "object failed), no_grasp (no reachable admissible grasp); errors (the planner, network or "
+        "simulator raised) are not counted. Completion time: completing the segmented cloud and "
+        "building the grasp object (SDF); grasp evaluation time: generating and scoring the grasps. "
+        "Shape IoU / Chamfer: the completed shape against the true mesh. Wilson score interval at 95%; "
+        "best rate per dataset in bold."
+    )
+    return table
+
+
 def calibration_table(auc: pd.DataFrame) -> Table:
     """The calibration summary: per method, engine and protocol the simulated grasps, their success
     rate and the AUC of each analytic predictor for success (`fingan.report.calibration`)."""

@@ -7,7 +7,7 @@ disturbance test, one fresh scene per grasp, parallel over grasps.
 (`python -m fingan.simulate`). Settings: `SimSettings` / `conf/sim/*.yaml`.
 """
 
-from .assets import HandSpec, SimObject, collision_bulge, collision_file, collision_parts, write_obj
+from .assets import HandSpec, SimObject, Table, collision_bulge, collision_file, collision_parts, write_obj
 from .batch import OUTCOME_COLUMNS, simulate_table, success_table
 from .command import run_simulate, select_top_k
 from .protocols import SimResult, grasp_matrix, simulate_grasp
@@ -17,6 +17,7 @@ from .settings import DIRECTIONS, REASONS, Disturbance, HandDrive, SimSettings
 __all__ = [
     "HandSpec",
     "SimObject",
+    "Table",
     "collision_bulge",
     "collision_file",
     "collision_parts",

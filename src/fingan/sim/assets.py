@@ -101,6 +101,25 @@ class HandSpec:
         return cls.from_cfg(hand.cfg)
 
 
+@dataclass(frozen=True)
+class Table:
+    """A static table for the pick test: a box `size` (x, y) m by `thickness` m, centred on the world
+    z axis, its top face at world z = `top_z`; `friction` its Coulomb coefficient."""
+
+    top_z: float = 0.0
+    size: tuple[float, float] = (1.0, 1.0)
+    thickness: float = 0.04
+    friction: float = 0.8
+
+    @property
+    def half_extents(self) -> tuple[float, float, float]:
+        return (float(self.size[0]) / 2, float(self.size[1]) / 2, float(self.thickness) / 2)
+
+    @property
+    def center(self) -> tuple[float, float, float]:
+        return (0.0, 0.0, float(self.top_z) - float(self.thickness) / 2)
+
+
 @dataclass
 class SimObject:
     """An object for the simulator: `vertices` (V, 3) m and `faces` (F, 3) in the object frame;

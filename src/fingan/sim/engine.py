@@ -12,6 +12,8 @@ engine call lives in that engine's scene class (PyBullet: `fingan.sim.scene.Gras
   over the URDF joints); hand links are reported by their URDF link name (`bh_palm`, `bh_finger_12`, ...).
 - The palm is carried by a driven, stiff base (a constraint or weld of `settings.hand.base_max_force`)
   created at construction at the palm pose given; `move_palm` moves its target.
+- An optional static `Table` (a box whose top face lies at world z = `top_z`) touches the hand and
+  the object; `contact_links` / `contact_forces` / `penetration` count hand-object contacts only.
 - `save()` returns an opaque token of the dynamic state (poses, velocities, joint states);
   `restore(token)` puts it back. Motor commands and the palm target are *not* part of it: the
   caller re-issues `command(...)` / `move_palm(...)` after a restore.
@@ -23,7 +25,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .assets import HandSpec, SimObject
+from .assets import HandSpec, SimObject, Table
 from .mujoco_scene import MujocoScene
 from .scene import GraspScene
 from .settings import ENGINES, SimSettings
@@ -124,13 +126,15 @@ def make_scene(
     T_world_object: np.ndarray,
     T_world_palm: np.ndarray,
     q: np.ndarray,
+    table: Table | None = None,
 ) -> SimScene:
     """A scene of `settings.engine` (see SimScene for what it holds when returned).
 
-    T_world_object, T_world_palm: (4, 4) world poses; q: (dof,) initial joint angles, rad."""
+    T_world_object, T_world_palm: (4, 4) world poses; q: (dof,) initial joint angles, rad; table: a
+    static table under the object (the pick test), None = none."""
     engine = settings.engine
     if engine == "pybullet":
-        return GraspScene(hand, obj, settings, T_world_object, T_world_palm, q)
+        return GraspScene(hand, obj, settings, T_world_object, T_world_palm, q, table=table)
     if engine == "mujoco":
-        return MujocoScene(hand, obj, settings, T_world_object, T_world_palm, q)
+        return MujocoScene(hand, obj, settings, T_world_object, T_world_palm, q, table=table)
     raise ValueError(f"sim.engine={engine!r}: no scene for this engine (choose one of {ENGINES})")

@@ -68,6 +68,7 @@ the model (gravity and motor limits are per scene).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import xml.etree.ElementTree as ET
@@ -77,7 +78,7 @@ import mujoco
 import numpy as np
 
 from ..hand.urdf import _load_mesh_file, clean_urdf_text, resolve_mesh_path, rpy_matrix
-from .assets import HandSpec, SimObject, collision_parts
+from .assets import HandSpec, SimObject, Table, collision_parts
 from .settings import SimSettings
 
 POSITION_GAIN = 0.1  # PyBullet's default position gain: desired speed = gain x error / dt
@@ -96,7 +97,8 @@ TOUCH_DISTANCE = 0.001  # m: a link within this of the object's collision surfac
 OBJECT_BODY = "fingan_object"
 TARGET_BODY = "fingan_palm_target"
 BASE_WELD = "fingan_palm_weld"
-MJCF_VERSION = 5  # bump when the generated MJCF changes (invalidates the in-process model cache)
+TABLE_GEOM = "fingan_table"
+MJCF_VERSION = 6  # bump when the generated MJCF changes (invalidates the in-process model cache)
 
 
 def mujoco_module():
@@ -269,8 +271,11 @@ def effective_friction(settings: SimSettings) -> tuple[float, float, float]:
 
 
 # ---- the scene -------------------------------------------------------------------------------------
-def scene_mjcf(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float) -> str:
-    """The full MJCF text of one hand-object scene (see the module docstring)."""
+def scene_mjcf(
+    hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float, table: Table | None = None
+) -> str:
+    """The full MJCF text of one hand-object scene (see the module docstring); `table`: a static box
+    that hand and object both touch (contype = conaffinity = 1), with its own friction."""
     s = settings
     base, mesh_assets, joint_names, root_name = hand_mjcf(hand.urdf_path)
     if root_name != hand.base_link:
@@ -341,6 +346,21 @@ def scene_mjcf(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: floa
         ET.SubElement(asset, "mesh", name=f"object_part{i}", vertex=_fmt(v), inertia="convex")
 
     world = ET.SubElement(mj, "worldbody")
+    if table is not None:
+        ET.SubElement(
+            world,
+            "geom",
+            name=TABLE_GEOM,
+            type="box",
+            size=_fmt(table.half_extents),
+            pos=_fmt(table.center),
+            contype="1",
+            conaffinity="1",
+            condim="3",
+            friction=f"{float(table.friction):.10g} 0.005 0.0001",
+            priority="2",  # the table's friction decides its contacts (MuJoCo: highest priority wins)
+            margin="0",
+        )
     ET.SubElement(world, "body", name=TARGET_BODY, mocap="true")
     ET.SubElement(base, "freejoint", name="fingan_palm_free")
     base.insert(0, base[-1])  # the free joint first (MJCF order is free; readers expect it first)
@@ -379,7 +399,9 @@ def scene_mjcf(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: floa
     return ET.tostring(mj, encoding="unicode")
 
 
-def _model_key(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float) -> str:
+def _model_key(
+    hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float, table: Table | None = None
+) -> str:
     s = settings
     urdf_text = Path(hand.urdf_path).read_bytes()
     key = {
@@ -393,16 +415,20 @@ def _model_key(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: floa
         "collision": [s.collision, s.vhacd_resolution, s.vhacd_max_hulls, s.vhacd_concavity],
         "solver": [s.time_step, s.solver_iterations, *geom_margins(s)],
         "friction": [*effective_friction(s)],
+        "table": None if table is None else dataclasses.asdict(table),
     }
     return json.dumps(key, sort_keys=True)
 
 
-def compiled_model(hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float):
-    """The compiled MjModel of the scene, cached in this process per (hand, object, mass, settings)."""
-    key = _model_key(hand, obj, settings, mass)
+def compiled_model(
+    hand: HandSpec, obj: SimObject, settings: SimSettings, mass: float, table: Table | None = None
+):
+    """The compiled MjModel of the scene, cached in this process per (hand, object, mass, settings, table)."""
+    key = _model_key(hand, obj, settings, mass, table)
     hit = _CACHE.get(key)
     if hit is None:
-        hit = _CACHE[key] = mujoco_module().MjModel.from_xml_string(scene_mjcf(hand, obj, settings, mass))
+        xml = scene_mjcf(hand, obj, settings, mass, table)
+        hit = _CACHE[key] = mujoco_module().MjModel.from_xml_string(xml)
         while len(_CACHE) > 16:  # a worker simulates one object at a time: keep the last few
             _CACHE.pop(next(iter(_CACHE)))
     return hit
@@ -428,13 +454,15 @@ class MujocoScene:
         T_world_object: np.ndarray,
         T_world_palm: np.ndarray,
         q: np.ndarray,
+        table: Table | None = None,
     ):
         mj = self.mj = mujoco_module()
         s = self.settings = settings
         self.hand_spec, self.obj = hand, obj
         self.T_world_object = np.asarray(T_world_object, dtype=np.float64)
         self.mass = obj.mass(s.density, s.mass_min, s.mass_max)
-        self.model = m = copy.copy(compiled_model(hand, obj, s, self.mass))
+        self.table = table
+        self.model = m = copy.copy(compiled_model(hand, obj, s, self.mass, table))
         self.data = mj.MjData(m)
         body = lambda n: mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, n)  # noqa: E731
         self.body = body(OBJECT_BODY)

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from ..geometry import axis_angle_to_matrix
-from .assets import HandSpec, SimObject
+from .assets import HandSpec, SimObject, Table
 from .engine import SimScene, make_scene
 from .scene import rotation_angle, rotation_between
 from .settings import (
@@ -351,12 +351,18 @@ def simulate_grasp(
     *,
     seed: int = 0,
     index: int = 0,
+    T_world_object: np.ndarray | None = None,
+    table: Table | None = None,
 ) -> SimResult:
     """Simulate one grasp (pose_t (3,) m, pose_r (3,) axis-angle: the palm in the object frame; q (dof,)
     rad, the scored joint angles) under `settings.protocol` on `settings.engine`. Never raises for a
     bad grasp: failures come back as outcomes, and a grasp that cannot be simulated (non-finite pose or
     q, wrong length, a joint outside the hand's limits by more than JOINT_LIMIT_TOLERANCE) comes back
-    with reason "error". `seed` and `index` seed the optional pose jitter (`jitter_*`)."""
+    with reason "error". `seed` and `index` seed the optional pose jitter (`jitter_*`).
+
+    T_world_object (4, 4): the object's pose in a world with gravity along -z (the pick test: the
+    object resting on `table`); None = the object frame turned as `settings.gravity_direction` says,
+    the COM at the origin (no table: a table there would cut through the object)."""
     s = settings or SimSettings()
     started = time.perf_counter()
     scene = runner = None
@@ -378,13 +384,15 @@ def simulate_grasp(
             T_obj_palm = T_obj_palm @ jit
         q = within_joint_limits(hand, q)
         approach_obj = T_obj_palm[:3, :3] @ np.asarray(hand.approach)
-        # World = object frame turned so gravity (-z world) is where settings say.
-        T_world_obj = np.eye(4)
-        if s.gravity_direction == "approach":
-            T_world_obj[:3, :3] = rotation_between(approach_obj, np.array([0.0, 0.0, -1.0]))
-        T_world_obj[:3, 3] = -T_world_obj[:3, :3] @ obj.center_of_mass  # COM at the world origin
+        if T_world_object is not None:
+            T_world_obj = np.asarray(T_world_object, dtype=np.float64)
+        else:  # world = object frame turned so gravity (-z world) is where settings say
+            T_world_obj = np.eye(4)
+            if s.gravity_direction == "approach":
+                T_world_obj[:3, :3] = rotation_between(approach_obj, np.array([0.0, 0.0, -1.0]))
+            T_world_obj[:3, 3] = -T_world_obj[:3, :3] @ obj.center_of_mass  # COM at the world origin
         T_grasp = T_world_obj @ T_obj_palm
-        scene = make_scene(hand, obj, s, T_world_obj, T_grasp, q)
+        scene = make_scene(hand, obj, s, T_world_obj, T_grasp, q, table=table)
 
         # 1. the scored grasp as it is: palm pose and q
         extra["penetration"] = penetration = scene.penetration()

@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 import pybullet
 
-from .assets import HandSpec, SimObject, collision_file
+from .assets import HandSpec, SimObject, Table, collision_file
 from .settings import SimSettings
 
 Pb = tuple[tuple[float, float, float], tuple[float, float, float, float]]  # (position, quaternion xyzw)
@@ -119,6 +119,7 @@ class GraspScene:
         T_world_palm: np.ndarray,
         q: np.ndarray,
         client: int | None = None,
+        table: Table | None = None,
     ):
         p = self.p = pybullet_module()
         s = self.settings = settings
@@ -137,6 +138,7 @@ class GraspScene:
         self.T_world_object = np.asarray(T_world_object, dtype=np.float64)
         self.mass = obj.mass(s.density, s.mass_min, s.mass_max)
         self._build_object()
+        self.table = None if table is None else self._build_table(table)
         self._build_hand(T_world_palm, np.asarray(q, dtype=np.float64))
         self.constraint: int | None = None
         self.attach_base()
@@ -191,6 +193,17 @@ class GraspScene:
             collisionMargin=s.collision_margin,  # reaches every convex child (tests/test_collision.py)
             physicsClientId=self.cid,
         )
+
+    def _build_table(self, table: Table) -> int:
+        """A static box (mass 0) touching hand and object; Bullet multiplies the coefficients, the
+        hand's is `hand.lateral_friction`, the object's `friction`: the table's own applies to both."""
+        p, cid = self.p, self.cid
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(table.half_extents), physicsClientId=cid)
+        body = p.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=list(table.center), physicsClientId=cid
+        )
+        p.changeDynamics(body, -1, lateralFriction=float(table.friction), physicsClientId=cid)
+        return body
 
     def _build_hand(self, T_world_palm: np.ndarray, q: np.ndarray) -> None:
         p, h, s = self.p, self.hand_spec, self.settings

@@ -1,0 +1,119 @@
+"""Which grasps a robot at the table can execute: the first half of the paper's real-robot rule
+("the first physically reachable grasp with lowest intersection and highest quality").
+
+A grasp (palm pose T_world_palm in the table world: +z up, the table top at z = `table_z`) is
+reachable when
+- table: the hand clears the table along the whole motion a robot makes: the pre-shaped hand (the
+  joints the sampler gave, before the close primitive) `pregrasp_distance` back along -approach, the
+  pre-shaped hand at the grasp, and `closing_steps` configurations from the pre-shape to the closed
+  fingers; every hand surface sample stays `table_clearance` above the table top;
+- workspace: with `workspace=camera`, the palm lies on the camera's side of the object (the robot
+  stands behind the camera): the horizontal direction from the object centre to the palm centre makes
+  a cosine of at least `min_alignment` with the horizontal direction to the camera (a palm within
+  ABOVE_RADIUS of the vertical through the centre is above the object, reachable from the robot's
+  side); `any` skips it.
+
+The execution ranking (`fingan.results`) then takes, among the reachable grasps, those within the
+penetration-depth limit, by epsilon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..schemas import ReachConfig, settings
+
+WORKSPACES = ("camera", "any")
+ABOVE_RADIUS = 0.02  # m: a palm centre this close to the vertical through the object centre is "above"
+
+
+@dataclass
+class Reachability:
+    """Per grasp (B,): `reachable` bool (both tests), `table_clear` bool, `in_workspace` bool,
+    `min_height_m` float (the lowest hand surface sample over the motion, above the table top)."""
+
+    reachable: np.ndarray
+    table_clear: np.ndarray
+    in_workspace: np.ndarray
+    min_height_m: np.ndarray
+
+
+def open_hand(hand, q: Tensor) -> Tensor:
+    """(B, dof) the open hand of the grasps q (B, dof): the spread kept, every finger joint at its lower
+    limit (the way the robot arrives before closing)."""
+    q_open = hand.joint_lower.to(q).expand_as(q).clone()
+    q_open[:, 0] = q[:, 0]
+    return hand.clamp_joints(q_open)
+
+
+@torch.no_grad()
+def hand_motion_min_height(
+    hand,
+    T_world_palm: Tensor,
+    q: Tensor,
+    q_open: Tensor | None,
+    pregrasp_distance: float,
+    closing_steps: int,
+) -> Tensor:
+    """(B,) m: the lowest world z of any hand surface sample over the pick motion of each grasp
+    (T_world_palm (B, 4, 4), q (B, dof) closed, q_open (B, dof) the pre-shape, None = `open_hand`):
+    the pre-shaped hand at the pre-grasp pose (backed off by `pregrasp_distance` m along -approach),
+    then at the grasp with the fingers going from the pre-shape to q in `closing_steps` steps (both
+    ends included)."""
+    T = T_world_palm.to(hand.dtype)
+    q = q.to(hand.dtype)
+    q_open = open_hand(hand, q) if q_open is None else q_open.to(hand.dtype)
+    approach = hand.approach_direction(T)  # (B, 3) world
+    T_pre = T.clone()
+    T_pre[:, :3, 3] = T[:, :3, 3] - float(pregrasp_distance) * approach
+    low = hand.surface_positions(T_pre, q_open)[..., 2].amin(dim=1)
+    for u in np.linspace(0.0, 1.0, max(2, int(closing_steps) + 1)):
+        qu = q_open + float(u) * (q - q_open)
+        low = torch.minimum(low, hand.surface_positions(T, qu)[..., 2].amin(dim=1))
+    return low
+
+
+def reachability(
+    hand,
+    T_world_palm: Tensor,
+    q: Tensor,
+    q_open: Tensor | None = None,
+    *,
+    table_z: float,
+    object_center: np.ndarray,
+    camera_position: np.ndarray | None,
+    cfg: ReachConfig | dict | None = None,
+) -> Reachability:
+    """The module doc's tests for B grasps: T_world_palm (B, 4, 4) world, q (B, dof) the closed joints,
+    q_open (B, dof) the pre-shape (None: every finger open, `open_hand`), table_z the table top's height (m), object_center (3,) and camera_position (3,) world (m; needed
+    for `workspace=camera`)."""
+    c = settings(ReachConfig, cfg)
+    if c.workspace not in WORKSPACES:
+        raise ValueError(f"pick.reach.workspace={c.workspace!r}: use one of {', '.join(WORKSPACES)}")
+    B = int(T_world_palm.shape[0])
+    if B == 0:
+        empty = np.zeros(0, dtype=bool)
+        return Reachability(empty, empty, empty, np.zeros(0))
+    low = hand_motion_min_height(hand, T_world_palm, q, q_open, c.pregrasp_distance, c.closing_steps)
+    height = low.double().cpu().numpy() - float(table_z)
+    clear = height >= float(c.table_clearance)
+    if c.workspace == "any":
+        inside = np.ones(B, dtype=bool)
+    else:
+        if camera_position is None:
+            raise ValueError("pick.reach.workspace=camera needs the camera position")
+        palm = hand.palm_center(T_world_palm.to(hand.dtype)).double().cpu().numpy()  # (B, 3)
+        centre = np.asarray(object_center, dtype=np.float64)
+        to_cam = np.asarray(camera_position, dtype=np.float64) - centre
+        to_cam[2] = 0.0
+        to_palm = palm - centre
+        to_palm[:, 2] = 0.0
+        n_cam, n_palm = np.linalg.norm(to_cam), np.linalg.norm(to_palm, axis=1)
+        # A palm (nearly) straight above the object is reachable from any side.
+        cos = np.where(n_palm > ABOVE_RADIUS, to_palm @ to_cam / (n_palm * max(n_cam, 1e-12) + 1e-300), 1.0)
+        inside = cos >= float(c.min_alignment)
+    return Reachability(clear & inside, clear, inside, height)

@@ -1,0 +1,241 @@
+"""The pick test (fingan.evaluation.pick, `python -m fingan.pick`): reachability at the table, the
+execution ranking restricted to reachable grasps, the table in both physics engines, the network's
+crop of the scene, and the command end to end on a primitive (profile=tiny)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("FINGAN_SDF_COMPILE", "0")
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import trimesh
+
+from fingan.evaluation.reachability import reachability
+from fingan.geometry import matrix_to_axis_angle
+from fingan.hand import load_hand
+from fingan.results import ranking_score, top_k
+from fingan.runtime import compose
+
+PALM_Z = 0.0795  # palm frame origin to the palm surface along the approach (bh280)
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand("bh280", dtype=torch.float64)
+
+
+def _palm(z: float, approach_down: bool, x: float = 0.0) -> torch.Tensor:
+    """A palm at height z (origin) whose approach (+z of the palm frame) points down or up."""
+    T = torch.eye(4, dtype=torch.float64)
+    if approach_down:
+        T[:3, :3] = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))
+    T[0, 3], T[2, 3] = x, z
+    return T
+
+
+def test_reachability_rejects_a_grasp_from_under_the_table(hand):
+    """Object centre 8 cm above the table: a hand from above (palm surface 2 mm over its 16 cm top)
+    clears the table over the approach and the closing; the mirror image from below lies under the
+    table top, and so does a hand from above whose fingers, closed, reach below it."""
+    q = torch.zeros(3, 7, dtype=torch.float64)
+    q[:, 1:4], q[:, 4:7] = 0.8, 0.3
+    above = _palm(0.16 + 0.002 + PALM_Z, approach_down=True)
+    below = _palm(-(0.002 + PALM_Z), approach_down=False)
+    low = _palm(0.04 + PALM_Z, approach_down=True)  # palm 4 cm over the table: fingers go through it
+    T = torch.stack([above, below, low])
+    r = reachability(
+        hand,
+        T,
+        q,
+        q,
+        table_z=0.0,
+        object_center=np.array([0.0, 0.0, 0.08]),
+        camera_position=np.array([0.5, 0.0, 0.5]),
+    )
+    assert r.table_clear.tolist() == [True, False, False]
+    assert r.reachable.tolist() == [True, False, False]
+    # the reported height is the lowest hand sample: the palm from above stays > 5 mm up, the one
+    # from below is under the table by at least its own thickness
+    assert r.min_height_m[0] > 0.005 and r.min_height_m[1] < -0.05
+    # the pre-grasp approach counts: backed off 10 cm along -approach the hand from below is lower still
+    r0 = reachability(
+        hand,
+        T[1:2],
+        q[1:2],
+        q[1:2],
+        table_z=0.0,
+        object_center=np.array([0.0, 0.0, 0.08]),
+        camera_position=None,
+        cfg={"workspace": "any", "pregrasp_distance": 0.0},
+    )
+    assert r0.min_height_m[0] > r.min_height_m[1] + 0.09
+
+
+def test_workspace_keeps_the_cameras_side(hand):
+    """Side grasps at mid height: the palm on the camera's side is reachable, the far side only with
+    workspace=any; a palm above the object is reachable from either side."""
+    q = torch.zeros(2, 7, dtype=torch.float64)
+    side = []
+    for x, sign in ((0.25, -1.0), (-0.25, 1.0)):  # palm at +-x, the approach pointing at the object
+        T = torch.eye(4, dtype=torch.float64)
+        # a rotation about y by -+90 deg: the approach (palm +z) is (sign, 0, 0)
+        T[:3, :3] = torch.tensor([[0.0, 0.0, sign], [0.0, 1.0, 0.0], [-sign, 0.0, 0.0]], dtype=torch.float64)
+        T[0, 3], T[2, 3] = x, 0.2
+        side.append(T)
+    T = torch.stack(side)
+    kw = dict(table_z=0.0, object_center=np.array([0.0, 0.0, 0.1]), camera_position=np.array([0.6, 0.1, 0.5]))
+    r = reachability(hand, T, q, q, **kw)
+    assert r.table_clear.all()
+    assert r.in_workspace.tolist() == [True, False]
+    assert reachability(hand, T, q, q, cfg={"workspace": "any"}, **kw).reachable.all()
+    top = _palm(0.4, approach_down=True, x=0.005)[None]
+    assert reachability(hand, top, q[:1], q[:1], **kw).in_workspace.all()
+    with pytest.raises(ValueError, match="workspace"):
+        reachability(hand, T, q, q, cfg={"workspace": "left"}, **kw)
+
+
+def test_execution_ranking_takes_only_reachable_rows():
+    df = pd.DataFrame(
+        {
+            "epsilon": [0.30, 0.20, 0.10, 0.25],
+            "penetration_depth_mm": [0.5, 0.5, 0.5, 5.0],
+            "reachable": [False, True, True, True],
+            "object": "o",
+        }
+    )
+    score = ranking_score(df, "execution")
+    assert score.isna().tolist() == [True, False, False, True]
+    best = top_k(df, 1, ["object"], "execution")
+    assert best["epsilon"].tolist() == [0.20]  # not the unreachable 0.30, nor the deep 0.25
+    # without the column every depth-admissible row competes (the evaluation's tables)
+    assert top_k(df.drop(columns="reachable"), 1, ["object"], "execution")["epsilon"].tolist() == [0.30]
+
+
+@pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+def test_a_top_grasp_on_a_box_on_the_table_holds(engine):
+    """A 16 cm box standing on the table, the hand from above across its 6 cm side: held through the
+    lift and the rotation, in both engines; the box was resting on the table (the object's frame is
+    placed by T_world_object, gravity along world -z)."""
+    pytest.importorskip("pybullet")
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    from fingan.sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
+
+    spec = HandSpec.from_cfg("bh280")
+    box = SimObject.from_mesh(trimesh.creation.box((0.08, 0.06, 0.16)), name="tall_box")
+    T_wo = np.eye(4)
+    T_wo[2, 3] = 0.08  # resting on the table top (z = 0)
+    T_wp = _palm(0.16 + 0.002 + PALM_Z, approach_down=True).numpy()
+    T_op = np.linalg.inv(T_wo) @ T_wp
+    r = matrix_to_axis_angle(torch.as_tensor(T_op[None, :3, :3]))[0].numpy()
+    s = SimSettings(
+        collision="hull",
+        engine=engine,
+        squeeze_time=0.15,
+        gravity_ramp_time=0.15,
+        settle_time=0.1,
+        lift_time=0.3,
+        rotate_time=0.3,
+        hold_time=0.15,
+    )
+    res = simulate_grasp(spec, box, T_op[:3, 3], r, [0.0] * 7, s, T_world_object=T_wo, table=Table())
+    assert res.success, res
+    assert res.translation < 0.02
+
+
+def test_the_crop_puts_the_object_on_the_optical_axis():
+    """The network's view: the crop is square, centred on the object's projection, the object's
+    silhouette fills about `fill` of it, and the turned camera looks straight at the object centre."""
+    from fingan.evaluation.pick import object_crop
+    from fingan.perception import render_scene
+
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
+    view = render_scene(mesh, {"width": 424, "height": 240, "noise": {"model": "none"}}, seed=3)
+    centre = view.mesh_world.bounds.mean(axis=0)
+    crop = object_crop(view, view.mask, centre, 0.04, fill=0.85)
+    S = crop["rgb"].shape[0]
+    assert crop["rgb"].shape == (S, S, 3) and crop["mask"].shape == (S, S)
+    ys, xs = np.nonzero(crop["mask"])
+    assert abs(xs.mean() - (S - 1) / 2) < 2.5 and abs(ys.mean() - (S - 1) / 2) < 2.5
+    width = xs.max() - xs.min() + 1
+    assert 0.75 < width / S < 0.95  # 2 r / (2 r / 0.85) = 0.85 of the side
+    T = crop["T_world_camera"]
+    c_cam = np.linalg.inv(T) @ np.r_[centre, 1.0]
+    assert np.allclose(c_cam[:2], 0.0, atol=1e-9) and c_cam[2] > 0
+    assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+
+
+def test_pick_command_end_to_end_on_a_primitive(tmp_path):
+    """`python -m fingan.pick` in process on one primitive box (tiny profile, the planner at a small
+    budget): one row per shape and method with every stage timed, the table, the figure, run.json;
+    the same command again reuses the finished object; an unknown shape is refused by name."""
+    pytest.importorskip("pybullet")
+    from fingan.evaluation.pick import PICK_COLUMNS, run_pick
+
+    over = [
+        "profile=tiny",
+        "dataset=primitives",
+        "dataset.size_range=[0.1,0.12]",
+        "split=null",
+        "names=[box_03]",
+        "tracking=none",
+        "progress=false",
+        "pick.methods=[annealing]",
+        "pick.shapes=[mirror,true_mesh]",
+        "pick.grasps=16",
+        "baseline.steps=31000",
+        "baseline.n_chains=32",
+        "camera.width=424",
+        "camera.height=240",
+        "sim.collision=hull",
+        f"output_dir={tmp_path}",
+    ]
+    res = run_pick(compose("pick", over))
+    df = res["table"]
+    assert list(df.columns) == PICK_COLUMNS
+    assert df[["shape", "method"]].values.tolist() == [["mirror", "annealing"], ["true_mesh", "annealing"]]
+    assert df["error"].isna().all(), df["error"].tolist()
+    assert (df["n_grasps"] == 16).all() and (df["n_reachable"] <= df["n_grasps"]).all()
+    assert (df["n_admissible"] <= df["n_reachable"]).all()
+    for col in ("render_s", "segment_s", "build_s", "grasp_s", "reach_s"):
+        assert (df[col] > 0).all(), col
+    assert df.loc[df["shape"] == "mirror", "complete_s"].gt(0).all()
+    assert df.loc[df["shape"] == "mirror", "shape_iou"].between(0.3, 1.0).all()
+    assert (df["mask_iou"] > 0.85).all()
+    chose = df["pose_t"].notna()
+    # a chosen grasp cleared the table and kept the depth limit; the others are no_grasp
+    assert (df.loc[chose, "min_height_mm"] >= 5.0).all()
+    assert (df.loc[chose, "penetration_depth_mm"] <= 2.0).all()
+    assert set(df.loc[~chose, "sim_reason"]) <= {"no_grasp"}
+    assert df.loc[chose, "sim_reason"].notna().all() and df.loc[chose, "sim_s"].gt(0).all()
+    for name in ("pick.parquet", "pick.csv", "pick_table.md", "pick_table.tex", "run.json"):
+        assert (tmp_path / name).is_file(), name
+    text = (tmp_path / "pick_table.md").read_text()
+    assert "best reachable grasp" in text and "penetration depth ≤ 2 mm" in text
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["metrics"]["rows"] == 2 and run["metrics"]["errors"] == 0
+    # again: the finished object is reused, not picked again
+    import fingan.evaluation.pick as pick_mod
+
+    calls = []
+    real = pick_mod.pick_object
+    pick_mod.pick_object = lambda *a, **k: calls.append(a[0].name) or real(*a, **k)
+    try:
+        again = run_pick(compose("pick", over))["table"]
+    finally:
+        pick_mod.pick_object = real
+    assert calls == []
+    arrays = ["pose_t", "pose_r", "q"]
+    pd.testing.assert_frame_equal(  # (parquet reads strings back as StringDtype, lists as arrays)
+        again.drop(columns=arrays).astype(object), df.drop(columns=arrays).astype(object)
+    )
+    for col in arrays:
+        for a, b in zip(again[col], df[col]):
+            assert (a is None and b is None) or np.allclose(a, b)
+    with pytest.raises(ValueError, match="pick.shapes"):
+        run_pick(compose("pick", [*over, "pick.shapes=[crystal_ball]"]))
