@@ -619,3 +619,36 @@ def test_shared_data_is_inside_the_plausible_extent_range(shared):
         cfg = compose("objects", [f"dataset={ds}", f"dataset.root={shared / 'datasets' / ds}"]).dataset
         ext = _max_extents_in_metres(cfg)
         assert len(ext) == n and 0.05 < min(ext.values()) and max(ext.values()) < 0.4, ds
+
+
+def test_marching_tetrahedra_matches_the_reference_level_set():
+    """The vectorised marching tetrahedra (perception's surface extraction) against manifold3d's
+    level set (`grid_level_set`, the slow reference) and the analytic sphere: closed, consistently
+    wound outward, within a fraction of a node spacing of the sphere, the same volume; two separate
+    blobs give two bodies; an empty field is refused."""
+    from fingan.objects.mesh import grid_level_set, marching_tetrahedra
+    from fingan.objects import ObjectLoadError
+
+    n, pitch, r = 40, 0.002, 0.028
+    x = np.arange(n) * pitch
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    c = np.full(3, 0.5 * (n - 1) * pitch) + [0.0003, -0.0002, 0.0001]  # off the node lattice
+    f = r - np.sqrt((X - c[0]) ** 2 + (Y - c[1]) ** 2 + (Z - c[2]) ** 2)
+    fast = marching_tetrahedra(f, np.zeros(3), pitch, 0.0)
+    ref = grid_level_set(f, np.zeros(3), pitch, 0.0)
+    assert fast.is_watertight and fast.is_winding_consistent and fast.volume > 0
+    exact = 4.0 / 3.0 * np.pi * r**3
+    assert abs(fast.volume - exact) / exact < 0.01
+    assert abs(fast.volume - ref.volume) / ref.volume < 0.01
+    dev = np.abs(np.linalg.norm(fast.vertices - c, axis=1) - r)
+    assert dev.max() < 0.1 * pitch  # linear interpolation of a smooth field: far below a node
+    # outward normals: every face normal points away from the centre
+    assert (np.einsum("ij,ij->i", fast.face_normals, fast.triangles_center - c) > 0).mean() > 0.999
+    two = np.maximum(
+        0.01 - np.sqrt((X - 0.02) ** 2 + (Y - 0.04) ** 2 + (Z - 0.04) ** 2),
+        0.01 - np.sqrt((X - 0.06) ** 2 + (Y - 0.04) ** 2 + (Z - 0.04) ** 2),
+    )
+    m2 = marching_tetrahedra(two, np.zeros(3), pitch, 0.0)
+    assert m2.is_watertight and len(m2.split(only_watertight=True)) == 2
+    with pytest.raises(ObjectLoadError, match="empty"):
+        marching_tetrahedra(-np.ones((4, 4, 4)), np.zeros(3), pitch, 0.0)

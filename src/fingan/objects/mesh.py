@@ -202,6 +202,98 @@ def voxel_remesh(mesh, pitch: float):
     return grid_level_set(sdf, tf[:3, 3] - 3 * pitch, pitch, level=0.5)
 
 
+# Kuhn's subdivision of the unit cube into 6 tetrahedra along its (0,0,0)-(1,1,1) diagonal, one per
+# axis order (p0, p1, p2): (0, e_p0, e_p0 + e_p1, 1). Neighbouring cubes split their shared face along
+# the same diagonal, so the tetrahedra tile the grid conformingly and the surface has no cracks.
+_KUHN_TETS = [
+    [
+        (0, 0, 0),
+        tuple(np.eye(3, dtype=int)[p[0]]),
+        tuple(np.eye(3, dtype=int)[p[0]] + np.eye(3, dtype=int)[p[1]]),
+        (1, 1, 1),
+    ]
+    for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
+]
+
+
+def marching_tetrahedra(values: np.ndarray, origin: np.ndarray, pitch: float, level: float = 0.0):
+    """A closed, manifold trimesh of {x : f(x) > level} on the node grid of `values`, vectorised.
+
+    values (I, J, K) float, larger inside, sampled at origin + pitch * (i, j, k) (origin (3,) m); the
+    grid's border must be outside (pad it). Every cube is cut into Kuhn's 6 tetrahedra; in each, the
+    level set of the linear interpolant is a triangle (one node inside or outside) or a quad (two and
+    two), its corners on the tetrahedron's edges, shared through a global edge index, so the mesh is
+    watertight; faces are turned to point from the inside nodes to the outside ones. Nodes exactly at
+    `level` count as outside, a hair below it. The same role as
+    `grid_level_set` without its per-node Python callback (~0.3 s on a 44^3 grid). Raises
+    ObjectLoadError when the level set is empty."""
+    g = np.asarray(values, dtype=np.float64) - float(level)
+    g[g == 0] = -1e-12  # exactly at the level: outside, a hair off the node (no zero-length cut)
+    if g.ndim != 3 or min(g.shape) < 2:
+        raise ObjectLoadError(
+            f"marching_tetrahedra: values must be (I, J, K) with every side >= 2, got {g.shape}"
+        )
+    I, J, K = g.shape
+    inside = g > 0
+    # cubes with a sign change only (the rest gives nothing)
+    corner = [
+        inside[a : I - 1 + a, b : J - 1 + b, c : K - 1 + c] for a in (0, 1) for b in (0, 1) for c in (0, 1)
+    ]
+    any_in = np.logical_or.reduce(corner)
+    all_in = np.logical_and.reduce(corner)
+    cubes = np.argwhere(any_in & ~all_in)  # (C, 3)
+    if len(cubes) == 0:
+        raise ObjectLoadError("the level set is empty: no triangles (marching tetrahedra)")
+    flat_g, flat_in = g.ravel(), inside.ravel()
+    strides = np.array([J * K, K, 1])
+    tris_edges = []  # (T, 3, 2) node pairs (inside node, outside node) of each triangle corner
+    for tet in _KUHN_TETS:
+        nodes = np.stack([(cubes + np.array(v)) @ strides for v in tet], axis=1)  # (C, 4)
+        ins = flat_in[nodes]  # (C, 4)
+        n_in = ins.sum(axis=1)
+        for k in (1, 3):  # one node alone on its side: one triangle around it
+            rows = np.flatnonzero(n_in == k)
+            if not len(rows):
+                continue
+            lone_side = ins[rows] if k == 1 else ~ins[rows]
+            lone = np.argmax(lone_side, axis=1)
+            others = np.array([[j for j in range(4) if j != i] for i in range(4)])[lone]  # (R, 3)
+            a = nodes[rows, lone][:, None].repeat(3, axis=1)
+            b = np.take_along_axis(nodes[rows], others, axis=1)
+            pair = np.stack([a, b], axis=-1) if k == 1 else np.stack([b, a], axis=-1)  # (inside, outside)
+            tris_edges.append(pair)
+        rows = np.flatnonzero(n_in == 2)  # two and two: a quad, split into two triangles
+        if len(rows):
+            order = np.argsort(~ins[rows], axis=1, kind="stable")  # the two inside nodes first
+            nd = np.take_along_axis(nodes[rows], order, axis=1)
+            p, q, r, s = nd[:, 0], nd[:, 1], nd[:, 2], nd[:, 3]  # p, q inside; r, s outside
+            # the quad's corners in cyclic order: pr, ps, qs, qr
+            pr, ps, qs, qr = (np.stack(e, axis=-1) for e in ((p, r), (p, s), (q, s), (q, r)))
+            tris_edges.append(np.stack([pr, ps, qs], axis=1))
+            tris_edges.append(np.stack([pr, qs, qr], axis=1))
+    E = np.concatenate(tris_edges)  # (T, 3, 2)
+    keys = E[..., 0] * (I * J * K) + E[..., 1]  # a directed edge (inside, outside) is unique
+    uniq, inverse = np.unique(keys.ravel(), return_inverse=True)
+    a_node, b_node = uniq // (I * J * K), uniq % (I * J * K)
+    ga, gb = flat_g[a_node], flat_g[b_node]
+    t = ga / (ga - gb)  # ga > 0 >= gb: in (0, 1]
+    ijk = lambda n: np.stack(np.unravel_index(n, (I, J, K)), axis=1).astype(np.float64)  # noqa: E731
+    pa, pb = ijk(a_node), ijk(b_node)
+    verts = np.asarray(origin, dtype=np.float64) + float(pitch) * (pa + t[:, None] * (pb - pa))
+    faces = inverse.reshape(-1, 3)
+    # Outward: the normal points from the triangle's inside ends to its outside ends. Judged on the
+    # triangle through the edge midpoints, which is never degenerate (a corner cut near a node can
+    # be) and, moving each corner along its edge, never flips on the way to the real one.
+    ends_in, ends_out = ijk(E[..., 0].ravel()).reshape(-1, 3, 3), ijk(E[..., 1].ravel()).reshape(-1, 3, 3)
+    mid = 0.5 * (ends_in + ends_out)
+    n = np.cross(mid[:, 1] - mid[:, 0], mid[:, 2] - mid[:, 0])
+    out_dir = (ends_out - ends_in).sum(axis=1)
+    flip = (n * out_dir).sum(axis=1) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    # process=False: merging (near-)coincident corners could glue two sheets into a non-manifold edge
+    return trimesh.Trimesh(verts, faces, process=False)
+
+
 def grid_level_set(values: np.ndarray, origin: np.ndarray, pitch: float, level: float = 0.0):
     """A closed, manifold trimesh of {x : f(x) > level}, f the trilinear interpolation of `values`.
 

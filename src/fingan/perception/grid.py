@@ -14,7 +14,7 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from ..objects.mesh import grid_level_set
+from ..objects.mesh import marching_tetrahedra
 from ..schemas import CompletionConfig, settings
 from .camera import CameraView
 
@@ -80,9 +80,10 @@ def occupancy_to_mesh(
 ) -> trimesh.Trimesh:
     """The watertight surface of an occupancy (R, R, R) (bool or probabilities in [0, 1]).
 
-    The occupancy is padded with one empty voxel, blurred by a Gaussian of `smooth` voxels and cut
-    at 0.5 with manifold3d's marching tetrahedra (`fingan.objects.mesh.grid_level_set`, closed and
-    manifold by construction). Vertices are in the world frame when `camera` is given (else camera).
+    The occupancy is padded with two empty voxels, blurred by a Gaussian of `smooth` voxels and cut
+    at 0.5 by marching tetrahedra on the voxel centres (`fingan.objects.mesh.marching_tetrahedra`,
+    closed and manifold by construction). Vertices are in the world frame when `camera` is given
+    (else camera).
     """
     occ = np.asarray(occupancy, dtype=np.float64)
     R = grid.resolution
@@ -93,14 +94,13 @@ def occupancy_to_mesh(
     field = np.pad(occ, 2)
     if smooth > 0:
         field = ndimage.gaussian_filter(field, float(smooth), mode="constant")
-    # Only the occupied box (+ a margin of empty nodes) goes to the level set: its callback runs in
-    # Python once per node, so the empty rest of the cube would cost time for nothing.
+    # Only the occupied box (+ a margin of empty nodes) goes to the level set.
     nz = np.argwhere(field > 1e-3)
     lo = np.maximum(nz.min(axis=0) - 1, 0)
     hi = np.minimum(nz.max(axis=0) + 2, field.shape)
     field = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
     origin = grid.origin + (lo - 2) * grid.pitch
-    mesh = grid_level_set(field, origin, grid.pitch, level=0.5)
+    mesh = marching_tetrahedra(field, origin, grid.pitch, level=0.5)
     if camera is not None:
         mesh.apply_transform(camera.T_world_camera)
     return mesh
