@@ -239,3 +239,41 @@ def test_pick_command_end_to_end_on_a_primitive(tmp_path):
             assert (a is None and b is None) or np.allclose(a, b)
     with pytest.raises(ValueError, match="pick.shapes"):
         run_pick(compose("pick", [*over, "pick.shapes=[crystal_ball]"]))
+
+
+def test_workspace_rotations_come_from_above_on_the_cameras_side(hand):
+    """The pick test's starting approaches: uniform rotations kept only where the approach is within
+    the tilt limit of straight down and does not come from beyond the object (seen from the camera)."""
+    from fingan.evaluation.reachability import workspace_rotations
+
+    cam, centre = np.array([0.5, 0.0, 0.4]), np.zeros(3)
+    R = workspace_rotations(
+        hand,
+        500,
+        torch.Generator().manual_seed(0),
+        camera_position=cam,
+        object_center=centre,
+        cfg={"sample_max_tilt_deg": 60.0},
+        dtype=torch.float64,
+    )
+    assert R.shape == (500, 3, 3)
+    assert torch.allclose(
+        R.transpose(1, 2) @ R, torch.eye(3, dtype=torch.float64).expand(500, 3, 3), atol=1e-9
+    )
+    a = R @ hand.approach_local.double()
+    assert (-a[:, 2] >= np.cos(np.radians(60.0)) - 1e-9).all()
+    steep = -a[:, 2] >= np.cos(np.radians(15.0))
+    # the palm, behind the approach, lies on the camera's (+x) side: the approach points to -x
+    assert ((a[:, 0] <= 1e-9) | steep).all()
+    # and the cone is filled, not a single direction: both signs of y, tilts up to the limit
+    assert (a[:, 1] > 0.3).any() and (a[:, 1] < -0.3).any() and (-a[:, 2] < 0.6).any()
+    same = workspace_rotations(
+        hand,
+        500,
+        torch.Generator().manual_seed(0),
+        camera_position=cam,
+        object_center=centre,
+        cfg={"sample_max_tilt_deg": 60.0},
+        dtype=torch.float64,
+    )
+    assert torch.equal(R, same)

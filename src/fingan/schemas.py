@@ -472,6 +472,8 @@ class ReachConfig:
     closing_steps: int = 4  # hand configurations checked between the open and the closed fingers
     workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
     min_alignment: float = 0.0  # camera: cos of the angle between palm direction and camera, horizontal
+    sample_in_workspace: bool = True  # both methods start their search from approaches in the workspace
+    sample_max_tilt_deg: float = 75.0  # those approaches: at most this far from straight down
 
 
 @dataclass

@@ -47,6 +47,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from ..baseline.planning import palm_facing_poses
 from ..data.candidates import plan_and_score
 from ..geometry import matrix_to_axis_angle
 from ..grasp import evaluate_grasps
@@ -90,7 +91,7 @@ from ..schemas import (
 from ..sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
 from ..sim.scene import rotation_between
 from ..tracking import Tracker, run_name_from_overrides
-from .reachability import reachability
+from .reachability import reachability, workspace_rotations
 
 log = logging.getLogger(__name__)
 
@@ -215,11 +216,27 @@ class PickMethods:
             self.fill = float((tcfg.get("render") or {}).get("fill", cfg.render.fill))
 
     def grasps(self, method: str, obj, view: SceneView, mask: np.ndarray, seed: int):
-        """(GraspRecord of the method's grasps on the completed object `obj` (world frame), seconds)."""
+        """(GraspRecord of the method's grasps on the completed object `obj` (world frame), seconds).
+        With `pick.reach.sample_in_workspace` both start from approaches in the robot's workspace
+        (`workspace_rotations`): Multi-FinGAN's r0, the planner's initial palm-facing poses."""
         n = int(self.pick.grasps)
+        reach = self.pick.reach
+        centre = obj.center_of_mass.double().numpy()
+        camera = view.camera.T_world_camera[:3, 3]
+        gen = torch.Generator().manual_seed(int(seed) + 7919)  # apart from the samplers' own streams
+
+        def rotations(k: int, g: torch.Generator) -> torch.Tensor:
+            return workspace_rotations(
+                self.hand, k, g, camera_position=camera, object_center=centre, cfg=reach
+            )
+
         t = time.perf_counter()
         if method == "multifingan":
-            crop = object_crop(view, mask, obj.center_of_mass.double().numpy(), obj.max_radius, self.fill)
+            crop = object_crop(view, mask, centre, obj.max_radius, self.fill)
+            r0 = None
+            if reach.sample_in_workspace:
+                R_wc = torch.as_tensor(crop["T_world_camera"][:3, :3], dtype=torch.float64)
+                r0 = matrix_to_axis_angle(R_wc.T @ rotations(n, gen).double()).float()
             record, _, _ = sample_grasps(
                 self.model,
                 self.model_hand,
@@ -230,11 +247,22 @@ class PickMethods:
                 grasp_cfg=self.cfg.grasp,
                 refine_cfg=self.refine_cfg,
                 t_init_mode=self.t_init_mode,
+                r0=r0,
             )
         else:
             baseline = self.cfg.baseline.copy()
             OmegaConf.update(baseline, "keep_best", n)
-            record = plan_and_score(self.hand, obj, baseline, self.cfg.grasp, seed=seed).record
+            initial = None
+            if reach.sample_in_workspace:
+                standoff = float(baseline.init.standoff)
+                c = obj.center_of_mass.float()
+
+                def initial(k: int, g: torch.Generator) -> torch.Tensor:
+                    return palm_facing_poses(self.hand, c, float(obj.max_radius) + standoff, rotations(k, g))
+
+            record = plan_and_score(
+                self.hand, obj, baseline, self.cfg.grasp, seed=seed, initial_pose=initial
+            ).record
         return record, time.perf_counter() - t
 
 
@@ -539,9 +567,17 @@ def pick_ranking_text(ctx: PickMethods) -> str:
 def pick_setup_text(ctx: PickMethods, cfg: DictConfig) -> str:
     s = ctx.sim
     budget = f"the planner at {int(cfg.baseline.steps)} steps" if "annealing" in ctx.pick.methods else ""
+    r = ctx.pick.reach
+    start = (
+        f" Both start from approaches at most {r.sample_max_tilt_deg:g}° from straight down"
+        + (" on the camera's side" if r.workspace == "camera" else "")
+        + " (Multi-FinGAN's r0, the planner's initial poses)."
+        if r.sample_in_workspace
+        else " Both start from uniformly random approaches."
+    )
     return (
         f"{int(ctx.pick.grasps)} grasps per object and method{', ' + budget if budget else ''}; executed on "
-        f"the true object on the table: {s.protocol} in {s.engine}, μ = {s.friction:g}."
+        f"the true object on the table: {s.protocol} in {s.engine}, μ = {s.friction:g}.{start}"
     )
 
 

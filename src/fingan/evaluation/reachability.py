@@ -13,6 +13,11 @@ reachable when
   ABOVE_RADIUS of the vertical through the centre is above the object, reachable from the robot's
   side); `any` skips it.
 
+`workspace_rotations` draws hand rotations whose approach lies in the robot's workspace (from above,
+at most `sample_max_tilt_deg` from straight down, from the camera's side): the pick test starts both
+methods' searches there (`pick.reach.sample_in_workspace`), as a robot would only ask for grasps it can
+reach.
+
 The execution ranking (`fingan.results`) then takes, among the reachable grasps, those within the
 penetration-depth limit, by epsilon.
 """
@@ -25,6 +30,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..geometry import random_rotations
 from ..schemas import ReachConfig, settings
 
 WORKSPACES = ("camera", "any")
@@ -117,3 +123,53 @@ def reachability(
         cos = np.where(n_palm > ABOVE_RADIUS, to_palm @ to_cam / (n_palm * max(n_cam, 1e-12) + 1e-300), 1.0)
         inside = cos >= float(c.min_alignment)
     return Reachability(clear & inside, clear, inside, height)
+
+
+def in_workspace_approach(
+    approach: Tensor, camera_position: np.ndarray | None, object_center: np.ndarray, cfg: ReachConfig
+) -> Tensor:
+    """(N,) bool: approach directions (N, 3) world unit within `sample_max_tilt_deg` of straight down
+    and, with `workspace=camera`, not coming from beyond the object as seen from the camera (the palm,
+    behind the approach, on the camera's side: -approach . horizontal camera direction >= min_alignment,
+    or the approach within 15 degrees of vertical)."""
+    a = approach.double()
+    ok = -a[:, 2] >= float(np.cos(np.radians(cfg.sample_max_tilt_deg)))
+    if cfg.workspace == "camera" and camera_position is not None:
+        h = np.asarray(camera_position, dtype=np.float64) - np.asarray(object_center, dtype=np.float64)
+        h[2] = 0.0
+        h = torch.as_tensor(h / max(np.linalg.norm(h), 1e-12), dtype=a.dtype)
+        horiz = a.clone()
+        horiz[:, 2] = 0.0
+        n = horiz.norm(dim=1).clamp_min(1e-12)
+        side = (-(horiz @ h) / n) >= float(cfg.min_alignment)
+        ok &= side | (-a[:, 2] >= float(np.cos(np.radians(15.0))))
+    return ok
+
+
+def workspace_rotations(
+    hand,
+    n: int,
+    generator: torch.Generator,
+    *,
+    camera_position: np.ndarray | None,
+    object_center: np.ndarray,
+    cfg: ReachConfig | dict | None = None,
+    dtype=torch.float32,
+) -> Tensor:
+    """(n, 3, 3) world rotations, uniform on SO(3) restricted to `in_workspace_approach` of the hand's
+    approach (rejection sampling, in rounds of 4n from `generator`)."""
+    c = settings(ReachConfig, cfg)
+    approach_local = hand.approach_local.double().cpu()
+    out: list[Tensor] = []
+    have = 0
+    for _ in range(200):
+        R = random_rotations(4 * n, generator=generator, dtype=torch.float64)
+        keep = R[in_workspace_approach(R @ approach_local, camera_position, object_center, c)]
+        out.append(keep)
+        have += len(keep)
+        if have >= n:
+            return torch.cat(out)[:n].to(dtype)
+    raise ValueError(
+        f"pick.reach: no rotations in the workspace (sample_max_tilt_deg={c.sample_max_tilt_deg}, "
+        f"min_alignment={c.min_alignment}): widen it"
+    )

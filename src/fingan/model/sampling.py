@@ -191,6 +191,7 @@ def sample_core(
     class_choice: str | None = None,
     score: bool = True,
     t_init_mode: Any = TrainConfig.t_init,
+    r0: Tensor | None = None,
 ) -> dict[str, Any]:
     """`sample_grasps` with every intermediate: a dict with `record` (GraspRecord or None when
     `score=False`), `classes` (V*n,), `logits` (V, C), `pose` (V*n, 4, 4) T_object_palm,
@@ -214,7 +215,12 @@ def sample_core(
         t = time.perf_counter()
         T_wc = v["T_world_camera"].to(dev).repeat_interleave(n, 0)
         center = obj.center_of_mass.to(dev, torch.float32)[None].expand(V * n, 3)
-        r0 = sample_r0_test(V * n, generator=gen, dtype=feature.dtype).to(dev)
+        if r0 is None:
+            r0 = sample_r0_test(V * n, generator=gen, dtype=feature.dtype).to(dev)
+        elif tuple(r0.shape) != (V * n, 3):
+            raise ValueError(f"sample_grasps: r0 must be ({V * n}, 3), got {tuple(r0.shape)}")
+        else:
+            r0 = r0.to(dev, feature.dtype)
         radius = torch.full((V * n,), float(obj.max_radius), device=dev)
         contact = (
             lambda: first_contact_standoff(  # noqa: E731
@@ -263,6 +269,7 @@ def sample_grasps(
     refine_cfg: Mapping | None = None,
     class_choice: str | None = None,
     t_init_mode: Any = TrainConfig.t_init,
+    r0: Tensor | None = None,
 ) -> tuple[GraspRecord, Tensor, dict[str, float]]:
     """n grasps per view of one object: encode, classify, generate, refine, close and score.
 
@@ -276,6 +283,7 @@ def sample_grasps(
     classes (V*n,) long; timings (s) per stage: encode, classify, generate, refine, score
     (with the score's own split) and total). t_init_mode: how the generator's t_init was built in
     training (the checkpoint's `train.t_init`: "approach", "center" or a standoff in metres).
+    r0: (V*n, 3) the generator's initial rotations (camera frame, axis-angle); None = uniform on SO(3).
     """
     out = sample_core(
         model,
@@ -288,5 +296,6 @@ def sample_grasps(
         refine_cfg=refine_cfg,
         class_choice=class_choice,
         t_init_mode=t_init_mode,
+        r0=r0,
     )
     return out["record"], out["classes"], out["timings"]
