@@ -30,5 +30,7 @@ generate:
   val_views: 10            # the last val_views views of every object are the validation views
   # Not part of the content hash:
   n_jobs: 1                # joblib processes over objects
+  shard: null              # "i/n": this job builds every n-th object from the i-th; the shards share the folder:
+                           #   python -m fingan.generate -m generate.shard=0/4,1/4,2/4,3/4 (hydra/launcher=submitit_slurm on a cluster)
   progress: true           # tqdm bar
   cache_dir: null          # null = fingan.paths.cache_dir()/datasets (data/cache/datasets)

@@ -290,3 +290,40 @@ def test_generate_workers_stop_when_their_parent_is_killed(tmp_path):
         for w in workers:  # never leave the workers behind, even when the test fails
             if _alive(w):
                 os.kill(w, 9)
+
+
+def test_shards_split_the_objects_and_share_one_manifest(tmp_path, counted):
+    """generate.shard=i/n: the same folder (the shard is not content), each shard builds its own
+    objects, the manifest ends with every shard's entries, and an unsharded run afterwards has nothing
+    left to build; a bad shard is refused by name."""
+    a, b = _cfg(tmp_path, "generate.shard=0/2"), _cfg(tmp_path, "generate.shard=1/2")
+    folder = generation.dataset_folder(a)
+    assert folder == generation.dataset_folder(b) == generation.dataset_folder(_cfg(tmp_path))
+    counted.clear()
+    generation.run_generate(a)
+    first = dict(counted)
+    counted.clear()
+    generation.run_generate(b)
+    second = dict(counted)
+    assert len(first) == len(second) == 1 and not set(first) & set(second)
+    man = json.loads((folder / "manifest.json").read_text())
+    assert sorted(n for n, e in man["objects"].items() if e["status"] == "done") == sorted({*first, *second})
+    counted.clear()
+    generation.run_generate(_cfg(tmp_path))
+    assert counted == {}
+    with pytest.raises(ValueError, match="generate.shard"):
+        generation.run_generate(_cfg(tmp_path, "generate.shard=2/2"))
+
+
+def test_a_stale_manifest_commit_keeps_the_other_shards_entries(tmp_path):
+    """Two shards read the manifest before either wrote: the second commit merges, it does not
+    overwrite the first one's entry."""
+    base = {"format_version": 1, "config_hash": "h", "objects": {}}
+    generation.write_manifest(tmp_path, base)
+    one, two = json.loads(json.dumps(base)), json.loads(json.dumps(base))
+    one["objects"]["a"] = {"status": "done"}
+    two["objects"]["b"] = {"status": "done"}
+    generation.commit_manifest(tmp_path, one, ["a"])
+    merged = generation.commit_manifest(tmp_path, two, ["b"])
+    assert set(merged["objects"]) == {"a", "b"}
+    assert set(json.loads((tmp_path / "manifest.json").read_text())["objects"]) == {"a", "b"}

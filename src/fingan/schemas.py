@@ -706,6 +706,9 @@ class GenerateConfig:
     n_jobs: int = 1
     progress: bool = True
     cache_dir: Optional[str] = None  # null = fingan.paths.cache_dir()/datasets
+    # "i/n": build only every n-th planned object from the i-th (Hydra multirun over i, e.g. through
+    # the submitit launcher); the shards share the dataset folder and its manifest (locked merges)
+    shard: Optional[str] = None
 
 
 # ============================================================================================

@@ -21,6 +21,8 @@ killed run left behind are removed at start.  Objects run in parallel with jobli
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import logging
@@ -65,7 +67,7 @@ log = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
 # `generate` keys that do not change the content (parallelism, progress, where the cache lives).
-NON_CONTENT_GENERATE_KEYS = ("n_jobs", "progress", "cache_dir", "verbose")
+NON_CONTENT_GENERATE_KEYS = ("n_jobs", "progress", "cache_dir", "verbose", "shard")
 NON_CONTENT_DATASET_KEYS = ("n_jobs", "cache", "cache_dir")
 HASHED_GROUPS = ("dataset", "hand", "grasp", "baseline", "labels", "render", "generate")
 
@@ -254,6 +256,46 @@ def write_manifest(folder: Path, manifest: dict) -> None:
     atomic_write_text(
         Path(folder) / "manifest.json", json.dumps(manifest, indent=1, sort_keys=False, default=str)
     )
+
+
+@contextlib.contextmanager
+def manifest_lock(folder: Path):
+    """An exclusive lock (flock on `manifest.lock`) around a read-modify-write of the manifest, so
+    shards of one dataset running at once (`generate.shard`) never drop each other's entries."""
+    with open(Path(folder) / "manifest.lock", "a") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def commit_manifest(folder: Path, manifest: dict, names: list[str]) -> dict:
+    """Write this run's `manifest` with the object entries `names` it set, merged into what is on disk
+    (other shards' entries kept), under `manifest_lock`; returns the merged manifest."""
+    with manifest_lock(folder):
+        disk = read_manifest(folder)
+        merged = dict(manifest)
+        if disk is not None and disk.get("config_hash") == manifest.get("config_hash"):
+            objects = dict(disk.get("objects", {}))
+            objects.update({n: manifest["objects"][n] for n in names if n in manifest["objects"]})
+            merged["objects"] = objects
+        write_manifest(folder, merged)
+    manifest["objects"] = merged["objects"]
+    return merged
+
+
+def parse_shard(shard: str | None) -> tuple[int, int] | None:
+    """`generate.shard` "i/n" (0 <= i < n) -> (i, n); None -> None (every object)."""
+    if shard is None:
+        return None
+    try:
+        i, n = (int(x) for x in str(shard).split("/"))
+    except ValueError:
+        raise ValueError(f"generate.shard={shard!r}: write it as i/n, e.g. generate.shard=0/4") from None
+    if n < 1 or not 0 <= i < n:
+        raise ValueError(f"generate.shard={shard!r}: need 0 <= i < n")
+    return i, n
 
 
 # --------------------------------------------------------------------------- one object
@@ -475,6 +517,9 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
         manifest["command"] = command
     manifest.setdefault("objects", {})
     todo, skipped = planned_objects(cfg)
+    shard = parse_shard(g.shard)
+    if shard is not None:  # every n-th planned object from the i-th: stable, whatever is already done
+        todo = todo[shard[0] :: shard[1]]  # (the skipped ones every shard records alike)
     for name, split, why in skipped:
         manifest["objects"][name] = {
             "status": "skipped",
@@ -501,9 +546,11 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
         if e and e.get("status") == "done":
             log.warning("object %s: %s; rebuilding it", name, why)
         build.append((name, split))
+    mine = [n for n, _s, _w in skipped] + [n for n, _s, _e in todo]
+    manifest = commit_manifest(folder, manifest, mine)
     if "class_joint_means" not in manifest:
         manifest["class_joint_means"] = compute_class_means(folder, manifest, cfg.labels).tolist()
-    write_manifest(folder, manifest)
+        manifest = commit_manifest(folder, manifest, mine)
     n_jobs = g.n_jobs or 1
     progress = g.progress
     log.info(
@@ -526,9 +573,13 @@ def run_generate(cfg: DictConfig) -> dict[str, Any]:
         built.append(name)
         if entry["status"] != "done":
             log.warning("object %s: %s (%s)", name, entry["status"], entry.get("reason"))
-        write_manifest(folder, manifest)
-    manifest["class_joint_means"] = compute_class_means(folder, manifest, cfg.labels).tolist()
-    write_manifest(folder, manifest)
+        manifest = commit_manifest(folder, manifest, [name])
+    # the class means over every shard's objects done so far (the last shard to end sees them all)
+    with manifest_lock(folder):
+        merged = read_manifest(folder) or manifest
+        merged["class_joint_means"] = compute_class_means(folder, merged, cfg.labels).tolist()
+        write_manifest(folder, merged)
+    manifest = merged
     summary = summarize_manifest(manifest)
     summary.update(folder=str(folder), built=built, reused=reused, seconds=time.perf_counter() - t_start)
     out = output_dir(cfg)
