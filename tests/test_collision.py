@@ -208,3 +208,27 @@ def test_a_decomposition_that_takes_too_long_is_stopped(monkeypatch):
     with pytest.raises(RuntimeError, match="slow_box.*took over 1 s"):
         assets.decompose(box, SimSettings(collision="coacd", decomposition_timeout=1.0))
     assert time.perf_counter() - start < 10
+
+
+def test_coacd_takes_the_hull_where_the_hull_is_tight(tmp_path):
+    """sim.coacd_hull_first: a sphere's convex hull hugs it (bulge ~0): the hull's one part, no CoACD
+    run, and the verdict cached beside the CoACD key; an L-shaped block's hull fills its notch (bulge
+    of centimetres): CoACD decomposes it; with the option off, CoACD runs on the sphere too."""
+    import fingan.sim.assets as assets
+
+    sphere = SimObject.from_mesh(trimesh.creation.icosphere(subdivisions=3, radius=0.04), name="ball")
+    s = SimSettings(cache_dir=str(tmp_path), decomposition_timeout=120.0)
+    f = assets.collision_file(sphere, s)
+    assert f.name.startswith("hull-") and len(assets.read_parts(f)) == 1
+    assert not list(tmp_path.glob("coacd-*.obj"))  # CoACD never ran
+    verdict = tmp_path / f"{assets.collision_key(sphere, s)}.hull.json"
+    assert verdict.is_file() and '"hull": true' in verdict.read_text()
+    L = trimesh.boolean.union(
+        [trimesh.creation.box((0.08, 0.03, 0.03)), trimesh.creation.box((0.03, 0.08, 0.03))],
+        engine="manifold",
+    )
+    block = SimObject.from_mesh(L, name="ell")
+    assert assets.hull_if_tight(block, s, tmp_path) is None
+    assert '"hull": false' in (tmp_path / f"{assets.collision_key(block, s)}.hull.json").read_text()
+    off = SimSettings(cache_dir=str(tmp_path / "off"), coacd_hull_first=False, decomposition_timeout=120.0)
+    assert assets.collision_file(sphere, off).name.startswith("coacd-")

@@ -38,6 +38,8 @@ coacd_resolution: 1000       # CoACD surface samples per part for its concavity 
 coacd_mcts_iterations: 60    # CoACD cutting-plane search iterations
 coacd_mcts_nodes: 12         # CoACD search children per node
 coacd_max_hulls: -1          # -1 = no limit (merging to fewer parts bulges)
+coacd_hull_first: true       # the convex hull instead, where it bulges <= hull_max_bulge (90th percentile; near-convex shapes)
+hull_max_bulge: 0.001        # m
 coacd_seed: 0                # CoACD's random seed (the decomposition is deterministic given it)
 vhacd_resolution: 100000     # VHACD voxels (collision=vhacd)
 vhacd_max_hulls: 32          # VHACD clipping depth

@@ -851,6 +851,10 @@ class SimSettings:
     coacd_mcts_iterations: int = 60  # CoACD's cutting-plane search budget
     coacd_mcts_nodes: int = 12
     coacd_max_hulls: int = -1  # -1 = no limit (merging to fewer parts bulges)
+    # CoACD only where the convex hull bulges: the hull is used when its 90th-percentile bulge outside
+    # the mesh is within hull_max_bulge (balls, fruit, boxes with square edges: one part, not hundreds)
+    coacd_hull_first: bool = True
+    hull_max_bulge: float = 0.001  # m
     coacd_seed: int = 0
     vhacd_resolution: int = 100000
     vhacd_max_hulls: int = 32  # VHACD depth (maximum clipping stages)

@@ -14,6 +14,8 @@ how far that geometry stands outside the true mesh and how much of the mesh it m
 
 from __future__ import annotations
 
+import dataclasses
+
 import contextlib
 import hashlib
 import json
@@ -424,6 +426,37 @@ def decompose(obj: SimObject, settings: SimSettings | None = None) -> list[Part]
     return keep
 
 
+HULL_CHECK_SAMPLES = 4000  # surface samples of the hull-first bulge test
+
+
+def hull_if_tight(obj: SimObject, s: SimSettings, root: Path) -> Path | None:
+    """`sim.coacd_hull_first`: the convex hull's file when its 90th-percentile bulge outside the mesh
+    (`collision_bulge`) is within `sim.hull_max_bulge` (balls, fruit, near-convex shapes: one part
+    instead of CoACD's hundreds, seconds instead of minutes), else None (then CoACD). The verdict is
+    cached beside the CoACD key (`<key>.hull.json`), so the CoACD cache itself is unchanged."""
+    hull_s = dataclasses.replace(s, collision="hull")
+    verdict = root / f"{collision_key(obj, s)}.hull.json"
+    try:
+        record = json.loads(verdict.read_text()) if verdict.is_file() else None
+    except (OSError, json.JSONDecodeError):
+        record = None
+    if record is None or float(record.get("max_bulge_m", -1.0)) != float(s.hull_max_bulge):
+        hull = collision_file(obj, hull_s)
+        b = collision_bulge(obj, read_parts(hull), n_samples=HULL_CHECK_SAMPLES)
+        record = {
+            "hull": bool(b["bulge_p90_m"] <= s.hull_max_bulge),
+            "bulge_p90_m": b["bulge_p90_m"],
+            "max_bulge_m": float(s.hull_max_bulge),
+        }
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            with atomic_path(verdict) as dst:
+                Path(dst).write_text(json.dumps(record))
+        except OSError as exc:  # a read-only cache: decide again next time
+            cache_write_failed("hull verdict", root, exc, in_memory=False)
+    return collision_file(obj, hull_s) if record["hull"] else None
+
+
 def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
     """The cached collision geometry of `obj` under `settings` (`sim.collision`, its `coacd_*` /
     `vhacd_*` keys, `sim.cache_dir`): an OBJ with one `o` group per convex part, object frame, metres,
@@ -433,6 +466,10 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
     this process."""
     s = settings or SimSettings()
     root = resolve(s.cache_dir, must_exist=False) if s.cache_dir else cache_dir() / "collision"
+    if s.collision == "coacd" and s.coacd_hull_first:
+        hull = hull_if_tight(obj, s, root)
+        if hull is not None:
+            return hull
     out = root / f"{collision_key(obj, s)}.obj"
     if out.is_file() and out.stat().st_size > 0:
         return out

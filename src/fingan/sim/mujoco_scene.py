@@ -78,7 +78,7 @@ import mujoco
 import numpy as np
 
 from ..hand.urdf import _load_mesh_file, clean_urdf_text, resolve_mesh_path, rpy_matrix
-from .assets import HandSpec, SimObject, Table, collision_parts
+from .assets import HandSpec, SimObject, Table, collision_file, collision_parts
 from .settings import SimSettings
 
 POSITION_GAIN = 0.1  # PyBullet's default position gain: desired speed = gain x error / dt
@@ -412,7 +412,7 @@ def _model_key(
         "com": np.asarray(obj.center_of_mass).tolist(),
         "volume": obj.volume,
         "mass": mass,
-        "collision": [s.collision, s.vhacd_resolution, s.vhacd_max_hulls, s.vhacd_concavity],
+        "collision": collision_file(obj, s).name,  # names the geometry exactly (method, settings, mesh)
         "solver": [s.time_step, s.solver_iterations, *geom_margins(s)],
         "friction": [*effective_friction(s)],
         "table": None if table is None else dataclasses.asdict(table),
