@@ -652,3 +652,39 @@ def test_marching_tetrahedra_matches_the_reference_level_set():
     assert m2.is_watertight and len(m2.split(only_watertight=True)) == 2
     with pytest.raises(ObjectLoadError, match="empty"):
         marching_tetrahedra(-np.ones((4, 4, 4)), np.zeros(3), pitch, 0.0)
+
+
+def test_a_union_dataset_joins_its_parts_with_their_own_settings():
+    """loader=union: each split is the parts' split in order, each object keeps its part's name and
+    load options (density here), explicit names may come from any part, duplicates are refused."""
+    from fingan.objects import load_dataset
+
+    prim = {
+        "name": "primitives",
+        "loader": "primitives",
+        "counts": {"box": 2, "sphere": 2},
+        "units": "m",
+        "splits": {"train": ["*_00"], "unseen": ["*_01"]},
+        "density": 200.0,
+    }
+    urdf = {
+        "name": "random_urdfs",
+        "loader": "random_urdfs",
+        "max_objects": 3,
+        "density": 900.0,
+        "splits": {"train": ["[0-8]??"], "unseen": ["9??"]},
+    }
+    union = {"name": "mix", "loader": "union", "parts": {"primitives": prim, "random_urdfs": urdf}}
+    train = load_dataset(union, split="train")
+    assert train.names == ["box_00", "sphere_00", "000", "001", "002"]
+    assert [e.dataset for e in train.entries] == ["primitives"] * 2 + ["random_urdfs"] * 3
+    box, u = train.get("box_00"), train.get("000")
+    assert box.mass == pytest.approx(200.0 * box.volume, rel=1e-6)
+    assert u.mass == pytest.approx(900.0 * u.volume, rel=1e-6)
+    assert load_dataset(union, split="unseen").names == ["box_01", "sphere_01", "900", "901", "902"]
+    assert load_dataset(union, names=["sphere_01", "905"]).names == ["sphere_01", "905"]
+    assert len(load_dataset({**union, "max_objects": 4}, split="train").entries) == 4
+    with pytest.raises(KeyError, match="no objects named"):
+        load_dataset(union, names=["nothing_like_it"])
+    with pytest.raises(ValueError, match="more than one part"):
+        load_dataset({"name": "twice", "loader": "union", "parts": {"a": prim, "b": prim}}, split="train")

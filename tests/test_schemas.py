@@ -229,6 +229,8 @@ def test_no_schema_default_is_missing_by_accident():
         ("DatasetConfig", "loader"),
         ("PrimitivesDatasetConfig", "name"),
         ("PrimitivesDatasetConfig", "loader"),
+        ("UnionDatasetConfig", "name"),
+        ("UnionDatasetConfig", "loader"),
         ("HandConfig", "joint_names"),
         ("HandConfig", "joint_lower"),
         ("HandConfig", "joint_upper"),

@@ -81,7 +81,7 @@ class DatasetConfig:
     """`dataset=...`: the keys every loader has (conf/dataset/_common.yaml holds their values)."""
 
     name: str = MISSING
-    loader: str = MISSING  # ycb | egad | random_urdfs | primitives
+    loader: str = MISSING  # ycb | egad | random_urdfs | primitives | union
     root: Optional[str] = None  # the data folder (fingan.paths.resolve); unused by primitives
     units: str = "auto"  # m | mm | auto
     scale: float = 1.0
@@ -114,12 +114,25 @@ class PrimitivesDatasetConfig(DatasetConfig):
     generator_seed: int = 0
 
 
+@dataclass
+class UnionDatasetConfig(DatasetConfig):
+    """`loader: union` (e.g. conf/dataset/ycb_random_urdfs.yaml): the objects of several datasets as
+    one. `parts` maps a part's name to its own dataset config (loader, root, splits, max_objects,
+    masses: each part keeps its own); a split of the union is that split of every part, in `parts`
+    order; the union's `max_objects` caps the total. Object names must be unique across the parts."""
+
+    parts: Dict[str, Any] = field(default_factory=dict)
+
+
 def dataset_settings(cfg: Any) -> DatasetConfig:
-    """`cfg.dataset` (or a mapping) as its typed schema (the primitives loader has its own)."""
+    """`cfg.dataset` (or a mapping) as its typed schema (primitives and union have their own)."""
     plain = dict(_plain(cfg) or {})
     plain["loader"] = plain.get("loader") or plain.get("name") or "random_urdfs"  # each defaults to the other
     plain["name"] = plain.get("name") or plain["loader"]
-    return settings(PrimitivesDatasetConfig if plain["loader"] == "primitives" else DatasetConfig, plain)
+    schema = {"primitives": PrimitivesDatasetConfig, "union": UnionDatasetConfig}.get(
+        plain["loader"], DatasetConfig
+    )
+    return settings(schema, plain)
 
 
 # ============================================================================================
@@ -1161,6 +1174,7 @@ class NoTrackingConfig:
 SCHEMAS: dict[str, type] = {
     "dataset": DatasetConfig,
     "dataset_primitives": PrimitivesDatasetConfig,
+    "dataset_union": UnionDatasetConfig,
     "hand": HandConfig,
     "grasp": GraspConfig,
     "baseline": BaselineConfig,

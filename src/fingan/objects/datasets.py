@@ -15,6 +15,8 @@ the file and the reason, and recorded in `ObjectSet.skipped`.
 
 from __future__ import annotations
 
+import dataclasses
+
 import fnmatch
 import logging
 import time
@@ -37,7 +39,7 @@ from ..schemas import dataset_settings
 
 log = logging.getLogger(__name__)
 
-LOADERS = ("ycb", "egad", "random_urdfs", "primitives")
+LOADERS = ("ycb", "egad", "random_urdfs", "primitives", "union")
 YCB_MESHES = ("textured.obj", "nontextured.obj", "nontextured.ply", "nontextured.stl")
 
 
@@ -51,6 +53,7 @@ class ObjectEntry:
     units: str = "auto"
     scale: float = 1.0
     spec: Any = None  # PrimitiveSpec for procedural objects
+    opts: Any = None  # LoadOptions of its own (a union's part), else the set's
 
 
 @dataclass
@@ -96,6 +99,7 @@ def load_entry(entry: ObjectEntry, opts: LoadOptions) -> GraspObject:
 
 def _timed_load(entry: ObjectEntry, opts: LoadOptions) -> tuple[GraspObject | None, str | None, float]:
     """(object, None, seconds) or (None, reason, seconds); never raises (joblib workers)."""
+    opts = entry.opts if entry.opts is not None else opts
     start = time.perf_counter()
     try:
         with warnings.catch_warnings(record=True) as caught:
@@ -251,6 +255,14 @@ def discover(cfg: Any) -> tuple[list[ObjectEntry], list[tuple[str, str, str]]]:
     loader, name, units, scale = d.loader, d.name, d.units, d.scale
     entries: list[ObjectEntry] = []
     bad: list[tuple[str, str, str]] = []
+    if loader == "union":
+        for part in union_parts(d):
+            e, b = discover(part)
+            opts = load_options(part)
+            entries += [dataclasses.replace(x, opts=opts) for x in e]
+            bad += b
+        _check_unique(d, [x.name for x in entries] + [b[0] for b in bad])
+        return entries, bad
     if loader == "primitives":
         for spec in primitive_specs(d.counts, tuple(d.size_range), d.generator_seed):
             entries.append(ObjectEntry(spec.name, name, f"primitives://{spec.name}", "m", scale, spec))
@@ -279,6 +291,28 @@ def discover(cfg: Any) -> tuple[list[ObjectEntry], list[tuple[str, str, str]]]:
             f"dataset '{name}': no objects found under {root} (check dataset.root and the {loader} layout)"
         )
     return entries, bad
+
+
+def union_parts(d: Any) -> list[Any]:
+    """The part configs of a union dataset (`UnionDatasetConfig.parts`), each named after its key."""
+    if not d.parts:
+        raise ValueError(f"dataset '{d.name}' (loader union) has no parts: set dataset.parts.<name>=<config>")
+    out = []
+    for key, part in d.parts.items():
+        part = dict(part)
+        part.setdefault("name", key)
+        if part.get("loader") == "union":
+            raise ValueError(f"dataset '{d.name}': part {key!r} is a union itself (not supported)")
+        out.append(dataset_settings(part))
+    return out
+
+
+def _check_unique(d: Any, names: list[str]) -> None:
+    seen, dup = set(), set()
+    for n in names:
+        (dup if n in seen else seen).add(n)
+    if dup:
+        raise ValueError(f"dataset '{d.name}': object names {sorted(dup)[:5]} occur in more than one part")
 
 
 def _matches(name: str, splits: Any, split: str, _seen: tuple[str, ...] = ()) -> bool:
@@ -358,6 +392,8 @@ def load_dataset(
     (with `n_jobs` processes, default `dataset.n_jobs`); otherwise objects load on access.
     """
     d = dataset_settings(cfg_dataset)
+    if d.loader == "union":
+        return _load_union(d, split, names, lazy=lazy, n_jobs=n_jobs, progress=progress)
     entries, bad = discover(d)
     pool = [e.name for e in entries] + [b[0] for b in bad]
     if names is not None:
@@ -388,5 +424,44 @@ def load_dataset(
         progress=progress,
     )
     if not lazy:
+        objset.load_all()
+    return objset
+
+
+def _load_union(d: Any, split: str | None, names: list[str] | None, **kw) -> ObjectSet:
+    """A union's ObjectSet: each part's selection (its split and max_objects; explicit `names` may come
+    from any part), concatenated in `parts` order with each entry's own load options; the union's
+    max_objects caps the total."""
+    entries: list[ObjectEntry] = []
+    bad: list[tuple[str, str, str]] = []
+    found: set[str] = set()
+    for part in union_parts(d):
+        want = None
+        if names is not None:
+            pool = [e.name for e in discover(part)[0]]
+            want = [p for p in map(str, names) if any(fnmatch.fnmatchcase(n, p) for n in pool)]
+            found |= set(want)
+            if not want:
+                continue
+        sub = load_dataset(part, split=split, names=want, lazy=True)
+        opts = load_options(part)
+        entries += [dataclasses.replace(e, opts=opts) for e in sub.entries]
+        bad += sub.skipped
+    if names is not None:
+        missing = [p for p in map(str, names) if p not in found]
+        if missing:
+            raise KeyError(f"dataset '{d.name}': no objects named {missing}")
+    elif d.max_objects is not None:
+        entries = entries[: int(d.max_objects)]
+    _check_unique(d, [e.name for e in entries])
+    objset = ObjectSet(
+        d.name,
+        entries,
+        load_options(d),
+        skipped=bad,
+        n_jobs=int(kw["n_jobs"] if kw.get("n_jobs") is not None else d.n_jobs),
+        progress=kw.get("progress", False),
+    )
+    if not kw.get("lazy", True):
         objset.load_all()
     return objset
