@@ -123,6 +123,7 @@ def test_sample_accepts_every_profile():
     tiny = compose("sample", ["profile=tiny"])
     assert tiny.profile_name == "tiny" and tiny.refine.steps == 8 and tiny.train.epochs == 2
     assert compose("sample", ["profile=quick"]).generate.val_views == 2
+    assert compose("sample", ["profile=standard"]).train.epochs == 120
 
 
 def test_new_nodes_read_through_settings_fill_the_defaults():

@@ -1,0 +1,46 @@
+# @package _global_
+# A real training scale on a 2-core CPU (issue 16): with dataset=ycb_random_urdfs (300 random_urdfs + the
+# 30 shared YCB training objects), generation in <= 1 h on 2 cores (shardable: generate.shard=i/n) and
+# training in <= 1 h (resumable in time boxes: train.epochs_per_run). Between quick (minutes) and the
+# paper's budgets (profile=default, a cluster).
+#   python -m fingan.generate dataset=ycb_random_urdfs dataset.parts.ycb.root=../shared/datasets/ycb profile=standard
+#   python -m fingan.train dataset=ycb_random_urdfs profile=standard
+profile_name: standard
+
+# --- generate: class-seeded planner runs at ~3x the quick budget, 16 views per object -----------------
+baseline:
+  steps: 32400          # k0 + 2400 evaluations per class run: 24 chains x 100 steps (paper: 45000)
+  n_chains: 24
+  keep_best: 24
+  collision:
+    max_points: 512
+render:
+  n_views: 16           # paper: 100
+  width: 128
+  height: 128
+generate:
+  splits: [train]       # the unseen objects are evaluated on fresh renders, never trained on
+  max_grasps_per_class: 30
+  val_views: 2
+  n_jobs: 2
+
+# --- train: ~1 h on 2 cores ---------------------------------------------------------------------------
+train:
+  epochs: 120
+  lr_decay_epochs: 60
+  lr: 5.0e-4
+  batch_size: 64
+  n_critic: 2
+  max_steps_per_epoch: 40
+  checkpoint_every: 10
+val:
+  every: 20
+  n_views: 8
+  grasps_per_view: 40
+  top_k: 10
+
+# --- evaluate: the paper's views and grasps on the unseen objects -----------------------------------
+eval:
+  n_views: 5
+  grasps_per_view: 110
+  threads: 1
