@@ -232,3 +232,21 @@ def test_coacd_takes_the_hull_where_the_hull_is_tight(tmp_path):
     assert '"hull": false' in (tmp_path / f"{assets.collision_key(block, s)}.hull.json").read_text()
     off = SimSettings(cache_dir=str(tmp_path / "off"), coacd_hull_first=False, decomposition_timeout=120.0)
     assert assets.collision_file(sphere, off).name.startswith("coacd-")
+
+
+def test_a_capped_hull_keeps_its_vertex_budget_and_stays_inside(tmp_path):
+    """sim.hull_max_vertices: the hull of a farthest-point subset of the hull's vertices: at most the
+    cap, a subset of the full hull's vertices (so inside it: it never bulges further), and still the
+    sphere's shape (every vertex on the sphere)."""
+    from fingan.sim.assets import collision_parts
+
+    ball = SimObject.from_mesh(trimesh.creation.icosphere(subdivisions=4, radius=0.05), name="ball")
+    full = collision_parts(ball, SimSettings(collision="hull", cache_dir=str(tmp_path)))
+    capped = collision_parts(
+        ball, SimSettings(collision="hull", hull_max_vertices=64, cache_dir=str(tmp_path))
+    )
+    assert len(full[0][0]) > 64 and len(capped[0][0]) <= 64
+    full_set = {tuple(np.round(v, 9)) for v in full[0][0]}
+    assert all(tuple(np.round(v, 9)) in full_set for v in capped[0][0])
+    assert np.allclose(np.linalg.norm(capped[0][0], axis=1), 0.05, atol=1e-6)
+    assert trimesh.Trimesh(*capped[0]).volume < trimesh.Trimesh(*full[0]).volume

@@ -40,6 +40,8 @@ coacd_mcts_nodes: 12         # CoACD search children per node
 coacd_max_hulls: -1          # -1 = no limit (merging to fewer parts bulges)
 coacd_hull_first: true       # the convex hull instead, where it bulges <= hull_max_bulge (90th percentile; near-convex shapes)
 hull_max_bulge: 0.001        # m
+hull_max_vertices: 0          # > 0: a hull keeps at most this many vertices (farthest-point subset): PyBullet slows with
+                             # them (an apple's 4374-vertex hull: 8 s per grasp, 512: 1.8 s), but the subset cuts inside the mesh
 coacd_seed: 0                # CoACD's random seed (the decomposition is deterministic given it)
 vhacd_resolution: 100000     # VHACD voxels (collision=vhacd)
 vhacd_max_hulls: 32          # VHACD clipping depth

@@ -868,6 +868,7 @@ class SimSettings:
     # the mesh is within hull_max_bulge (balls, fruit, boxes with square edges: one part, not hundreds)
     coacd_hull_first: bool = True
     hull_max_bulge: float = 0.001  # m
+    hull_max_vertices: int = 0  # > 0: a hull keeps at most this many vertices (farthest-point subset)
     coacd_seed: int = 0
     vhacd_resolution: int = 100000
     vhacd_max_hulls: int = 32  # VHACD depth (maximum clipping stages)

@@ -260,7 +260,7 @@ def _decomposition_settings(s: SimSettings) -> dict[str, Any]:
             "concavity": float(s.vhacd_concavity),
         }
     if s.collision == "hull":
-        return {}
+        return {"max_vertices": int(s.hull_max_vertices)} if int(s.hull_max_vertices) > 0 else {}
     raise ValueError(f"sim.collision={s.collision!r}: use one of {COLLISION_METHODS}")
 
 
@@ -352,8 +352,28 @@ def _vhacd_parts(obj: SimObject, s: SimSettings) -> list[Part]:
         return read_parts(dst)
 
 
-def _hull_parts(obj: SimObject) -> list[Part]:
+def farthest_points(points: np.ndarray, k: int) -> np.ndarray:
+    """(k,) indices of a farthest-point subsample of points (N, 3), starting from the point farthest
+    from their centroid (deterministic)."""
+    P = np.asarray(points, dtype=np.float64)
+    chosen = [int(np.argmax(((P - P.mean(axis=0)) ** 2).sum(axis=1)))]
+    d = ((P - P[chosen[0]]) ** 2).sum(axis=1)
+    for _ in range(1, min(int(k), len(P))):  # k iterations over N points, once per object
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, ((P - P[i]) ** 2).sum(axis=1))
+    return np.asarray(chosen, dtype=np.int64)
+
+
+def _hull_parts(obj: SimObject, s: SimSettings | None = None) -> list[Part]:
+    """The convex hull; with `sim.hull_max_vertices` > 0, the hull of a farthest-point subsample of its
+    vertices (inside the full hull, so it never bulges more; PyBullet's convex collision slows with the
+    vertex count: a fruit's 4000-vertex hull took seconds per grasp)."""
     hull = obj.trimesh.convex_hull
+    cap = int((s or SimSettings()).hull_max_vertices)
+    if cap > 0 and len(hull.vertices) > cap:
+        keep = np.asarray(hull.vertices)[farthest_points(np.asarray(hull.vertices), cap)]
+        hull = trimesh.Trimesh(keep, process=False).convex_hull
     return [(np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64))]
 
 
@@ -412,7 +432,7 @@ def decompose(obj: SimObject, settings: SimSettings | None = None) -> list[Part]
     elif s.collision == "vhacd":
         parts = _isolated(_vhacd_parts, obj, s)
     else:
-        parts = _hull_parts(obj)
+        parts = _hull_parts(obj, s)
     keep = []
     for v, f in parts:
         if len(v) >= 4 and len(f) >= 4:
