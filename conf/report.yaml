@@ -15,6 +15,7 @@ report:
   inputs: []            # evaluation run folders (or grasps.parquet files, or folders searched recursively)
   sweep_dir: null       # a sweep folder, searched recursively for grasps.parquet
   sim_inputs: []        # Table III: grasps_sim.parquet files of `python -m fingan.simulate` (or folders holding them)
+  pick_inputs: []       # `python -m fingan.pick` run folders: joined into a pick report (Table III in the paper's form, Figure 1) of its own (no report.inputs then)
   out_dir: null         # null = this run's output folder (Hydra's run dir, or output_dir in process); relative: the working directory
   top_k: 10             # per object: mean of its top_k grasps by rank_by over all views (the paper: 10)
   rank_by: epsilon      # epsilon (Ferrari-Canny) | execution (only grasps within ranking.max_penetration_mm: the top-level ranking group) | legacy_epsilon

@@ -239,6 +239,21 @@ def test_pick_command_end_to_end_on_a_primitive(tmp_path):
             assert (a is None and b is None) or np.allclose(a, b)
     with pytest.raises(ValueError, match="pick.shapes"):
         run_pick(compose("pick", [*over, "pick.shapes=[crystal_ball]"]))
+    # the report stage joins pick runs into a report of their own
+    from fingan.report.build import run_report
+
+    rep = tmp_path / "report"
+    run_report(
+        compose(
+            "report",
+            [f"report.pick_inputs=[{tmp_path}]", f"report.out_dir={rep}", f"output_dir={tmp_path / 'r'}"],
+        )
+    )
+    readme = (rep / "README.md").read_text()
+    assert "pick_table.md" in readme and "best reachable grasp" in readme
+    assert pd.read_csv(rep / "pick.csv")["object"].tolist() == ["box_03", "box_03"]
+    with pytest.raises(ValueError, match="pick report of its own"):
+        run_report(compose("report", [f"report.pick_inputs=[{tmp_path}]", f"report.inputs=[{tmp_path}]"]))
 
 
 def test_workspace_rotations_come_from_above_on_the_cameras_side(hand):

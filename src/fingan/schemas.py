@@ -993,6 +993,7 @@ class ReportOptions:
     inputs: List[str] = field(default_factory=list)
     sweep_dir: Optional[str] = None
     sim_inputs: List[str] = field(default_factory=list)
+    pick_inputs: List[str] = field(default_factory=list)  # fingan.pick run folders: a pick report of its own
     out_dir: Optional[str] = None  # None: the run's output folder (run_report)
     top_k: int = 10
     rank_by: str = "epsilon"  # RANK_BY

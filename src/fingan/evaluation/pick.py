@@ -26,9 +26,8 @@ and scoring the grasps), reach_s, sim_s. Outcomes (`sim_reason`): the simulator'
 `no_grasp` (no reachable admissible grasp); both count as failures. `error` (the planner, the network
 or the simulator raised) is not an outcome and no rate counts it.
 
-Writes `pick.parquet` / `pick.csv` (one row per object, shape and method), `completion.csv` (the
-shape metrics per object and shape), the Table III of the paper's form (`pick_table.md` / `.tex`,
-`fingan.report.tables.pick_table`), `figure1.png` and `run.json`. Finished objects are kept in
+Writes `pick.parquet` / `pick.csv` (one row per object, shape and method), the Table III of the
+paper's form (`pick_table.md` / `.tex`) and `figure1.png` (`fingan.report.pick`), and `run.json`. Finished objects are kept in
 `<run>/objects/` and reused when the run is repeated with the same config (`pick.resume`).
 """
 
@@ -69,8 +68,7 @@ from ..perception import (
 )
 from ..perception.scene import SceneView
 from ..render import Renderer
-from ..report.figures import figure1, save_png
-from ..report.tables import pick_table, to_latex, to_markdown
+from ..report.pick import safe_name, stored_views, write_pick_report
 from ..results import check_rank_by, grasp_table, ranking_score, ranking_text, top_k
 from ..runtime import (
     atomic_path,
@@ -441,10 +439,6 @@ def pick_object(
 # the command
 
 
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
-
-
 def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     df = pd.DataFrame(rows).reindex(columns=PICK_COLUMNS)
     for col in ("error", "sim_detail", "sim_engine", "sim_protocol", "sim_reason", "pose_t", "pose_r", "q"):
@@ -454,7 +448,7 @@ def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
 
 
 def run_pick(cfg: DictConfig) -> dict[str, Any]:
-    """The command (see the module doc); returns {table, pick_table, output_dir}."""
+    """The command (see the module doc); returns {table (the rows), output_dir}."""
     t_start = time.perf_counter()
     seed_everything(int(cfg.seed))
     ctx = PickMethods(cfg)
@@ -484,7 +478,7 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
             )
             for i in bar:
                 entry = objset.entries[i]
-                pq = part / f"{_safe(entry.name)}.parquet"
+                pq = part / f"{safe_name(entry.name)}.parquet"
                 if pq.is_file():
                     try:
                         frames.append(pd.read_parquet(pq))
@@ -512,7 +506,7 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
                         obj, i, cfg, ctx, renderer, keep if i < int(ctx.pick.figures) else None
                     )
                     if keep:
-                        with atomic_path(part / f"{_safe(entry.name)}.view.npz") as tmp:
+                        with atomic_path(part / f"{safe_name(entry.name)}.view.npz") as tmp:
                             with open(tmp, "wb") as fh:
                                 np.savez_compressed(fh, **keep)
                 df = _frame(rows)
@@ -525,33 +519,32 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
         df = _frame(pd.concat(frames, ignore_index=True).to_dict("records") if frames else [])
         with atomic_path(out / "pick.parquet") as tmp:
             df.to_parquet(tmp, index=False)
-        with atomic_path(out / "pick.csv") as tmp:
-            df.to_csv(tmp, index=False)
-        table = pick_table(df, ranking=pick_ranking_text(ctx), setup=pick_setup_text(ctx, cfg))
-        atomic_write_text(out / "pick_table.md", to_markdown(table))
-        atomic_write_text(out / "pick_table.tex", to_latex(table))
         figure_shape = next((sh for sh in ctx.pick.shapes if sh != TRUE_SHAPE), TRUE_SHAPE)
-        views = {}
-        for name in df["object"].drop_duplicates().tolist()[: int(ctx.pick.figures)]:
-            f = part / f"{_safe(name)}.view.npz"
-            if f.is_file():
-                with np.load(f) as z:
-                    if f"{figure_shape}_vertices" in z:
-                        views[name] = {
-                            "rgb": z["rgb"],
-                            "mask": z["mask"],
-                            "vertices": z[f"{figure_shape}_vertices"],
-                            "faces": z[f"{figure_shape}_faces"],
-                        }
-        fig = figure1(df, views, ctx.hand, shape=figure_shape, method=ctx.pick.methods[0]) if views else None
-        if fig is not None:
-            save_png(fig, out / "figure1.png")
+        views = stored_views(
+            out, df["object"].drop_duplicates().tolist(), figure_shape, int(ctx.pick.figures)
+        )
+        ranking, setup = pick_ranking_text(ctx), pick_setup_text(ctx, cfg)
+        write_pick_report(
+            df,
+            out,
+            ranking=ranking,
+            setup=setup,
+            hand=ctx.hand,
+            views=views,
+            figure_shape=figure_shape,
+            figure_method=ctx.pick.methods[0],
+        )
         metrics = _metrics(df)
-        metrics["wall_s"] = time.perf_counter() - t_start
+        metrics.update(ranking_text=ranking, setup_text=setup, wall_s=time.perf_counter() - t_start)
         write_run_record(cfg, out, metrics)
-        tracker.log_metrics({k: v for k, v in metrics.items() if isinstance(v, (int, float))})
-    log.info("pick: %s", json.dumps({k: v for k, v in metrics.items() if k != "per_method"}))
-    return {"table": df, "pick_table": table, "output_dir": out}
+        tracker.log_metrics(
+            {k: v for k, v in metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        )
+    log.info(
+        "pick: %s",
+        json.dumps({k: v for k, v in metrics.items() if k in ("objects", "rows", "errors", "wall_s")}),
+    )
+    return {"table": df, "output_dir": out}
 
 
 def pick_ranking_text(ctx: PickMethods) -> str:

@@ -48,6 +48,7 @@ from .inputs import (
     read_parquet_or_reason,
     run_folders,
 )
+from .pick import run_pick_report
 from .readme import render_readme
 from .stats import ZERO_METHODS
 
@@ -368,6 +369,21 @@ def run_report(cfg: DictConfig) -> ReportResult:
     seed_everything(int(cfg.get("seed", 0)))
     opts = ReportOptions.from_cfg(cfg.report)
     check_options(opts)  # before any input is read
+    if opts.pick_inputs:
+        if opts.inputs or opts.sweep_dir or opts.sim_inputs:
+            raise ValueError(
+                "report.pick_inputs makes a pick report of its own: build it in its own report.out_dir, "
+                "without report.inputs / sweep_dir / sim_inputs"
+            )
+        run_dir = output_dir(cfg)
+        files = run_pick_report(list(opts.pick_inputs), opts.out_dir or run_dir)
+        write_run_record(
+            cfg, run_dir, {"pick_inputs": list(opts.pick_inputs), "files": [p.name for p in files]}
+        )
+        print(
+            f"report: the pick report in {opts.out_dir or run_dir}/ (README.md, pick_table.md, figure1.png)"
+        )
+        return ReportResult(Path(opts.out_dir or run_dir), sorted(files), {}, [], pd.DataFrame(), [])
     files = find_grasp_files(opts.inputs, opts.sweep_dir)
     root = resolve(opts.sweep_dir, must_exist=False) if opts.sweep_dir and not opts.inputs else None
     df, runs = load_results(files, root=root)

@@ -1,0 +1,145 @@
+"""The pick test's report (`python -m fingan.pick`'s runs): Table III in the paper's form, Figure 1, the
+rows, and a README naming the runs. `fingan.pick` writes one per run; `python -m fingan.report
+report.pick_inputs=[run, ...] report.out_dir=...` joins several runs (datasets) into one.
+
+Files: pick_table.md / pick_table.tex (`tables.pick_table`), pick.csv (every row), figure1.png
+(`figures.figure1`: the first objects of each run with a stored view), README.md (when joining runs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..hand import cached_hand
+from ..paths import display_path
+from ..runtime import atomic_path, atomic_write_text, git_revision
+from . import figures, tables
+
+PICK_FILE = "pick.parquet"
+
+
+def safe_name(name: str) -> str:
+    """An object name as a file name (the pick run's objects/<name>.* files)."""
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def stored_views(run_dir: Path, names: list[str], shape: str, limit: int) -> dict[str, dict]:
+    """name -> {rgb, mask, vertices, faces} of the first `limit` of `names` whose view the run stored
+    (objects/<name>.view.npz) with the `shape` completed mesh."""
+    views: dict[str, dict] = {}
+    for name in names:
+        if len(views) >= limit:
+            break
+        f = Path(run_dir) / "objects" / f"{safe_name(name)}.view.npz"
+        if f.is_file():
+            with np.load(f) as z:
+                if f"{shape}_vertices" in z:
+                    views[name] = {
+                        "rgb": z["rgb"],
+                        "mask": z["mask"],
+                        "vertices": z[f"{shape}_vertices"],
+                        "faces": z[f"{shape}_faces"],
+                    }
+    return views
+
+
+def write_pick_report(
+    df: pd.DataFrame,
+    out_dir: str | os.PathLike,
+    *,
+    ranking: str,
+    setup: str,
+    hand,
+    views: dict[str, dict] | None = None,
+    figure_shape: str = "cnn",
+    figure_method: str = "multifingan",
+) -> list[Path]:
+    """pick_table.md / .tex, pick.csv and (with `views`) figure1.png in `out_dir`; returns the files."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = tables.pick_table(df, ranking=ranking, setup=setup)
+    written = []
+    for name, text in (
+        ("pick_table.md", tables.to_markdown(table)),
+        ("pick_table.tex", tables.to_latex(table)),
+    ):
+        atomic_write_text(out / name, text)
+        written.append(out / name)
+    with atomic_path(out / "pick.csv") as tmp:
+        df.to_csv(tmp, index=False, float_format="%.10g", lineterminator="\n")
+    written.append(out / "pick.csv")
+    fig = figures.figure1(df, views, hand, shape=figure_shape, method=figure_method) if views else None
+    if fig is not None:
+        written.append(figures.save_png(fig, out / "figure1.png"))
+    return written
+
+
+def run_pick_report(inputs: list[str], out_dir: str | os.PathLike, figures_per_run: int = 2) -> list[Path]:
+    """Join the pick runs `inputs` (run folders holding pick.parquet and run.json) into one report in
+    `out_dir`: the table over all their rows (a block per dataset and one for all), Figure 1 with the
+    first `figures_per_run` stored views of each run, and a README with the runs' revisions and the
+    command that rebuilds it."""
+    frames, runs, views = [], [], {}
+    ranking = setup = None
+    hand = None
+    shape, method = "cnn", "multifingan"
+    for item in inputs:
+        run = Path(item)
+        if not (run / PICK_FILE).is_file():
+            raise FileNotFoundError(
+                f"report.pick_inputs: {run} holds no {PICK_FILE} (a `python -m fingan.pick` run folder)"
+            )
+        df = pd.read_parquet(run / PICK_FILE)
+        record = json.loads((run / "run.json").read_text()) if (run / "run.json").is_file() else {}
+        m, cfg = record.get("metrics", {}), record.get("config", {})
+        if ranking is None:
+            ranking, setup = m.get("ranking_text", "not recorded"), m.get("setup_text", "")
+        elif (m.get("ranking_text"), m.get("setup_text")) != (ranking, setup):
+            setup = f"{setup} (runs differ in their settings: see each run's run.json)"
+        pick = cfg.get("pick") or {}
+        shape = next((s for s in pick.get("shapes", []) if s != "true_mesh"), shape)
+        method = (pick.get("methods") or [method])[0]
+        if hand is None and cfg.get("hand"):
+            hand = cached_hand(cfg["hand"])
+        views.update(stored_views(run, df["object"].drop_duplicates().tolist(), shape, figures_per_run))
+        frames.append(df)
+        runs.append((display_path(run), record.get("git_revision", "not recorded"), len(df)))
+    df = pd.concat(frames, ignore_index=True)
+    files = write_pick_report(
+        df,
+        out_dir,
+        ranking=ranking or "",
+        setup=setup or "",
+        hand=hand,
+        views=views if hand is not None else None,
+        figure_shape=shape,
+        figure_method=method,
+    )
+    lines = [
+        "# fingan pick report",
+        "",
+        "Generated by `python -m fingan.report` from the `python -m fingan.pick` runs below; do not edit by hand.",
+        "",
+        f"- Command: `python -m fingan.report report.pick_inputs=[{','.join(r[0] for r in runs)}] "
+        f"report.out_dir={display_path(out_dir)}`",
+        f"- Report code revision: `{git_revision()}`",
+        "",
+        "| run | git revision | rows |",
+        "|:---|:---|---:|",
+        *(f"| {r} | `{rev}` | {n} |" for r, rev, n in runs),
+        "",
+        (Path(out_dir) / "pick_table.md").read_text(),
+        "",
+        "Files: [`pick_table.md`](pick_table.md), [`pick_table.tex`](pick_table.tex), [`pick.csv`](pick.csv)"
+        + (", Figure 1: [`figure1.png`](figure1.png)" if (Path(out_dir) / "figure1.png") in files else ""),
+        "",
+    ]
+    if (Path(out_dir) / "figure1.png") in files:
+        lines += ["![Figure 1](figure1.png)", ""]
+    atomic_write_text(Path(out_dir) / "README.md", "\n".join(lines))
+    return [*files, Path(out_dir) / "README.md"]
