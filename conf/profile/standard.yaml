@@ -7,11 +7,15 @@
 #   python -m fingan.train dataset=ycb_random_urdfs profile=standard
 profile_name: standard
 
-# --- generate: class-seeded planner runs at ~3x the quick budget, 16 views per object -----------------
+# --- generate: class-seeded planner runs at 15x the quick budget, 16 views per object ----------------
+# Measured on 11 objects (4 random_urdfs, 7 YCB), one process on a loaded 2-core machine: 10.3 s per
+# object, 23 grasps per object (large_wrap 89, power_sphere 95, precision_grasp 40, precision_sphere 28,
+# medium_wrap 4, pinch 1, small_wrap 0): 330 objects ~ 30 min with n_jobs=2. A third of this budget
+# (2400 evaluations) gave 12 grasps per object at 3.5 s; neither fills small_wrap on these objects.
 baseline:
-  steps: 32400          # k0 + 2400 evaluations per class run: 24 chains x 100 steps (paper: 45000)
-  n_chains: 24
-  keep_best: 24
+  steps: 42000          # k0 + 12000 evaluations per class run: 48 chains x 250 steps (paper: 45000)
+  n_chains: 48
+  keep_best: 48
   collision:
     max_points: 512
 render:
