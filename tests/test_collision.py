@@ -210,6 +210,29 @@ def test_a_decomposition_that_takes_too_long_is_stopped(monkeypatch):
     assert time.perf_counter() - start < 10
 
 
+def test_a_failed_decomposition_is_not_tried_again_in_the_process(monkeypatch, tmp_path):
+    """Every grasp of an object asks for its geometry: after one timeout the next ask fails at once,
+    with the same message, instead of waiting out the timeout again."""
+    import time
+
+    from fingan.sim import assets
+
+    monkeypatch.setattr(assets, "_coacd_parts", lambda obj, s: time.sleep(30))
+    monkeypatch.setattr(assets, "_FAILED_DECOMPOSITIONS", {})
+    box = trimesh.boolean.union(
+        [trimesh.creation.box((0.08, 0.03, 0.03)), trimesh.creation.box((0.03, 0.08, 0.03))],
+        engine="manifold",
+    )  # not convex: the hull-first test sends it to CoACD
+    obj = SimObject.from_mesh(box, name="stuck_ell")
+    s = SimSettings(collision="coacd", decomposition_timeout=1.0, cache_dir=str(tmp_path))
+    with pytest.raises(RuntimeError, match="took over 1 s") as first:
+        assets.collision_file(obj, s)
+    start = time.perf_counter()
+    with pytest.raises(RuntimeError) as again:
+        assets.collision_file(obj, s)
+    assert time.perf_counter() - start < 0.5 and str(again.value) == str(first.value)
+
+
 def test_coacd_takes_the_hull_where_the_hull_is_tight(tmp_path):
     """sim.coacd_hull_first: a sphere's convex hull hugs it (bulge ~0): the hull's one part, no CoACD
     run, and the verdict cached beside the CoACD key; an L-shaped block's hull fills its notch (bulge

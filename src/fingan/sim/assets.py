@@ -502,10 +502,22 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
         out = process_temp_dir("collision") / out.name
         if out.is_file() and out.stat().st_size > 0:
             return out
-    parts = decompose(obj, s)
+    failed = _FAILED_DECOMPOSITIONS.get(out.name)
+    if failed is not None:  # this process already tried (a timeout costs minutes): fail at once
+        raise RuntimeError(failed)
+    try:
+        parts = decompose(obj, s)
+    except RuntimeError as exc:
+        _FAILED_DECOMPOSITIONS[out.name] = str(exc)
+        raise
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out
+
+
+# Decompositions that failed or timed out in this process, by cache file name: every later grasp of
+# the object fails with the same message instead of waiting for the same timeout again.
+_FAILED_DECOMPOSITIONS: dict[str, str] = {}
 
 
 def collision_parts(obj: SimObject, settings: SimSettings | None = None) -> list[Part]:
