@@ -68,8 +68,8 @@ from ..perception import (
 )
 from ..perception.scene import SceneView
 from ..render import Renderer
-from ..report.pick import safe_name, stored_views, write_pick_report
-from ..results import check_rank_by, grasp_table, ranking_score, ranking_text, top_k
+from ..report.pick import pick_texts, safe_name, stored_views, write_pick_report
+from ..results import check_rank_by, grasp_table, ranking_score, top_k
 from ..runtime import (
     atomic_path,
     atomic_write_text,
@@ -523,7 +523,7 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
         views = stored_views(
             out, df["object"].drop_duplicates().tolist(), figure_shape, int(ctx.pick.figures)
         )
-        ranking, setup = pick_ranking_text(ctx), pick_setup_text(ctx, cfg)
+        ranking, setup = pick_texts(cfg)
         write_pick_report(
             df,
             out,
@@ -545,33 +545,6 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
         json.dumps({k: v for k, v in metrics.items() if k in ("objects", "rows", "errors", "wall_s")}),
     )
     return {"table": df, "output_dir": out}
-
-
-def pick_ranking_text(ctx: PickMethods) -> str:
-    r = ctx.pick.reach
-    where = ", the palm on the camera's side" if r.workspace == "camera" else ""
-    return (
-        f"the best reachable grasp (hand ≥ {1000 * r.table_clearance:g} mm above the table over a "
-        f"{100 * r.pregrasp_distance:g} cm approach and the closing{where}) under "
-        f"{ranking_text(ctx.pick.rank_by, ctx.limits)}"
-    )
-
-
-def pick_setup_text(ctx: PickMethods, cfg: DictConfig) -> str:
-    s = ctx.sim
-    budget = f"the planner at {int(cfg.baseline.steps)} steps" if "annealing" in ctx.pick.methods else ""
-    r = ctx.pick.reach
-    start = (
-        f" Both start from approaches at most {r.sample_max_tilt_deg:g}° from straight down"
-        + (" on the camera's side" if r.workspace == "camera" else "")
-        + " (Multi-FinGAN's r0, the planner's initial poses)."
-        if r.sample_in_workspace
-        else " Both start from uniformly random approaches."
-    )
-    return (
-        f"{int(ctx.pick.grasps)} grasps per object and method{', ' + budget if budget else ''}; executed on "
-        f"the true object on the table: {s.protocol} in {s.engine}, μ = {s.friction:g}.{start}"
-    )
 
 
 def _metrics(df: pd.DataFrame) -> dict[str, Any]:

@@ -11,13 +11,16 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from ..hand import cached_hand
 from ..paths import display_path
+from ..results import ranking_text
 from ..runtime import atomic_path, atomic_write_text, git_revision
+from ..schemas import PickConfig, RankingLimits, SimSettings, settings
 from . import figures, tables
 
 PICK_FILE = "pick.parquet"
@@ -26,6 +29,36 @@ PICK_FILE = "pick.parquet"
 def safe_name(name: str) -> str:
     """An object name as a file name (the pick run's objects/<name>.* files)."""
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def pick_texts(cfg: Any) -> tuple[str, str]:
+    """(how the executed grasp was chosen, the setup) in words, from a pick run's composed config
+    (the command's, or the `config` of its run.json): the table notes of `tables.pick_table`."""
+    get = cfg.get if hasattr(cfg, "get") else (lambda k, d=None: d)
+    pick = settings(PickConfig, get("pick"))
+    limits = settings(RankingLimits, get("ranking"))
+    sim = SimSettings.from_cfg(get("sim") or {})
+    r = pick.reach
+    where = ", the palm on the camera's side" if r.workspace == "camera" else ""
+    ranking = (
+        f"the best reachable grasp (hand ≥ {1000 * r.table_clearance:g} mm above the table over a "
+        f"{100 * r.pregrasp_distance:g} cm approach and the closing{where}) under "
+        f"{ranking_text(pick.rank_by, limits)}"
+    )
+    steps = (get("baseline") or {}).get("steps")
+    budget = f", the planner at {int(steps)} steps" if "annealing" in pick.methods and steps else ""
+    start = (
+        f" Both start from approaches at most {r.sample_max_tilt_deg:g}° from straight down"
+        + (" on the camera's side" if r.workspace == "camera" else "")
+        + " (Multi-FinGAN's r0, the planner's initial poses)."
+        if r.sample_in_workspace
+        else " Both start from uniformly random approaches."
+    )
+    setup = (
+        f"{int(pick.grasps)} grasps per object and method{budget}; executed on the true object on the "
+        f"table: {sim.protocol} in {sim.engine}, μ = {sim.friction:g}.{start}"
+    )
+    return ranking, setup
 
 
 def stored_views(run_dir: Path, names: list[str], shape: str, limit: int) -> dict[str, dict]:
@@ -96,11 +129,12 @@ def run_pick_report(inputs: list[str], out_dir: str | os.PathLike, figures_per_r
             )
         df = pd.read_parquet(run / PICK_FILE)
         record = json.loads((run / "run.json").read_text()) if (run / "run.json").is_file() else {}
-        m, cfg = record.get("metrics", {}), record.get("config", {})
+        cfg = record.get("config", {})
+        texts = pick_texts(cfg)
         if ranking is None:
-            ranking, setup = m.get("ranking_text", "not recorded"), m.get("setup_text", "")
-        elif (m.get("ranking_text"), m.get("setup_text")) != (ranking, setup):
-            setup = f"{setup} (runs differ in their settings: see each run's run.json)"
+            ranking, setup = texts
+        elif texts != (ranking, setup) and "(the runs differ" not in setup:
+            setup = f"{setup} (the runs differ in these settings: see each run's run.json)"
         pick = cfg.get("pick") or {}
         shape = next((s for s in pick.get("shapes", []) if s != "true_mesh"), shape)
         method = (pick.get("methods") or [method])[0]
