@@ -230,6 +230,7 @@ def figure1(
             if row["pose_t"] is None:
                 draw.draw_mesh(ax, mesh)
                 draw.set_equal_axes(ax, mesh.vertices)
+                ax.tick_params(labelsize=5)
                 ax.set_title(f"{method_name(method)}: {row['sim_reason']}", fontsize=8)
             else:
                 pose = pose_matrix(
@@ -244,8 +245,18 @@ def figure1(
 
 
 class _Mesh:
-    """The two fields the drawing functions read from a trimesh (vertices, triangles)."""
+    """The two fields the drawing functions read from a trimesh (vertices, triangles), coarsened for
+    drawing: vertices clustered on a `cell` m grid (their mean), faces that collapse dropped; a
+    completed surface's 20-40k faces otherwise reach the drawing's face budget as scattered holes."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        self.vertices, self.faces = vertices, faces
-        self.triangles = vertices[faces]
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, cell: float = 0.003):
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        _, cluster = np.unique(np.floor(v / cell).astype(np.int64), axis=0, return_inverse=True)
+        cluster = cluster.reshape(-1)
+        counts = np.bincount(cluster)
+        merged = np.stack([np.bincount(cluster, weights=v[:, k]) / counts for k in range(3)], axis=1)
+        g = cluster[f]
+        keep = (g[:, 0] != g[:, 1]) & (g[:, 1] != g[:, 2]) & (g[:, 0] != g[:, 2])
+        self.vertices, self.faces = merged, g[keep]
+        self.triangles = merged[self.faces]
