@@ -376,7 +376,7 @@ def pick_object(
                     cfg=pick.reach,
                 )
                 row["reach_s"] = time.perf_counter() - t
-                df = grasp_table(record, view=0, reachable=reach.reachable, min_height_m=reach.min_height_m)
+                df = grasp_table(record, view=0, reachable=reach.reachable)
                 df = df.assign(method=method, variant="", dataset=obj.dataset, split="", object=obj.name)
                 row["n_reachable"] = int(reach.reachable.sum())
                 row["n_admissible"] = int(ranking_score(df, "execution", ctx.limits).notna().sum())
