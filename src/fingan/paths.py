@@ -8,6 +8,7 @@ data (default: `../shared` next to the repository root).
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -60,6 +61,12 @@ def resolve(path: str | os.PathLike, *, must_exist: bool = True, what: str = "pa
     if must_exist:
         raise FileNotFoundError(f"{what} {path} not found (tried {', '.join(str(c) for c in candidates)})")
     return (REPO_ROOT / p).resolve()
+
+
+def safe_filename(name: str) -> str:
+    """An object or run name as one file-name component: characters other than letters, digits and
+    `_ . + = -` become `_` (per-object result files of evaluate and pick)."""
+    return re.sub(r"[^A-Za-z0-9_.+=-]", "_", str(name))
 
 
 def display_path(path: str | os.PathLike) -> str:

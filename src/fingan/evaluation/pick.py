@@ -67,8 +67,9 @@ from ..perception import (
     volumetric_iou,
 )
 from ..perception.scene import SceneView
+from ..paths import safe_filename
 from ..render import Renderer
-from ..report.pick import pick_texts, safe_name, stored_views, write_pick_report
+from ..report.pick import pick_texts, stored_views, write_pick_report
 from ..results import check_rank_by, grasp_table, ranking_score, top_k
 from ..runtime import (
     atomic_path,
@@ -478,7 +479,7 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
             )
             for i in bar:
                 entry = objset.entries[i]
-                pq = part / f"{safe_name(entry.name)}.parquet"
+                pq = part / f"{safe_filename(entry.name)}.parquet"
                 if pq.is_file():
                     try:
                         frames.append(pd.read_parquet(pq))
@@ -506,7 +507,7 @@ def run_pick(cfg: DictConfig) -> dict[str, Any]:
                         obj, i, cfg, ctx, renderer, keep if i < int(ctx.pick.figures) else None
                     )
                     if keep:
-                        with atomic_path(part / f"{safe_name(entry.name)}.view.npz") as tmp:
+                        with atomic_path(part / f"{safe_filename(entry.name)}.view.npz") as tmp:
                             with open(tmp, "wb") as fh:
                                 np.savez_compressed(fh, **keep)
                 df = _frame(rows)

@@ -48,7 +48,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import re
 import time
 import traceback
 import zlib
@@ -73,6 +72,7 @@ from ..model.classes import GRASP_CLASSES
 from ..model.refinement import with_overrides
 from ..model.sampling import sample_grasps
 from ..objects import ObjectLoadError, load_dataset, select_names
+from ..paths import safe_filename
 from ..results import GRASP_COLUMNS, empty_table, grasp_table, rank_per_view, summarize
 from ..runtime import (
     atomic_path,
@@ -524,10 +524,6 @@ def view_frame(
 # ----------------------------------------------------------------------------------------------
 
 
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.+=-]", "_", name)
-
-
 def _finite(x: Any) -> float | None:
     try:
         x = float(x)
@@ -606,7 +602,7 @@ def run_evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict[str
                 skipped[f"{split}/{n}"] = str(why)
             for i, entry in enumerate(objs.entries):
                 key = f"{split}/{entry.name}"
-                base = part / _safe(f"{split}__{entry.name}")
+                base = part / safe_filename(f"{split}__{entry.name}")
                 pq, js = base.with_suffix(".parquet"), base.with_suffix(".json")
                 if pq.is_file() and js.is_file():
                     try:

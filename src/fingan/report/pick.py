@@ -17,18 +17,13 @@ import numpy as np
 import pandas as pd
 
 from ..hand import cached_hand
-from ..paths import display_path
+from ..paths import display_path, safe_filename
 from ..results import ranking_text
 from ..runtime import atomic_path, atomic_write_text, git_revision
 from ..schemas import PickConfig, RankingLimits, SimSettings, settings
 from . import figures, tables
 
 PICK_FILE = "pick.parquet"
-
-
-def safe_name(name: str) -> str:
-    """An object name as a file name (the pick run's objects/<name>.* files)."""
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
 
 
 def pick_texts(cfg: Any) -> tuple[str, str]:
@@ -68,7 +63,7 @@ def stored_views(run_dir: Path, names: list[str], shape: str, limit: int) -> dic
     for name in names:
         if len(views) >= limit:
             break
-        f = Path(run_dir) / "objects" / f"{safe_name(name)}.view.npz"
+        f = Path(run_dir) / "objects" / f"{safe_filename(name)}.view.npz"
         if f.is_file():
             with np.load(f) as z:
                 if f"{shape}_vertices" in z:
