@@ -43,9 +43,16 @@ def main() -> dict:
     import torch
 
     torch.set_num_threads(int(args.threads))
-    from fingan.objects import build_object, load_dataset
+    from fingan.objects import load_dataset
     from fingan.paths import shared_dir
-    from fingan.perception import COMPLETERS, PartialView, VoxelGrid, render_scene, segment_depth
+    from fingan.perception import (
+        COMPLETERS,
+        PartialView,
+        VoxelGrid,
+        completed_object,
+        render_scene,
+        segment_depth,
+    )
     from fingan.perception.grid import occupancy_to_mesh
     from fingan.render import Renderer
     from fingan.runtime import atomic_write_text, compose
@@ -82,15 +89,7 @@ def main() -> dict:
                     if rep:  # the first call warms up (model load, first-call kernels)
                         times.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0))
                 t = time.perf_counter()
-                build_object(
-                    mesh.vertices,
-                    mesh.faces,
-                    name=f"{obj.name}_{m}",
-                    dataset=obj.dataset,
-                    units="m",
-                    cache=False,
-                    extent_range=None,
-                )
+                completed_object(mesh, name=f"{obj.name}_{m}", dataset=obj.dataset)
                 build_s = time.perf_counter() - t
                 med = np.median(np.asarray(times), axis=0)
                 rows.append(

@@ -262,15 +262,19 @@ def test_workspace_rotations_come_from_above_on_the_cameras_side(hand):
     from fingan.evaluation.reachability import workspace_rotations
 
     cam, centre = np.array([0.5, 0.0, 0.4]), np.zeros(3)
-    R = workspace_rotations(
-        hand,
-        500,
-        torch.Generator().manual_seed(0),
-        camera_position=cam,
-        object_center=centre,
-        cfg={"sample_max_tilt_deg": 60.0},
-        dtype=torch.float64,
-    )
+
+    def draw():
+        return workspace_rotations(
+            hand,
+            500,
+            torch.Generator().manual_seed(0),
+            camera_position=cam,
+            object_center=centre,
+            cfg={"sample_max_tilt_deg": 60.0},
+            dtype=torch.float64,
+        )
+
+    R = draw()
     assert R.shape == (500, 3, 3)
     assert torch.allclose(
         R.transpose(1, 2) @ R, torch.eye(3, dtype=torch.float64).expand(500, 3, 3), atol=1e-9
@@ -282,13 +286,4 @@ def test_workspace_rotations_come_from_above_on_the_cameras_side(hand):
     assert ((a[:, 0] <= 1e-9) | steep).all()
     # and the cone is filled, not a single direction: both signs of y, tilts up to the limit
     assert (a[:, 1] > 0.3).any() and (a[:, 1] < -0.3).any() and (-a[:, 2] < 0.6).any()
-    same = workspace_rotations(
-        hand,
-        500,
-        torch.Generator().manual_seed(0),
-        camera_position=cam,
-        object_center=centre,
-        cfg={"sample_max_tilt_deg": 60.0},
-        dtype=torch.float64,
-    )
-    assert torch.equal(R, same)
+    assert torch.equal(R, draw())  # seeded: the same rotations again

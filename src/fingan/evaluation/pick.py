@@ -52,15 +52,14 @@ from ..geometry import matrix_to_axis_angle
 from ..grasp import evaluate_grasps
 from ..hand import cached_hand
 from ..jobs import config_hash
-from ..model.checkpoint import load_checkpoint
-from ..model.refinement import with_overrides
 from ..model.sampling import sample_grasps
-from ..objects import build_object, load_dataset
+from ..objects import load_dataset
 from ..perception import (
     COMPLETERS,
     PartialView,
     chamfer_mm,
     complete,
+    completed_object,
     mask_iou,
     render_scene,
     segment_depth,
@@ -84,12 +83,12 @@ from ..schemas import (
     PerceptionConfig,
     PickConfig,
     RankingLimits,
-    TrainConfig,
     settings,
 )
 from ..sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
 from ..sim.scene import rotation_between
 from ..tracking import Tracker, run_name_from_overrides
+from .protocol import checkpoint_sampler
 from .reachability import reachability, workspace_rotations
 
 log = logging.getLogger(__name__)
@@ -207,12 +206,10 @@ class PickMethods:
                     "pick.methods has multifingan: pass checkpoint=<training run folder or "
                     "checkpoints/last.pt> (`python -m fingan.train`), or pick.methods=[annealing]"
                 )
-            self.model, self.ck = load_checkpoint(cfg.checkpoint)
-            tcfg = self.ck["config"]
-            self.model_hand = cached_hand(tcfg["hand"])
-            self.refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))
-            self.t_init_mode = (tcfg.get("train") or {}).get("t_init", TrainConfig.t_init)
-            self.fill = float((tcfg.get("render") or {}).get("fill", cfg.render.fill))
+            self.model, self.ck, self.model_hand, self.refine_cfg, self.t_init_mode = checkpoint_sampler(
+                cfg.checkpoint, cfg.get("refine")
+            )
+            self.fill = float((self.ck["config"].get("render") or {}).get("fill", cfg.render.fill))
 
     def grasps(self, method: str, obj, view: SceneView, mask: np.ndarray, seed: int):
         """(GraspRecord of the method's grasps on the completed object `obj` (world frame), seconds).
@@ -278,14 +275,10 @@ def _shape_object(shape: str, view: SceneView, partial: PartialView, pc: Percept
         mesh = complete(partial, shape, pc.completion).mesh
     complete_s = time.perf_counter() - t if shape != TRUE_SHAPE else 0.0
     t = time.perf_counter()
-    built = build_object(
-        mesh.vertices,
-        mesh.faces,
+    built = completed_object(
+        mesh,
         name=f"{obj.name}_{shape}",
         dataset=obj.dataset,
-        units="m",
-        cache=False,
-        extent_range=None,
         mass=obj.mass if math.isfinite(obj.mass) else None,
     )
     return built, mesh, complete_s, time.perf_counter() - t

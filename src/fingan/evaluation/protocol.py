@@ -174,6 +174,17 @@ class AnnealingMethod:
         }
 
 
+def checkpoint_sampler(checkpoint: Any, refine_overrides: Any = None) -> tuple[Any, dict, Any, dict, Any]:
+    """What sampling from a trained checkpoint needs (`sample_grasps`'s arguments besides the views):
+    (model, checkpoint dict, the checkpoint's hand, its refinement settings with the command's
+    `refine.*` overrides on top, its `train.t_init`)."""
+    model, ck = load_checkpoint(checkpoint)
+    tcfg = ck["config"]
+    refine_cfg = with_overrides(tcfg.get("refine"), refine_overrides)  # refine.*: as in sample
+    t_init_mode = (tcfg.get("train") or {}).get("t_init", TrainConfig.t_init)  # the default's one home
+    return model, ck, cached_hand(tcfg["hand"]), refine_cfg, t_init_mode
+
+
 class MultiFinGANMethod:
     """A trained Multi-FinGAN (`python -m fingan.train` checkpoint) on freshly rendered views."""
 
@@ -186,14 +197,10 @@ class MultiFinGANMethod:
                 "(train one with `python -m fingan.train`), or use method=annealing"
             )
         self.cfg = cfg
-        self.model, self.ck = load_checkpoint(cfg.checkpoint)
-        tcfg = self.ck["config"]
-        self.hand = cached_hand(tcfg["hand"])
-        self.variant = str((tcfg.get("loss") or {}).get("variant", "none"))
-        self.refine_cfg = with_overrides(tcfg.get("refine"), cfg.get("refine"))  # refine.*: as in sample
-        self.t_init_mode = (tcfg.get("train") or {}).get(
-            "t_init", TrainConfig.t_init
-        )  # the default's one home
+        self.model, self.ck, self.hand, self.refine_cfg, self.t_init_mode = checkpoint_sampler(
+            cfg.checkpoint, cfg.get("refine")
+        )
+        self.variant = str((self.ck["config"].get("loss") or {}).get("variant", "none"))
         self.render_cfg, self.train_seed, self.render_source = self._render_settings()
         self.n_views = int(cfg.eval.n_views)
         self.n = int(cfg.eval.grasps_per_view)

@@ -11,7 +11,7 @@
 
 from .camera import CameraView, table_view_pose
 from .cnn import CompletionNet, load_completion_net, train_completion
-from .completion import COMPLETERS, Completion, PartialView, complete, register_completer
+from .completion import COMPLETERS, Completion, PartialView, complete, completed_object, register_completer
 from .grid import VoxelGrid, occupancy_to_mesh, voxelize
 from .metrics import chamfer_mm, chamfer_points, mask_iou, volumetric_iou
 from .noise import apply_depth_noise
@@ -28,6 +28,7 @@ __all__ = [
     "Completion",
     "PartialView",
     "complete",
+    "completed_object",
     "register_completer",
     "VoxelGrid",
     "occupancy_to_mesh",

@@ -3,7 +3,7 @@
 Per object of `dataset` / `split` (scene seed = `seed` + the object's index in the split): render the
 table scene (`render_scene`), segment it without ground truth (`segment_depth`; mask IoU against the
 renderer's mask), complete the segmented cloud with every `perception.completion.methods` entry,
-optionally build the completed GraspObject (`fingan.objects.build_object`), and score the completed
+optionally build the completed GraspObject (`completion.completed_object`), and score the completed
 mesh against the true mesh in the world frame (volumetric IoU, Chamfer mm). Writes
 `completion.parquet` and `completion.csv` (one row per object and method; a failing object or method
 keeps its row, with `error`) and `run.json` (settings, per-method means) to the run folder.
@@ -20,13 +20,13 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from ..objects import build_object, load_dataset
+from ..objects import load_dataset
 from ..render import Renderer
 from ..runtime import atomic_path, output_dir, seed_everything, write_run_record
 from ..schemas import CameraConfig, CompletionTrainConfig, PerceptionConfig, settings
 from ..tracking import Tracker, run_name_from_overrides
 from .cnn import train_completion
-from .completion import COMPLETERS, PartialView, complete
+from .completion import COMPLETERS, PartialView, complete, completed_object
 from .metrics import chamfer_mm, mask_iou, volumetric_iou
 from .scene import render_scene
 from .segmentation import segment_depth
@@ -90,15 +90,7 @@ def evaluate_object(obj, index: int, cfg: DictConfig, renderer: Renderer) -> lis
             if pc.completion.build:
                 t0 = time.perf_counter()
                 try:
-                    build_object(
-                        done.mesh.vertices,
-                        done.mesh.faces,
-                        name=f"{obj.name}_{method}",
-                        dataset=obj.dataset,
-                        units="m",
-                        cache=False,
-                        extent_range=None,
-                    )
+                    completed_object(done.mesh, name=f"{obj.name}_{method}", dataset=obj.dataset)
                     row["build_s"] = time.perf_counter() - t0
                 except Exception as exc:  # noqa: BLE001 - the shape is scored; its build failed
                     row["build_error"] = _error(exc)

@@ -28,6 +28,7 @@ from scipy.spatial import ConvexHull, QhullError
 import trimesh
 from scipy import ndimage
 
+from ..objects import GraspObject, build_object
 from ..schemas import CompletionConfig, settings
 from .camera import CameraView
 from .grid import VoxelGrid, occupancy_to_mesh, voxelize
@@ -86,6 +87,24 @@ def complete(
     mesh = occupancy_to_mesh(occ, grid, view.camera, smooth=c.smooth)
     occ = np.asarray(occ) > 0.5
     return Completion(method, mesh, occ, grid, time.perf_counter() - t0, info)
+
+
+def completed_object(
+    mesh: trimesh.Trimesh, *, name: str, dataset: str, mass: float | None = None
+) -> GraspObject:
+    """The grasp object (SDF, surface samples, centre) of a completed mesh (metres, world frame kept):
+    no SDF cache (a completion is seen once) and no extent check (the completion's own size);
+    `mass` (kg) the object's when known (else the dataset density's default)."""
+    return build_object(
+        mesh.vertices,
+        mesh.faces,
+        name=name,
+        dataset=dataset,
+        units="m",
+        cache=False,
+        extent_range=None,
+        mass=mass,
+    )
 
 
 # --------------------------------------------------------------------------------------------
