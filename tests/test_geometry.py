@@ -84,3 +84,17 @@ def test_random_rotations_are_uniform():
     assert R.mean(0).abs().max() < 0.02
     a = g.rotation_angle(R).numpy()
     assert np.mean(a) == pytest.approx(math.pi / 2 + 2 / math.pi, abs=0.02)
+
+
+def test_matrix_to_axis_angle_has_finite_gradients_at_half_turns_and_identity():
+    """A generator that composes rotations (model.generator.rot_update=compose) back-propagates
+    through matrix_to_axis_angle; uniform r0s come near half turns often (density ~ sin^2(a/2))."""
+    import math
+
+    from fingan.geometry import axis_angle_to_matrix, matrix_to_axis_angle
+
+    for r in ([math.pi, 0.0, 0.0], [0.0, 0.0, math.pi - 1e-7], [0.0, 0.0, 0.0], [0.3, -0.2, 0.1]):
+        x = torch.tensor([r], dtype=torch.float64, requires_grad=True)
+        R = axis_angle_to_matrix(x)
+        matrix_to_axis_angle(R).sum().backward()
+        assert bool(torch.isfinite(x.grad).all()), (r, x.grad)

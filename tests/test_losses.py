@@ -19,6 +19,8 @@ from fingan.model.losses import (
     generator_losses,
     hand_surface_distance,
     interpenetration_loss,
+    nearest_label,
+    nearest_label_loss,
     orientation_loss,
 )
 
@@ -135,6 +137,9 @@ def test_generator_total_is_the_weighted_sum_and_zero_weights_drop_out(hand):
     w = LossWeights()
     out = generator_losses(w, **kw)
     ref = sum(getattr(w, f"w_{k}") * out[f"L_{k}"] for k in ("class", "disc", "cont", "int", "orient"))
+    assert float(out["L_nearest"]) == 0.0  # no uniform-r0 rows given
+    near = generator_losses(LossWeights(w_nearest=2.0), **kw, nearest=torch.tensor(0.25))
+    assert float(near["total"]) == pytest.approx(float(out["total"] + 0.5), rel=1e-5)
     assert float(out["total"].detach()) == pytest.approx(float(ref.detach()), rel=1e-6)
     no_cont = generator_losses(LossWeights(w_cont=0.0), **kw)
     assert float(no_cont["L_cont"]) == pytest.approx(float(out["L_cont"]))  # still logged
@@ -283,3 +288,38 @@ def test_group_contact_loss_is_zero_in_the_band_and_deep_costs_like_a_gap():
     soft = float(group_contact_loss(gap, cls, masks[:, :1], allow[:1], band_in=0.002, tau=0.01))
     x = torch.tensor([0.008, 0.028, 0.048])
     assert float(x.min()) < soft < float(x.mean())
+
+
+def test_nearest_label_matches_brute_force_geodesic_angle_within_object_and_class():
+    from fingan.geometry import random_rotations, rotation_angle
+
+    g = torch.Generator().manual_seed(3)
+    G, B = 40, 12
+    label_R = random_rotations(G, generator=g, dtype=torch.float64)
+    label_obj = torch.randint(0, 3, (G,), generator=g)
+    label_cls = torch.randint(0, 2, (G,), generator=g)
+    R0 = random_rotations(B, generator=g, dtype=torch.float64)
+    obj = torch.randint(0, 3, (B,), generator=g)
+    cls = torch.randint(0, 2, (B,), generator=g)
+    obj[0], cls[0] = 7, 0  # an object without labels
+    k = nearest_label(R0, obj, cls, label_R, label_obj, label_cls)
+    assert int(k[0]) == -1
+    for b in range(1, B):
+        cand = [i for i in range(G) if label_obj[i] == obj[b] and label_cls[i] == cls[b]]
+        if not cand:
+            assert int(k[b]) == -1
+            continue
+        angles = [float(rotation_angle(R0[b].T @ label_R[i])) for i in cand]
+        assert int(k[b]) == cand[min(range(len(cand)), key=angles.__getitem__)]
+
+
+def test_nearest_label_loss_is_zero_at_the_target_and_one_at_the_farthest_rotation():
+    target = pose_matrix(torch.tensor([[0.1, 0.0, 0.0]]), torch.tensor([[0.0, 0.0, 0.3]]))
+    assert float(nearest_label_loss(target, target)) == 0.0
+    # a half turn about any axis is the farthest rotation: ||R - R*||_F^2 = 8
+    flipped = target @ pose_matrix(torch.zeros(1, 3), torch.tensor([[math.pi, 0.0, 0.0]]))
+    assert float(nearest_label_loss(flipped, target)) == pytest.approx(1.0, abs=1e-6)
+    shifted = target.clone()
+    shifted[:, 0, 3] += 0.01  # 1 cm at t_scale 0.1 m: (0.1)^2
+    assert float(nearest_label_loss(shifted, target, t_scale=0.1)) == pytest.approx(0.01, rel=1e-5)
+    assert float(nearest_label_loss(target[:0], target[:0])) == 0.0

@@ -445,6 +445,7 @@ def test_levers_train_select_by_execution_and_resume(dataset_root, tmp_path):
         "val.select=execution",
         "train.t_init=first_contact",
         "train.uniform_r0_fraction=0.5",
+        "loss.w_nearest=10",
         "loss.cont_form=softmin",
         "loss.int_form=barrier",
         "model.critic.condition_on_image=true",
@@ -469,3 +470,47 @@ def test_levers_train_select_by_execution_and_resume(dataset_root, tmp_path):
     b = torch.load(tmp_path / "split" / "checkpoints" / "last.pt", weights_only=True)
     for k, v in a["model"].items():
         assert torch.equal(v, b["model"][k]), k
+
+
+def _nearest_distance(tr, seed: int = 5) -> float:
+    """Mean L_nearest of the generator on every training grasp's item, with fixed uniform r0s."""
+    from fingan.geometry import axis_angle_to_matrix
+    from fingan.model.losses import nearest_label, nearest_label_loss
+    from fingan.model.sampling import grasp_to_object, initial_translation, sample_r0_test
+
+    d, m = tr.data, tr.model
+    g = torch.arange(len(d.grasp_pose))
+    b = tr._batch(g)
+    r0 = sample_r0_test(len(g), generator=torch.Generator().manual_seed(seed), dtype=b["r_gt"].dtype)
+    with torch.no_grad():
+        out = m.generate(
+            m.encode(b["img"]), b["cls"], initial_translation(tr.hand, b["t_center"], r0, None), r0
+        )
+        pose = grasp_to_object(b["T_wc"], out.t, out.r)
+    R0 = b["T_wc"][:, :3, :3] @ axis_angle_to_matrix(r0)
+    k = nearest_label(R0, b["obj"], b["cls"], d.grasp_pose[:, :3, :3], d.grasp_object, d.grasp_class)
+    return float(nearest_label_loss(pose, d.grasp_pose[k]))
+
+
+def test_l_nearest_teaches_the_generator_to_carry_a_uniform_r0_to_the_nearest_label(dataset_root, tmp_path):
+    """A real learning test of L_nearest: trained on uniform-r0 rows, the generator's poses for fresh
+    uniform r0s move towards the label grasp of their object and class nearest in rotation (an
+    untrained generator returns ~ (t_init, r0), far from it). Measured 1.95 -> ~0.8."""
+    from fingan.model.training import Trainer
+
+    common = [
+        "val.every=0",
+        "train.t_init=center",
+        "train.epochs=150",
+        "train.lr=2e-3",
+        "train.batch_size=16",
+    ]
+    common += ["model.generator.rot_update=compose", "model.generator.rot_input=matrix6d"]
+    near = Trainer(
+        _cfg(dataset_root, tmp_path / "n", *common, "train.uniform_r0_fraction=0.9", "loss.w_nearest=100"),
+        tmp_path / "n",
+    )
+    before = _nearest_distance(near)
+    near.fit()
+    after = _nearest_distance(near)
+    assert after < 0.7 * before, (before, after)

@@ -21,3 +21,5 @@ cont_form: mean            # L_cont: mean (the paper: mean |SDF| over V_cont) | 
 cont_tau: 0.002            # m: softmin temperature (-> the nearest sample of each group as it -> 0)
 cont_band_in: 0.002        # m: softmin: a sample deeper inside than this is penetration, costed like a gap
 cont_tolerance: 0.002      # m: softmin: the palm's band reaches this far out (a finger's: refine.t_d)
+w_nearest: 0.0             # L_nearest (not in the paper): the uniform-r0 rows (train.uniform_r0_fraction) regressed
+                           # to the label grasp of their object and class nearest in rotation to r0

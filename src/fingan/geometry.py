@@ -42,15 +42,22 @@ def axis_angle_to_matrix(r: Tensor) -> Tensor:
     return eye + a[..., None] * K + b[..., None] * (K @ K)
 
 
+def _sqrt_nonneg(x: Tensor) -> Tensor:
+    """sqrt(max(x, 0)) with a zero gradient where x <= 0: sqrt's infinite slope at 0 would turn
+    the unselected candidates of `matrix_to_quat_wxyz` into NaN gradients (inf x 0) at half turns."""
+    pos = x > 0
+    return torch.where(pos, torch.sqrt(torch.where(pos, x, torch.ones_like(x))), torch.zeros_like(x))
+
+
 def matrix_to_quat_wxyz(R: Tensor) -> Tensor:
     """(..., 3, 3) rotation -> (..., 4) unit quaternion (w, x, y, z) with w >= 0."""
     m = R
     tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
     # Four candidate formulas; pick the numerically best per element (Shepperd's method).
-    qw = torch.sqrt((1 + tr).clamp_min(0)) / 2
-    qx = torch.sqrt((1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2]).clamp_min(0)) / 2
-    qy = torch.sqrt((1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2]).clamp_min(0)) / 2
-    qz = torch.sqrt((1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]).clamp_min(0)) / 2
+    qw = _sqrt_nonneg(1 + tr) / 2
+    qx = _sqrt_nonneg(1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2]) / 2
+    qy = _sqrt_nonneg(1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2]) / 2
+    qz = _sqrt_nonneg(1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]) / 2
     cands = torch.stack(
         [
             torch.stack(

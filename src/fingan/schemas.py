@@ -629,6 +629,9 @@ class LossConfig:
     cont_tau: float = 0.002  # m: soft-min temperature
     cont_band_in: float = 0.002  # m: softmin: deeper than this inside counts as a gap
     cont_tolerance: float = 0.002  # m: softmin: the palm's band reaches this far out (fingers: refine.t_d)
+    w_nearest: float = (
+        0.0  # L_nearest: uniform-r0 rows regressed to the nearest label grasp (0: off, the paper)
+    )
 
 
 @dataclass

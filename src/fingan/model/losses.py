@@ -25,6 +25,12 @@ Generator side (`generator_losses`):  total = w_class L_class + w_disc L_disc + 
   `both`: their sum.
 - L_orient: 1 - a.o, a the approach direction (palm normal), o the unit vector from the palm
   centre to the object centre (`center`), batch mean.
+- L_nearest (`w_nearest`, 0 = off, not in the paper): on the rows trained with a test-time
+  (uniform) r0 (`train.uniform_r0_fraction`), the distance of the generated pose to the label
+  grasp of the same object and class whose rotation is nearest to r0 (`nearest_label`,
+  `nearest_label_loss`). With the paper's r0 (ground truth + noise) the generator only learns to
+  correct a nearly right rotation, so at test time (uniform r0) its approaches stay uniform; this
+  term teaches it to carry any r0 to the nearest good grasp.
 All geometry is in the object frame: pose (B, 4, 4) T_object_palm and q (B, 7) = q* from the
 refinement layer; the field answers `query(points, batch_index)` (fingan.grasp.MultiObjectField).
 """
@@ -42,7 +48,7 @@ from ..schemas import LossConfig
 from .classifier import classification_loss
 from .wgan import critic_loss, generator_adversarial_loss, gradient_penalty
 
-WEIGHT_KEYS = ("w_class", "w_disc", "w_gp", "w_cont", "w_int", "w_orient")
+WEIGHT_KEYS = ("w_class", "w_disc", "w_gp", "w_cont", "w_int", "w_orient", "w_nearest")
 INT_FORMS = ("area", "barrier", "both")
 CONT_FORMS = ("mean", "softmin")
 
@@ -66,6 +72,7 @@ class LossWeights:
     cont_tau: float = LossConfig.cont_tau
     cont_band_in: float = LossConfig.cont_band_in
     cont_tolerance: float = LossConfig.cont_tolerance
+    w_nearest: float = LossConfig.w_nearest
 
     def __post_init__(self) -> None:
         if self.int_form not in INT_FORMS:
@@ -202,6 +209,30 @@ def orientation_loss(hand, pose: Tensor, center: Tensor) -> Tensor:
     return (1.0 - (a * o).sum(-1)).mean()
 
 
+def nearest_label(
+    R0: Tensor, obj: Tensor, cls: Tensor, label_R: Tensor, label_obj: Tensor, label_cls: Tensor
+) -> Tensor:
+    """(B,) long: per row, the label grasp of its object and class whose rotation is nearest to R0
+    (the largest trace(R0^T R_k), i.e. the smallest geodesic angle); -1 where there is none.
+
+    R0 (B, 3, 3) and label_R (G, 3, 3) in one frame (the object's); obj, cls (B,) long; label_obj,
+    label_cls (G,) long."""
+    score = torch.einsum("bij,gij->bg", R0.to(label_R), label_R)
+    ok = (label_obj[None] == obj[:, None]) & (label_cls[None] == cls[:, None])
+    best = score.masked_fill(~ok, float("-inf")).argmax(1)
+    return torch.where(ok.any(1), best, torch.full_like(best, -1))
+
+
+def nearest_label_loss(pose: Tensor, target: Tensor, t_scale: float = 0.1) -> Tensor:
+    """Mean over rows of ||R - R*||_F^2 / 8 (0 at R*, 1 at the farthest rotation) + ||t - t*||^2 /
+    t_scale^2 (t_scale m): pose, target (B, 4, 4) in one frame; 0 for B = 0."""
+    if pose.shape[0] == 0:
+        return pose.new_zeros(())
+    rot = ((pose[:, :3, :3] - target[:, :3, :3].to(pose)) ** 2).sum((-2, -1)) / 8.0
+    trans = ((pose[:, :3, 3] - target[:, :3, 3].to(pose)) ** 2).sum(-1) / float(t_scale) ** 2
+    return (rot + trans).mean()
+
+
 def _cont_area(hand, v_cont: Tensor):
     """The contact-prone area (m^2), the whole hand's when V_cont is empty."""
     a = hand.surface_area
@@ -224,6 +255,7 @@ def generator_losses(
     classes: Tensor | None = None,
     group_masks: Tensor | None = None,
     finger_allowance: float | None = None,
+    nearest: Tensor | None = None,
 ) -> dict[str, Tensor]:
     """The generator-side terms and their weighted `total` (scalars).
 
@@ -233,7 +265,8 @@ def generator_losses(
     L_disc = 0); logits (B, C) / labels (B, C) multi-hot (None: L_class = 0). Terms with weight 0
     are still computed for logging, but detached from the total's graph. `cont_form: softmin`
     needs classes (B,) long (the grasps' classes), group_masks (C, G, N) (`group_contact_masks`)
-    and finger_allowance (m, the refinement's t_d).
+    and finger_allowance (m, the refinement's t_d). nearest: L_nearest (`nearest_label_loss` on the
+    batch's uniform-r0 rows; None = 0).
     """
     dist = hand_surface_distance(hand, field, pose, q)
     zero = dist.new_zeros(())
@@ -262,6 +295,7 @@ def generator_losses(
             barrier_depth=weights.int_barrier_depth,
         ),
         "orient": orientation_loss(hand, pose, center),
+        "nearest": nearest if nearest is not None else zero,
     }
     total = zero
     for k, v in terms.items():

@@ -21,7 +21,8 @@ network learns corrections over the heuristic.
 Train/test mismatch: r0 is the ground truth plus noise in training, uniform at test time;
 `train.uniform_r0_fraction` of every batch's rows get a uniform r0 instead, and those rows enter
 only the self-supervised geometric losses (L_cont, L_int, L_orient; not the critic nor L_disc,
-which compare with the ground truth).
+which compare with the ground truth) and, with `loss.w_nearest` > 0, L_nearest: the pose of the
+label grasp of the row's object and class nearest in rotation to that r0 (`nearest_label`).
 
 Checkpoint selection (`val.select`): "last" keeps the last epoch; "execution" also writes
 checkpoints/best.pt at every validation that raises the validation top-k epsilon under the
@@ -104,6 +105,8 @@ from .losses import (
     critic_losses,
     generator_losses,
     group_contact_masks,
+    nearest_label,
+    nearest_label_loss,
 )
 from .network import MultiFinGAN, build_model
 from .refinement import refine_fingers
@@ -408,6 +411,7 @@ class Trainer:
         logs = {"critic/" + k: float(v.detach()) for k, v in cl.items()}
         if g_step:
             d_fake = m.critic(fake[gt], feature[gt].detach()) if cond else m.critic(fake[gt])
+            nearest = self._nearest_loss(b, r0, pose, uni) if self.weights.w_nearest != 0.0 else None
             gl = generator_losses(
                 self.weights,
                 hand=self.hand,
@@ -422,6 +426,7 @@ class Trainer:
                 classes=b["cls"],
                 group_masks=self.group_masks(),
                 finger_allowance=float(self.refine_cfg["t_d"]),
+                nearest=nearest,
             )
             self.opt_g.zero_grad(set_to_none=True)
             gl["total"].backward()
@@ -429,6 +434,27 @@ class Trainer:
             logs.update({"gen/" + k: float(v.detach()) for k, v in gl.items()})
         self.step += 1
         return logs
+
+    def _nearest_loss(
+        self, b: dict[str, torch.Tensor], r0: torch.Tensor, pose: torch.Tensor, uni: torch.Tensor
+    ) -> torch.Tensor:
+        """L_nearest of a batch: its uniform-r0 rows' generated poses (object frame) against the
+        label grasp of the row's object and class nearest in rotation to r0 (`nearest_label`)."""
+        d = self.data
+        R0 = b["T_wc"][uni, :3, :3] @ axis_angle_to_matrix(r0[uni].detach())
+        k = nearest_label(
+            R0.cpu(),
+            b["obj"][uni].cpu(),
+            b["cls"][uni].cpu(),
+            d.grasp_pose[:, :3, :3],
+            d.grasp_object,
+            d.grasp_class,
+        )
+        ok = k >= 0
+        rows = pose[uni][ok.to(pose.device)]
+        return nearest_label_loss(
+            rows, d.grasp_pose[k[ok]].to(pose), t_scale=float(self.model.critic.t_scale)
+        )
 
     def _uniform_rows(self, B: int) -> torch.Tensor:
         """(B,) bool: the rows that get a uniform r0 (`train.uniform_r0_fraction`, rounded down; at
