@@ -83,6 +83,7 @@ def test_depths_match_a_per_grasp_reference(hand, cup):
             [
                 hand.surface_positions(T[b : b + 1], q[b : b + 1]),
                 hand.interior_points(T[b : b + 1], q[b : b + 1]),
+                hand.feature_points(T[b : b + 1], q[b : b + 1]),
             ],
             1,
         )
@@ -90,6 +91,57 @@ def test_depths_match_a_per_grasp_reference(hand, cup):
         assert float(hand_depth(hand, cup, T[b : b + 1], q[b : b + 1])) == pytest.approx(href, abs=1e-7)
     batched = penetration_depth(hand, cup, T, q)
     assert batched.shape == (B,)
+
+
+def test_depth_sees_a_tilted_palm_edge_and_a_rim_between_area_samples(hand):
+    """Against a dense reference (20k samples on every link) and an exact corner: a palm tilted
+    onto a slab's face reaches deepest with a link's edge, and a cube's corner pressed onto the palm
+    reaches deepest at the corner; both fall between ~5 mm area samples, not between the feature
+    samples and mesh vertices that `penetration_depth` adds."""
+    slab = build_object(*_mesh(trimesh.creation.box(extents=[0.3, 0.3, 0.04])), name="slab", cache=False)
+    R = axis_angle_to_matrix(torch.tensor([2.6, 0.5, 0.3], dtype=torch.float64)).float()  # palm down, tilted
+    T = torch.eye(4)[None].clone()
+    T[0, :3, :3] = R
+    q = hand.joint_lower[None].clone()
+    q[0, 1:4] = 0.8  # fingers half closed: a proximal link's edge is lowest
+    lowest = float(_dense_hand_points(hand, T, q)[:, 2].min())
+    T[0, 2, 3] = 0.02 - 0.003 - lowest  # the hand's lowest point 3 mm into the slab's top face (z = 0.02)
+    ref = float((-slab.sdf.distance(_dense_hand_points(hand, T, q))).clamp_min(0).max())
+    assert ref == pytest.approx(0.003, abs=2e-4)
+    assert float(penetration_depth(hand, slab, T, q)) == pytest.approx(ref, abs=2.5e-4)
+    area_only = float((-slab.sdf.distance(hand.surface_positions(T, q)[0])).clamp_min(0).max())
+    assert area_only < ref - 5e-4  # what the area samples alone saw
+
+    # a cube standing on a corner, the corner pressed 3 mm into the palm face
+    cube = trimesh.creation.box(extents=[0.04, 0.04, 0.04])
+    cube.apply_transform(trimesh.geometry.align_vectors([1.0, 1.0, 1.0], [0.0, 0.0, 1.0]))
+    # 512 area samples: ~4 mm apart on this small cube, as 2048 are on a 10 cm object
+    corner = build_object(*_mesh(cube), name="corner", cache=False, surface_samples=512)
+    top = float(cube.vertices[:, 2].max())
+    T = torch.eye(4)[None].clone()
+    T[0, :3, :3] = axis_angle_to_matrix(torch.tensor([math.pi, 0.0, 0.0], dtype=torch.float64)).float()
+    T[0, 2, 3] = (
+        top - 0.003 + float(hand.palm_center_local[2])
+    )  # palm facing down, its surface 3 mm below the corner
+    q = hand.joint_lower[None].clone()
+    assert float(penetration_depth(hand, corner, T, q)) == pytest.approx(0.003, abs=2e-4)  # at the vertex
+    assert float(object_depth(hand, corner.surface_points, T, q)) < 0.0025
+
+
+def _dense_hand_points(hand, T, q, n: int = 20_000) -> torch.Tensor:
+    """(L n, 3): n area samples on every link solid (trimesh), placed by the hand's FK (one grasp)."""
+    links = hand.link_transforms(T, q)[0]
+    out = []
+    for li, name in enumerate(hand.link_names):
+        p = torch.as_tensor(
+            trimesh.sample.sample_surface(hand.link_meshes[name], n, seed=li)[0], dtype=torch.float32
+        )
+        out.append(p @ links[li, :3, :3].T + links[li, :3, 3])
+    return torch.cat(out)
+
+
+def _mesh(m):
+    return np.asarray(m.vertices), np.asarray(m.faces)
 
 
 def test_required_force_by_hand():

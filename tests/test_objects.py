@@ -71,6 +71,17 @@ def test_closest_point_matches_trimesh_reference():
     np.testing.assert_allclose(got, ref, atol=1e-9)
 
 
+def test_sdf_query_names_non_finite_points(sphere):
+    _, grid = sphere
+    p = torch.zeros(5, 3, dtype=torch.float64)
+    p[3, 1] = float("nan")
+    with pytest.raises(ValueError, match="1 of 5 points are NaN or infinite .*index 3"):
+        grid.query(p)
+    p[3, 1] = float("inf")
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        grid.query(p.requires_grad_(True))
+
+
 def test_sphere_sdf_matches_exact_distance(sphere):
     _, grid = sphere
     p = shell_points(4000, R - 0.02, R + 0.02)

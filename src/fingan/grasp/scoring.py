@@ -196,7 +196,7 @@ def evaluate_grasps(
     inter = interpenetration_volume(hand, field, pose, qc) * 1e6
     t["interpenetration_s"] = time.perf_counter() - start
     start = time.perf_counter()
-    depth = penetration_depth(hand, field, pose, qc, object_points=getattr(obj, "surface_points", None))
+    depth = penetration_depth(hand, field, pose, qc, object_points=getattr(obj, "depth_points", None))
     t["penetration_depth_s"] = time.perf_counter() - start
     eps_t = torch.as_tensor(np.asarray(eps), dtype=torch.float32)
     return GraspRecord(

@@ -127,6 +127,26 @@ def sample_interior(mesh: trimesh.Trimesh, n: int) -> np.ndarray:
     return inside
 
 
+# Feature samples (`HandModel.feature_points`): the link solids' vertices and points this far apart (m)
+# along their sharp edges (dihedral angle above FEATURE_ANGLE). Area samples ~5 mm apart miss the
+# corners and rims of the links, where a hand pressed onto an object reaches deepest into it.
+FEATURE_SPACING = 2.5e-3
+FEATURE_ANGLE = np.radians(20.0)
+
+
+def sample_feature_edges(mesh: trimesh.Trimesh, spacing: float = FEATURE_SPACING) -> np.ndarray:
+    """(F, 3): the vertices of `mesh` and points every <= `spacing` m along its sharp edges (the
+    edges whose two faces meet at more than FEATURE_ANGLE), in the mesh's frame."""
+    edges = mesh.face_adjacency_edges[mesh.face_adjacency_angles > FEATURE_ANGLE]
+    a, b = mesh.vertices[edges[:, 0]], mesh.vertices[edges[:, 1]]
+    n = np.ceil(np.linalg.norm(b - a, axis=1) / float(spacing)).astype(int)  # segments per edge
+    inner = np.maximum(n - 1, 0)  # points strictly between the two end vertices
+    e = np.repeat(np.arange(len(edges)), inner)
+    k = np.arange(len(e)) - np.repeat(np.cumsum(inner) - inner, inner) + 1
+    pts = a[e] + (k / n[e])[:, None] * (b - a)[e]
+    return np.concatenate([np.asarray(mesh.vertices, dtype=np.float64), pts])
+
+
 @functools.lru_cache(maxsize=8)
 def _geometry(
     urdf_path: str,
@@ -156,7 +176,7 @@ def _geometry(
     vols = np.array([solids[n].volume for n in names])
     n_s = _allocate(areas, n_surface, chunk, 2 * chunk)
     n_i = np.maximum(8, np.round(vols / vols.sum() * n_interior).astype(int))
-    sp, sn, sa, sl, ip, iv, il = [], [], [], [], [], [], []
+    sp, sn, sa, sl, ip, iv, il, fp, fl = [], [], [], [], [], [], [], [], []
     for li, name in enumerate(names):
         p, nrm = sample_surface(surf_meshes[name], int(n_s[li]), seed=seed + li)
         sp.append(p)
@@ -167,8 +187,24 @@ def _geometry(
         ip.append(q)
         il.append(np.full(len(q), li))
         iv.append(np.full(len(q), solids[name].volume / len(q)))
+        f = sample_feature_edges(solids[name])
+        fp.append(f)
+        fl.append(np.full(len(f), li))
     cat = np.concatenate
-    return (names, solids, surf_meshes, cat(sp), cat(sn), cat(sa), cat(sl), cat(ip), cat(iv), cat(il))
+    return (
+        names,
+        solids,
+        surf_meshes,
+        cat(sp),
+        cat(sn),
+        cat(sa),
+        cat(sl),
+        cat(ip),
+        cat(iv),
+        cat(il),
+        cat(fp),
+        cat(fl),
+    )
 
 
 def _transform_grouped(
@@ -247,7 +283,7 @@ class HandModel:
             s.surface_chunk,
             s.seed,
         )
-        names, solids, surf_meshes, sp, sn, sa, sl, ip, iv, il = geo
+        names, solids, surf_meshes, sp, sn, sa, sl, ip, iv, il, fp, fl = geo
         self.link_names = list(names)
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: solids[n] for n in names}
         self.surface_meshes: dict[str, trimesh.Trimesh] = {n: surf_meshes[n] for n in names}
@@ -266,8 +302,11 @@ class HandModel:
         self._int_local = t(ip)
         self.interior_volume = t(iv)
         self.interior_link = torch.as_tensor(il, dtype=torch.long, device=self.device)
+        self._feat_local = t(fp)
+        self.feature_link = torch.as_tensor(fl, dtype=torch.long, device=self.device)
         self._surf_slices = self._slices(sl)
         self._int_slices = self._slices(il)
+        self._feat_slices = self._slices(fl)
 
         self.palm_center_local = t(s.palm_center)
         a = t(s.approach)
@@ -433,6 +472,11 @@ class HandModel:
     def interior_points(self, pose: Pose, q: Tensor) -> Tensor:
         """Interior samples (B, M, 3) m; `interior_volume` (M,) m^3 each (sums to each link's volume)."""
         return _transform_grouped(self.link_transforms(pose, q), self._int_local, self._int_slices)
+
+    def feature_points(self, pose: Pose, q: Tensor) -> Tensor:
+        """Feature samples (B, F, 3) m: the link solids' vertices and their sharp edges every
+        FEATURE_SPACING (`sample_feature_edges`); links `feature_link` (F,)."""
+        return _transform_grouped(self.link_transforms(pose, q), self._feat_local, self._feat_slices)
 
     def virtual_contacts(self, pose: Pose, q: Tensor) -> tuple[Tensor, Tensor]:
         """GraspIt-style virtual contacts on the grasping faces: points (B, V, 3), outward normals (B, V, 3);

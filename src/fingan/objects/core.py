@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import xml.etree.ElementTree as ET
@@ -49,6 +50,16 @@ class GraspObject:
     mass: float = float("nan")  # kg (info["mass_source"]: "measured" or "density")
     info: dict[str, Any] = field(default_factory=dict)
 
+    @functools.cached_property
+    def depth_points(self) -> torch.Tensor:
+        """(S + V, 3) float32: the surface samples and the mesh's vertices, the object side of the
+        penetration depth (`fingan.grasp.penetration`): uniform area samples miss rims and edges,
+        where an object reaches deepest into a hand pressed onto it; the vertices trace them."""
+        v = torch.as_tensor(
+            np.asarray(self.mesh.vertices), dtype=torch.float32, device=self.surface_points.device
+        )
+        return torch.cat([self.surface_points, v])
+
     @property
     def extents(self) -> np.ndarray:
         """(3,) bounding-box size, metres."""
@@ -63,6 +74,7 @@ class GraspObject:
         self.center_of_mass = self.center_of_mass.to(device)
         self.surface_points = self.surface_points.to(device)
         self.surface_normals = self.surface_normals.to(device)
+        self.__dict__.pop("depth_points", None)
         self.sdf.to(device)
         return self
 

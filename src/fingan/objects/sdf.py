@@ -305,6 +305,14 @@ class SDFGrid:
         points = _as_points(points, "query")
         lead = points.shape[:-1]
         flat = points.reshape(-1, 3)
+        finite = torch.isfinite(flat).all(-1)
+        if not bool(finite.all()):  # NaN would index outside the grid, not clamp onto it
+            bad = (~finite).nonzero().squeeze(-1)
+            raise ValueError(
+                f"SDFGrid.query: {bad.numel()} of {flat.shape[0]} points are NaN or infinite (the first at "
+                f"index {int(bad[0])}): the poses or joint angles that made them are not finite (a diverged "
+                "training run: lower train.lr, or check the inputs for NaNs)"
+            )
         packed, meta, strides = self._tensors(flat.dtype, flat.device)
         if flat.requires_grad and torch.is_grad_enabled():
             dist, grad = _SDFQueryFn.apply(flat, packed, meta, strides, backend, autograd == "exact")
