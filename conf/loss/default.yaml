@@ -22,4 +22,7 @@ cont_tau: 0.002            # m: softmin temperature (-> the nearest sample of ea
 cont_band_in: 0.002        # m: softmin: a sample deeper inside than this is penetration, costed like a gap
 cont_tolerance: 0.002      # m: softmin: the palm's band reaches this far out (a finger's: refine.t_d)
 w_nearest: 0.0             # L_nearest (not in the paper): the uniform-r0 rows (train.uniform_r0_fraction) regressed
-                           # to the label grasp of their object and class nearest in rotation to r0
+                           # to the label grasp of their object and class nearest in rotation to r0. Measured on the
+                           # standard data (w_nearest=10, uniform_r0_fraction=0.5, compose/matrix6d rotations): the
+                           # validation top-10 eps under the execution ranking fell 0.118 -> 0.016 by epoch 40 (the
+                           # regressed poses penetrate); off
