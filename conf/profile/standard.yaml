@@ -29,6 +29,13 @@ generate:
   n_jobs: 2
 
 # --- train: ~1 h on 2 cores ---------------------------------------------------------------------------
+# With issue 16's levers against penetration, measured together (not one by one): the hand starts at
+# the first contact along r0, L_int is a barrier on the depth, L_cont a per-class per-finger soft-min,
+# a quarter of each batch has a test-time (uniform) r0, the critic sees the image, and the checkpoint
+# kept is the best validation top-10 eps under the execution ranking. Trained on ycb_random_urdfs:
+# 10 epochs in 3 min on one thread alone (~40 min for 120); the selected epoch was 40. Unseen, execution
+# ranking, top-10 eps: EGAD 0.286 (heuristic 0.266, planner 0.101; 13 of 14 objects above the heuristic),
+# random_urdfs 0.226 (heuristic 0.220, planner 0.036); reports/shared.
 train:
   epochs: 120
   lr_decay_epochs: 60
@@ -37,11 +44,20 @@ train:
   n_critic: 2
   max_steps_per_epoch: 40
   checkpoint_every: 10
+  t_init: first_contact
+  uniform_r0_fraction: 0.25
+loss:
+  int_form: barrier
+  cont_form: softmin
+model:
+  critic:
+    condition_on_image: true
 val:
   every: 20
   n_views: 8
   grasps_per_view: 40
   top_k: 10
+  select: execution
 
 # --- evaluate: the paper's views and grasps on the unseen objects -----------------------------------
 eval:
