@@ -1148,6 +1148,8 @@ class SampleConfig:
     generate: Optional[Dict[str, Any]] = None
     train: Optional[Dict[str, Any]] = None
     val: Optional[Dict[str, Any]] = None
+    loss: Optional[Dict[str, Any]] = None  # profile=standard's training levers
+    model: Optional[Dict[str, Any]] = None
     eval: Optional[Dict[str, Any]] = None
     complete: Optional[Dict[str, Any]] = None
     train_data: Optional[Dict[str, Any]] = None
