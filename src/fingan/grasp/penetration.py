@@ -5,7 +5,7 @@ volume overlaps however far the palm went. The depth looks from both sides:
 - hand in object: the deepest hand sample (surface, interior and feature samples of every link: the
   feature samples trace the links' corners and rims every 2.5 mm) inside the object,
   -d_object(p), from the object's signed distance field;
-- object in hand: the deepest object surface sample inside a hand link, -d_link(T_link^-1 p), from
+- object in hand: the deepest object point (surface sample or mesh vertex) inside a hand link, -d_link(T_link^-1 p), from
   each link solid's signed distance field (the grids `interpenetration.cell_table` builds).
 `penetration_depth` is the larger of the two, >= 0 (0 = no overlap). A palm 10 mm through a 3 mm
 wall reads ~10 mm from the object side, while the hand side sees at most half the wall.
@@ -68,7 +68,7 @@ def object_depth(hand, object_points: Tensor, pose: Tensor, q: Tensor) -> Tensor
         # points inside the link's bounding box are looked up in its SDF grid
         Rl = R[:, li]  # (B, 3, 3); p^T R - t^T R as one (S, 3) x (3, 3B) product
         local = (P @ Rl.permute(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3) - (t[:, li, None] @ Rl)[:, 0]
-        s, b = ((local >= lo[li]) & (local <= hi[li])).all(-1).nonzero(as_tuple=True)  # (S, B, 3)
+        s, b = ((local >= lo[li]) & (local <= hi[li])).all(-1).nonzero(as_tuple=True)  # local: (S, B, 3)
         if not b.numel():
             continue
         d = tab.link_sdf[li].distance(local[s, b])
