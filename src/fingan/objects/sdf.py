@@ -305,9 +305,8 @@ class SDFGrid:
         points = _as_points(points, "query")
         lead = points.shape[:-1]
         flat = points.reshape(-1, 3)
-        finite = torch.isfinite(flat).all(-1)
-        if not bool(finite.all()):  # NaN would index outside the grid, not clamp onto it
-            bad = (~finite).nonzero().squeeze(-1)
+        if not bool(torch.isfinite(flat).all()):  # NaN would index outside the grid, not clamp onto it
+            bad = (~torch.isfinite(flat).all(-1)).nonzero().squeeze(-1)  # only on the error path
             raise ValueError(
                 f"SDFGrid.query: {bad.numel()} of {flat.shape[0]} points are NaN or infinite (the first at "
                 f"index {int(bad[0])}): the poses or joint angles that made them are not finite (a diverged "
