@@ -93,6 +93,62 @@ def test_depths_match_a_per_grasp_reference(hand, cup):
     assert batched.shape == (B,)
 
 
+def test_culled_depths_equal_brute_force_on_random_grasps(hand, cup):
+    """The culls (field box on the hand side, cells and link boxes on the object side) drop
+    nothing: random grasps, clear, touching and deep, read as every sample looked up."""
+    g = torch.Generator().manual_seed(5)
+    B = 48
+    R = axis_angle_to_matrix((torch.randn(B, 3, generator=g) * 2.0).double()).float()
+    T = torch.eye(4).repeat(B, 1, 1)
+    T[:, :3, :3] = R
+    standoff = 0.03 + 0.2 * torch.rand(B, generator=g)  # palm from 20 mm inside the wall to far out
+    T[:, :3, 3] = -(R @ hand.approach_local.float()) * (standoff + float(hand.palm_center_local[2]))[:, None]
+    q = hand.joint_lower + (hand.joint_upper - hand.joint_lower) * torch.rand(B, hand.dof, generator=g)
+    tab = cell_table(hand)
+    links = hand.link_transforms(T, q)  # (B, L, 4, 4)
+    pts = cup.depth_points
+    local = (
+        torch.einsum("sj,blji->blsi", pts, links[..., :3, :3])
+        - torch.einsum("blj,blji->bli", links[..., :3, 3], links[..., :3, :3])[:, :, None]
+    )  # (B, L, S, 3): R^T (p - t)
+    obj_ref = (
+        torch.stack(
+            [
+                (-tab.link_sdf[li].distance(local[:, li].reshape(-1, 3))).reshape(B, -1)
+                for li in range(links.shape[1])
+            ],
+            1,
+        )
+        .clamp_min(0)
+        .amax(dim=(1, 2))
+    )
+    hp = hand.solid_samples(links)
+    hand_ref = (-cup.sdf.distance(hp.reshape(-1, 3))).reshape(B, -1).clamp_min(0).amax(1)
+    assert (obj_ref > 0).sum() >= 10 and (obj_ref == 0).sum() >= 5  # both kinds are in the batch
+    assert torch.allclose(object_depth(hand, pts, T, q), obj_ref, atol=1e-7, rtol=0)
+    assert torch.allclose(hand_depth(hand, cup, T, q), hand_ref, atol=1e-7, rtol=0)
+    assert torch.allclose(
+        penetration_depth(hand, cup, T, q), torch.maximum(obj_ref, hand_ref), atol=1e-7, rtol=0
+    )
+
+
+def test_object_depth_keeps_single_points_at_link_corners(hand):
+    """One object point at a time, just inside a link next to its corners and edges (where its
+    cell's centre can lie outside the link's box): each reads its own depth, none is culled."""
+    T = torch.eye(4)[None]
+    q = (0.5 * (hand.joint_lower + hand.joint_upper))[None]
+    links = hand.link_transforms(T, q)[0]
+    tab = cell_table(hand)
+    verts = hand.solid_samples(links[None])[0, hand.solid_sample_link == 0][-400:]  # palm features
+    centre = verts.mean(0)
+    pts = verts + 0.0003 * (centre - verts) / (centre - verts).norm(dim=-1, keepdim=True)
+    local = (pts - links[0, :3, 3]) @ links[0, :3, :3]
+    ref = (-tab.link_sdf[0].distance(local)).clamp_min(0)
+    got = torch.stack([object_depth(hand, p[None], T, q)[0] for p in pts])
+    assert (ref > 0).sum() >= 50
+    assert torch.all(got >= ref - 1e-7)  # other links may hold a point deeper, never less
+
+
 def test_depth_sees_a_tilted_palm_edge_and_a_rim_between_area_samples(hand):
     """Against a dense reference (20k samples on every link) and an exact corner: a palm tilted
     onto a slab's face reaches deepest with a link's edge, and a cube's corner pressed onto the palm

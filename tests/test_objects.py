@@ -222,6 +222,31 @@ def test_out_of_grid_queries_positive_increasing(box):
     assert not np.all((far.numpy() >= lo) & (far.numpy() <= hi))
 
 
+def test_inside_bounds_hold_every_negative_query(box):
+    """Outside `inside_bounds` the interpolated distance is never negative (the depth cull's
+    premise), the box is tight (a cell beyond the object), and a grid whose boundary nodes are
+    negative gets an open side."""
+    ext, _, grid = box
+    lo, hi = grid.inside_bounds()
+    assert np.all(lo <= -ext / 2 + 1e-9) and np.all(lo > -ext / 2 - 2.5 * grid.pitch)
+    assert np.all(hi >= ext / 2 - 1e-9) and np.all(hi < ext / 2 + 2.5 * grid.pitch)
+    g = torch.Generator().manual_seed(0)
+    p = (torch.rand(200_000, 3, generator=g, dtype=torch.float64) - 0.5) * 0.3  # also beyond the grid
+    d = grid.distance(p)
+    outside = ~((p >= torch.as_tensor(lo)) & (p <= torch.as_tensor(hi))).all(-1)
+    assert outside.sum() > 100_000 and (d < 0).sum() > 1000
+    assert float(d[outside].min()) >= 0.0
+    cut = SDFGrid(grid.values[:20], grid.gradient[:20], grid.origin, grid.pitch)  # the object cut open at x
+    clo, chi = cut.inside_bounds()
+    assert np.isinf(chi[0]) and np.isfinite(clo).all() and np.isfinite(chi[1:]).all()
+    x_end = cut.bounds[1][0]  # inside the box: beyond it the distance grows from a negative value
+    far = torch.tensor([[x_end + 0.004, 0.0, 0.0]], dtype=torch.float64)
+    assert float(cut.distance(far)) < 0.0  # why the side is open: the boundary value is negative
+    empty = SDFGrid(np.abs(grid.values) + 0.01, grid.gradient, grid.origin, grid.pitch)
+    elo, ehi = empty.inside_bounds()
+    assert np.all(elo > ehi)  # nothing is inside: every point is culled
+
+
 def test_cache_hit_and_corrupt_file_rebuilt(tmp_path):
     mesh = trimesh.creation.box(extents=[0.05, 0.07, 0.09])
     g1 = get_sdf(mesh.vertices, mesh.faces, COARSE, cache_dir=tmp_path)

@@ -121,6 +121,18 @@ def per_grid(field, batch_index: Tensor, kernel, *row_tensors: Tensor) -> Tensor
     return out
 
 
+def inside_boxes(field, batch_size: int, dtype=torch.float32) -> Tensor | None:
+    """(B, 2, 3) m: per grasp, a box outside which the field is >= 0 (`SDFGrid.inside_bounds`),
+    so that depth queries can skip the points outside it; None for a field not made of SDF grids."""
+    if isinstance(field, SingleObjectField) and hasattr(field.sdf, "inside_bounds"):
+        box = torch.as_tensor(field.sdf.inside_bounds(), dtype=dtype)
+        return box.expand(batch_size, 2, 3)
+    if isinstance(field, MultiObjectField) and all(hasattr(g, "inside_bounds") for g in field.grids):
+        boxes = torch.stack([torch.as_tensor(g.inside_bounds(), dtype=dtype) for g in field.grids])
+        return boxes[field.object_index.cpu()]
+    return None
+
+
 def hand_cache(hand) -> dict:
     """Per-hand store for the analysis' precomputed sample tables.  Kept on the hand object, so a
     table lives exactly as long as its hand (a module-level dict keyed by id(hand) could hand a

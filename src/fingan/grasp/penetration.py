@@ -19,26 +19,44 @@ margin).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
-from .fields import DistanceField, as_field, hand_cache
+from .fields import DistanceField, as_field, hand_cache, inside_boxes
 from .interpenetration import cell_table
 
 Tensor = torch.Tensor
 
 
+# object points are grouped into cubic cells this wide (m) for the link cull in `object_depth`
+DEPTH_CELL = 0.0125
+
+
 @torch.no_grad()
-def hand_depth(hand, obj_or_field, pose: Tensor, q: Tensor) -> Tensor:
-    """(B,) m: the deepest hand sample inside the object (0 when none is), pose (B, 4, 4), q (B, dof)."""
+def hand_depth(hand, obj_or_field, pose: Tensor, q: Tensor, T_links: Tensor | None = None) -> Tensor:
+    """(B,) m: the deepest hand sample inside the object (0 when none is), pose (B, 4, 4), q (B, dof);
+    `T_links` (B, L, 4, 4), `hand.link_transforms(pose, q)`, when the caller has them.
+
+    Only the samples inside the object's field box (`fields.inside_boxes`: outside it the field is
+    >= 0) are looked up: a grasp that does not penetrate has almost none there."""
     field: DistanceField = as_field(obj_or_field)
-    pts = torch.cat(
-        [hand.surface_positions(pose, q), hand.interior_points(pose, q), hand.feature_points(pose, q)], dim=1
-    )  # (B, N, 3)
+    T = hand.link_transforms(pose, q) if T_links is None else T_links
+    pts = hand.solid_samples(T)  # (B, N, 3)
     B, N = pts.shape[:2]
-    bidx = torch.arange(B)[:, None].expand(B, N)
-    d = field.distance(pts.reshape(-1, 3), bidx.reshape(-1)).reshape(B, N)
-    return (-d).clamp_min(0.0).amax(dim=1)
+    box = inside_boxes(field, B, pts.dtype)
+    if box is None:
+        b = torch.arange(B)[:, None].expand(B, N).reshape(-1)
+        sel = pts.reshape(-1, 3)
+    else:
+        b, n = ((pts >= box[:, None, 0]) & (pts <= box[:, None, 1])).all(-1).nonzero(as_tuple=True)
+        sel = pts[b, n]
+    out = torch.zeros(B, dtype=pts.dtype)
+    if not b.numel():
+        return out
+    depth = (-field.distance(sel, b)).clamp_min(0.0)
+    return out.scatter_reduce(0, b, depth.to(out.dtype), "amax")
 
 
 def link_boxes(hand) -> tuple[Tensor, Tensor]:
@@ -50,30 +68,65 @@ def link_boxes(hand) -> tuple[Tensor, Tensor]:
     return cache["link_boxes"]
 
 
+def point_cells(points: Tensor, cell: float = DEPTH_CELL) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Group points (S, 3) into cubic cells `cell` m wide: (order (S,) long: the points sorted by
+    cell, start (K,) long and count (K,) long: each cell's run in `order`, centre (K, 3) m). Every
+    point lies within sqrt(3)/2 * cell of its cell's centre."""
+    key = torch.floor(points / cell).long()
+    uniq, inverse, count = torch.unique(key, dim=0, return_inverse=True, return_counts=True)
+    order = torch.argsort(inverse, stable=True)
+    start = torch.cumsum(count, 0) - count
+    return order, start, count, (uniq.to(points.dtype) + 0.5) * cell
+
+
 @torch.no_grad()
-def object_depth(hand, object_points: Tensor, pose: Tensor, q: Tensor) -> Tensor:
+def object_depth(
+    hand, object_points: Tensor, pose: Tensor, q: Tensor, T_links: Tensor | None = None
+) -> Tensor:
     """(B,) m: the deepest of `object_points` (S, 3) (object frame) inside a hand link, 0 when none is.
 
-    Per link, only the points inside the link's bounding box are looked up in its SDF grid (a loop
-    over the hand's links, never over grasps or points)."""
+    Coarse to fine, a loop over the hand's links, never over grasps or points: the points are
+    grouped into cells (`point_cells`); per link, the cells whose bounding sphere reaches the link's
+    bounding box (in the link's frame, for every grasp at once) are kept, and only their points
+    inside the box are looked up in the link's SDF grid. The cull is exact: a point inside the link
+    is inside its box, and so is within its cell's sphere of the box."""
     tab = cell_table(hand)
-    T = hand.link_transforms(hand.pose_matrix(pose).to(hand.dtype), q.to(hand.dtype))  # (B, L, 4, 4)
+    T = (
+        hand.link_transforms(hand.pose_matrix(pose).to(hand.dtype), q.to(hand.dtype))
+        if T_links is None
+        else T_links
+    )
     B, L = T.shape[:2]
     P = object_points.to(hand.dtype)  # (S, 3)
     out = torch.zeros(B, dtype=hand.dtype)
+    if not len(P):
+        return out
+    order, start, count, centre = point_cells(P)
+    reach = 0.5 * math.sqrt(3.0) * DEPTH_CELL + 1e-6  # a cell's points lie within this of its centre
     R, t = T[..., :3, :3], T[..., :3, 3]
     lo, hi = link_boxes(hand)
     for li in range(L):
-        # every point in the link frame at once, R^T (p - t) (one matrix product), then only the
-        # points inside the link's bounding box are looked up in its SDF grid
-        Rl = R[:, li]  # (B, 3, 3); p^T R - t^T R as one (S, 3) x (3, 3B) product
-        local = (P @ Rl.permute(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3) - (t[:, li, None] @ Rl)[:, 0]
-        s, b = ((local >= lo[li]) & (local <= hi[li])).all(-1).nonzero(as_tuple=True)  # local: (S, B, 3)
-        if not b.numel():
+        Rl, tl = R[:, li], t[:, li]  # (B, 3, 3), (B, 3)
+        # cell centres in the link frame, R^T (c - t) for every grasp: one (K, 3) x (3, 3B) product
+        local_c = (centre @ Rl.permute(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3) - (tl[:, None] @ Rl)[
+            :, 0
+        ]
+        gap = (local_c - local_c.clamp(lo[li], hi[li])).norm(dim=-1)  # (K, B): centre to the box
+        k, b = (gap <= reach).nonzero(as_tuple=True)
+        if not k.numel():
             continue
-        d = tab.link_sdf[li].distance(local[s, b])
-        depth = (-d).clamp_min(0.0)
-        out = torch.maximum(out, torch.zeros_like(out).scatter_reduce(0, b, depth, "amax"))
+        # expand the kept (cell, grasp) pairs to their points
+        n = count[k]
+        pair = torch.repeat_interleave(torch.arange(k.numel()), n)
+        within = torch.arange(int(n.sum())) - torch.repeat_interleave(torch.cumsum(n, 0) - n, n)
+        pts = P[order[start[k][pair] + within]]
+        bb = b[pair]
+        local = torch.einsum("pi,pij->pj", pts - tl[bb], Rl[bb])  # R^T (p - t), per point
+        inside = ((local >= lo[li]) & (local <= hi[li])).all(-1)
+        if not bool(inside.any()):
+            continue
+        depth = (-tab.link_sdf[li].distance(local[inside])).clamp_min(0.0)
+        out = torch.maximum(out, torch.zeros_like(out).scatter_reduce(0, bb[inside], depth, "amax"))
     return out
 
 
@@ -86,9 +139,10 @@ def penetration_depth(
     side only)."""
     pose = hand.pose_matrix(pose).to(hand.dtype)
     q = q.to(hand.dtype)
-    depth = hand_depth(hand, obj_or_field, pose, q)
+    T = hand.link_transforms(pose, q)
+    depth = hand_depth(hand, obj_or_field, pose, q, T_links=T)
     if object_points is None:
         object_points = getattr(obj_or_field, "depth_points", None)
     if object_points is not None and len(object_points):
-        depth = torch.maximum(depth, object_depth(hand, object_points, pose, q))
+        depth = torch.maximum(depth, object_depth(hand, object_points, pose, q, T_links=T))
     return depth

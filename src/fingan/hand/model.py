@@ -307,6 +307,15 @@ class HandModel:
         self._surf_slices = self._slices(sl)
         self._int_slices = self._slices(il)
         self._feat_slices = self._slices(fl)
+        # surface, interior and feature samples together, link-sorted: what the penetration depth
+        # looks up in the object's field (one grouped transform instead of three)
+        dl = np.concatenate([sl, il, fl])
+        order = np.argsort(dl, kind="stable")
+        self._solid_local = torch.cat([self._surf_local, self._int_local, self._feat_local])[
+            torch.as_tensor(order)
+        ]
+        self.solid_sample_link = torch.as_tensor(dl[order], dtype=torch.long, device=self.device)
+        self._solid_slices = self._slices(dl[order])
 
         self.palm_center_local = t(s.palm_center)
         a = t(s.approach)
@@ -477,6 +486,12 @@ class HandModel:
         """Feature samples (B, F, 3) m: the link solids' vertices and their sharp edges every
         FEATURE_SPACING (`sample_feature_edges`); links `feature_link` (F,)."""
         return _transform_grouped(self.link_transforms(pose, q), self._feat_local, self._feat_slices)
+
+    def solid_samples(self, T_links: Tensor) -> Tensor:
+        """Every sample of the link solids (B, N+M+F, 3) m: the surface, interior and feature
+        samples, link-sorted (links `solid_sample_link`), placed by T_links (B, L, 4, 4)
+        (`link_transforms`), so that a caller with the transforms pays no second FK."""
+        return _transform_grouped(T_links, self._solid_local, self._solid_slices)
 
     def virtual_contacts(self, pose: Pose, q: Tensor) -> tuple[Tensor, Tensor]:
         """GraspIt-style virtual contacts on the grasping faces: points (B, V, 3), outward normals (B, V, 3);

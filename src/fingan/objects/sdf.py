@@ -272,6 +272,27 @@ class SDFGrid:
         """(2, 3) metres: the grid box (first and last node)."""
         return np.stack([self.origin, self.origin + self.pitch * (np.array(self.shape) - 1)])
 
+    def inside_bounds(self) -> np.ndarray:
+        """(2, 3) metres: a box outside which the interpolated distance is >= 0, so no point outside
+        it is inside the object (a cull for depth queries; cached).
+
+        A cell's trilinear value is a convex combination of its 8 corners, so only cells with a
+        negative corner can be negative: the box spans the negative nodes plus one pitch each side.
+        Outside the grid the distance is the boundary value plus the distance to the box, so a side
+        whose boundary nodes are negative is open (+-inf). No negative node gives an empty box."""
+        if getattr(self, "_inside_bounds", None) is None:
+            neg = np.argwhere(self.values < 0)
+            if not len(neg):
+                box = np.array([[np.inf] * 3, [-np.inf] * 3])
+            else:
+                n = np.array(self.shape)
+                i_lo, i_hi = neg.min(0), neg.max(0)
+                lo = np.where(i_lo == 0, -np.inf, self.origin + self.pitch * (i_lo - 1))
+                hi = np.where(i_hi == n - 1, np.inf, self.origin + self.pitch * (i_hi + 1))
+                box = np.stack([lo, hi])
+            self._inside_bounds = box
+        return self._inside_bounds
+
     def nodes(self) -> np.ndarray:
         """(nx, ny, nz, 3) float64 node positions, metres."""
         axes = [self.origin[i] + self.pitch * np.arange(self.shape[i]) for i in range(3)]
