@@ -420,12 +420,17 @@ def _sweep_joint(
     first = torch.full((B, F), K1, dtype=torch.long)  # first dense-confirmed touching index
     cursor = torch.where(maybe.any(-1), maybe.float().argmax(-1), torch.full_like(first, K1))
     pending = cursor < K1
+    rounds = 0
     while pending.any():
         # the next `window` candidates the sphere bound cannot rule out (one at a time measured
-        # fastest: a dense check costs more than a round of these small tensor operations)
+        # fastest while most rows are pending: a dense check costs more than a round of these
+        # small tensor operations); the window doubles after 3 rounds, so the few rows whose
+        # sphere bound is near the object along the whole sweep (a fingertip sliding by it) take
+        # a handful of rounds rather than one per candidate, each of which costs its fixed overhead
         b, f = pending.nonzero(as_tuple=True)
         open_ = maybe[b, f] & (ar[None] >= cursor[b, f][:, None])  # (S, K+1)
-        sel = open_ & (open_.cumsum(1) <= window)
+        sel = open_ & (open_.cumsum(1) <= window * 2 ** max(0, rounds - 2))
+        rounds += 1
         r, sk = sel.nonzero(as_tuple=True)
         sb, sf = b[r], f[r]
         hit_rows = clear(sb, sf, delta[sb, sf, sk], "dense") <= stop
