@@ -25,6 +25,17 @@ resume_force: false  # true: resume although the checkpoint was trained with ano
 progress: true       # tqdm bar over epochs
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
 
+hydra:
+  sweep:
+    # one folder per override set (not Hydra's job number), so two sweeps into one hydra.sweep.dir never
+    # share a folder, and re-running a sweep with resume=true continues each job in its own folder
+    subdir: ${hydra.job.override_dirname}
+  job:
+    config:
+      override_dirname:   # paths and switches that do not name a job are left out of its folder name
+        exclude_keys: [data.root, dataset.root, progress, tracking, output_dir, resume, train.threads,
+          train.epochs_per_run]
+
 data:
   root: null         # generated dataset folder; null = newest data/cache/datasets/<dataset.name>-*
   config_hash: null  # with root null: pick the cache folder with this hash
