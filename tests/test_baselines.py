@@ -19,7 +19,9 @@ import torch
 
 from fingan.evaluation import run_evaluate
 from fingan.evaluation.heuristic import class_joint_table, first_contact, heuristic_grasps
+from fingan.grasp.approach import retreat_to_contact
 from fingan.hand import cached_hand
+from fingan.model.sampling import refine_and_score
 from fingan.model.classes import GRASP_CLASSES
 from fingan.objects import PrimitiveSpec, build_object, primitive_mesh
 from fingan.results import GRASP_COLUMNS, SUMMARY_COLUMNS
@@ -120,6 +122,38 @@ def test_batched_first_contact_matches_a_per_grasp_reference(setup):
     # a direction that leads away from the object: a miss within the travel limit
     away = first_contact(obj.sdf, pts[:2], -d[:2], 0.05)
     assert not away.hit.any() and (away.travel == 0).all()
+
+
+def test_retreat_backs_a_palm_inside_out_to_first_contact(setup):
+    """refine.palm=retreat: heuristic hands (at first contact, BACKOFF short) pushed 1-8 mm further
+    along their approach come back, along the approach only, to a first contact: the open hand
+    nowhere inside, touching BACKOFF further on, never behind where they were (most exactly there;
+    the others at a nearer contact: samples of an open hand can leave an edge as it moves on).
+    Hands that were clear stay exactly where they are."""
+    cfg, hand, objs, q_c = setup
+    obj = objs["box"]
+    out = _sample(setup, "box", 24, 5)
+    d = hand.approach_direction(out["pose"])
+    push = torch.linspace(0.001, 0.008, 24)
+    inside = out["pose"].clone()
+    inside[:, :3, 3] += (BACKOFF + push[:, None]) * d
+    assert float(_min_sdf(hand, obj, inside, out["q_open"]).max()) < 0.0  # every hand starts inside
+    back, moved = retreat_to_contact(hand, obj.sdf, inside, out["q_open"], backoff=BACKOFF)
+    assert torch.all(moved <= BACKOFF + push + 1e-4) and torch.all(moved > 0)
+    assert int(((moved - BACKOFF - push).abs() < 1e-4).sum()) >= 12  # back where they were
+    assert torch.allclose(back[:, :3, 3], inside[:, :3, 3] - moved[:, None] * d, atol=1e-6)
+    assert torch.equal(back[:, :3, :3], inside[:, :3, :3])  # along the approach only
+    assert float(_min_sdf(hand, obj, back, out["q_open"]).min()) >= 0.0
+    on = back.clone()
+    on[:, :3, 3] += (BACKOFF + 1e-4) * d
+    assert float(_min_sdf(hand, obj, on, out["q_open"]).max()) < 0.0  # a contact just ahead
+    same, none = retreat_to_contact(hand, obj.sdf, out["pose"], out["q_open"], backoff=BACKOFF)
+    assert torch.equal(same, out["pose"]) and (none == 0).all()
+    # the shared tail with palm=retreat scores the retreated poses; an unknown mode is named
+    pose, _, rec = refine_and_score(hand, obj, inside, out["q_open"], refine_cfg={"palm": "retreat"})
+    assert torch.allclose(pose, back) and torch.allclose(rec.pose, back.float())
+    with pytest.raises(ValueError, match="refine.palm"):
+        refine_and_score(hand, obj, inside, out["q_open"], refine_cfg={"palm": "push"})
 
 
 def test_heuristic_is_reproducible_with_the_seed(setup):

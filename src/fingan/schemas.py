@@ -665,6 +665,7 @@ class RefineConfig:
     bisect: int = 5
     sample_spacing: float = 0.005
     start: str = "open"
+    palm: str = "keep"  # keep (the paper) | retreat: at test time, a palm inside the object backs out to first contact
 
 
 @dataclass
@@ -678,6 +679,7 @@ class RefineOverrides:
     bisect: Optional[int] = None
     sample_spacing: Optional[float] = None
     start: Optional[str] = None
+    palm: Optional[str] = None
 
 
 @dataclass

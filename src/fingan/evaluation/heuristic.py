@@ -127,7 +127,7 @@ def heuristic_grasps(
     tm["n_miss"] = float((~contact.hit).sum())
     tm["search_steps"] = float(contact.n_steps)
     tm["bisect_steps"] = float(contact.n_bisect)
-    ref, record = refine_and_score(
+    pose, ref, record = refine_and_score(
         hand, obj, pose, q, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg, score=score, timings=tm
     )
     tm["total_s"] = time.perf_counter() - t_start

@@ -6,7 +6,8 @@ all grasps at once (a step of `safety` x the smallest signed distance, never les
 samples that can touch within it). `approach_standoff` gives the palm-centre distance at first
 contact for rotations about an object centre; the heuristic baseline
 (`fingan.evaluation.heuristic`) and the first-contact start of training (`train.t_init=first_contact`,
-`fingan.model.sampling`) both use it.
+`fingan.model.sampling`) both use it. `retreat_to_contact` moves grasps whose open hand is inside
+the object back along their approach to the first contact (the test-time `refine.palm=retreat`).
 """
 
 from __future__ import annotations
@@ -178,3 +179,64 @@ def approach_standoff(
     )
     travel = torch.where(contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), contact.travel)
     return dist0 - travel, contact
+
+
+@torch.no_grad()
+def retreat_to_contact(
+    hand,
+    sdf,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    backoff: float = 0.002,
+    max_retreat: float = 1.0,
+    min_step: float = 5e-4,
+    precision: float = 1e-5,
+) -> tuple[Tensor, Tensor]:
+    """Grasps whose open hand is inside the object, moved back along their approach to its first
+    contact, `backoff` m short of it; the others unchanged.
+
+    pose (B, 4, 4) T_object_palm; q (B, 7) rad: the hand checked is q with the fingers at their
+    lower limits (the spread kept), as the refinement opens them before closing. Per penetrating
+    grasp, a clear start is found behind it (2 x its depth + 1 mm back along -d, doubled until no
+    surface sample is inside, at most `max_retreat` m), and the hand goes forward from there to its
+    first contact (`first_contact`): the nearest contact-free pose behind the generated one along
+    the approach. Returns (pose (B, 4, 4), retreat (B,) m, 0 where nothing moved; a grasp still
+    inside at `max_retreat` keeps its pose and reads NaN)."""
+    pose = hand.pose_matrix(pose).to(hand.dtype)
+    q_open = hand.clamp_joints(q.to(hand.dtype)).clone()
+    fingers = [i for f in hand.fingers for i in (f.proximal_q, f.distal_q)]
+    q_open[:, fingers] = hand.joint_lower[fingers]
+    B = pose.shape[0]
+    retreat = torch.zeros(B, dtype=pose.dtype)
+    pts = hand.surface_positions(pose, q_open)  # (B, N, 3)
+    depth = -sdf.distance(pts).amin(-1)  # (B,) > 0: inside
+    idx = (depth > 0).nonzero().squeeze(-1)
+    if not idx.numel():
+        return pose, retreat
+    d = (pose[idx, :3, :3] @ hand.approach_local.to(pose)).contiguous()  # (P, 3) approach
+    p = pts[idx]
+    back = 2.0 * depth[idx] + 1e-3
+    while True:
+        blocked = _min_distance(sdf, p, -d, back) <= 0
+        if not bool(blocked.any()) or bool((back[blocked] >= max_retreat).all()):
+            break
+        back = torch.where(blocked, (2.0 * back).clamp(max=max_retreat), back)
+    ok = ~blocked
+    start = p - back[:, None, None] * d[:, None, :]
+    # only samples within _LIPSCHITZ x back of the surface at the start can touch on the way back
+    D = sdf.distance(start)  # (P, N)
+    k = max(int((D <= _LIPSCHITZ * back[:, None] + precision).sum(-1).max()), 1)
+    near = D.topk(k, dim=-1, largest=False).indices
+    start = start.gather(1, near[..., None].expand(-1, -1, 3))
+    contact = first_contact(sdf, start, d, back, min_step=min_step, precision=precision)
+    # the start is clear and the generated pose inside, so the way back hits unless its steps (>=
+    # min_step) passed over a shallower overlap: then the clear start is kept
+    travel = torch.where(
+        contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), torch.zeros_like(back)
+    )
+    moved = torch.where(ok, back - travel, torch.full_like(back, math.nan))
+    retreat[idx] = moved
+    out = pose.clone()
+    out[idx, :3, 3] -= torch.nan_to_num(moved, nan=0.0)[:, None] * d
+    return out, retreat

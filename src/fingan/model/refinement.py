@@ -34,6 +34,14 @@ from ..grasp import as_field, close_fingers
 from ..schemas import RefineConfig, RefineOverrides, settings
 
 
+# refine.palm: "keep" leaves the palm where the sampler put it (the paper); "retreat" moves a palm
+# whose open hand is inside the object back along its approach to first contact before the fingers
+# close (`fingan.grasp.approach.retreat_to_contact`), so that no sampler's grasp starts inside. A
+# test-time step of the shared tail (`fingan.model.sampling.refine_and_score`): training's losses
+# see the generated pose.
+PALM_MODES = ("keep", "retreat")
+
+
 class Refined(NamedTuple):
     """q (B, 7) rad: q* (value = q_closed, gradient identity to q_r); q_closed (B, 7) detached; dq (B, 7)."""
 
@@ -47,6 +55,8 @@ def refine_settings(cfg: Mapping | None) -> dict[str, Any]:
     out = dataclasses.asdict(settings(RefineConfig, cfg))
     if not 0 <= float(out["offset"]) < float(out["t_d"]):
         raise ValueError(f"refine: need 0 <= offset < t_d, got offset={out['offset']} t_d={out['t_d']}")
+    if out["palm"] not in PALM_MODES:
+        raise ValueError(f"refine.palm must be one of {PALM_MODES}, got {out['palm']!r}")
     return out
 
 

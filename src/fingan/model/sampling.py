@@ -22,10 +22,10 @@ from torch import Tensor
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
 from ..grasp import GraspRecord, evaluate_grasps
-from ..grasp.approach import approach_standoff
+from ..grasp.approach import approach_standoff, retreat_to_contact
 from ..schemas import GraspConfig, TrainConfig, settings
 from .generator import sample_r0_test
-from .refinement import refine_fingers
+from .refinement import refine_fingers, refine_settings
 
 
 def camera_from_object(T_world_camera: Tensor) -> Tensor:
@@ -157,15 +157,24 @@ def refine_and_score(
     timings: dict[str, float] | None = None,
 ):
     """The test-time tail every sampler shares (Multi-FinGAN, the heuristic and untrained baselines):
-    the refinement layer (`refine_fingers`, `refine_cfg`), then closing and scoring
-    (`evaluate_grasps`, `grasp_cfg`) of B grasps on one object.
+    with `refine.palm=retreat`, palms inside the object backed out to first contact
+    (`retreat_to_contact`, `grasp.contact_tolerance` short of it); the refinement layer
+    (`refine_fingers`, `refine_cfg`); then closing and scoring (`evaluate_grasps`, `grasp_cfg`) of
+    B grasps on one object.
 
-    pose (B, 4, 4) T_object_palm; q (B, 7) rad coarse joints. Returns (Refined, GraspRecord or None
-    when `score=False`); `timings` (if given) gets refine_s, score_s and the score's own split
+    pose (B, 4, 4) T_object_palm; q (B, 7) rad coarse joints. Returns (pose (B, 4, 4) the palm
+    poses refined and scored, Refined, GraspRecord or None when `score=False`); `timings` (if
+    given) gets retreat_s (with palm=retreat), refine_s, score_s and the score's own split
     (`score.<stage>`), seconds."""
     tm = timings if timings is not None else {}
+    pose = pose.to(hand.dtype)
+    if refine_settings(refine_cfg)["palm"] == "retreat":
+        t = time.perf_counter()
+        backoff = float(settings(GraspConfig, grasp_cfg).contact_tolerance)
+        pose, _ = retreat_to_contact(hand, obj.sdf, pose, q, backoff=backoff)
+        tm["retreat_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    ref = refine_fingers(hand, obj.sdf, pose.to(hand.dtype), q.to(hand.dtype), refine_cfg)
+    ref = refine_fingers(hand, obj.sdf, pose, q.to(hand.dtype), refine_cfg)
     tm["refine_s"] = time.perf_counter() - t
     record = None
     if score:
@@ -174,7 +183,7 @@ def refine_and_score(
         tm["score_s"] = time.perf_counter() - t
         for k, val in record.timings.items():
             tm[f"score.{k}"] = val
-    return ref, record
+    return pose, ref, record
 
 
 @torch.no_grad()
@@ -239,7 +248,7 @@ def sample_core(
         out = model.generate(feature.repeat_interleave(n, 0), classes, t_init, r0)
         pose = grasp_to_object(T_wc, out.t, out.r)
         tm["generate_s"] = time.perf_counter() - t
-        ref, record = refine_and_score(
+        pose, ref, record = refine_and_score(
             hand, obj, pose, out.q, grasp_cfg=grasp_cfg, refine_cfg=refine_cfg, score=score, timings=tm
         )
         tm["total_s"] = time.perf_counter() - t_start
