@@ -11,10 +11,11 @@ import torch
 import trimesh
 
 from fingan.geometry import axis_angle_to_matrix
+from fingan.grasp.fields import MultiObjectField
 from fingan.grasp.interpenetration import cell_table, interpenetration_volume
 from fingan.grasp.penetration import hand_depth, object_depth, penetration_depth
 from fingan.grasp.scoring import GRAVITY, required_force
-from fingan.objects import build_object
+from fingan.objects import SDFGrid, build_object
 from fingan.objects.mesh import ObjectLoadError
 from fingan.results import rank_per_view, ranking_score, summarize, top_k
 from fingan.schemas import RankingLimits
@@ -127,6 +128,14 @@ def test_culled_depths_equal_brute_force_on_random_grasps(hand, cup):
     assert (obj_ref > 0).sum() >= 10 and (obj_ref == 0).sum() >= 5  # both kinds are in the batch
     assert torch.allclose(object_depth(hand, pts, T, q), obj_ref, atol=1e-7, rtol=0)
     assert torch.allclose(hand_depth(hand, cup, T, q), hand_ref, atol=1e-7, rtol=0)
+    # a batch over several objects (here the cup and a copy shifted 1 m away: every grasp on it is
+    # clear) culls with each grasp's own object box
+    far = SDFGrid(cup.sdf.values, cup.sdf.gradient, cup.sdf.origin + 1.0, cup.sdf.pitch)
+    which = torch.arange(B) % 2
+    multi = MultiObjectField([cup.sdf, far], which)
+    assert torch.allclose(
+        hand_depth(hand, multi, T, q), torch.where(which == 0, hand_ref, 0.0), atol=1e-7, rtol=0
+    )
     assert torch.allclose(
         penetration_depth(hand, cup, T, q), torch.maximum(obj_ref, hand_ref), atol=1e-7, rtol=0
     )
