@@ -2,7 +2,7 @@
 method=untrained (a freshly initialised Multi-FinGAN), fingan.evaluation.heuristic / protocol.
 
 The documented result columns on a primitive; the heuristic's hands at first contact (the open
-hand's surface samples within [0, backoff + tolerance] of the surface, and touching just past it);
+hand's surface and feature samples within [0, backoff + tolerance] of the surface, and touching just past it);
 the batched search against a slow per-grasp reference; reproducibility with the seed."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import torch
 
 from fingan.evaluation import run_evaluate
 from fingan.evaluation.heuristic import class_joint_table, first_contact, heuristic_grasps
-from fingan.grasp.approach import retreat_to_contact
+from fingan.grasp.approach import contact_points, retreat_to_contact
 from fingan.hand import cached_hand
 from fingan.model.sampling import refine_and_score
 from fingan.model.classes import GRASP_CLASSES
@@ -53,7 +53,8 @@ def _sample(setup, name, n, seed, **kw):
 
 
 def _min_sdf(hand, obj, pose, q):
-    return obj.sdf.distance(hand.surface_positions(pose, q)).amin(-1)
+    """(B,) the smallest object distance of the hand samples a first-contact search moves."""
+    return obj.sdf.distance(contact_points(hand, pose, q)).amin(-1)
 
 
 @pytest.mark.parametrize("name", ["box", "capsule"])
@@ -111,7 +112,7 @@ def test_batched_first_contact_matches_a_per_grasp_reference(setup):
     # start 5 cm behind the final poses (the search from there must end 5 cm - backoff further on)
     start = out["pose"].clone()
     start[:, :3, 3] -= 0.05 * d
-    pts = hand.surface_positions(start, out["q_open"])
+    pts = contact_points(hand, start, out["q_open"])
     got = first_contact(obj.sdf, pts, d, 0.15)
     assert got.hit.all()
     for b in range(len(d)):

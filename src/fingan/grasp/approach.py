@@ -1,7 +1,7 @@
 """Approach to first contact: the open hand moved along its approach until it touches the object.
 
-`first_contact` is batched: sphere tracing on the object's SDF over all hand surface samples of
-all grasps at once (a step of `safety` x the smallest signed distance, never less than
+`first_contact` is batched: sphere tracing on the object's SDF over all hand samples
+(`contact_points`: surface and feature samples) of all grasps at once (a step of `safety` x the smallest signed distance, never less than
 `min_step`), then bisection of the last step until the bracket is below `precision` (on the
 samples that can touch within it). `approach_standoff` gives the palm-centre distance at first
 contact for rotations about an object centre; the heuristic baseline
@@ -119,6 +119,14 @@ def first_contact(
     return Contact(travel=travel, hit=hit, distance=dist, n_steps=n_steps, n_bisect=n_bisect)
 
 
+def contact_points(hand, pose: Tensor, q: Tensor) -> Tensor:
+    """(B, N, 3) m: the hand samples a first-contact search moves, pose (B, 4, 4), q (B, dof): the
+    surface samples and the feature samples (the links' corners and sharp edges every 2.5 mm), so
+    that a first contact agrees with `penetration_depth`'s hand side: area samples alone let a
+    link's edge reach 2 mm and more past the surface between them."""
+    return torch.cat([hand.surface_positions(pose, q), hand.feature_points(pose, q)], dim=1)
+
+
 def start_distance(hand, points: Tensor, palm_center: Tensor, max_radius: float, margin: float) -> Tensor:
     """(B,) m: the palm-centre distance from the object centre at which no hand sample can touch:
     the object's max radius + the hand's reach (farthest surface sample from the palm centre,
@@ -163,7 +171,7 @@ def approach_standoff(
     (B,) m of the palm centre from c at that pose, the start distance for a miss; Contact)."""
     B = R.shape[0]
     pose0 = approach_poses(hand, center, R, torch.zeros(B, dtype=R.dtype, device=R.device))
-    pts0 = hand.surface_positions(pose0, q)  # palm centre at c: only the hand's reach is read from it
+    pts0 = contact_points(hand, pose0, q)  # palm centre at c: only the hand's reach is read from it
     dist0 = start_distance(hand, pts0, hand.palm_center(pose0), float(max_radius), margin)
     d = R @ hand.approach_local.to(R)
     pts = pts0 - dist0[:, None, None] * d[:, None, :]  # the hand moved out to the start distance
@@ -209,7 +217,7 @@ def retreat_to_contact(
     q_open[:, fingers] = hand.joint_lower[fingers]
     B = pose.shape[0]
     retreat = torch.zeros(B, dtype=pose.dtype)
-    pts = hand.surface_positions(pose, q_open)  # (B, N, 3)
+    pts = contact_points(hand, pose, q_open)  # (B, N, 3)
     depth = -sdf.distance(pts).amin(-1)  # (B,) > 0: inside
     idx = (depth > 0).nonzero().squeeze(-1)
     if not idx.numel():
