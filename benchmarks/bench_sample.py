@@ -6,8 +6,10 @@ Stages (`fingan.model.sampling.sample_grasps`): encode (preprocess + E(I)), clas
 refine (the refinement layer: fingers closed to 5 mm), score (`evaluate_grasps`: the real closing
 primitive, contacts, Ferrari-Canny epsilon (the hull volume is off by default), legacy metric,
 interpenetration). An untrained small-encoder model on a 256 px rendered view of a box primitive;
-`--checkpoint` takes a trained model instead, whose grasps touch with more contacts and overlap
-the object more, which costs more to score. The timed runs follow one untimed warm-up call (and the
+`--checkpoint` takes a trained model instead, sampled as `fingan.evaluate` samples it (its hand,
+refinement settings and `train.t_init`: with first_contact the generate stage includes the
+first-contact search); its grasps touch with more contacts, which costs more to score. `--palm
+retreat` adds the test-time palm retreat (`refine.palm`, stage retreat_s). The timed runs follow one untimed warm-up call (and the
 start of the hull worker it triggers). Timings on the shared 2-core machine are inflated by
 contention.
 """
@@ -29,7 +31,13 @@ RESULTS = Path(__file__).resolve().parent / "results" / "sample.json"
 TARGET_S = 0.5
 
 
-def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint: str | None = None) -> dict:
+def main(
+    repeats: int = 3,
+    threads: int | None = None,
+    n: int = 110,
+    checkpoint: str | None = None,
+    palm: str | None = None,
+) -> dict:
     from fingan.model import build_model
     from fingan.model.sampling import sample_grasps
     from fingan.hand import cached_hand
@@ -52,12 +60,11 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
         "T_world_camera": rs.T_world_camera[0],
     }
     torch.manual_seed(0)
-    if checkpoint:  # a trained model places the hand outside the object: cheaper close and overlap
-        from fingan.model.checkpoint import load_checkpoint
+    t_init = "approach"  # the untrained model's palm-facing start
+    if checkpoint:  # sampled as fingan.evaluate does: the checkpoint's hand, refinement and t_init
+        from fingan.evaluation.protocol import checkpoint_sampler
 
-        model, ck = load_checkpoint(checkpoint)
-        hand = cached_hand(ck["config"]["hand"])
-        refine = dict(ck["config"]["refine"])
+        model, _, hand, refine, t_init = checkpoint_sampler(checkpoint, {"palm": palm})
     else:
         model = build_model(cfg.model, cfg.encoder)
         q_c = torch.zeros(7, 7)
@@ -65,14 +72,15 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
             0.0, 1.2, 7
         )  # a spread per class; fingers open (the refinement closes them)
         model.set_class_joints(q_c)
-        refine = dict(cfg.refine)
-    sample_grasps(model, hand, obj, views, n, 0, grasp_cfg=cfg.grasp, refine_cfg=refine)  # warm-up (caches)
+        refine = {**dict(cfg.refine), **({"palm": palm} if palm else {})}
+    kw = dict(grasp_cfg=cfg.grasp, refine_cfg=refine, t_init_mode=t_init)
+    sample_grasps(model, hand, obj, views, n, 0, **kw)  # warm-up (caches)
     from fingan.grasp.quality import wait_for_hull_worker
 
     wait_for_hull_worker()  # a hull worker started by the warm-up: let it finish booting
     runs = []
     for i in range(repeats):
-        rec, _, tm = sample_grasps(model, hand, obj, views, n, 1 + i, grasp_cfg=cfg.grasp, refine_cfg=refine)
+        rec, _, tm = sample_grasps(model, hand, obj, views, n, 1 + i, **kw)
         tm = dict(tm)
         tm["contacts_mean"] = float(rec.n_contacts.float().mean())
         tm["force_closure"] = float((rec.epsilon > 0).float().mean())
@@ -102,6 +110,7 @@ def main(repeats: int = 3, threads: int | None = None, n: int = 110, checkpoint:
         "runs": runs,
         "refine": refine,
         "checkpoint": checkpoint,
+        "t_init": t_init,
         "note": (
             "trained model"
             if checkpoint
@@ -119,5 +128,8 @@ if __name__ == "__main__":
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--n", type=int, default=110)
     ap.add_argument("--checkpoint", default=None, help="a training run folder or .pt (default: untrained)")
+    ap.add_argument(
+        "--palm", default=None, help="refine.palm override: keep | retreat (default: the checkpoint's)"
+    )
     a = ap.parse_args()
-    main(a.repeats, a.threads, a.n, a.checkpoint)
+    main(a.repeats, a.threads, a.n, a.checkpoint, a.palm)

@@ -19,7 +19,7 @@ import torch
 
 from fingan.evaluation import run_evaluate
 from fingan.evaluation.heuristic import class_joint_table, first_contact, heuristic_grasps
-from fingan.grasp.approach import contact_points, retreat_to_contact
+from fingan.grasp.approach import contact_point_groups, contact_points, retreat_to_contact
 from fingan.hand import cached_hand
 from fingan.model.sampling import refine_and_score
 from fingan.model.classes import GRASP_CLASSES
@@ -120,6 +120,9 @@ def test_batched_first_contact_matches_a_per_grasp_reference(setup):
         assert ref is not None
         assert abs(float(got.travel[b]) - ref) < 1e-4, (b, float(got.travel[b]), ref)
     assert torch.allclose(got.travel, torch.full_like(got.travel, 0.05 + BACKOFF), atol=1e-4)
+    # the same search bounded by the samples' group spheres (far groups: one query each)
+    grouped = first_contact(obj.sdf, pts, d, 0.15, groups=contact_point_groups(hand))
+    assert grouped.hit.all() and torch.allclose(grouped.travel, got.travel, atol=1e-4)
     # a direction that leads away from the object: a miss within the travel limit
     away = first_contact(obj.sdf, pts[:2], -d[:2], 0.05)
     assert not away.hit.any() and (away.travel == 0).all()

@@ -41,6 +41,40 @@ def _min_distance(sdf, points: Tensor, direction: Tensor, s: Tensor) -> Tensor:
     return sdf.distance(points + s[:, None, None] * direction[:, None, :]).amin(-1)
 
 
+def _group_spheres(points: Tensor, groups: Tensor) -> tuple[Tensor, Tensor]:
+    """Bounding spheres of each group of samples: centres (B, G, 3) (the group's mean) and radii
+    (B, G) (its farthest sample), points (B, N, 3), groups (N,) long in [0, G)."""
+    G = int(groups.max()) + 1
+    B = points.shape[0]
+    count = torch.zeros(G, dtype=points.dtype).index_add_(
+        0, groups, torch.ones_like(groups, dtype=points.dtype)
+    )
+    centre = (
+        torch.zeros(B, G, 3, dtype=points.dtype).index_add_(1, groups, points) / count.clamp(min=1)[:, None]
+    )
+    gap = (points - centre[:, groups]).norm(dim=-1)  # (B, N)
+    radius = torch.zeros(B, G, dtype=points.dtype).scatter_reduce_(
+        1, groups[None].expand(B, -1), gap, "amax", include_self=False
+    )
+    return centre, radius
+
+
+def _bounded_min_distance(sdf, points, direction, s, idx, groups, bounds, near_band: float) -> Tensor:
+    """(A,) a lower bound of min_i sdf(points[b, i] + s_b d_b) over the active rows idx (A,):
+    exact over the groups whose bounding sphere comes within `near_band`, the sphere's distance
+    (centre distance minus radius) for the others."""
+    centre, radius = bounds
+    shift = s[idx, None] * direction[idx]  # (A, 3)
+    lb = sdf.distance(centre[idx] + shift[:, None]) - radius[idx]  # (A, G)
+    near = lb < near_band
+    a, n = near[:, groups].nonzero(as_tuple=True)
+    exact = torch.full((idx.numel(),), math.inf, dtype=points.dtype)
+    if a.numel():
+        d = sdf.distance(points[idx[a], n] + shift[a])
+        exact = exact.scatter_reduce(0, a, d.to(exact.dtype), "amin")
+    return torch.minimum(exact, torch.where(near, math.inf, lb).amin(-1))
+
+
 @torch.no_grad()
 def first_contact(
     sdf,
@@ -52,6 +86,8 @@ def first_contact(
     max_steps: int = 400,
     safety: float = 0.9,
     precision: float = 1e-5,
+    groups: Tensor | None = None,
+    near_band: float = 0.01,
 ) -> Contact:
     """How far B rigid point sets can move along their directions before one point reaches the surface.
 
@@ -63,6 +99,11 @@ def first_contact(
     smallest distance (a 1-Lipschitz bound; safety < 1 absorbs the grid's small overestimates),
     at least `min_step` (so grazing passes end; a surface feature thinner than min_step along d can
     be stepped over). No Python loop over grasps: each iteration queries all active grasps at once.
+    groups (N,) long (e.g. each sample's hand link): a step's distance is then a lower bound that
+    looks up only the groups near the surface: a group whose bounding sphere stays `near_band` m
+    clear counts as its sphere's distance (centre distance minus radius, never more than its
+    samples'), so the far hand costs one query per group; a contact is still only ever found on
+    the samples themselves.
     """
     if points.dim() != 3 or points.shape[-1] != 3 or direction.shape != (points.shape[0], 3):
         raise ValueError(
@@ -81,11 +122,15 @@ def first_contact(
     hi = torch.full((B,), math.nan, dtype=dt, device=dev)  # first position found touching
     active = torch.ones(B, dtype=torch.bool, device=dev)
     s = torch.zeros(B, dtype=dt, device=dev)
+    bounds = None if groups is None else _group_spheres(points, groups)
     n_steps = 0
     while bool(active.any()) and n_steps < max_steps:
         n_steps += 1
         idx = active.nonzero().squeeze(-1)
-        D = _min_distance(sdf, points[idx], direction[idx], s[idx])
+        if bounds is None:
+            D = _min_distance(sdf, points[idx], direction[idx], s[idx])
+        else:
+            D = _bounded_min_distance(sdf, points, direction, s, idx, groups, bounds, near_band)
         touch = D <= 0
         hi[idx[touch]] = s[idx[touch]]
         go = idx[~touch]
@@ -125,6 +170,27 @@ def contact_points(hand, pose: Tensor, q: Tensor) -> Tensor:
     that a first contact agrees with `penetration_depth`'s hand side: area samples alone let a
     link's edge reach 2 mm and more past the surface between them."""
     return torch.cat([hand.surface_positions(pose, q), hand.feature_points(pose, q)], dim=1)
+
+
+# contact_points are grouped by link and by cubic cells this wide (m) in the link's frame: small groups
+# give tight bounding spheres for the sphere-traced first contact (`first_contact(groups=...)`)
+CONTACT_GROUP_CELL = 0.02
+
+
+def contact_point_groups(hand) -> Tensor:
+    """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
+    `contact_points`' samples (cached on the hand)."""
+    from .fields import hand_cache
+
+    cache = hand_cache(hand)
+    if "contact_point_groups" not in cache:
+        link = torch.cat([hand.surface_link, hand.feature_link])
+        T = hand.link_transforms(torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]  # (L, 4, 4)
+        world = contact_points(hand, torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]
+        local = torch.einsum("nj,nji->ni", world - T[link, :3, 3], T[link, :3, :3])  # R^T (p - t)
+        key = torch.cat([link[:, None], torch.floor(local / CONTACT_GROUP_CELL).long()], 1)
+        cache["contact_point_groups"] = torch.unique(key, dim=0, return_inverse=True)[1]
+    return cache["contact_point_groups"]
 
 
 def start_distance(hand, points: Tensor, palm_center: Tensor, max_radius: float, margin: float) -> Tensor:
@@ -184,6 +250,7 @@ def approach_standoff(
         max_steps=max_steps,
         safety=safety,
         precision=precision,
+        groups=contact_point_groups(hand),
     )
     travel = torch.where(contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), contact.travel)
     return dist0 - travel, contact
