@@ -49,6 +49,8 @@ train:
 loss:
   int_form: barrier
   cont_form: softmin
+refine:
+  palm: retreat         # a palm inside the object backs out to first contact (test time: validation, evaluate)
 model:
   critic:
     condition_on_image: true
