@@ -8,10 +8,11 @@
 profile_name: standard
 
 # --- generate: class-seeded planner runs at 15x the quick budget, 16 views per object ----------------
-# Measured on 11 objects (4 random_urdfs, 7 YCB), one process on a loaded 2-core machine: 10.3 s per
-# object, 23 grasps per object (large_wrap 89, power_sphere 95, precision_grasp 40, precision_sphere 28,
-# medium_wrap 4, pinch 1, small_wrap 0): 330 objects ~ 30 min with n_jobs=2. A third of this budget
-# (2400 evaluations) gave 12 grasps per object at 3.5 s; neither fills small_wrap on these objects.
+# Measured with dataset=ycb_random_urdfs, n_jobs=2, an empty cache (SDFs built too), the 2-core machine
+# shared with 1-2 other jobs most of the time: 330 objects (5 unusable, skipped) in 3015 s, 5781 grasps
+# (large_wrap 2183, power_sphere 2316, precision_grasp 607, precision_sphere 498, medium_wrap 133,
+# pinch 39, small_wrap 5), the same dataset to the grasp as an earlier n_jobs=1 run. small_wrap stays
+# nearly empty on these objects at any budget tried.
 baseline:
   steps: 42000          # k0 + 12000 evaluations per class run: 48 chains x 250 steps (paper: 45000)
   n_chains: 48
@@ -32,10 +33,12 @@ generate:
 # With issue 16's levers against penetration, measured together (not one by one): the hand starts at
 # the first contact along r0, L_int is a barrier on the depth, L_cont a per-class per-finger soft-min,
 # a quarter of each batch has a test-time (uniform) r0, the critic sees the image, and the checkpoint
-# kept is the best validation top-10 eps under the execution ranking. Trained on ycb_random_urdfs:
-# 10 epochs in 3 min on one thread alone (~40 min for 120); the selected epoch was 40. Unseen, execution
-# ranking, top-10 eps: EGAD 0.286 (heuristic 0.266, planner 0.101; 13 of 14 objects above the heuristic),
-# random_urdfs 0.226 (heuristic 0.220, planner 0.036); reports/shared.
+# kept is the best validation top-10 eps under the execution ranking. At test time a palm inside the
+# object backs out to first contact (refine.palm=retreat, every sampler alike). Trained on
+# ycb_random_urdfs: 10 epochs in 3 min on one thread alone; the selected epoch was 40. Unseen, execution
+# ranking, top-10 eps: EGAD 0.286 (heuristic 0.265, planner 0.101; 14 of 14 objects above the heuristic,
+# p = 6.1e-05), random_urdfs 0.234 (heuristic 0.219, planner 0.036; 20 of 23, p = 1.05e-05);
+# reports/shared.
 train:
   epochs: 120
   lr_decay_epochs: 60
