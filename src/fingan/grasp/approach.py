@@ -1,8 +1,8 @@
 """Approach to first contact: the open hand moved along its approach until it touches the object.
 
 `first_contact` is batched: sphere tracing on the object's SDF over all hand samples
-(`contact_points`: surface and feature samples) of all grasps at once (a step of `safety` x the smallest signed distance, never less than
-`min_step`), then bisection of the last step until the bracket is below `precision` (on the
+(`contact_points`: surface and feature samples) of all grasps at once (a step of `safety` x the
+smallest signed distance, never less than `min_step`), then bisection of the last step until the bracket is below `precision` (on the
 samples that can touch within it). `approach_standoff` gives the palm-centre distance at first
 contact for rotations about an object centre; the heuristic baseline
 (`fingan.evaluation.heuristic`) and the first-contact start of training (`train.t_init=first_contact`,
@@ -17,6 +17,8 @@ from typing import NamedTuple
 
 import torch
 from torch import Tensor
+
+from .fields import hand_cache
 
 
 class Contact(NamedTuple):
@@ -180,8 +182,6 @@ CONTACT_GROUP_CELL = 0.02
 def contact_point_groups(hand) -> Tensor:
     """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
     `contact_points`' samples (cached on the hand)."""
-    from .fields import hand_cache
-
     cache = hand_cache(hand)
     if "contact_point_groups" not in cache:
         link = torch.cat([hand.surface_link, hand.feature_link])
@@ -273,8 +273,8 @@ def retreat_to_contact(
 
     pose (B, 4, 4) T_object_palm; q (B, 7) rad: the hand checked is q with the fingers at their
     lower limits (the spread kept), as the refinement opens them before closing. Per penetrating
-    grasp, a clear start is found behind it (2 x its depth + 1 mm back along -d, doubled until no
-    surface sample is inside, at most `max_retreat` m), and the hand goes forward from there to its
+    grasp, a clear start is found behind it (2 x its depth + 1 mm back along -d, doubled until none
+    of `contact_points` is inside, at most `max_retreat` m), and the hand goes forward from there to its
     first contact (`first_contact`): the nearest contact-free pose behind the generated one along
     the approach. Returns (pose (B, 4, 4), retreat (B,) m, 0 where nothing moved; a grasp still
     inside at `max_retreat` keeps its pose and reads NaN)."""

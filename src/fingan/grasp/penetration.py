@@ -108,9 +108,8 @@ def object_depth(
     for li in range(L):
         Rl, tl = R[:, li], t[:, li]  # (B, 3, 3), (B, 3)
         # cell centres in the link frame, R^T (c - t) for every grasp: one (K, 3) x (3, 3B) product
-        local_c = (centre @ Rl.permute(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3) - (tl[:, None] @ Rl)[
-            :, 0
-        ]
+        rotated = (centre @ Rl.permute(1, 0, 2).reshape(3, 3 * B)).reshape(-1, B, 3)
+        local_c = rotated - (tl[:, None] @ Rl)[:, 0]
         gap = (local_c - local_c.clamp(lo[li], hi[li])).norm(dim=-1)  # (K, B): centre to the box
         k, b = (gap <= reach).nonzero(as_tuple=True)
         if not k.numel():
