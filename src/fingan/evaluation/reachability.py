@@ -48,14 +48,6 @@ class Reachability:
     min_height_m: np.ndarray
 
 
-def open_hand(hand, q: Tensor) -> Tensor:
-    """(B, dof) the open hand of the grasps q (B, dof): the spread kept, every finger joint at its lower
-    limit (the way the robot arrives before closing)."""
-    q_open = hand.joint_lower.to(q).expand_as(q).clone()
-    q_open[:, 0] = q[:, 0]
-    return hand.clamp_joints(q_open)
-
-
 @torch.no_grad()
 def hand_motion_min_height(
     hand,
@@ -66,13 +58,13 @@ def hand_motion_min_height(
     closing_steps: int,
 ) -> Tensor:
     """(B,) m: the lowest world z of any hand surface sample over the pick motion of each grasp
-    (T_world_palm (B, 4, 4), q (B, dof) closed, q_open (B, dof) the pre-shape, None = `open_hand`):
+    (T_world_palm (B, 4, 4), q (B, dof) closed, q_open (B, dof) the pre-shape, None = `HandModel.open_fingers`):
     the pre-shaped hand at the pre-grasp pose (backed off by `pregrasp_distance` m along -approach),
     then at the grasp with the fingers going from the pre-shape to q in `closing_steps` steps (both
     ends included)."""
     T = T_world_palm.to(hand.dtype)
     q = q.to(hand.dtype)
-    q_open = open_hand(hand, q) if q_open is None else q_open.to(hand.dtype)
+    q_open = hand.open_fingers(q) if q_open is None else q_open.to(hand.dtype)
     approach = hand.approach_direction(T)  # (B, 3) world
     T_pre = T.clone()
     T_pre[:, :3, 3] = T[:, :3, 3] - float(pregrasp_distance) * approach
@@ -95,7 +87,7 @@ def reachability(
     cfg: ReachConfig | dict | None = None,
 ) -> Reachability:
     """The module doc's tests for B grasps: T_world_palm (B, 4, 4) world, q (B, dof) the closed joints,
-    q_open (B, dof) the pre-shape (None: every finger open, `open_hand`), table_z the table top's height (m), object_center (3,) and camera_position (3,) world (m; needed
+    q_open (B, dof) the pre-shape (None: every finger open, `HandModel.open_fingers`), table_z the table top's height (m), object_center (3,) and camera_position (3,) world (m; needed
     for `workspace=camera`)."""
     c = settings(ReachConfig, cfg)
     if c.workspace not in WORKSPACES:

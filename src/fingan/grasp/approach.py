@@ -279,9 +279,7 @@ def retreat_to_contact(
     the approach. Returns (pose (B, 4, 4), retreat (B,) m, 0 where nothing moved; a grasp still
     inside at `max_retreat` keeps its pose and reads NaN)."""
     pose = hand.pose_matrix(pose).to(hand.dtype)
-    q_open = hand.clamp_joints(q.to(hand.dtype)).clone()
-    fingers = [i for f in hand.fingers for i in (f.proximal_q, f.distal_q)]
-    q_open[:, fingers] = hand.joint_lower[fingers]
+    q_open = hand.open_fingers(q)
     B = pose.shape[0]
     retreat = torch.zeros(B, dtype=pose.dtype)
     pts = contact_points(hand, pose, q_open)  # (B, N, 3)

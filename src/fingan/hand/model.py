@@ -428,6 +428,14 @@ class HandModel:
         """q (..., dof) -> q clamped into [joint_lower, joint_upper] (gradient passes inside the limits)."""
         return torch.maximum(torch.minimum(q, self.joint_upper), self.joint_lower)
 
+    def open_fingers(self, q: Tensor) -> Tensor:
+        """q (B, dof) -> the open hand of those grasps (B, dof): the spread kept, every finger joint
+        at its lower limit (how a hand arrives before it closes), within the limits."""
+        out = self.clamp_joints(q.to(self.dtype)).clone()
+        fingers = [i for f in self.fingers for i in (f.proximal_q, f.distal_q)]
+        out[:, fingers] = self.joint_lower[fingers]
+        return out
+
     def urdf_joint_values(self, q: Tensor) -> Tensor:
         """q (B, dof) -> the URDF's joint values (B, J) in `urdf_joint_names` order via the joint map."""
         return q @ self.joint_map_matrix.T + self.joint_map_offset
