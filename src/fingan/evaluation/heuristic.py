@@ -19,9 +19,9 @@ travel ("miss": only possible when the centre lies outside the object and the ha
 it) stays at its start pose, touching nothing (epsilon 0); it is kept, so every view holds n rows.
 
 `first_contact` is batched: sphere tracing on the object's SDF over all hand surface and feature
-samples (`fingan.grasp.approach.contact_points`) of all grasps at once (a step of `safety` x the smallest signed distance, never less than
-`min_step`), then bisection of the last step until the bracket is below `precision` (on the
-samples that can touch within it).
+samples (`fingan.grasp.approach.contact_points`) of all grasps at once (a step of `safety` x the
+smallest signed distance, never less than `min_step`), then bisection of the last step until the
+bracket is below `precision` (on the samples that can touch within it).
 """
 
 from __future__ import annotations

@@ -58,7 +58,8 @@ def hand_motion_min_height(
     closing_steps: int,
 ) -> Tensor:
     """(B,) m: the lowest world z of any hand surface sample over the pick motion of each grasp
-    (T_world_palm (B, 4, 4), q (B, dof) closed, q_open (B, dof) the pre-shape, None = `HandModel.open_fingers`):
+    (T_world_palm (B, 4, 4), q (B, dof) closed, q_open (B, dof) the pre-shape, None = the open hand,
+    `HandModel.open_fingers`):
     the pre-shaped hand at the pre-grasp pose (backed off by `pregrasp_distance` m along -approach),
     then at the grasp with the fingers going from the pre-shape to q in `closing_steps` steps (both
     ends included)."""
@@ -87,8 +88,9 @@ def reachability(
     cfg: ReachConfig | dict | None = None,
 ) -> Reachability:
     """The module doc's tests for B grasps: T_world_palm (B, 4, 4) world, q (B, dof) the closed joints,
-    q_open (B, dof) the pre-shape (None: every finger open, `HandModel.open_fingers`), table_z the table top's height (m), object_center (3,) and camera_position (3,) world (m; needed
-    for `workspace=camera`)."""
+    q_open (B, dof) the pre-shape (None: every finger open, `HandModel.open_fingers`), table_z the
+    table top's height (m), object_center (3,) and camera_position (3,) world (m; needed for
+    `workspace=camera`)."""
     c = settings(ReachConfig, cfg)
     if c.workspace not in WORKSPACES:
         raise ValueError(f"pick.reach.workspace={c.workspace!r}: use one of {', '.join(WORKSPACES)}")
