@@ -400,6 +400,7 @@ def test_first_contact_t_init_puts_the_open_hand_at_the_backoff_from_the_surface
     from fingan.data import GraspDataset
     from fingan.evaluation.heuristic import approach_poses
     from fingan.geometry import random_rotations
+    from fingan.grasp.approach import contact_points
     from fingan.hand import cached_hand
     from fingan.model.sampling import first_contact_standoff, initial_standoff
 
@@ -426,7 +427,7 @@ def test_first_contact_t_init_puts_the_open_hand_at_the_backoff_from_the_surface
         for o in (0, 1):
             rows = obj == o
             pose = approach_poses(hand, d.center[o], R[rows], s[rows])
-            gap = d.grids[o].distance(hand.surface_positions(pose, q[rows])).amin(-1)
+            gap = d.grids[o].distance(contact_points(hand, pose, q[rows])).amin(-1)  # the samples searched
             # the centre lies inside these convex primitives, so every approach hits: at the first
             # contact the open hand touches (gap ~ 0); backed off along an oblique approach, the
             # gap is at most the backoff
