@@ -38,7 +38,8 @@ generate:
 # ycb_random_urdfs: 10 epochs in 3 min on one thread alone; the selected epoch was 40. Unseen, execution
 # ranking, top-10 eps: EGAD 0.286 (heuristic 0.265, planner 0.101; 14 of 14 objects above the heuristic,
 # p = 6.1e-05), random_urdfs 0.234 (heuristic 0.219, planner 0.036; 20 of 23, p = 1.05e-05);
-# reports/shared.
+# reports/shared. A retrain (first contact with feature samples; 3373 s on one thread, shared) gave
+# EGAD 0.279 and random_urdfs 0.224 (11/14 and 15/23 above the heuristic): one seed is not enough.
 train:
   epochs: 120
   lr_decay_epochs: 60
