@@ -109,7 +109,8 @@ def main(
         "median_s": med,
         "runs": runs,
         "refine": refine,
-        "checkpoint": checkpoint,
+        # the checkpoint's file name and run folder, not its machine's absolute path
+        "checkpoint": None if checkpoint is None else "/".join(Path(checkpoint).resolve().parts[-3:]),
         "t_init": t_init,
         "note": (
             "trained model"
