@@ -256,6 +256,20 @@ def approach_standoff(
     return dist0 - travel, contact
 
 
+def _inside_depth(sdf, pts: Tensor) -> Tensor:
+    """(B,) m: -min over each row of pts (B, N, 3) of sdf's distance where that is > 0 (a sample is
+    inside), else <= 0; only samples inside the grid's `inside_bounds` are looked up (outside it
+    the distance is >= 0), so hands clear of the object cost almost nothing."""
+    if not hasattr(sdf, "inside_bounds"):
+        return -sdf.distance(pts).amin(-1)
+    lo, hi = torch.as_tensor(sdf.inside_bounds(), dtype=pts.dtype)
+    b, n = ((pts >= lo) & (pts <= hi)).all(-1).nonzero(as_tuple=True)
+    out = torch.zeros(pts.shape[0], dtype=pts.dtype)
+    if b.numel():
+        out = out.scatter_reduce(0, b, -sdf.distance(pts[b, n]).to(pts.dtype), "amax")
+    return out
+
+
 @torch.no_grad()
 def retreat_to_contact(
     hand,
@@ -283,7 +297,7 @@ def retreat_to_contact(
     B = pose.shape[0]
     retreat = torch.zeros(B, dtype=pose.dtype)
     pts = contact_points(hand, pose, q_open)  # (B, N, 3)
-    depth = -sdf.distance(pts).amin(-1)  # (B,) > 0: inside
+    depth = _inside_depth(sdf, pts)  # (B,) > 0: inside
     idx = (depth > 0).nonzero().squeeze(-1)
     if not idx.numel():
         return pose, retreat

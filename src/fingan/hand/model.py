@@ -353,6 +353,8 @@ class HandModel:
             )
             tips.append(self._fingertip_local(f["distal"], tip_cfg))
         self._tip_local = torch.stack(tips)  # (F, 3) in distal frames
+        # the finger joints (proximal and distal of every finger), indices into q
+        self.finger_joints = [i for f in self.fingers for i in (f.proximal_q, f.distal_q)]
         self._tip_link = [self.link_names.index(f.distal_link) for f in self.fingers]
 
     # ---- construction helpers -----------------------------------------------------------------
@@ -432,8 +434,7 @@ class HandModel:
         """q (B, dof) -> the open hand of those grasps (B, dof): the spread kept, every finger joint
         at its lower limit (how a hand arrives before it closes), within the limits."""
         out = self.clamp_joints(q.to(self.dtype)).clone()
-        fingers = [i for f in self.fingers for i in (f.proximal_q, f.distal_q)]
-        out[:, fingers] = self.joint_lower[fingers]
+        out[:, self.finger_joints] = self.joint_lower[self.finger_joints]
         return out
 
     def urdf_joint_values(self, q: Tensor) -> Tensor:

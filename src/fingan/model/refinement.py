@@ -81,8 +81,7 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
     with torch.no_grad():
         q_start = q_r.detach().to(hand.dtype).clone()
         if s["start"] == "open":
-            fingers = [i for f in hand.fingers for i in (f.proximal_q, f.distal_q)]
-            q_start[:, fingers] = hand.joint_lower[fingers]
+            q_start = hand.open_fingers(q_start)
         elif s["start"] != "coarse":
             raise ValueError(f"refine.start must be 'open' or 'coarse', got {s['start']!r}")
         q_closed = close_fingers(
@@ -105,7 +104,7 @@ def refine_fingers(hand, field, pose: Tensor, q_r: Tensor, cfg: Mapping | None =
     lower, upper = hand.joint_lower.to(q_r), hand.joint_upper.to(q_r)
     live = (q_r.detach() >= lower) & (q_r.detach() <= upper)
     if s["start"] == "open":
-        live[:, fingers] = False
+        live[:, hand.finger_joints] = False
     q_star = q_closed + torch.where(live, q_r - q_r.detach(), torch.zeros_like(q_r))
     return Refined(q=q_star, q_closed=q_closed, dq=dq)
 
