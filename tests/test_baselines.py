@@ -18,8 +18,14 @@ import pytest
 import torch
 
 from fingan.evaluation import run_evaluate
+from fingan.geometry import axis_angle_to_matrix
 from fingan.evaluation.heuristic import class_joint_table, first_contact, heuristic_grasps
-from fingan.grasp.approach import contact_point_groups, contact_points, retreat_to_contact
+from fingan.grasp.approach import (
+    contact_group_bounds,
+    contact_point_groups,
+    contact_points,
+    retreat_to_contact,
+)
 from fingan.hand import cached_hand
 from fingan.model.sampling import refine_and_score
 from fingan.model.classes import GRASP_CLASSES
@@ -123,9 +129,36 @@ def test_batched_first_contact_matches_a_per_grasp_reference(setup):
     # the same search bounded by the samples' group spheres (far groups: one query each)
     grouped = first_contact(obj.sdf, pts, d, 0.15, groups=contact_point_groups(hand))
     assert grouped.hit.all() and torch.allclose(grouped.travel, got.travel, atol=1e-4)
+    # and with the spheres placed from the link-frame cache instead of computed from the samples
+    T = hand.link_transforms(start, out["q_open"])
+    cached = first_contact(
+        obj.sdf, pts, d, 0.15, groups=contact_point_groups(hand), bounds=contact_group_bounds(hand, T)
+    )
+    assert cached.hit.all() and torch.allclose(cached.travel, got.travel, atol=1e-4)
     # a direction that leads away from the object: a miss within the travel limit
     away = first_contact(obj.sdf, pts[:2], -d[:2], 0.05)
     assert not away.hit.any() and (away.travel == 0).all()
+
+
+def test_cached_group_spheres_hold_every_sample_of_their_group(setup):
+    """contact_group_bounds: each group's sphere, placed by the links' transforms, contains all
+    of the group's contact_points at any pose and joint angles (the bound a first contact relies
+    on); the spheres are tight (some sample lies on each one)."""
+    cfg, hand, objs, q_c = setup
+    g = torch.Generator().manual_seed(3)
+    B = 8
+    pose = torch.eye(4).repeat(B, 1, 1)
+    pose[:, :3, :3] = axis_angle_to_matrix(torch.randn(B, 3, generator=g))
+    pose[:, :3, 3] = torch.randn(B, 3, generator=g) * 0.1
+    lo, hi = hand.joint_lower, hand.joint_upper
+    q = lo + (hi - lo) * torch.rand(B, len(lo), generator=g)
+    pts = contact_points(hand, pose, q)
+    centre, radius = contact_group_bounds(hand, hand.link_transforms(pose, q))
+    groups = contact_point_groups(hand)
+    gap = (pts - centre[:, groups]).norm(dim=-1) - radius[:, groups]  # (B, N) <= 0 inside
+    assert float(gap.max()) <= 0.0
+    farthest = torch.full(radius.shape, -1.0).scatter_reduce(1, groups.expand(B, -1), gap, "amax")
+    assert float(farthest.min()) > -1e-5  # each sphere touches its farthest sample
 
 
 def test_retreat_backs_a_palm_inside_out_to_first_contact(setup):

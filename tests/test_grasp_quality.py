@@ -358,6 +358,37 @@ def test_batch_dedupes_repeated_contacts_and_parallel_equals_serial():
     np.testing.assert_allclose(v2, v1, rtol=1e-7)
 
 
+def test_started_epsilon_balances_its_hulls_between_this_process_and_the_worker():
+    import os
+    import time
+
+    from fingan.grasp.quality import epsilon_quality_start
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one CPU: hulls are always computed serially")
+    rng = np.random.default_rng(4)
+    sets = _random_batch(rng, 40, cmax=7)
+    pts, nrm = [s[0] for s in sets], [s[1] for s in sets]
+    kw = dict(friction=0.6, torque_radius=0.09, volume="none")
+    e_ref, _ = epsilon_quality_batch(pts, nrm, n_jobs=1, **kw)
+    epsilon_quality_batch(pts, nrm, n_jobs=2, **kw)  # the worker is up
+    # asked at once: this process takes the chunks the worker has not started
+    now = epsilon_quality_start(pts, nrm, n_jobs=2, **kw)
+    futures = [f for _, f in now._hulls._futures]
+    e_now, _ = now.result()
+    assert any(f.cancelled() for f in futures), "this process computed no chunk"
+    np.testing.assert_allclose(e_now, e_ref, atol=1e-12)
+    # asked after the worker is through: every chunk is the worker's
+    later = epsilon_quality_start(pts, nrm, n_jobs=2, **kw)
+    futures = [f for _, f in later._hulls._futures]
+    deadline = time.monotonic() + 120
+    while not all(f.done() for f in futures) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    e_later, _ = later.result()
+    assert not any(f.cancelled() for f in futures)
+    np.testing.assert_allclose(e_later, e_ref, atol=1e-12)
+
+
 def test_automatic_parallelism_starts_the_worker_before_relying_on_it(monkeypatch):
     import os
 

@@ -23,12 +23,10 @@ from .fields import hand_cache
 
 class Contact(NamedTuple):
     """travel (B,) m along the direction to the last non-penetrating position (0 for a miss);
-    hit (B,) bool; distance (B,) m the smallest signed distance there; n_steps the sphere-tracing
-    iterations; n_bisect the bisection iterations."""
+    hit (B,) bool; n_steps the sphere-tracing iterations; n_bisect the bisection iterations."""
 
     travel: Tensor
     hit: Tensor
-    distance: Tensor
     n_steps: int
     n_bisect: int
 
@@ -89,6 +87,7 @@ def first_contact(
     safety: float = 0.9,
     precision: float = 1e-5,
     groups: Tensor | None = None,
+    bounds: tuple[Tensor, Tensor] | None = None,
     near_band: float = 0.01,
 ) -> Contact:
     """How far B rigid point sets can move along their directions before one point reaches the surface.
@@ -105,7 +104,8 @@ def first_contact(
     looks up only the groups near the surface: a group whose bounding sphere stays `near_band` m
     clear counts as its sphere's distance (centre distance minus radius, never more than its
     samples'), so the far hand costs one query per group; a contact is still only ever found on
-    the samples themselves.
+    the samples themselves. bounds: the groups' bounding spheres at the start, (centre (B, G, 3) m,
+    radius (B, G) m) (`contact_group_bounds` places cached ones), else computed from the points.
     """
     if points.dim() != 3 or points.shape[-1] != 3 or direction.shape != (points.shape[0], 3):
         raise ValueError(
@@ -124,7 +124,8 @@ def first_contact(
     hi = torch.full((B,), math.nan, dtype=dt, device=dev)  # first position found touching
     active = torch.ones(B, dtype=torch.bool, device=dev)
     s = torch.zeros(B, dtype=dt, device=dev)
-    bounds = None if groups is None else _group_spheres(points, groups)
+    if groups is not None and bounds is None:
+        bounds = _group_spheres(points, groups)
     n_steps = 0
     while bool(active.any()) and n_steps < max_steps:
         n_steps += 1
@@ -147,8 +148,17 @@ def first_contact(
     if b.numel() and float((hi[b] - lo[b]).max()) > precision:
         # Only samples within LIPSCHITZ x the bracket of the surface at lo can touch inside the
         # bracket: bisect on the K nearest of each grasp (K = the most any grasp needs), all exact.
-        Dp = sdf.distance(points[b] + lo[b, None, None] * direction[b, None, :])  # (H, N)
-        near = Dp <= _LIPSCHITZ * (hi[b] - lo[b])[:, None] + precision
+        band = (_LIPSCHITZ * (hi[b] - lo[b]) + precision)[:, None]  # (H, 1)
+        shift = lo[b, None] * direction[b]  # (H, 3)
+        if bounds is None:
+            Dp = sdf.distance(points[b] + shift[:, None])  # (H, N)
+        else:  # only the groups whose sphere can come within the band are looked up
+            centre, radius = bounds
+            lb = sdf.distance(centre[b] + shift[:, None]) - _LIPSCHITZ * radius[b]  # (H, G)
+            a, n = (lb <= band)[:, groups].nonzero(as_tuple=True)
+            Dp = torch.full((b.numel(), points.shape[1]), math.inf, dtype=dt, device=dev)
+            Dp[a, n] = sdf.distance(points[b[a], n] + shift[a]).to(dt)
+        near = Dp <= band
         k = max(int(near.sum(-1).max()), 1)
         nearest = Dp.topk(k, dim=-1, largest=False).indices
         pts_b = points[b].gather(1, nearest[..., None].expand(-1, -1, 3))
@@ -162,16 +172,17 @@ def first_contact(
         if n_bisect >= 60:  # float precision exhausted
             break
     travel = torch.where(hit, lo, torch.zeros_like(lo))
-    dist = _min_distance(sdf, points, direction, travel)
-    return Contact(travel=travel, hit=hit, distance=dist, n_steps=n_steps, n_bisect=n_bisect)
+    return Contact(travel=travel, hit=hit, n_steps=n_steps, n_bisect=n_bisect)
 
 
-def contact_points(hand, pose: Tensor, q: Tensor) -> Tensor:
+def contact_points(hand, pose: Tensor, q: Tensor, T_links: Tensor | None = None) -> Tensor:
     """(B, N, 3) m: the hand samples a first-contact search moves, pose (B, 4, 4), q (B, dof): the
     surface samples and the feature samples (the links' corners and sharp edges every 2.5 mm), so
     that a first contact agrees with `penetration_depth`'s hand side: area samples alone let a
-    link's edge reach 2 mm and more past the surface between them."""
-    return torch.cat([hand.surface_positions(pose, q), hand.feature_points(pose, q)], dim=1)
+    link's edge reach 2 mm and more past the surface between them. T_links (B, L, 4, 4): the
+    pose's `link_transforms`, if the caller has them (one FK for both kinds of sample)."""
+    T = hand.link_transforms(pose, q) if T_links is None else T_links
+    return torch.cat([hand.surface_positions(pose, q, T), hand.feature_points(pose, q, T)], dim=1)
 
 
 # contact_points are grouped by link and by cubic cells this wide (m) in the link's frame: small groups
@@ -183,14 +194,31 @@ def contact_point_groups(hand) -> Tensor:
     """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
     `contact_points`' samples (cached on the hand)."""
     cache = hand_cache(hand)
-    if "contact_point_groups" not in cache:
+    if "contact_group_spheres" not in cache:
         link = torch.cat([hand.surface_link, hand.feature_link])
         T = hand.link_transforms(torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]  # (L, 4, 4)
         world = contact_points(hand, torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]
         local = torch.einsum("nj,nji->ni", world - T[link, :3, 3], T[link, :3, :3])  # R^T (p - t)
         key = torch.cat([link[:, None], torch.floor(local / CONTACT_GROUP_CELL).long()], 1)
-        cache["contact_point_groups"] = torch.unique(key, dim=0, return_inverse=True)[1]
+        groups = torch.unique(key, dim=0, return_inverse=True)[1]
+        cache["contact_point_groups"] = groups
+        # each group's bounding sphere in its link's frame (`contact_group_bounds`)
+        centre, radius = _group_spheres(local[None], groups)
+        glink = torch.zeros(int(groups.max()) + 1, dtype=torch.long).scatter_(0, groups, link)
+        cache["contact_group_spheres"] = (glink, centre[0], radius[0])
     return cache["contact_point_groups"]
+
+
+def contact_group_bounds(hand, T_links: Tensor) -> tuple[Tensor, Tensor]:
+    """The bounding spheres of `contact_point_groups` for hands placed by T_links (B, L, 4, 4)
+    (`link_transforms`): centre (B, G, 3) m and radius (B, G) m, from spheres cached in the links'
+    frames (the groups are rigid with their links), so a first-contact search skips computing
+    them over every sample (`first_contact(bounds=...)`). The radius carries 1 um for rounding."""
+    contact_point_groups(hand)
+    link, centre, radius = hand_cache(hand)["contact_group_spheres"]
+    T = T_links[:, link]  # (B, G, 4, 4)
+    world = (T[..., :3, :3] @ centre.to(T)[None, :, :, None]).squeeze(-1) + T[..., :3, 3]
+    return world, (radius.to(T) + 1e-6).expand(T_links.shape[0], -1)
 
 
 def start_distance(hand, points: Tensor, palm_center: Tensor, max_radius: float, margin: float) -> Tensor:
@@ -237,10 +265,13 @@ def approach_standoff(
     (B,) m of the palm centre from c at that pose, the start distance for a miss; Contact)."""
     B = R.shape[0]
     pose0 = approach_poses(hand, center, R, torch.zeros(B, dtype=R.dtype, device=R.device))
-    pts0 = contact_points(hand, pose0, q)  # palm centre at c: only the hand's reach is read from it
+    T0 = hand.link_transforms(pose0, q)
+    pts0 = contact_points(hand, pose0, q, T0)  # palm centre at c: only the hand's reach is read from it
     dist0 = start_distance(hand, pts0, hand.palm_center(pose0), float(max_radius), margin)
     d = R @ hand.approach_local.to(R)
-    pts = pts0 - dist0[:, None, None] * d[:, None, :]  # the hand moved out to the start distance
+    out = -dist0[:, None] * d  # the hand moved out to the start distance
+    pts = pts0 + out[:, None, :]
+    centre, radius = contact_group_bounds(hand, T0)
     contact = first_contact(
         sdf,
         pts,
@@ -251,22 +282,24 @@ def approach_standoff(
         safety=safety,
         precision=precision,
         groups=contact_point_groups(hand),
+        bounds=(centre + out[:, None, :], radius),
     )
     travel = torch.where(contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), contact.travel)
     return dist0 - travel, contact
 
 
-def _inside_depth(sdf, pts: Tensor) -> Tensor:
-    """(B,) m: -min over each row of pts (B, N, 3) of sdf's distance where that is > 0 (a sample is
-    inside), else <= 0; only samples inside the grid's `inside_bounds` are looked up (outside it
-    the distance is >= 0), so hands clear of the object cost almost nothing."""
+def _inbox_min_distance(sdf, pts: Tensor) -> Tensor:
+    """(B,) m: the smallest signed distance of each row of pts (B, N, 3) among its samples inside
+    the grid's `inside_bounds` (+inf for a row with none there): outside that box the distance is
+    >= 0, so the result is <= 0 exactly where the row's true minimum is (a sample inside or on the
+    surface), and hands clear of the object cost almost nothing."""
     if not hasattr(sdf, "inside_bounds"):
-        return -sdf.distance(pts).amin(-1)
+        return sdf.distance(pts).amin(-1)
     lo, hi = torch.as_tensor(sdf.inside_bounds(), dtype=pts.dtype)
     b, n = ((pts >= lo) & (pts <= hi)).all(-1).nonzero(as_tuple=True)
-    out = torch.zeros(pts.shape[0], dtype=pts.dtype)
+    out = torch.full((pts.shape[0],), math.inf, dtype=pts.dtype)
     if b.numel():
-        out = out.scatter_reduce(0, b, -sdf.distance(pts[b, n]).to(pts.dtype), "amax")
+        out = out.scatter_reduce(0, b, sdf.distance(pts[b, n]).to(pts.dtype), "amin")
     return out
 
 
@@ -296,8 +329,9 @@ def retreat_to_contact(
     q_open = hand.open_fingers(q)
     B = pose.shape[0]
     retreat = torch.zeros(B, dtype=pose.dtype)
-    pts = contact_points(hand, pose, q_open)  # (B, N, 3)
-    depth = _inside_depth(sdf, pts)  # (B,) > 0: inside
+    T = hand.link_transforms(pose, q_open)
+    pts = contact_points(hand, pose, q_open, T)  # (B, N, 3)
+    depth = -_inbox_min_distance(sdf, pts)  # (B,) > 0: inside
     idx = (depth > 0).nonzero().squeeze(-1)
     if not idx.numel():
         return pose, retreat
@@ -305,18 +339,25 @@ def retreat_to_contact(
     p = pts[idx]
     back = 2.0 * depth[idx] + 1e-3
     while True:
-        blocked = _min_distance(sdf, p, -d, back) <= 0
+        blocked = _inbox_min_distance(sdf, p - back[:, None, None] * d[:, None, :]) <= 0
         if not bool(blocked.any()) or bool((back[blocked] >= max_retreat).all()):
             break
         back = torch.where(blocked, (2.0 * back).clamp(max=max_retreat), back)
     ok = ~blocked
-    start = p - back[:, None, None] * d[:, None, :]
-    # only samples within _LIPSCHITZ x back of the surface at the start can touch on the way back
-    D = sdf.distance(start)  # (P, N)
-    k = max(int((D <= _LIPSCHITZ * back[:, None] + precision).sum(-1).max()), 1)
-    near = D.topk(k, dim=-1, largest=False).indices
-    start = start.gather(1, near[..., None].expand(-1, -1, 3))
-    contact = first_contact(sdf, start, d, back, min_step=min_step, precision=precision)
+    shift = -back[:, None] * d  # (P, 3) to the clear start
+    start = p + shift[:, None]
+    # the link groups' bounding spheres (one lookup per group) stand in for the hand far from the surface
+    centre, radius = contact_group_bounds(hand, T[idx])
+    contact = first_contact(
+        sdf,
+        start,
+        d,
+        back,
+        min_step=min_step,
+        precision=precision,
+        groups=contact_point_groups(hand),
+        bounds=(centre + shift[:, None], radius),
+    )
     # the start is clear and the generated pose inside, so the way back hits unless its steps (>=
     # min_step) passed over a shallower overlap: then the clear start is kept
     travel = torch.where(

@@ -500,33 +500,50 @@ def _hull_chunk(wrench_sets: list[np.ndarray], cone_edges: int, full_hull: bool)
     return [(nearest_facet_epsilon(w, cone_edges), math.nan) for w in wrench_sets]
 
 
-def _parallel_hulls(
-    sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int, full_hull: bool
-) -> list[tuple[float, float]]:
-    """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers, each given
-    an equal share of the estimated cost (greedy, largest first).  The caller computing its own
-    share, rather than sleeping on a pool of `jobs` workers, is what makes two processes pay on two
-    cores (1.6x against 1.3x measured)."""
-    loads = np.zeros(jobs)
-    shares: list[list[int]] = [[] for _ in range(jobs)]
-    for i in np.argsort(-cost):
-        j = int(loads.argmin())
-        shares[j].append(int(i))
-        loads[j] += cost[i]
-    executor = _hull_executor(jobs - 1)
-    _start_worker(executor)
-    futures = [
-        (c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
-        for c in shares[1:]
-        if c
-    ]
-    res: list = [None] * len(sets)
-    for i, v in zip(shares[0], _hull_chunk([sets[i] for i in shares[0]], cone_edges, full_hull)):
-        res[i] = v
-    for c, f in futures:
-        for i, v in zip(c, f.result()):
-            res[i] = v
-    return res
+# hull sets are cut into this many chunks per process: the workers take chunks from the front,
+# this process from the back (`_PendingHulls.result`), so the shares balance themselves
+_CHUNKS_PER_JOB = 4
+
+
+class _PendingHulls:
+    """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers. The sets
+    are cut into chunks of about equal estimated cost (greedy, largest first) and all submitted;
+    `result()` then computes chunks from the back of the queue in this process, each one it can
+    still cancel, and waits for the workers only on the chunks they have started. Work this
+    process does between submitting and `result()` (the other scores) thus overlaps the workers'
+    hulls with no estimate of either; the results do not depend on who computed which chunk."""
+
+    def __init__(self, sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int, full_hull: bool):
+        n_chunks = max(1, min(len(sets), _CHUNKS_PER_JOB * jobs))
+        loads = np.zeros(n_chunks)
+        chunks: list[list[int]] = [[] for _ in range(n_chunks)]
+        for i in np.argsort(-cost, kind="stable"):
+            j = int(loads.argmin())
+            chunks[j].append(int(i))
+            loads[j] += cost[i]
+        self._sets, self._args = sets, (cone_edges, full_hull)
+        executor = _hull_executor(jobs - 1)
+        _start_worker(executor)
+        self._futures = [
+            (c, executor.submit(_hull_chunk, [sets[i] for i in c], cone_edges, full_hull))
+            for c in chunks
+            if c
+        ]
+
+    def result(self) -> list[tuple[float, float]]:
+        res: list = [None] * len(self._sets)
+        waiting = []
+        for k in range(len(self._futures) - 1, -1, -1):
+            c, f = self._futures[k]
+            if not f.cancel():  # a worker has it, and every chunk before it
+                waiting = self._futures[: k + 1]
+                break
+            for i, v in zip(c, _hull_chunk([self._sets[i] for i in c], *self._args)):
+                res[i] = v
+        for c, f in waiting:
+            for i, v in zip(c, f.result()):
+                res[i] = v
+        return res
 
 
 def _hull_executor(workers: int):
@@ -586,7 +603,7 @@ def _resolve_jobs(n_jobs: int | None, est_serial_s: float, n_hulls: int) -> int:
 VOLUME_MODES = ("all", "force_closure", "none")
 
 
-def epsilon_quality_batch(
+def epsilon_quality_start(
     points: Any,
     normals: Any,
     mask: Any | None = None,
@@ -598,8 +615,11 @@ def epsilon_quality_batch(
     n_jobs: int | None = None,
     volume: str = "all",
     dedupe_tol: float = 1e-9,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Epsilon and volume of many grasps: returns (epsilon (B,), volume (B,)) float64 numpy.
+) -> PendingEpsilon:
+    """Epsilon and volume of many grasps, started: `.result()` returns (epsilon (B,), volume (B,))
+    float64 numpy. With worker processes their hull shares run from here on, so a caller can
+    score something else before asking for the result (`evaluate_grasps` does);
+    `epsilon_quality_batch` asks at once.
 
     points, normals: a list of B (C_i, 3) arrays/tensors, or padded (B, C, 3) with ``mask``
     (B, C) bool marking real contacts (m; OUTWARD object normals).  friction and torque_radius
@@ -624,7 +644,7 @@ def epsilon_quality_batch(
     eps = np.zeros(B)
     vol = np.zeros(B) if volume == "all" else np.full(B, np.nan)
     if B == 0 or P.shape[1] == 0:
-        return eps, vol
+        return PendingEpsilon(eps, vol)
     valid = _dedupe(P, N, valid, dedupe_tol)
     W = contact_wrenches(
         P, N, friction=friction, torque_radius=torque_radius, center=center, cone_edges=cone_edges
@@ -645,18 +665,37 @@ def epsilon_quality_batch(
         s = np.linalg.svd(np.where(m, Wc - mean, 0.0), compute_uv=False)
         idx = idx[s[:, -1] > RANK_TOL * s[:, 0]]
     if idx.size == 0:
-        return eps, vol
+        return PendingEpsilon(eps, vol)
     sets = [W[b][wvalid[b]] for b in idx]
     cost = np.array([len(w) ** 2 for w in sets], float)
     full_hull = volume != "none"
     est_s = cost.sum() * _QHULL_US_PER_K2 * 1e-6 * (1.0 if full_hull else _FACET_SEARCH_SHARE)
     jobs = _resolve_jobs(n_jobs, est_s, len(sets))
-    if jobs == 1:
-        res = _hull_chunk(sets, E, full_hull)
-    else:
-        res = _parallel_hulls(sets, cost, jobs, E, full_hull)
-    e, v = np.array(res, float).reshape(-1, 2).T
-    eps[idx] = e
-    if full_hull:
-        vol[idx] = v
-    return eps, vol
+    hulls = _PendingHulls(sets, cost, jobs, E, full_hull) if jobs > 1 else (sets, E, full_hull)
+    return PendingEpsilon(eps, vol, idx, hulls, full_hull)
+
+
+class PendingEpsilon:
+    """What `epsilon_quality_start` returns: `result()` -> (epsilon (B,), volume (B,)) float64
+    numpy, computing this process's hulls then (a serial run does them all there)."""
+
+    def __init__(self, eps: np.ndarray, vol: np.ndarray, idx=None, hulls=None, full_hull: bool = False):
+        self._eps, self._vol, self._idx, self._hulls, self._full_hull = eps, vol, idx, hulls, full_hull
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._hulls is not None:
+            h = self._hulls
+            res = h.result() if isinstance(h, _PendingHulls) else _hull_chunk(*h)
+            e, v = np.array(res, float).reshape(-1, 2).T
+            self._eps[self._idx] = e
+            if self._full_hull:
+                self._vol[self._idx] = v
+            self._hulls = None
+        return self._eps, self._vol
+
+
+def epsilon_quality_batch(
+    points: Any, normals: Any, mask: Any | None = None, **kwargs: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Epsilon and volume of many grasps now: `epsilon_quality_start(...).result()` (its arguments)."""
+    return epsilon_quality_start(points, normals, mask, **kwargs).result()

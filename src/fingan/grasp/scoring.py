@@ -31,7 +31,7 @@ from .contacts import Contacts, find_contacts
 from .interpenetration import interpenetration_volume
 from .legacy import legacy_epsilon_batch
 from .penetration import penetration_depth
-from .quality import VOLUME_MODES, epsilon_quality_batch
+from .quality import VOLUME_MODES, epsilon_quality_start
 
 Tensor = torch.Tensor
 GRAVITY = 9.81  # m/s^2
@@ -64,7 +64,8 @@ class GraspRecord:
     legacy_epsilon (B,) the released code's metric (NOT Ferrari–Canny); interpenetration_cm3 (B,);
     n_contacts (B,) long; penetration_depth_mm (B,) the deepest hand-object overlap (mm);
     required_force_n (B,) m g / epsilon (N, inf when epsilon is 0; NaN for an object without a mass);
-    friction; timings (s) per stage.
+    friction; timings (s) per stage (epsilon_s: this process's time on epsilon; hull workers'
+    shares overlap the legacy, interpenetration and depth stages).
     """
 
     pose: Tensor
@@ -177,7 +178,9 @@ def evaluate_grasps(
     start = time.perf_counter()
     radius = float(s["torque_radius"]) if s["torque_radius"] is not None else float(obj.max_radius)
     centre = obj.center_of_mass.detach().cpu().numpy().astype(np.float64)
-    eps, vol = epsilon_quality_batch(
+    # started first: hull worker processes (if any) compute their share while this process scores
+    # the legacy metric, the interpenetration and the depth
+    pending = epsilon_quality_start(
         contacts.points.double().numpy(),
         contacts.normals.double().numpy(),
         contacts.mask.numpy(),
@@ -198,6 +201,9 @@ def evaluate_grasps(
     start = time.perf_counter()
     depth = penetration_depth(hand, field, pose, qc, object_points=getattr(obj, "depth_points", None))
     t["penetration_depth_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    eps, vol = pending.result()
+    t["epsilon_s"] += time.perf_counter() - start
     eps_t = torch.as_tensor(np.asarray(eps), dtype=torch.float32)
     return GraspRecord(
         pose=pose.cpu(),

@@ -483,18 +483,22 @@ class HandModel:
             _transform_grouped(T, self._surf_normal_local, self._surf_slices, rotate_only=True),
         )
 
-    def surface_positions(self, pose: Pose, q: Tensor) -> Tensor:
-        """Surface sample positions only, (B, N, 3) m (half the work of `surface_points`)."""
-        return _transform_grouped(self.link_transforms(pose, q), self._surf_local, self._surf_slices)
+    def surface_positions(self, pose: Pose, q: Tensor, T_links: Tensor | None = None) -> Tensor:
+        """Surface sample positions only, (B, N, 3) m (half the work of `surface_points`);
+        T_links (B, L, 4, 4) from `link_transforms(pose, q)` saves a caller that has them the FK."""
+        T = self.link_transforms(pose, q) if T_links is None else T_links
+        return _transform_grouped(T, self._surf_local, self._surf_slices)
 
     def interior_points(self, pose: Pose, q: Tensor) -> Tensor:
         """Interior samples (B, M, 3) m; `interior_volume` (M,) m^3 each (sums to each link's volume)."""
         return _transform_grouped(self.link_transforms(pose, q), self._int_local, self._int_slices)
 
-    def feature_points(self, pose: Pose, q: Tensor) -> Tensor:
+    def feature_points(self, pose: Pose, q: Tensor, T_links: Tensor | None = None) -> Tensor:
         """Feature samples (B, F, 3) m: the link solids' vertices and their sharp edges every
-        FEATURE_SPACING (`sample_feature_edges`); links `feature_link` (F,)."""
-        return _transform_grouped(self.link_transforms(pose, q), self._feat_local, self._feat_slices)
+        FEATURE_SPACING (`sample_feature_edges`); links `feature_link` (F,). T_links as in
+        `surface_positions`."""
+        T = self.link_transforms(pose, q) if T_links is None else T_links
+        return _transform_grouped(T, self._feat_local, self._feat_slices)
 
     def solid_samples(self, T_links: Tensor) -> Tensor:
         """Every sample of the link solids (B, N+M+F, 3) m: the surface, interior and feature
