@@ -25,4 +25,5 @@ class_choice: null   # null = the model's (random among valid classes) | random 
 refine: {}           # overrides of the checkpoint's refinement settings (e.g. refine.steps=32; null = the checkpoint's)
 rank_by: epsilon     # epsilon | execution (only grasps within ranking.max_penetration_mm get a rank) | legacy_epsilon
 picture_top_k: 4     # grasps drawn in best_grasps.png
+threads: 1           # torch threads (1: fastest on 2 cores, the epsilon hull worker takes the other; null = torch's default)
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)

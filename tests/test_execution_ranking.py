@@ -350,3 +350,8 @@ def test_calibration_bins_and_auc():
     force = bins[bins["predictor"] == "required_force_n"].set_index("bin")
     assert force.loc["≥ 200", "n"] == 2  # inf lands in the open last bin
     assert bins.groupby("predictor")["n"].sum().eq(6).all()
+    # a grasp that two inputs simulated (a top-1 run and a top-10 run) counts once
+    df["object"], df["rank"] = ["a", "a", "b", "b", "c", "c"], [0, 1, 0, 1, 0, 1]
+    twice = pd.concat([df, df.iloc[[0, 2]]], ignore_index=True)
+    assert calibration_auc(twice).iloc[0]["n"] == 6
+    assert calibration_auc(twice.assign(rank=range(8))).iloc[0]["n"] == 8  # different grasps stay

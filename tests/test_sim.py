@@ -382,7 +382,10 @@ def test_halving_the_time_step_changes_at_most_5_percent_of_outcomes(hand):
     """Convergence: 1/1000 s (the default) against 1/2000 s on 20 fixed grasps, every phase of the
     protocol run, the loaded ones shortened (lift, turns and hold: the squeeze and the first load are
     where the step matters; ~45 s in all). Measured on 28 planner grasps of 6 YCB objects with the full
-    phases: 1/2000 s changed 1 outcome of 28; 50 solver iterations instead of 100 changed 3 (so 100)."""
+    phases: 1/2000 s changed 1 outcome of 28; 50 solver iterations instead of 100 changed 3 (so 100).
+    On 86 stored top-1 grasps (planner and Multi-FinGAN on YCB, planner on EGAD), full phases: 1/2000 s
+    flipped 5 successes (5.8%, 7 reasons); 1/500 s flipped 8 against 1/2000 s, 50 iterations 8: the
+    coarser settings are further from the fine step, so neither replaces 1/1000 s x 100."""
     grasps = _convergence_grasps()
     outcomes = {}
     for dt in (1 / 1000, 1 / 2000):

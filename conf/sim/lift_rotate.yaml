@@ -14,7 +14,9 @@ defaults:
 name: lift_rotate
 protocol: lift_rotate
 engine: pybullet             # pybullet | mujoco (fingan.sim.engine.make_scene)
-# 1/1000 s x 100 iterations: the fingers hold their squeeze; halving the step changes <= 5% of outcomes.
+# 1/1000 s x 100 iterations: the fingers hold their squeeze. Halving the step changes <= 5% of outcomes on
+# the test's primitive grasps, 5.8% of successes on 86 stored YCB/EGAD top-1 grasps (1/500 s or 50
+# iterations: 9.3%; tests/test_sim.py).
 time_step: 0.001
 solver_iterations: 100
 gravity: 9.81

@@ -138,6 +138,8 @@ def run_sample(cfg) -> dict[str, Any]:
     check_config(cfg, "sample")
     s = settings(SampleConfig, cfg)
     seed_everything(s.seed)
+    if s.threads:
+        torch.set_num_threads(int(s.threads))
     if not s.checkpoint:
         raise ValueError("checkpoint=<training run folder or checkpoints/last.pt> is required")
     model, ck = load_checkpoint(s.checkpoint)

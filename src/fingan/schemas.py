@@ -1139,6 +1139,9 @@ class SampleConfig:
     class_choice: Optional[str] = None
     rank_by: str = "epsilon"  # RANK_BY; rank_by=execution's limits: `ranking`
     picture_top_k: int = 4
+    # torch threads; 1 is fastest on 2 cores (0.46 s against 0.54 s per 110 grasps: the epsilon hull
+    # worker takes the other core, benchmarks/bench_sample.py); null = torch's default
+    threads: Optional[int] = 1
     output_dir: Optional[str] = None
     grasp: GraspConfig = field(default_factory=GraspConfig)  # the `grasp` group
     ranking: RankingLimits = field(default_factory=RankingLimits)  # the `ranking` group

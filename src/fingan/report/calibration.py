@@ -63,8 +63,13 @@ def _bin_labels(edges: tuple[float, ...]) -> list[str]:
     return out + [f"≥ {edges[-1]:g}"]
 
 
+# what makes a simulated grasp the same grasp: one input's top-1 is also in another's top-10
+GRASP_IDENTITY = ("method", "variant", "dataset", "object", "view", "rank", "sim_engine", "sim_protocol")
+
+
 def simulated_rows(sim: pd.DataFrame) -> pd.DataFrame:
-    """The rows with an outcome (sim_success set, not sim_error), with the group columns filled."""
+    """The rows with an outcome (sim_success set, not sim_error), with the group columns filled;
+    a grasp simulated by several inputs (the same GRASP_IDENTITY) counts once."""
     if "sim_success" not in sim.columns:
         return sim.iloc[:0]
     rows = sim[sim["sim_success"].notna()].copy()
@@ -72,6 +77,9 @@ def simulated_rows(sim: pd.DataFrame) -> pd.DataFrame:
     rows["sim_success"] = rows["sim_success"].astype(bool)
     for c, default in (("method", ""), ("sim_engine", "pybullet"), ("sim_protocol", "")):
         rows[c] = rows[c].fillna(default).astype(str) if c in rows.columns else default
+    key = [c for c in GRASP_IDENTITY if c in rows.columns]
+    if {"object", "rank"} <= set(key):
+        rows = rows.drop_duplicates(subset=key, keep="first")
     return rows
 
 
