@@ -39,7 +39,9 @@ generate:
 # ranking, top-10 eps: EGAD 0.286 (heuristic 0.265, planner 0.101; 14 of 14 objects above the heuristic,
 # p = 6.1e-05), random_urdfs 0.234 (heuristic 0.219, planner 0.036; 20 of 23, p = 1.05e-05);
 # reports/shared. A retrain (first contact with feature samples; 3373 s on one thread, shared) gave
-# EGAD 0.279 and random_urdfs 0.224 (11/14 and 15/23 above the heuristic): one seed is not enough.
+# EGAD 0.279 and random_urdfs 0.224 (11/14 and 15/23 above the heuristic), and seed=1 (3076 s, shared,
+# epoch 80 selected) EGAD 0.285 and random_urdfs 0.227 (13/14, p = 1.2e-04; 15/23, p = 4.6e-03): EGAD
+# clears the heuristic at p <= 0.001 in 2 of 3 trainings, random_urdfs in 1 of 3.
 train:
   epochs: 120
   lr_decay_epochs: 60
