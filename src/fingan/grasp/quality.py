@@ -636,7 +636,8 @@ def epsilon_quality_start(
     affinely rank-deficient wrench set score (0, 0) without qhull; the rest get qhull (qhull
     holds the GIL, so parallelism uses worker processes, this one included: chunks of about equal
     estimated cost, the workers taking them from the front and this process, once it asks for
-    the result, from the back: `_PendingHulls`).  Epsilons equal :func:`wrench_space_quality`'s per grasp in every mode.
+    the result, from the back: `_PendingHulls`).  Epsilons equal :func:`wrench_space_quality`'s
+    per grasp in every mode.
     """
     if volume not in VOLUME_MODES:
         raise ValueError(f"volume must be one of {VOLUME_MODES}; got {volume!r}")
