@@ -499,6 +499,7 @@ def test_hydra_entry_in_process(tmp_path, report):
     assert "| 0 | `rev0` | method=multifingan profile=quick |" in readme
     assert "| 1 | `rev1` | method=annealing profile=quick |" in readme
     assert "report.top_k=2" in readme and "zero_method = `wilcox`" in readme
+    assert "report.rank_by=epsilon" in readme  # a rerun of the command gets the same ranking
     assert "summary.csv disagrees on epsilon for annealing/none/ycb/o1: 0.9 there vs 0.2 recomputed" in readme
     assert "## Table I" in readme and "![Figure 3" in readme
     # report.inputs: the same two runs by folder.

@@ -1058,6 +1058,7 @@ class ReportOptions:
         if self.out_dir:
             parts.append(f"report.out_dir={display_path(self.out_dir)}")
         parts += [
+            f"report.rank_by={self.rank_by}",  # the tables' ranking: omitted, a rerun would use the default
             f"report.top_k={self.top_k}",
             f"report.alpha={self.alpha:g}",
             f"report.zero_method={self.zero_method}",
