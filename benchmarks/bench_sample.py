@@ -10,8 +10,8 @@ interpenetration). An untrained small-encoder model on a 256 px rendered view of
 refinement settings and `train.t_init`: with first_contact the generate stage includes the
 first-contact search); its grasps touch with more contacts, which costs more to score. `--palm
 retreat` adds the test-time palm retreat (`refine.palm`, stage retreat_s). The timed runs follow
-one untimed warm-up call (and the start of the hull worker it triggers). Timings on the shared 2-core machine are inflated by
-contention.
+one untimed warm-up call (and the start of the hull worker it triggers). Timings on the shared
+2-core machine are inflated by contention.
 """
 
 from __future__ import annotations

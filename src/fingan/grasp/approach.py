@@ -190,23 +190,29 @@ def contact_points(hand, pose: Tensor, q: Tensor, T_links: Tensor | None = None)
 CONTACT_GROUP_CELL = 0.02
 
 
-def contact_point_groups(hand) -> Tensor:
-    """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
-    `contact_points`' samples (cached on the hand)."""
+def _contact_group_tables(hand) -> dict:
+    """Cached on the hand: `groups` (N,) long, each of `contact_points`' samples' group (its link
+    and CONTACT_GROUP_CELL cell in the link's frame), and `spheres` (link (G,) long, centre (G, 3) m,
+    radius (G,) m): each group's bounding sphere in its link's frame (the group's mean, its
+    farthest sample)."""
     cache = hand_cache(hand)
-    if "contact_group_spheres" not in cache:
+    if "contact_groups" not in cache:
         link = torch.cat([hand.surface_link, hand.feature_link])
         T = hand.link_transforms(torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]  # (L, 4, 4)
         world = contact_points(hand, torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]
         local = torch.einsum("nj,nji->ni", world - T[link, :3, 3], T[link, :3, :3])  # R^T (p - t)
         key = torch.cat([link[:, None], torch.floor(local / CONTACT_GROUP_CELL).long()], 1)
         groups = torch.unique(key, dim=0, return_inverse=True)[1]
-        cache["contact_point_groups"] = groups
-        # each group's bounding sphere in its link's frame (`contact_group_bounds`)
         centre, radius = _group_spheres(local[None], groups)
         glink = torch.zeros(int(groups.max()) + 1, dtype=torch.long).scatter_(0, groups, link)
-        cache["contact_group_spheres"] = (glink, centre[0], radius[0])
-    return cache["contact_point_groups"]
+        cache["contact_groups"] = {"groups": groups, "spheres": (glink, centre[0], radius[0])}
+    return cache["contact_groups"]
+
+
+def contact_point_groups(hand) -> Tensor:
+    """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
+    `contact_points`' samples (cached on the hand)."""
+    return _contact_group_tables(hand)["groups"]
 
 
 def contact_group_bounds(hand, T_links: Tensor) -> tuple[Tensor, Tensor]:
@@ -214,8 +220,7 @@ def contact_group_bounds(hand, T_links: Tensor) -> tuple[Tensor, Tensor]:
     (`link_transforms`): centre (B, G, 3) m and radius (B, G) m, from spheres cached in the links'
     frames (the groups are rigid with their links), so a first-contact search skips computing
     them over every sample (`first_contact(bounds=...)`). The radius carries 1 um for rounding."""
-    contact_point_groups(hand)
-    link, centre, radius = hand_cache(hand)["contact_group_spheres"]
+    link, centre, radius = _contact_group_tables(hand)["spheres"]
     T = T_links[:, link]  # (B, G, 4, 4)
     world = (T[..., :3, :3] @ centre.to(T)[None, :, :, None]).squeeze(-1) + T[..., :3, 3]
     return world, (radius.to(T) + 1e-6).expand(T_links.shape[0], -1)

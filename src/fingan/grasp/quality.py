@@ -506,14 +506,19 @@ _CHUNKS_PER_JOB = 4
 
 
 class _PendingHulls:
-    """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers. The sets
-    are cut into chunks of about equal estimated cost (greedy, largest first) and all submitted;
-    `result()` then computes chunks from the back of the queue in this process, each one it can
-    still cancel, and waits for the workers only on the chunks they have started. Work this
-    process does between submitting and `result()` (the other scores) thus overlaps the workers'
-    hulls with no estimate of either; the results do not depend on who computed which chunk."""
+    """`_hull_chunk` over `jobs` processes: this one and jobs - 1 reusable loky workers (jobs = 1:
+    all in this process, at `result()`). The sets are cut into chunks of about equal estimated
+    cost (greedy, largest first) and all submitted; `result()` then computes chunks from the back
+    of the queue in this process, each one it can still cancel, and waits for the workers only on
+    the chunks they have started. Work this process does between submitting and `result()` (the
+    other scores) thus overlaps the workers' hulls with no estimate of either; the results do not
+    depend on who computed which chunk."""
 
     def __init__(self, sets: list[np.ndarray], cost: np.ndarray, jobs: int, cone_edges: int, full_hull: bool):
+        self._sets, self._args, self.full_hull = sets, (cone_edges, full_hull), full_hull
+        self._futures: list = []
+        if jobs <= 1:
+            return
         n_chunks = max(1, min(len(sets), _CHUNKS_PER_JOB * jobs))
         loads = np.zeros(n_chunks)
         chunks: list[list[int]] = [[] for _ in range(n_chunks)]
@@ -521,7 +526,6 @@ class _PendingHulls:
             j = int(loads.argmin())
             chunks[j].append(int(i))
             loads[j] += cost[i]
-        self._sets, self._args = sets, (cone_edges, full_hull)
         executor = _hull_executor(jobs - 1)
         _start_worker(executor)
         self._futures = [
@@ -531,6 +535,8 @@ class _PendingHulls:
         ]
 
     def result(self) -> list[tuple[float, float]]:
+        if not self._futures:
+            return _hull_chunk(self._sets, *self._args)
         res: list = [None] * len(self._sets)
         waiting = []
         for k in range(len(self._futures) - 1, -1, -1):
@@ -673,24 +679,21 @@ def epsilon_quality_start(
     full_hull = volume != "none"
     est_s = cost.sum() * _QHULL_US_PER_K2 * 1e-6 * (1.0 if full_hull else _FACET_SEARCH_SHARE)
     jobs = _resolve_jobs(n_jobs, est_s, len(sets))
-    hulls = _PendingHulls(sets, cost, jobs, E, full_hull) if jobs > 1 else (sets, E, full_hull)
-    return PendingEpsilon(eps, vol, idx, hulls, full_hull)
+    return PendingEpsilon(eps, vol, idx, _PendingHulls(sets, cost, jobs, E, full_hull))
 
 
 class PendingEpsilon:
     """What `epsilon_quality_start` returns: `result()` -> (epsilon (B,), volume (B,)) float64
     numpy, computing this process's hulls then (a serial run does them all there)."""
 
-    def __init__(self, eps: np.ndarray, vol: np.ndarray, idx=None, hulls=None, full_hull: bool = False):
-        self._eps, self._vol, self._idx, self._hulls, self._full_hull = eps, vol, idx, hulls, full_hull
+    def __init__(self, eps: np.ndarray, vol: np.ndarray, idx=None, hulls: _PendingHulls | None = None):
+        self._eps, self._vol, self._idx, self._hulls = eps, vol, idx, hulls
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         if self._hulls is not None:
-            h = self._hulls
-            res = h.result() if isinstance(h, _PendingHulls) else _hull_chunk(*h)
-            e, v = np.array(res, float).reshape(-1, 2).T
+            e, v = np.array(self._hulls.result(), float).reshape(-1, 2).T
             self._eps[self._idx] = e
-            if self._full_hull:
+            if self._hulls.full_hull:
                 self._vol[self._idx] = v
             self._hulls = None
         return self._eps, self._vol
