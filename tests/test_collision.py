@@ -70,7 +70,7 @@ def test_coacd_parts_are_convex_tight_and_cover_the_mesh(name, tmp_path):
 
 def test_cache_round_trips_and_keys_follow_the_settings(tmp_path):
     obj = SimObject.from_mesh(_l_shape(), name="l")
-    s = SimSettings(collision="coacd", cache_dir=str(tmp_path))
+    s = SimSettings(collision="coacd", hull_tolerance=0.0, cache_dir=str(tmp_path))
     f = collision_file(obj, s)
     assert f.parent == tmp_path and f.name == f"{collision_key(obj, s)}.obj"
     mtime = f.stat().st_mtime_ns
@@ -86,9 +86,9 @@ def test_cache_round_trips_and_keys_follow_the_settings(tmp_path):
     # settings that shape the geometry change the key; others (friction, margin) do not
     assert collision_key(obj, SimSettings(collision="coacd", coacd_threshold=0.05)) != collision_key(obj, s)
     assert collision_key(obj, SimSettings(collision="vhacd")) != collision_key(obj, s)
-    assert collision_key(obj, SimSettings(friction=0.9, collision_margin=0.002)) == collision_key(
-        obj, SimSettings()
-    )
+    assert collision_key(
+        obj, SimSettings(friction=0.9, collision_margin=0.002, hull_tolerance=0.001)
+    ) == collision_key(obj, SimSettings())
     other = SimObject.from_mesh(trimesh.creation.box((0.05, 0.05, 0.05)))
     assert collision_key(other, s) != collision_key(obj, s)
 
@@ -264,12 +264,59 @@ def test_a_capped_hull_keeps_its_vertex_budget_and_stays_inside(tmp_path):
     from fingan.sim.assets import collision_parts
 
     ball = SimObject.from_mesh(trimesh.creation.icosphere(subdivisions=4, radius=0.05), name="ball")
-    full = collision_parts(ball, SimSettings(collision="hull", cache_dir=str(tmp_path)))
+    full = collision_parts(ball, SimSettings(collision="hull", hull_tolerance=0.0, cache_dir=str(tmp_path)))
     capped = collision_parts(
-        ball, SimSettings(collision="hull", hull_max_vertices=64, cache_dir=str(tmp_path))
+        ball, SimSettings(collision="hull", hull_max_vertices=64, hull_tolerance=0.0, cache_dir=str(tmp_path))
     )
     assert len(full[0][0]) > 64 and len(capped[0][0]) <= 64
     full_set = {tuple(np.round(v, 9)) for v in full[0][0]}
     assert all(tuple(np.round(v, 9)) in full_set for v in capped[0][0])
     assert np.allclose(np.linalg.norm(capped[0][0], axis=1), 0.05, atol=1e-6)
     assert trimesh.Trimesh(*capped[0]).volume < trimesh.Trimesh(*full[0]).volume
+
+
+def test_a_thinned_hull_is_inside_the_full_one_within_its_tolerance():
+    """thin_hull on a finely tessellated ball (10242 vertices on a 3 cm sphere): its vertices are a
+    subset of the ball's, so it is inside the sphere; every face plane is at least R - tol from the
+    centre (analytic: the thinned hull contains the ball of radius R - tol); a few hundred vertices
+    remain. A box keeps its 8 corners exactly; tolerance 0 keeps the full hull."""
+    from fingan.sim.assets import thin_hull
+
+    R, tol = 0.03, 0.0003
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=R)
+    V, F = thin_hull(ball.vertices, tol)
+    full = {tuple(np.round(v, 12)) for v in ball.vertices}
+    assert all(tuple(np.round(v, 12)) in full for v in V)
+    assert 50 < len(V) < 1000 < len(ball.vertices)
+    tri = trimesh.Trimesh(V, F, process=False)
+    assert tri.is_watertight and tri.volume > 0  # closed, outward faces
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    offsets = np.einsum("ij,ij->i", n / np.linalg.norm(n, axis=1, keepdims=True), V[F[:, 0]])
+    assert offsets.min() >= R - tol - 1e-9 and offsets.min() < R - 0.3 * tol  # within tol, and thinned
+    coarser, _ = thin_hull(ball.vertices, 3 * tol)
+    assert len(coarser) < len(V)
+    box = trimesh.creation.box((0.08, 0.06, 0.04)).subdivide().subdivide()  # corners + coplanar points
+    Vb, _ = thin_hull(box.vertices, tol)
+    assert len(Vb) == 8 and np.allclose(np.sort(np.abs(Vb), axis=0), [[0.04, 0.03, 0.02]] * 8)
+    Vf, _ = thin_hull(ball.vertices, 0.0)
+    assert len(Vf) == len(ball.vertices)
+
+
+def test_thinning_is_cached_beside_the_decomposition_and_never_reruns_it(tmp_path, monkeypatch):
+    """sim.hull_tolerance: collision_file gives `<key>.thin<um>um.obj` beside the decomposition; a
+    second tolerance thins the same cached decomposition again (no new CoACD run) into its own file;
+    every thinned part has no more vertices than its source part."""
+    import fingan.sim.assets as assets
+
+    obj = SimObject.from_mesh(_l_shape(), name="l")
+    s = SimSettings(cache_dir=str(tmp_path), hull_tolerance=0.0003)
+    thin = collision_file(obj, s)
+    src = tmp_path / f"{collision_key(obj, s)}.obj"
+    assert src.is_file() and thin == tmp_path / f"{src.stem}.thin300um.obj"
+    calls = []
+    monkeypatch.setattr(assets, "decompose", lambda *a, **k: calls.append(a) or [])
+    coarse = collision_file(obj, SimSettings(cache_dir=str(tmp_path), hull_tolerance=0.001))
+    assert coarse.name == f"{src.stem}.thin1000um.obj" and calls == []
+    full, thinned = read_parts(src), read_parts(thin)
+    assert len(full) == len(thinned) and all(len(a[0]) >= len(b[0]) for a, b in zip(full, thinned))
+    assert collision_file(obj, s) == thin and calls == []

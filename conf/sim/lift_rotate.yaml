@@ -44,11 +44,16 @@ coacd_hull_first: true       # the convex hull instead, where it bulges <= hull_
 hull_max_bulge: 0.001        # m
 hull_max_vertices: 0          # > 0: a hull keeps at most this many vertices (farthest-point subset): PyBullet slows with
                              # them (an apple's 4374-vertex hull: 8 s per grasp, 512: 1.8 s), but the subset cuts inside the mesh
+hull_tolerance: 0.0005       # m: each part thinned to the vertices that keep its hull within this (Hausdorff, from inside;
+                             # fingan.sim.assets.thin_hull; a ball's 8085-vertex hull -> ~150 vertices, 3 -> 0.5 ms per step)
 coacd_seed: 0                # CoACD's random seed (the decomposition is deterministic given it)
 vhacd_resolution: 100000     # VHACD voxels (collision=vhacd)
 vhacd_max_hulls: 32          # VHACD clipping depth
 vhacd_concavity: 0.0025      # VHACD concavity limit
 collision_margin: 0.0005     # m, Bullet contact margin on the object (PyBullet's default 1 mm)
+contact_breaking_threshold: 0.01   # m, Bullet's contact-keeping distance (its default 2 cm keeps ~100 points between
+                             # the hand and a 400-part cup). With hull_tolerance: 86 stored grasps 2.84 -> 1.68 s each,
+                             # 5 of 86 outcomes changed (halving the time step changes 7; benchmarks/results/sim_speed.json)
 decomposition_timeout: 300.0 # s per object (the decomposition runs in a child process); longer: its rows are errors
 cache_dir: null              # null = fingan.paths.cache_dir()/collision
 mujoco_margin: null          # m on MuJoCo's convex geoms (engine=mujoco); null = PyBullet's margins (same surfaces), 0 = exact geometry

@@ -874,11 +874,18 @@ class SimSettings:
     coacd_hull_first: bool = True
     hull_max_bulge: float = 0.001  # m
     hull_max_vertices: int = 0  # > 0: a hull keeps at most this many vertices (farthest-point subset)
+    # Every convex part thinned to the fewest vertices that keep its full hull within this distance
+    # (fingan.sim.assets.thin_hull: inside the full hull, Hausdorff <= hull_tolerance); PyBullet's
+    # convex contacts slow with the vertex count (a ball's 8000-vertex hull: 3 ms per step). 0 = off.
+    hull_tolerance: float = 0.0005  # m
     coacd_seed: int = 0
     vhacd_resolution: int = 100000
     vhacd_max_hulls: int = 32  # VHACD depth (maximum clipping stages)
     vhacd_concavity: float = 0.0025
     collision_margin: float = 0.0005  # m, Bullet's contact margin on the object (PyBullet's default: 1 mm)
+    # m: Bullet keeps a contact point, and tests a compound's parts, within this distance (its default
+    # 2 cm keeps ~100 contact points between a hand and a 400-part cup; 1 cm: about 80 and -12% step time)
+    contact_breaking_threshold: float = 0.01
     # s a decomposition may take (it runs in a child process); longer: that object's rows are errors
     decomposition_timeout: float = 300.0
     cache_dir: Optional[str] = None  # null = fingan.paths.cache_dir() / "collision"
@@ -944,6 +951,14 @@ class SimSettings:
             raise ValueError(f"sim.decomposition_timeout={self.decomposition_timeout} s: use a positive time")
         if not 0 <= self.collision_margin <= 0.01:
             raise ValueError(f"sim.collision_margin={self.collision_margin} m: use 0 to 0.01 (e.g. 0.0005)")
+        if not 0 <= self.hull_tolerance <= 0.005:
+            raise ValueError(
+                f"sim.hull_tolerance={self.hull_tolerance} m: use 0 (off) to 0.005 (e.g. 0.0005)"
+            )
+        if not 0.0005 <= self.contact_breaking_threshold <= 0.05:
+            raise ValueError(
+                f"sim.contact_breaking_threshold={self.contact_breaking_threshold} m: use 0.0005 to 0.05 (e.g. 0.01)"
+            )
         if not 0 < self.time_step <= 0.02:
             raise ValueError(f"sim.time_step={self.time_step} s is not a usable physics step (try 1/1000)")
         axis = [float(x) for x in self.rotate_axis]

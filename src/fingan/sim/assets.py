@@ -365,6 +365,58 @@ def farthest_points(points: np.ndarray, k: int) -> np.ndarray:
     return np.asarray(chosen, dtype=np.int64)
 
 
+# Seed directions of `thin_hull`: the extreme vertices along these and their opposites.
+_SEED_DIRECTIONS = np.array(
+    [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, -1, 0], [1, 0, 1], [1, 0, -1]]
+    + [[0, 1, 1], [0, 1, -1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]],
+    dtype=np.float64,
+)
+
+
+def thin_hull(points: np.ndarray, tolerance: float) -> Part:
+    """The convex hull of a subset of `points` (N, 3) (m) that no point lies farther than `tolerance`
+    (m, Euclidean) outside: a Hausdorff approximation of their hull from inside, with far fewer
+    vertices where the surface is smooth (a 3 cm ball's 8085-vertex hull: ~300 at 0.3 mm).
+
+    Why: PyBullet's convex-convex contact costs grow with the hull's vertex count; a fruit's hull made a
+    grasp take 3-8 s. The result never bulges beyond the full hull (its vertices are a subset), and it
+    cuts into it by at most `tolerance` (distance to a convex set is convex, so the worst point is a
+    vertex of the full hull, and every one is checked). Greedy, as Quickhull with a tolerance: from the
+    extreme vertices along 13 directions, each round adds, per face of the current hull, the farthest
+    vertex beyond it, until every vertex is within `tolerance`. Returns (V (n, 3), F (m, 3)) with
+    outward-oriented faces; `tolerance` <= 0 gives the full hull."""
+    full = trimesh.Trimesh(np.asarray(points, dtype=np.float64), process=False).convex_hull
+    P = np.asarray(full.vertices, dtype=np.float64)
+    if tolerance <= 0 or len(P) <= 2 * len(_SEED_DIRECTIONS):
+        return P, np.asarray(full.faces, dtype=np.int64)
+    proj = P @ _SEED_DIRECTIONS.T
+    keep = np.unique(np.concatenate([proj.argmax(axis=0), proj.argmin(axis=0)]))
+    while True:
+        try:
+            eq = ConvexHull(P[keep]).equations  # (F, 4): n.x + d, positive outside
+        except QhullError:  # the seeds are coplanar (a flat part): add the vertex farthest off their plane
+            c = P[keep].mean(axis=0)
+            normal = np.linalg.svd(P[keep] - c)[2][-1]
+            keep = np.union1d(keep, [int(np.argmax(np.abs((P - c) @ normal)))])
+            continue
+        D = P @ eq[:, :3].T + eq[:, 3]
+        beyond, face = D.max(axis=1), D.argmax(axis=1)
+        out = np.flatnonzero(beyond > tolerance)  # a plane distance lower-bounds the true one
+        if len(out) == 0:  # then check the Euclidean distance of every vertex still outside
+            outside = np.flatnonzero(beyond > 0)
+            V = P[keep]
+            F = np.asarray(ConvexHull(V).simplices, dtype=np.int64)
+            d = np.sqrt(igl.point_mesh_squared_distance(P[outside], V, F)[0]) if len(outside) else np.zeros(0)
+            if not (d > tolerance).any():
+                thin = trimesh.Trimesh(V, process=False).convex_hull
+                return np.asarray(thin.vertices, dtype=np.float64), np.asarray(thin.faces, dtype=np.int64)
+            keep = np.union1d(keep, outside[d > tolerance])
+            continue
+        o = out[np.lexsort((-beyond[out], face[out]))]  # grouped by face, farthest first
+        first = np.r_[True, face[o][1:] != face[o][:-1]]
+        keep = np.union1d(keep, o[first])
+
+
 def _hull_parts(obj: SimObject, s: SimSettings | None = None) -> list[Part]:
     """The convex hull; with `sim.hull_max_vertices` > 0, the hull of a farthest-point subsample of its
     vertices (inside the full hull, so it never bulges more; PyBullet's convex collision slows with the
@@ -461,7 +513,7 @@ def hull_if_tight(obj: SimObject, s: SimSettings, root: Path) -> Path | None:
     except (OSError, json.JSONDecodeError):
         record = None
     if record is None or float(record.get("max_bulge_m", -1.0)) != float(s.hull_max_bulge):
-        hull = collision_file(obj, hull_s)
+        hull = _decomposition_file(obj, hull_s)
         b = collision_bulge(obj, read_parts(hull), n_samples=HULL_CHECK_SAMPLES)
         record = {
             "hull": bool(b["bulge_p90_m"] <= s.hull_max_bulge),
@@ -474,34 +526,38 @@ def hull_if_tight(obj: SimObject, s: SimSettings, root: Path) -> Path | None:
                 Path(dst).write_text(json.dumps(record))
         except OSError as exc:  # a read-only cache: decide again next time
             cache_write_failed("hull verdict", root, exc, in_memory=False)
-    return collision_file(obj, hull_s) if record["hull"] else None
+    return _decomposition_file(obj, hull_s) if record["hull"] else None
 
 
-def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
-    """The cached collision geometry of `obj` under `settings` (`sim.collision`, its `coacd_*` /
-    `vhacd_*` keys, `sim.cache_dir`): an OBJ with one `o` group per convex part, object frame, metres,
-    made by `decompose` on a miss. The file is named by `collision_key` (mesh hash + the settings that
-    shape the geometry + `COLLISION_VERSION`) and appears atomically, so concurrent workers never read
-    a half-written file (at worst both compute it). A read-only cache folder falls back to a folder of
-    this process."""
-    s = settings or SimSettings()
+def _cache_target(root: Path, name: str, what: str) -> Path:
+    """Where a cache file `name` goes: `root`, or, when `root` cannot be written (a read-only
+    FINGAN_CACHE), a folder of this process."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if not os.access(root, os.W_OK):
+            raise PermissionError(f"no write permission on {root}")
+        return root / name
+    except OSError as exc:
+        cache_write_failed(what, root, exc, in_memory=False)
+        return process_temp_dir("collision") / name
+
+
+def _cached(path: Path) -> bool:
+    return path.is_file() and path.stat().st_size > 0
+
+
+def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
+    """The cached decomposition by `s.collision` (full hulls, before `thin_hull`); see `collision_file`."""
     root = resolve(s.cache_dir, must_exist=False) if s.cache_dir else cache_dir() / "collision"
     if s.collision == "coacd" and s.coacd_hull_first:
         hull = hull_if_tight(obj, s, root)
         if hull is not None:
             return hull
     out = root / f"{collision_key(obj, s)}.obj"
-    if out.is_file() and out.stat().st_size > 0:
+    if not _cached(out):
+        out = _cache_target(root, out.name, "collision geometry")
+    if _cached(out):  # in the cache, or in this process's folder from an earlier call
         return out
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        if not os.access(root, os.W_OK):
-            raise PermissionError(f"no write permission on {root}")
-    except OSError as exc:  # read-only FINGAN_CACHE: decompositions go to a folder of this process
-        cache_write_failed("collision geometry", root, exc, in_memory=False)
-        out = process_temp_dir("collision") / out.name
-        if out.is_file() and out.stat().st_size > 0:
-            return out
     failed = _FAILED_DECOMPOSITIONS.get(out.name)
     if failed is not None:  # this process already tried (a timeout costs minutes): fail at once
         raise RuntimeError(failed)
@@ -510,6 +566,30 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
     except RuntimeError as exc:
         _FAILED_DECOMPOSITIONS[out.name] = str(exc)
         raise
+    with atomic_path(out) as dst:
+        write_parts(dst, parts)
+    return out
+
+
+def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
+    """The cached collision geometry of `obj` under `settings` (`sim.collision`, its `coacd_*` /
+    `vhacd_*` keys, `sim.hull_tolerance`, `sim.cache_dir`): an OBJ with one `o` group per convex part,
+    object frame, metres. A miss runs `decompose` (cached as `<collision_key>.obj`: mesh hash + the
+    settings that shape the decomposition + `COLLISION_VERSION`), then `thin_hull` on every part at
+    `sim.hull_tolerance` (cached beside it as `<key>.thin<µm>um.obj`, so changing the tolerance never
+    reruns a decomposition). Files appear atomically, so concurrent workers never read a half-written
+    one (at worst both compute it). A read-only cache folder falls back to a folder of this process."""
+    s = settings or SimSettings()
+    src = _decomposition_file(obj, s)
+    tol = float(s.hull_tolerance)
+    if tol <= 0:
+        return src
+    out = src.with_name(f"{src.stem}.thin{round(tol * 1e6)}um.obj")
+    if not _cached(out):
+        out = _cache_target(src.parent, out.name, "thinned collision geometry")
+    if _cached(out):
+        return out
+    parts = [thin_hull(v, tol) for v, _ in read_parts(src)]
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out

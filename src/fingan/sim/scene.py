@@ -132,6 +132,7 @@ class GraspScene:
             numSolverIterations=s.solver_iterations,
             numSubSteps=0,
             deterministicOverlappingPairs=1,
+            contactBreakingThreshold=s.contact_breaking_threshold,
             physicsClientId=cid,
         )
         p.setGravity(0, 0, 0, physicsClientId=cid)
@@ -146,14 +147,9 @@ class GraspScene:
     # ---- construction ------------------------------------------------------------------------
     def _collision_shape(self) -> int:
         p, s, obj = self.p, self.settings, self.obj
-        if s.collision != "hull":  # a convex decomposition: one convex child shape per `o` group
-            path = collision_file(obj, s)
-            shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(path), physicsClientId=self.cid)
-        else:
-            hull = obj.trimesh.convex_hull
-            shape = p.createCollisionShape(
-                p.GEOM_MESH, vertices=np.asarray(hull.vertices).tolist(), physicsClientId=self.cid
-            )
+        # One convex child shape per `o` group of the cached geometry (the hull too: MuJoCo reads the same file)
+        path = collision_file(obj, s)
+        shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(path), physicsClientId=self.cid)
         if shape < 0:
             raise RuntimeError(f"PyBullet could not make a collision shape for object {obj.name!r}")
         return shape
