@@ -6,7 +6,8 @@ For each shared YCB and EGAD object (the loader's watertight mesh, metres), the 
 are built (cached by mesh hash + settings in FINGAN_CACHE/collision or --cache; a cache hit
 reports build_s null) and measured with `fingan.sim.assets.collision_bulge`: bulge median / p90 /
 max (m) of the parts' outside surface beyond the mesh, covered fraction of the mesh interior, and
-the share of the mesh surface farther than 2 mm from any part. Prints one row per object and
+the share of the mesh surface farther than 2 mm from any part. The parts measured are the ones
+simulated: each thinned at `sim.hull_tolerance` (`thin_hull`; n_vertices counts what is left). Prints one row per object and
 method, a summary per dataset and method, and writes benchmarks/results/collision.json (rewritten
 after every object, so an interrupted run keeps what it measured; rows of earlier runs for other
 (object, method) pairs are kept, so runs add up; --cached-only measures only what is cached).
@@ -87,6 +88,7 @@ def measure(
                 "faces": len(so.faces),
                 "method": method,
                 "build_s": build,
+                "n_vertices": int(sum(len(v) for v, _ in parts)),
                 **b,
             }
         )
@@ -147,6 +149,7 @@ def main() -> dict:
     base = SimSettings()
     settings = {
         m: {k: v for k, v in dataclasses.asdict(SimSettings(collision=m)).items() if k.startswith(m + "_")}
+        | {"hull_tolerance": base.hull_tolerance}  # every part thinned at this tolerance (thin_hull)
         for m in args.methods
     }
     # Rows of an earlier run for other (object, method) pairs are kept: runs add up (and resume).

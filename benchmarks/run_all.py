@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-# Long measurements (tens of minutes) run only when named.
-ON_REQUEST = {"planner_quality"}
+# Long measurements (tens of minutes), or ones that need inputs, run only when named.
+ON_REQUEST = {"planner_quality", "sim_settings"}  # sim_settings needs stored simulate runs (--input)
 
 
 def main(argv: list[str]) -> int:

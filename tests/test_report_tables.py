@@ -97,6 +97,7 @@ def results(sim=False):
             df.loc[ycb & (df["epsilon"] < 0.5), "epsilon"] == 0, "no_contact", "slipped"
         )
         df["sim_protocol"] = np.where(ycb, "shake", None)
+        df["sim_time_s"] = np.where(ycb, 1.0 + df["epsilon"], np.nan)  # a known mean per row of Table III
     return df
 
 
@@ -271,6 +272,10 @@ def test_statistics_family(report):
 
 
 def test_table3_absent_and_present(tmp_path, report):
+    def ycb_eps(method):
+        d = results(sim=True)
+        return d.loc[(d["dataset"] == "ycb") & (d["method"] == method), "epsilon"]
+
     t3 = report.tables["table3"]
     assert t3.empty and "No simulation results" in t3.empty and not t3.rows
     assert "No simulation results" in to_markdown(t3) and to_latex(t3).startswith("%")
@@ -293,6 +298,7 @@ def test_table3_absent_and_present(tmp_path, report):
         "0.000",
         f"[0.000, {z2 / (12 + z2):.3f}]",
         "slipped (9)",
+        f"{1.0 + ycb_eps('annealing').mean():.2f}",
     ]
     # 7 of 12 (ε >= 0.5: 2 + 2 + 2 + 1).
     ph, n = 7 / 12, 12
@@ -311,6 +317,7 @@ def test_table3_absent_and_present(tmp_path, report):
         "0.583",
         f"[{c - h:.3f}, {c + h:.3f}]",
         "slipped (4)",
+        f"{1.0 + ycb_eps('multifingan').mean():.2f}",
     ]
     assert t.rows[1][9].bold and not t.rows[0][9].bold
 
@@ -341,6 +348,7 @@ def test_table3_absent_and_present(tmp_path, report):
         "0.583",
         f"[{c - h:.3f}, {c + h:.3f}]",
         "slipped (4)",
+        f"{1.0 + ycb_eps('multifingan').mean():.2f}",  # the error rows' times are left out too
     ]
     assert texts["other"] == [
         "YCB",
@@ -352,6 +360,7 @@ def test_table3_absent_and_present(tmp_path, report):
         "0",
         "3",
         "0",
+        "—",
         "—",
         "—",
         "—",

@@ -128,6 +128,10 @@ def test_settings_from_cfg_and_errors():
         SimSettings(engine="havok")
     with pytest.raises(ValueError, match="rotate_axis"):
         SimSettings(rotate_axis=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="sim.hull_tolerance"):
+        SimSettings(hull_tolerance=-0.001)
+    with pytest.raises(ValueError, match="sim.contact_breaking_threshold"):
+        SimSettings(contact_breaking_threshold=0.0)
 
 
 def test_make_scene_is_a_sim_scene_and_names_unknown_engines(hand, box):

@@ -355,6 +355,7 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
         "success rate",
         "95% Wilson CI",
         "top failure reason",
+        "s per grasp",
     ]
     table = Table("table3", "Table III: grasp success in simulation", columns)
     if "sim_success" not in df.columns or df["sim_success"].isna().all():
@@ -409,16 +410,19 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
                     )
                     rate = Cell(fmt(k / n, 3), value=k / n) if n else Cell(DASH)
                     ci = Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]") if n else Cell(DASH)
-                    cells.append((rate, ci, Cell(f"{top[0]} ({top[1]})" if top else DASH)))
+                    wall = g["sim_time_s"].astype(float) if "sim_time_s" in g else pd.Series(dtype=float)
+                    wall_cell = Cell(fmt(wall.mean(), 2)) if wall.notna().any() else Cell(DASH)
+                    cells.append((rate, ci, Cell(f"{top[0]} ({top[1]})" if top else DASH), wall_cell))
         rates = bold_best([c[0] for c in cells], True, 3)
         for r, c, rate in zip(rows, cells, rates):
-            table.rows.append(r + [rate, c[1], c[2]])
+            table.rows.append(r + [rate, c[1], c[2], c[3]])
     table.notes.append(
         "Over every grasp the simulation stage executed (rows with sim_success); errors: rows that "
         "could not be simulated (sim_error: bad pose, joints outside the hand's limits, unknown "
         "object), not counted in grasps or the rate. Grasps simulated: the ranking and the number per "
         "object that chose them (fingan.simulate rank_by and top_k). Wilson score interval at 95%; "
-        "best rate per dataset in bold."
+        "best rate per dataset in bold. s per grasp: mean wall time of one simulated grasp (sim_time_s; "
+        "one process per core)."
     )
     return table
 
