@@ -45,7 +45,7 @@ hull_max_bulge: 0.001        # m
 hull_max_vertices: 0          # > 0: a hull keeps at most this many vertices (farthest-point subset): PyBullet slows with
                              # them (an apple's 4374-vertex hull: 8 s per grasp, 512: 1.8 s), but the subset cuts inside the mesh
 hull_tolerance: 0.0005       # m: each part thinned to the vertices that keep its hull within this (Hausdorff, from inside;
-                             # fingan.sim.assets.thin_hull; a ball's 8085-vertex hull -> ~150 vertices, 3 -> 0.5 ms per step)
+                             # fingan.sim.assets.thin_hull; the racquetball's 8085-vertex hull keeps 285)
 coacd_seed: 0                # CoACD's random seed (the decomposition is deterministic given it)
 vhacd_resolution: 100000     # VHACD voxels (collision=vhacd)
 vhacd_max_hulls: 32          # VHACD clipping depth

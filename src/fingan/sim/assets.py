@@ -377,7 +377,7 @@ _SEED_DIRECTIONS = np.array(
 def thin_hull(points: np.ndarray, tolerance: float) -> Part:
     """The convex hull of a subset of `points` (N, 3) (m) that no point lies farther than `tolerance`
     (m, Euclidean) outside: a Hausdorff approximation of their hull from inside, with far fewer
-    vertices where the surface is smooth (a 3 cm ball's 8085-vertex hull: ~300 at 0.3 mm).
+    vertices where the surface is smooth (the YCB racquetball's 8085-vertex hull: 285 at 0.5 mm).
 
     Why: PyBullet's convex-convex contact costs grow with the hull's vertex count; a fruit's hull made a
     grasp take 3-8 s. The result never bulges beyond the full hull (its vertices are a subset), and it
