@@ -158,8 +158,6 @@ def main() -> dict:
             }
         )
     table = pd.DataFrame(table)
-    print(f"{len(rows)} stored PyBullet {args.protocol} grasps, {args.jobs} worker processes\n")
-    print(table.to_markdown(index=False))
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
         "protocol": args.protocol,
@@ -169,6 +167,8 @@ def main() -> dict:
     }
     out = Path(__file__).resolve().parent / "results" / "sim_settings.json"
     atomic_write_text(out, json.dumps(result, indent=2, default=str))
+    print(f"{len(rows)} stored PyBullet {args.protocol} grasps, {args.jobs} worker processes -> {out}\n")
+    print(table.to_string(index=False))
     return result
 
 

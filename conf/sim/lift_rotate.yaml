@@ -52,8 +52,8 @@ vhacd_max_hulls: 32          # VHACD clipping depth
 vhacd_concavity: 0.0025      # VHACD concavity limit
 collision_margin: 0.0005     # m, Bullet contact margin on the object (PyBullet's default 1 mm)
 contact_breaking_threshold: 0.01   # m, Bullet's contact-keeping distance (its default 2 cm keeps ~100 points between
-                             # the hand and a 400-part cup). With hull_tolerance: 86 stored grasps 2.84 -> 1.68 s each,
-                             # 5 of 86 outcomes changed (halving the time step changes 7; benchmarks/results/sim_settings.json)
+                             # the hand and a 400-part cup). With hull_tolerance: 86 stored grasps 2.70 -> 1.70 s each,
+                             # 4 of 86 outcomes changed (halving the step changes 5; benchmarks/results/sim_settings.json)
 decomposition_timeout: 300.0 # s per object (the decomposition runs in a child process); longer: its rows are errors
 cache_dir: null              # null = fingan.paths.cache_dir()/collision
 mujoco_margin: null          # m on MuJoCo's convex geoms (engine=mujoco); null = PyBullet's margins (same surfaces), 0 = exact geometry
