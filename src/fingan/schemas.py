@@ -884,7 +884,7 @@ class SimSettings:
     vhacd_concavity: float = 0.0025
     collision_margin: float = 0.0005  # m, Bullet's contact margin on the object (PyBullet's default: 1 mm)
     # m: Bullet keeps a contact point, and tests a compound's parts, within this distance (its default
-    # 2 cm keeps ~100 contact points between a hand and a 400-part cup; 1 cm: about 80 and -12% step time)
+    # 2 cm keeps ~100 contact points between a hand and a 400-part cup; 1 cm: about 80, -11% step time)
     contact_breaking_threshold: float = 0.01
     # s a decomposition may take (it runs in a child process); longer: that object's rows are errors
     decomposition_timeout: float = 300.0

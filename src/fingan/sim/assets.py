@@ -9,8 +9,9 @@ Collision geometry: `collision_parts(obj, settings)` is the object's convex deco
 default, pybullet.vhacd, or the single convex hull; `sim.collision`), a list of convex triangle meshes
 in the object frame, made once and cached on disk by mesh hash + settings (`collision_file`, an OBJ
 with one `o` group per part, as PyBullet's GEOM_MESH reads), every part thinned to the vertices that
-keep it within `sim.hull_tolerance` of its full hull (`thin_hull`: contact cost grows with vertices). `collision_bulge(obj, parts)` measures
-how far that geometry stands outside the true mesh and how much of the mesh it misses.
+keep it within `sim.hull_tolerance` of its full hull (`thin_hull`: contact cost grows with vertices).
+`collision_bulge(obj, parts)` measures how far that geometry stands outside the true mesh and how much
+of the mesh it misses.
 """
 
 from __future__ import annotations
