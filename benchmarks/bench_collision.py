@@ -7,8 +7,8 @@ are built (cached by mesh hash + settings in FINGAN_CACHE/collision or --cache; 
 reports build_s null) and measured with `fingan.sim.assets.collision_bulge`: bulge median / p90 /
 max (m) of the parts' outside surface beyond the mesh, covered fraction of the mesh interior, and
 the share of the mesh surface farther than 2 mm from any part. The parts measured are the ones
-simulated: each thinned at `sim.hull_tolerance` (`thin_hull`; n_vertices counts what is left). Prints one row per object and
-method, a summary per dataset and method, and writes benchmarks/results/collision.json (rewritten
+simulated: each thinned at `sim.hull_tolerance` (`thin_hull`; n_part_vertices counts what is left).
+Prints one row per object and method, a summary per dataset and method, and writes benchmarks/results/collision.json (rewritten
 after every object, so an interrupted run keeps what it measured; rows of earlier runs for other
 (object, method) pairs are kept, so runs add up; --cached-only measures only what is cached).
 
@@ -88,7 +88,6 @@ def measure(
                 "faces": len(so.faces),
                 "method": method,
                 "build_s": build,
-                "n_vertices": int(sum(len(v) for v, _ in parts)),
                 **b,
             }
         )
@@ -119,6 +118,10 @@ def summary(rows: list[dict]) -> list[dict]:
                     "bulge_p90_m_median": float(np.median(p90)),
                     "bulge_p90_m_worst": float(p90.max()),
                     "objects_p90_le_1mm": int((p90 <= 0.001).sum()),
+                    # over the whole outer surface (0 inside the mesh): bulge_p90 counts only the points
+                    # outside, so geometry pulled inside the mesh can raise it while this falls
+                    "surface_p90_m_worst": float(max(r["surface_p90_m"] for r in sel)),
+                    "outside_fraction_median": float(np.median([r["outside_fraction"] for r in sel])),
                     "covered_fraction_min": float(min(r["covered_fraction"] for r in sel)),
                     "missed_fraction_max": float(max(r["missed_fraction"] for r in sel)),
                     "n_parts_median": float(np.median([r["n_parts"] for r in sel])),
