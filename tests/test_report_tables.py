@@ -328,7 +328,7 @@ def test_table3_absent_and_present(tmp_path, report):
     bad = (
         sim[sim["method"] == "multifingan"]
         .head(3)
-        .assign(sim_success=False, sim_reason="error", sim_error=True, object="o9")
+        .assign(sim_success=False, sim_reason="error", sim_error=True, object="o9", sim_time_s=100.0)
     )
     only_bad = bad.assign(method="other")
     t = build_report(
