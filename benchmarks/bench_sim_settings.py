@@ -161,7 +161,8 @@ def main() -> dict:
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
         "protocol": args.protocol,
-        "inputs": sorted(rows["source"].unique().tolist()),
+        # the run folders by name (their location is this machine's)
+        "inputs": sorted(f"{Path(x).parent.name}/{Path(x).name}" for x in rows["source"].unique()),
         "jobs": args.jobs,
         "variants": table.to_dict("records"),
     }
