@@ -1,7 +1,8 @@
 """End-to-end reproducibility: the tiny pipeline run twice from empty caches on the default data
 (one run generating serially, the other with two worker processes) gives identical result files.
 
-Only wall-clock times may differ: the `time_s` column and the sampling-time rows of the tables.
+Only wall-clock times may differ: the `time_s` and `sim_time_s` columns, the sampling-time rows of
+the tables and their time columns (Table III's simulation time per grasp).
 """
 
 from __future__ import annotations
@@ -33,7 +34,23 @@ def _run(root, n_jobs: int):
 
 
 def _without_times(text: str) -> list[str]:
-    return [line for line in text.splitlines() if "time" not in line.lower()]
+    """The lines of a report file without wall-clock times: lines that name a time are left out, and
+    so are the cells of a table column whose header names one (Markdown `|` or LaTeX `&` rows of the
+    header's width)."""
+    out, drop = [], None  # drop: (separator, cells per row, indices of the time columns)
+    for line in text.splitlines():
+        if "time" in line.lower():
+            for sep in ("|", "&"):
+                cells = line.split(sep)
+                hit = [i for i, c in enumerate(cells) if "time" in c.lower()]
+                if len(cells) > 2 and hit:
+                    drop = (sep, len(cells), hit)
+                    break
+            continue
+        if drop is not None and len(line.split(drop[0])) == drop[1]:
+            line = drop[0].join(c for i, c in enumerate(line.split(drop[0])) if i not in drop[2])
+        out.append(line)
+    return out
 
 
 @pytest.mark.slow

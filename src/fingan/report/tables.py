@@ -355,7 +355,7 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
         "success rate",
         "95% Wilson CI",
         "top failure reason",
-        "s per grasp",
+        "sim time per grasp (s)",
     ]
     table = Table("table3", "Table III: grasp success in simulation", columns)
     if "sim_success" not in df.columns or df["sim_success"].isna().all():
@@ -421,8 +421,8 @@ def table3(df: pd.DataFrame, *, baseline: str, treatment: str) -> Table:
         "could not be simulated (sim_error: bad pose, joints outside the hand's limits, unknown "
         "object), not counted in grasps or the rate. Grasps simulated: the ranking and the number per "
         "object that chose them (fingan.simulate rank_by and top_k). Wilson score interval at 95%; "
-        "best rate per dataset in bold. s per grasp: mean wall time of one simulated grasp (sim_time_s; "
-        "one process per core)."
+        "best rate per dataset in bold. Sim time per grasp: mean wall time of one simulated grasp "
+        "(sim_time_s; one process per core)."
     )
     return table
 
