@@ -64,30 +64,27 @@ def _setup(dataset: str, root: str, variant: str, protocol: str, names: list[str
     return _WORKER[key]
 
 
-def _run_chunk(variant: str, protocol: str, chunk: list[dict], names: dict) -> list[dict]:
-    """Simulate `chunk` (rows: dataset, root, object, pose_t, pose_r, q) under `variant`."""
-    import time
-
-    from fingan.sim.protocols import simulate_grasp
+def _run_chunk(variant: str, protocol: str, chunk: pd.DataFrame, names: dict) -> pd.DataFrame:
+    """Simulate `chunk` (rows: id, dataset, root, object, pose_t, pose_r, q) under `variant`, in this
+    process, with the simulate command's own batch runner (`simulate_table`)."""
+    from fingan.sim import simulate_table
 
     out = []
-    for r in chunk:
-        objs, s, hand = _setup(r["dataset"], r["root"], variant, protocol, names[r["dataset"]])
-        obj = objs[r["object"]]
-        if isinstance(obj, str):
-            raise RuntimeError(obj)
-        t = time.perf_counter()
-        res = simulate_grasp(hand, obj, r["pose_t"], r["pose_r"], r["q"], s)
+    for (dataset, root), g in chunk.groupby(["dataset", "root"], sort=False):
+        objs, s, hand = _setup(dataset, root, variant, protocol, names[dataset])
+        res = simulate_table(g[["object", "pose_t", "pose_r", "q"]], objs, hand, s, n_jobs=1)
         out.append(
-            {
-                "id": r["id"],
-                "variant": variant,
-                "reason": res.reason,
-                "steps": int(res.steps),
-                "wall_s": time.perf_counter() - t,
-            }
+            pd.DataFrame(
+                {
+                    "id": g["id"].to_numpy(),
+                    "variant": variant,
+                    "reason": res["sim_reason"].to_numpy(),
+                    "steps": res["sim_steps"].to_numpy(),
+                    "wall_s": res["sim_time_s"].to_numpy(),
+                }
+            )
         )
-    return out
+    return pd.concat(out, ignore_index=True)
 
 
 def load_rows(specs: list[str], protocol: str) -> pd.DataFrame:
@@ -120,25 +117,11 @@ def main() -> dict:
     if rows.empty:
         raise SystemExit(f"no PyBullet {args.protocol} rows in the inputs")
     names = {ds: sorted(g["object"].astype(str).unique()) for ds, g in rows.groupby("dataset")}
-    recs = [
-        {
-            "id": int(r.id),
-            "dataset": str(r.dataset),
-            "root": r.root,
-            "object": str(r.object),
-            "pose_t": np.asarray(r.pose_t, dtype=float),
-            "pose_r": np.asarray(r.pose_r, dtype=float),
-            "q": np.asarray(r.q, dtype=float),
-        }
-        for r in rows.itertuples()
-    ]
-    chunks = [recs[i : i + args.chunk] for i in range(0, len(recs), args.chunk)]
-    results: list[dict] = []
+    cols = ["id", "dataset", "root", "object", "pose_t", "pose_r", "q"]
+    chunks = [rows[cols].iloc[i : i + args.chunk] for i in range(0, len(rows), args.chunk)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = [pool.submit(_run_chunk, v, args.protocol, c, names) for c in chunks for v in VARIANTS]
-        for f in futures:
-            results.extend(f.result())
-    res = pd.DataFrame(results)
+        res = pd.concat([f.result() for f in futures], ignore_index=True)
     ok = res.assign(success=res["reason"] == "success").pivot(index="id", columns="variant", values="success")
     stored = rows.set_index("id")["sim_reason"].eq("success")
     table = []

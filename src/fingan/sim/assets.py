@@ -406,12 +406,11 @@ def thin_hull(points: np.ndarray, tolerance: float) -> Part:
         out = np.flatnonzero(beyond > tolerance)  # a plane distance lower-bounds the true one
         if len(out) == 0:  # then check the Euclidean distance of every vertex still outside
             outside = np.flatnonzero(beyond > 0)
-            V = P[keep]
-            F = np.asarray(ConvexHull(V).simplices, dtype=np.int64)
+            thin = trimesh.Trimesh(P[keep], process=False).convex_hull  # outward faces: the result
+            V, F = np.asarray(thin.vertices, dtype=np.float64), np.asarray(thin.faces, dtype=np.int64)
             d = np.sqrt(igl.point_mesh_squared_distance(P[outside], V, F)[0]) if len(outside) else np.zeros(0)
             if not (d > tolerance).any():
-                thin = trimesh.Trimesh(V, process=False).convex_hull
-                return np.asarray(thin.vertices, dtype=np.float64), np.asarray(thin.faces, dtype=np.int64)
+                return V, F
             keep = np.union1d(keep, outside[d > tolerance])
             continue
         o = out[np.lexsort((-beyond[out], face[out]))]  # grouped by face, farthest first
