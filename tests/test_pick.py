@@ -287,3 +287,96 @@ def test_workspace_rotations_come_from_above_on_the_cameras_side(hand):
     # and the cone is filled, not a single direction: both signs of y, tilts up to the limit
     assert (a[:, 1] > 0.3).any() and (a[:, 1] < -0.3).any() and (-a[:, 2] < 0.6).any()
     assert torch.equal(R, draw())  # seeded: the same rotations again
+
+
+def _box_on_table(side: float = 0.06):
+    from fingan.objects.core import build_object
+
+    m = trimesh.creation.box(extents=[side, side, side])
+    m.apply_translation([0.0, 0.0, side / 2])
+    return build_object(m.vertices, m.faces, name="box", cache=False, units="m", mass=0.2)
+
+
+def test_table_field_is_the_nearer_of_the_object_and_the_table():
+    """Distance and gradient of TableField: the object's SDF where it is nearer, the height above
+    the plane (gradient = up) where the table is."""
+    from fingan.grasp import TableField
+
+    box = _box_on_table()
+    field = TableField(box.sdf, (0.0, 0.0, 2.0), 0.01)  # `up` need not be unit
+    p = torch.tensor([[0.0, 0.0, 0.08], [0.2, 0.0, 0.03], [0.2, 0.0, -0.02]], dtype=torch.float32)
+    d_obj, _ = box.sdf.query(p)
+    d, g = field.query(p)
+    assert d[0] == pytest.approx(float(d_obj[0]), abs=1e-6)  # 2 cm above the box, 7 cm above the plane
+    assert d[1] == pytest.approx(0.02, abs=1e-6) and d[2] == pytest.approx(-0.03, abs=1e-6)
+    assert torch.allclose(g[1:], torch.tensor([0.0, 0.0, 1.0]).expand(2, 3))
+    assert torch.allclose(field.distance(p), d, atol=1e-6)
+
+
+def test_fit_above_table_lifts_a_grasp_whose_fingers_go_under_the_table(hand):
+    """A top grasp on a 6 cm box resting on the table, palm 2 mm over its top: closed against the
+    object alone, the fingers sweep through the table, so the robot cannot execute it. The fit keeps
+    its rotation and spread, slides it back along the approach, and closes the open fingers against
+    object and table: reachable, force-closure, within the depth limit. The kept fit is the one a
+    brute-force pass over the backoffs (each scored on its own) ranks first."""
+    from fingan.evaluation.reachability import fit_above_table
+    from fingan.grasp import TableField, evaluate_grasps
+    from fingan.results import grasp_table
+
+    box = _box_on_table()
+    cfg = compose("pick")
+    cam, centre = np.array([0.5, 0.0, 0.5]), np.array([0.0, 0.0, 0.03])
+    T = torch.stack([_palm(0.062 + PALM_Z, True), _palm(0.05 + PALM_Z, True, x=0.01)])
+    q = torch.zeros(2, 7, dtype=torch.float64)
+    q[1, 0] = 0.3  # a spread the fit must keep
+    sampled = evaluate_grasps(hand, box, T, q, cfg.grasp)
+    r0 = reachability(hand, T, sampled.q_closed, q, table_z=0.0, object_center=centre, camera_position=cam)
+    assert not r0.table_clear.any()  # both sampled grasps go through the table
+
+    rec, reach, backoff = fit_above_table(
+        hand, box, T, q, table_z=0.0, camera_position=cam, grasp_cfg=cfg.grasp, cfg=cfg.pick.reach
+    )
+    backoffs = list(cfg.pick.reach.fit_backoffs)
+    assert reach.reachable.all() and (reach.min_height_m >= cfg.pick.reach.table_clearance).all()
+    assert (rec.epsilon > 0).all() and (rec.penetration_depth_mm <= 2.0).all()
+    approach = hand.approach_direction(T)
+    for i in range(2):
+        assert float(backoff[i]) in backoffs
+        assert torch.allclose(rec.pose[i, :3, :3], T[i, :3, :3])
+        assert torch.allclose(rec.pose[i, :3, 3], T[i, :3, 3] - float(backoff[i]) * approach[i], atol=1e-9)
+        assert float(rec.q_closed[i, 0]) == pytest.approx(float(q[i, 0]))  # the spread kept
+        assert torch.equal(rec.q[i], hand.open_fingers(q[i : i + 1])[0])  # pre-shape: the open hand
+
+    # brute force: each backoff on its own, ranked as the fit ranks (score, reachable, smaller backoff)
+    table = TableField(box.sdf, (0.0, 0.0, 1.0), cfg.pick.reach.table_clearance + 1e-3)
+    best: list[tuple] = [(-np.inf, False, 0.0)] * 2
+    for b in backoffs:
+        Tb = T.clone()
+        Tb[:, :3, 3] -= b * approach
+        qo = hand.open_fingers(q)
+        rb = evaluate_grasps(hand, box, Tb, qo, cfg.grasp, close_field=table)
+        ok = reachability(hand, Tb, rb.q_closed, qo, table_z=0.0, object_center=centre, camera_position=cam)
+        s = ranking_score(grasp_table(rb, reachable=ok.reachable), "execution").fillna(-np.inf).to_numpy()
+        for i in range(2):
+            if (s[i], bool(ok.reachable[i])) > best[i][:2]:
+                best[i] = (s[i], bool(ok.reachable[i]), b)
+    assert [b for _, _, b in best] == [float(x) for x in backoff]
+
+
+def test_fit_above_table_refuses_bad_backoffs(hand):
+    from fingan.evaluation.reachability import fit_above_table
+
+    box, cfg = _box_on_table(), compose("pick")
+    T, q = _palm(0.2, True)[None], torch.zeros(1, 7, dtype=torch.float64)
+    for bad in ([], [0.0, -0.01]):
+        with pytest.raises(ValueError, match="fit_backoffs"):
+            fit_above_table(
+                hand,
+                box,
+                T,
+                q,
+                table_z=0.0,
+                camera_position=None,
+                grasp_cfg=cfg.grasp,
+                cfg={"fit_backoffs": bad, "workspace": "any"},
+            )

@@ -487,6 +487,11 @@ class ReachConfig:
     min_alignment: float = 0.0  # camera: cos of the angle between palm direction and camera, horizontal
     sample_in_workspace: bool = True  # both methods start their search from approaches in the workspace
     sample_max_tilt_deg: float = 75.0  # those approaches: at most this far from straight down
+    # each grasp fitted above the table (fit_above_table): the hand slid back along -approach by each
+    # distance (m), the fingers opened and closed against the object and the table; [] = as sampled
+    fit_backoffs: List[float] = field(
+        default_factory=lambda: [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1]
+    )
 
 
 @dataclass

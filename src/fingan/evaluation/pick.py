@@ -13,7 +13,9 @@ Per object of `dataset` / `split` (scene seed = `seed` + the object's index, as 
    t0 = the completed shape's centre) or `annealing` (the planner at `baseline`'s budget, its best
    `pick.grasps` states kept);
 5. scored on the completed shape (`evaluate_grasps`);
-6. ranked by the paper's rule: reachable (`fingan.evaluation.reachability`: hand clear of the table
+6. fitted above the table (`fit_above_table`, unless `pick.reach.fit_backoffs=[]`: each grasp slid
+   back along its approach, the fingers opened and closed against the object and the table) and
+   ranked by the paper's rule: reachable (`fingan.evaluation.reachability`: hand clear of the table
    over the approach and closing, the palm on the camera's side), then `pick.rank_by` (execution:
    within the penetration-depth limit, highest epsilon);
 7. the chosen grasp executed on the TRUE object on the table (`fingan.sim.simulate_grasp`, the `sim`
@@ -21,7 +23,7 @@ Per object of `dataset` / `split` (scene seed = `seed` + the object's index, as 
 
 Every stage's wall time is recorded per row: render_s, segment_s, complete_s (completion and
 surface), build_s (the grasp object), grasp_s (the paper's "grasp evaluation time": generating
-and scoring the grasps), reach_s, sim_s. Outcomes (`sim_reason`): the simulator's, or
+and scoring the grasps), reach_s (the fit and the reachability test), sim_s. Outcomes (`sim_reason`): the simulator's, or
 `perception_failed` (segmentation / completion / build raised: the robot has nothing to plan on),
 `no_grasp` (no reachable admissible grasp); both count as failures. `error` (the planner, the network
 or the simulator raised) is not an outcome and no rate counts it.
@@ -89,7 +91,7 @@ from ..sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
 from ..sim.scene import rotation_between
 from ..tracking import Tracker, run_name_from_overrides
 from .protocol import checkpoint_sampler
-from .reachability import reachability, workspace_rotations
+from .reachability import fit_above_table, reachability, workspace_rotations
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +115,7 @@ PICK_COLUMNS = [
     "true_epsilon",
     "true_depth_mm",
     "min_height_mm",
+    "backoff_mm",
     "pose_t",
     "pose_r",
     "q",
@@ -359,16 +362,31 @@ def pick_object(
                 record, grasp_s = ctx.grasps(method, shaped, view, seg.mask, seed)
                 row.update(grasp_s=grasp_s, n_grasps=len(record))
                 t = time.perf_counter()
-                reach = reachability(
-                    ctx.hand,
-                    record.pose,
-                    record.q_closed,
-                    record.q,
-                    table_z=table.top_z,
-                    object_center=shaped.center_of_mass.double().numpy(),
-                    camera_position=camera_position,
-                    cfg=pick.reach,
-                )
+                if pick.reach.fit_backoffs:
+                    record, reach, backoff = fit_above_table(
+                        ctx.hand,
+                        shaped,
+                        record.pose,
+                        record.q,
+                        table_z=table.top_z,
+                        camera_position=camera_position,
+                        grasp_cfg=cfg.grasp,
+                        cfg=pick.reach,
+                        rank_by=pick.rank_by,
+                        limits=ctx.limits,
+                    )
+                else:
+                    reach = reachability(
+                        ctx.hand,
+                        record.pose,
+                        record.q_closed,
+                        record.q,
+                        table_z=table.top_z,
+                        object_center=shaped.center_of_mass.double().numpy(),
+                        camera_position=camera_position,
+                        cfg=pick.reach,
+                    )
+                    backoff = np.zeros(len(record))
                 row["reach_s"] = time.perf_counter() - t
                 df = grasp_table(record, view=0, reachable=reach.reachable)
                 df = df.assign(method=method, variant="", dataset=obj.dataset, split="", object=obj.name)
@@ -387,6 +405,7 @@ def pick_object(
                     penetration_depth_mm=float(record.penetration_depth_mm[i]),
                     required_force_n=float(record.required_force_n[i]),
                     min_height_mm=1000.0 * float(reach.min_height_m[i]),
+                    backoff_mm=1000.0 * float(backoff[i]),
                     pose_t=T_world_palm[:3, 3].numpy().tolist(),
                     pose_r=matrix_to_axis_angle(T_world_palm[None, :3, :3])[0].numpy().tolist(),
                     q=record.q_closed[i].double().numpy().tolist(),

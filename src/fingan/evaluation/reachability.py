@@ -13,6 +13,13 @@ reachable when
   ABOVE_RADIUS of the vertical through the centre is above the object, reachable from the robot's
   side); `any` skips it.
 
+`fit_above_table` turns a sampled grasp into one a robot at the table would execute: the hand slid
+back along -approach by each of `fit_backoffs`, the fingers opened (the spread kept) and closed against
+the object and the table top (`fingan.grasp.TableField`), so a finger that reaches the table stops
+there instead of wrapping under the object; each fit scored on the object and tested as above; per
+grasp the fit the ranking prefers is kept. Grasps planned for a free-floating object (both methods'
+samplers are) put the fingers under an object resting on a table; the fit is what lets them clear it.
+
 `workspace_rotations` draws hand rotations whose approach lies in the robot's workspace (from above,
 at most `sample_max_tilt_deg` from straight down, from the camera's side): the pick test starts both
 methods' searches there (`pick.reach.sample_in_workspace`), as a robot would only ask for grasps it can
@@ -31,7 +38,9 @@ import torch
 from torch import Tensor
 
 from ..geometry import random_rotations
-from ..schemas import ReachConfig, settings
+from ..grasp import GraspRecord, TableField, evaluate_grasps
+from ..results import grasp_table, ranking_score
+from ..schemas import RankingLimits, ReachConfig, settings
 
 WORKSPACES = ("camera", "any")
 ABOVE_RADIUS = 0.02  # m: a palm centre this close to the vertical through the object centre is "above"
@@ -117,6 +126,67 @@ def reachability(
         cos = np.where(n_palm > ABOVE_RADIUS, to_palm @ to_cam / (n_palm * max(n_cam, 1e-12) + 1e-300), 1.0)
         inside = cos >= float(c.min_alignment)
     return Reachability(clear & inside, clear, inside, height)
+
+
+@torch.no_grad()
+def fit_above_table(
+    hand,
+    obj,
+    T_world_palm: Tensor,
+    q: Tensor,
+    *,
+    table_z: float,
+    camera_position: np.ndarray | None,
+    grasp_cfg,
+    cfg: ReachConfig | dict | None = None,
+    rank_by: str = "execution",
+    limits: RankingLimits | None = None,
+) -> tuple[GraspRecord, Reachability, np.ndarray]:
+    """The module doc's fit for B grasps on `obj` (a GraspObject in the table world: +z up, the top at
+    `table_z` m): T_world_palm (B, 4, 4), q (B, dof) the sampler's joints (only the spread is kept).
+
+    Per grasp and backoff d (`fit_backoffs`, m): the palm moved by -d x approach, the open hand
+    (`HandModel.open_fingers`), the fingers closed (`grasp_cfg.close`) against the object and the
+    plane `table_clearance` above the table, contacts and scores on the object alone, and
+    `reachability` with that open hand as the pre-shape. The kept fit has the best `rank_by` score
+    (`fingan.results.ranking_score`, the reachable fits only), then is reachable, then has the
+    smaller backoff. Returns (GraspRecord (B,) of the kept fits: q the open pre-shape, q_closed the
+    closed hand; the record's timings are the fit's scoring), their Reachability, backoff (B,) m)."""
+    c = settings(ReachConfig, cfg)
+    backoffs = np.asarray([float(b) for b in c.fit_backoffs], dtype=np.float64)
+    if len(backoffs) == 0:
+        raise ValueError("fit_above_table: pick.reach.fit_backoffs is empty (nothing to fit)")
+    if (backoffs < 0).any() or not np.isfinite(backoffs).all():
+        raise ValueError(f"pick.reach.fit_backoffs must be finite and >= 0 m, got {backoffs.tolist()}")
+    B, K = int(T_world_palm.shape[0]), len(backoffs)
+    T = T_world_palm.to(hand.dtype).repeat(K, 1, 1)  # fit k of grasp i at row k * B + i
+    d = torch.as_tensor(backoffs, dtype=hand.dtype).repeat_interleave(B)
+    T[:, :3, 3] -= d[:, None] * hand.approach_direction(T)
+    q_open = hand.open_fingers(q.to(hand.dtype).repeat(K, 1))
+    # the fingers stop a little above the clearance, so a finger resting on the table passes the test
+    table = TableField(obj.sdf, (0.0, 0.0, 1.0), float(table_z) + float(c.table_clearance) + 1e-3)
+    record = evaluate_grasps(hand, obj, T, q_open, grasp_cfg, close_field=table)
+    reach = reachability(
+        hand,
+        T,
+        record.q_closed,
+        q_open,
+        table_z=table_z,
+        object_center=obj.center_of_mass.double().cpu().numpy(),
+        camera_position=camera_position,
+        cfg=c,
+    )
+    score = ranking_score(grasp_table(record, reachable=reach.reachable), rank_by, limits)
+    score = np.nan_to_num(score.to_numpy(dtype=np.float64), nan=-np.inf).reshape(K, B)
+    rows = np.arange(K * B).reshape(K, B)
+    # best score, then reachable, then the smaller backoff (lexsort: the last key is the primary)
+    order = np.lexsort((rows, -reach.reachable.reshape(K, B).astype(np.int8), -score), axis=0)
+    keep = rows[order[0], np.arange(B)]
+    idx = torch.as_tensor(keep, dtype=torch.long)
+    kept = Reachability(
+        *(getattr(reach, f)[keep] for f in ("reachable", "table_clear", "in_workspace", "min_height_m"))
+    )
+    return record.select(idx), kept, backoffs[keep // B]
 
 
 def in_workspace_approach(

@@ -7,7 +7,7 @@ released Multi-FinGAN evaluation called epsilon is kept as `legacy_epsilon` for 
 from .close import close_fingers, finger_geometry
 from .contacts import Contacts, find_contacts
 from .scoring import GraspRecord, evaluate_grasps
-from .fields import MultiObjectField, SingleObjectField, as_field
+from .fields import MultiObjectField, SingleObjectField, TableField, as_field
 from .interpenetration import interpenetration_volume
 from .legacy import legacy_epsilon, legacy_epsilon_batch
 from .quality import (
@@ -27,6 +27,7 @@ __all__ = [
     "evaluate_grasps",
     "MultiObjectField",
     "SingleObjectField",
+    "TableField",
     "as_field",
     "interpenetration_volume",
     "legacy_epsilon",

@@ -93,6 +93,31 @@ class _QueryOnlyField:
         return self.field.query(points, batch_index)[0]
 
 
+class TableField:
+    """An object's field and a table: the signed distance to the nearer of `field` and the half-space
+    below the plane {p : p . up = height} (`up` (3,) unit, `height` m, in the field's frame), negative
+    inside either. Closing against it stops a finger at the table as at the object (GraspIt!'s
+    autograsp stops at obstacles); contacts and scores still use the object's field alone."""
+
+    def __init__(self, field, up, height: float):
+        self.field = as_field(field)
+        up = torch.as_tensor(up, dtype=torch.float64).reshape(3)
+        self.up = up / up.norm()
+        self.height = float(height)
+
+    def _table(self, points: Tensor) -> Tensor:
+        return points @ self.up.to(points) - self.height
+
+    def query(self, points: Tensor, batch_index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        d, g = self.field.query(points, batch_index)
+        f = self._table(points)
+        below = f < d
+        return torch.where(below, f, d), torch.where(below[..., None], self.up.to(g).expand_as(g), g)
+
+    def distance(self, points: Tensor, batch_index: Tensor | None = None) -> Tensor:
+        return torch.minimum(self.field.distance(points, batch_index), self._table(points))
+
+
 def grid_rows(field, batch_index: Tensor) -> list | None:
     """[(SDFGrid, rows)] covering `batch_index` (S,) long: which rows each grid serves (rows None =
     all of them), or None when the field is not backed by SDF grids (e.g. an analytic field)."""

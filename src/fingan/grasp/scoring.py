@@ -145,13 +145,22 @@ class GraspRecord:
 
 @torch.no_grad()
 def evaluate_grasps(
-    hand, obj, pose: Tensor, q: Tensor, cfg: Mapping | None = None, *, close: bool = True, field=None
+    hand,
+    obj,
+    pose: Tensor,
+    q: Tensor,
+    cfg: Mapping | None = None,
+    *,
+    close: bool = True,
+    field=None,
+    close_field=None,
 ) -> GraspRecord:
     """Close (optionally), find contacts and score B grasps on one object.
 
     hand: HandModel; obj: GraspObject (mesh, sdf, center_of_mass, max_radius); pose (B, 4, 4)
     or (t, r); q (B, 7). `cfg`: the `grasp` config (conf/grasp/default.yaml); `field` overrides
-    the distance field (default: the object's SDF grid).
+    the distance field (default: the object's SDF grid); `close_field` the one the fingers close
+    against (default: `field`; e.g. a `TableField`, which adds the table as an obstacle).
     """
     s = _settings(cfg)
     if s["volume_for"] not in VOLUME_MODES:
@@ -161,7 +170,8 @@ def evaluate_grasps(
     q = q.to(hand.dtype)
     t = {}
     start = time.perf_counter()
-    qc = close_fingers(hand, field, pose, q, **s["close"]) if close else hand.clamp_joints(q)
+    closing = field if close_field is None else close_field
+    qc = close_fingers(hand, closing, pose, q, **s["close"]) if close else hand.clamp_joints(q)
     t["close_s"] = time.perf_counter() - start
     start = time.perf_counter()
     contacts = find_contacts(

@@ -35,9 +35,16 @@ def pick_texts(cfg: Any) -> tuple[str, str]:
     sim = SimSettings.from_cfg(get("sim") or {})
     r = pick.reach
     where = ", the palm on the camera's side" if r.workspace == "camera" else ""
+    fit = (
+        f", each grasp first fitted above the table (slid back {'/'.join(f'{100 * b:g}' for b in r.fit_backoffs)}"
+        " cm along its approach, the fingers opened and closed against the object and the table, the "
+        "best fit kept)"
+        if r.fit_backoffs
+        else ""
+    )
     ranking = (
         f"the best reachable grasp (hand ≥ {1000 * r.table_clearance:g} mm above the table over a "
-        f"{100 * r.pregrasp_distance:g} cm approach and the closing{where}) under "
+        f"{100 * r.pregrasp_distance:g} cm approach and the closing{where}{fit}) under "
         f"{ranking_text(pick.rank_by, limits)}"
     )
     steps = (get("baseline") or {}).get("steps")
