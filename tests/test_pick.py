@@ -212,11 +212,14 @@ def test_pick_command_end_to_end_on_a_primitive(tmp_path):
     assert (df.loc[chose, "min_height_mm"] >= 5.0).all()
     assert (df.loc[chose, "penetration_depth_mm"] <= 2.0).all()
     assert set(df.loc[~chose, "sim_reason"]) <= {"no_grasp"}
+    # the chosen grasps were fitted above the table: a backoff from the configured list
+    assert df.loc[chose, "backoff_mm"].isin([0, 10, 20, 30, 40, 50, 60, 80, 100]).all()
     assert df.loc[chose, "sim_reason"].notna().all() and df.loc[chose, "sim_s"].gt(0).all()
     for name in ("pick.parquet", "pick.csv", "pick_table.md", "pick_table.tex", "run.json"):
         assert (tmp_path / name).is_file(), name
     text = (tmp_path / "pick_table.md").read_text()
     assert "best reachable grasp" in text and "penetration depth ≤ 2 mm" in text
+    assert "fitted above the table" in text and "| table fit time (s) |" in text
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["metrics"]["rows"] == 2 and run["metrics"]["errors"] == 0
     # again: the finished object is reused, not picked again

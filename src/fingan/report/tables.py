@@ -444,8 +444,9 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
     """Table III in the paper's form (the pick test, `fingan.evaluation.pick`): per dataset (and all
     datasets together), shape the grasps were planned on and method: objects, successes over the picks
     that ran (errors apart), the rate with its 95% Wilson interval, the mean shape-completion time
-    (completion + grasp-object build), the mean grasp-evaluation time (generating and scoring the
-    grasps), the completed shape's IoU and Chamfer distance against the true mesh, and the most common
+    (completing the cloud into a mesh) and grasp-object build time (SDF, samples), the mean
+    grasp-evaluation time (generating and scoring the grasps), the mean time of the table fit and the
+    reachability test, the completed shape's IoU and Chamfer distance against the true mesh, and the most common
     failure. `ranking`: how the executed grasp was chosen; `setup`: grasps, planner budget, protocol."""
     columns = [
         "dataset",
@@ -456,7 +457,9 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
         "success rate",
         "95% Wilson CI",
         "completion time (s)",
+        "object build time (s)",
         "grasp evaluation time (s)",
+        "table fit time (s)",
         "shape IoU",
         "Chamfer (mm)",
         "errors",
@@ -488,9 +491,6 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
                 lo, hi = wilson_interval(k, n)
                 fails = Counter(r for r in g.loc[~g["sim_success"], "sim_reason"] if r)
                 top = min(fails.items(), key=lambda kv: (-kv[1], kv[0])) if fails else None
-                shape_time = pd.to_numeric(g["complete_s"], errors="coerce").fillna(0.0) + pd.to_numeric(
-                    g["build_s"], errors="coerce"
-                )
                 rates.append(Cell(fmt(k / n, 3), value=k / n) if n else Cell(DASH))
                 rows.append(
                     [
@@ -501,8 +501,10 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
                         Cell(f"{k}/{n}"),
                         None,
                         Cell(f"[{fmt(lo, 3)}, {fmt(hi, 3)}]") if n else Cell(DASH),
-                        _mean_cell(shape_time, 2),
+                        _mean_cell(g["complete_s"], 2) if shape != "true_mesh" else Cell(DASH),
+                        _mean_cell(g["build_s"], 2),
                         _mean_cell(g["grasp_s"], 2),
+                        _mean_cell(g["reach_s"], 2),
                         _mean_cell(g["shape_iou"], 3) if shape != "true_mesh" else Cell(DASH),
                         _mean_cell(g["chamfer_mm"], 1) if shape != "true_mesh" else Cell(DASH),
                         Cell(str(int(g_all["_error"].sum()))),
@@ -516,8 +518,10 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
         f"One pick per object, shape and method: the executed grasp is {ranking}. {setup} "
         "Failures: the simulator's reasons, perception_failed (segmentation, completion or the grasp "
         "object failed), no_grasp (no reachable admissible grasp); errors (the planner, network or "
-        "simulator raised) are not counted. Completion time: completing the segmented cloud and "
-        "building the grasp object (SDF); grasp evaluation time: generating and scoring the grasps. "
+        "simulator raised) are not counted. Completion time: completing the segmented cloud into a mesh; "
+        "object build: the grasp object of the shape (SDF, surface samples); grasp evaluation time: "
+        "generating and scoring the grasps; table fit: fitting them above the table and the "
+        "reachability test. "
         "Shape IoU / Chamfer: the completed shape against the true mesh. Wilson score interval at 95%; "
         "best rate per dataset in bold."
     )
