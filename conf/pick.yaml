@@ -50,6 +50,9 @@ pick:
     closing_steps: 4
     workspace: camera        # camera: the palm on the camera's (robot's) side of the object | any
     min_alignment: 0.0
+    sample_in_workspace: true  # both methods start from approaches in the workspace
+    sample_max_tilt_deg: 30.0  # at most this far from straight down (30: more picks reachable than 75)
+    fit_backoffs: [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1]  # m; [] = grasps as sampled
   simulate: true
   resume: true
   figures: 6

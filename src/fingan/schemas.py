@@ -486,7 +486,7 @@ class ReachConfig:
     workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
     min_alignment: float = 0.0  # camera: cos of the angle between palm direction and camera, horizontal
     sample_in_workspace: bool = True  # both methods start their search from approaches in the workspace
-    sample_max_tilt_deg: float = 75.0  # those approaches: at most this far from straight down
+    sample_max_tilt_deg: float = 30.0  # those approaches: at most this far from straight down
     # each grasp fitted above the table (fit_above_table): the hand slid back along -approach by each
     # distance (m), the fingers opened and closed against the object and the table; [] = as sampled
     fit_backoffs: List[float] = field(
