@@ -224,13 +224,64 @@ def test_a_failed_decomposition_is_not_tried_again_in_the_process(monkeypatch, t
         engine="manifold",
     )  # not convex: the hull-first test sends it to CoACD
     obj = SimObject.from_mesh(box, name="stuck_ell")
-    s = SimSettings(collision="coacd", decomposition_timeout=1.0, cache_dir=str(tmp_path))
+    s = SimSettings(
+        collision="coacd", decomposition_timeout=1.0, cache_dir=str(tmp_path), collision_fallback="none"
+    )
     with pytest.raises(RuntimeError, match="took over 1 s") as first:
         assets.collision_file(obj, s)
     start = time.perf_counter()
     with pytest.raises(RuntimeError) as again:
         assets.collision_file(obj, s)
     assert time.perf_counter() - start < 0.5 and str(again.value) == str(first.value)
+    # a new process (its memory cleared) reads the recorded failure: at once again
+    monkeypatch.setattr(assets, "_FAILED_DECOMPOSITIONS", {})
+    start = time.perf_counter()
+    with pytest.raises(RuntimeError, match="took over 1 s"):
+        assets.collision_file(obj, s)
+    assert time.perf_counter() - start < 0.5
+    # a longer timeout is a new try (the stub now returns at once: CoACD's "parts")
+    calls = []
+    monkeypatch.setattr(assets, "_FAILED_DECOMPOSITIONS", {})
+    monkeypatch.setattr(assets, "_coacd_parts", lambda o, st: calls.append(1) or assets._hull_parts(o, st))
+    monkeypatch.setattr(assets, "_isolated", lambda fn, o, st: fn(o, st))
+    longer = SimSettings(
+        collision="coacd", decomposition_timeout=2.0, cache_dir=str(tmp_path), collision_fallback="none"
+    )
+    assert assets.collision_file(obj, longer).is_file() and calls == [1]
+
+
+def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplog):
+    """sim.collision_fallback: where CoACD crashes, the object still gets collision geometry, VHACD's
+    (its own cache key), with a warning naming the object; `none` keeps the error."""
+    import logging
+
+    from fingan.sim import assets
+
+    def crash(obj, s):
+        raise RuntimeError(f"the coacd decomposition crashed on object {obj.name!r} (exit -11)")
+
+    monkeypatch.setattr(assets, "_FAILED_DECOMPOSITIONS", {})
+    monkeypatch.setattr(
+        assets, "_isolated", lambda fn, o, st: crash(o, st) if fn is assets._coacd_parts else fn(o, st)
+    )
+    ell = trimesh.boolean.union(
+        [trimesh.creation.box((0.08, 0.03, 0.03)), trimesh.creation.box((0.03, 0.08, 0.03))],
+        engine="manifold",
+    )
+    obj = SimObject.from_mesh(ell, name="crashing_ell")
+    s = SimSettings(collision="coacd", cache_dir=str(tmp_path))
+    assert s.collision_fallback == "vhacd"  # the default
+    with caplog.at_level(logging.WARNING, logger="fingan.sim.assets"):
+        path = assets.collision_file(obj, s)
+    assert path.name.startswith("vhacd-") and "crashing_ell" in caplog.text
+    parts = assets.read_parts(path)
+    assert len(parts) >= 2  # VHACD's parts keep the notch, unlike one hull
+    with pytest.raises(RuntimeError, match="crashed on object 'crashing_ell'"):
+        assets.collision_file(
+            obj, SimSettings(collision="coacd", cache_dir=str(tmp_path), collision_fallback="none")
+        )
+    with pytest.raises(ValueError, match="collision_fallback"):
+        SimSettings(collision_fallback="coacd")
 
 
 def test_coacd_takes_the_hull_where_the_hull_is_tight(tmp_path):

@@ -54,7 +54,8 @@ collision_margin: 0.0005     # m, Bullet contact margin on the object (PyBullet'
 contact_breaking_threshold: 0.01   # m, Bullet's contact-keeping distance (its default 2 cm keeps ~100 points between
                              # the hand and a 400-part cup). With hull_tolerance: 86 stored grasps 2.70 -> 1.70 s each,
                              # 4 of 86 outcomes changed (halving the step changes 5; benchmarks/results/sim_settings.json)
-decomposition_timeout: 300.0 # s per object (the decomposition runs in a child process); longer: its rows are errors
+decomposition_timeout: 300.0 # s per object (the decomposition runs in a child process)
+collision_fallback: vhacd    # where the decomposition fails (timeout, crash): vhacd's instead, with a warning | hull | none (rows are errors)
 cache_dir: null              # null = fingan.paths.cache_dir()/collision
 mujoco_margin: null          # m on MuJoCo's convex geoms (engine=mujoco); null = PyBullet's margins (same surfaces), 0 = exact geometry
 # invalid_grasp: penetration (m) of the hand at the scored pose and q into the collision geometry. The

@@ -893,6 +893,10 @@ class SimSettings:
     contact_breaking_threshold: float = 0.01
     # s a decomposition may take (it runs in a child process); longer: that object's rows are errors
     decomposition_timeout: float = 300.0
+    # where `collision`'s decomposition fails (timeout, crash, no part): this method's instead, with a
+    # warning (vhacd: voxel based, seconds, bulges 2-3 mm; hull; none, or `collision` itself: the
+    # object's rows are errors)
+    collision_fallback: str = "vhacd"
     cache_dir: Optional[str] = None  # null = fingan.paths.cache_dir() / "collision"
     # sim.engine=mujoco: contact margin (m) of the hand's convex geoms and the object's parts (MuJoCo adds
     # the two; a contact pushes and counts as penetration from there). null = PyBullet's own margins
@@ -948,6 +952,8 @@ class SimSettings:
             raise ValueError(f"sim.gravity_direction={self.gravity_direction!r}: use approach or object_z")
         if self.collision not in ("coacd", "vhacd", "hull"):
             raise ValueError(f"sim.collision={self.collision!r}: use coacd, vhacd or hull")
+        if self.collision_fallback not in ("none", "vhacd", "hull"):
+            raise ValueError(f"sim.collision_fallback={self.collision_fallback!r}: use vhacd, hull or none")
         if self.coacd_preprocess not in ("off", "on", "auto"):
             raise ValueError(f"sim.coacd_preprocess={self.coacd_preprocess!r}: use off, on or auto")
         if not 0 < self.coacd_threshold <= 1:

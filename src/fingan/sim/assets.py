@@ -21,6 +21,7 @@ import dataclasses
 import contextlib
 import hashlib
 import json
+import logging
 import multiprocessing
 import os
 import tempfile
@@ -41,6 +42,8 @@ from ..paths import cache_dir, resolve
 from ..runtime import atomic_path, cache_write_failed, process_temp_dir
 from ..schemas import HandConfig, SimSettings, settings
 from ..winding import inside_mesh
+
+log = logging.getLogger(__name__)
 
 # Bump when the way decompositions are made or written changes (invalidates the cache).
 COLLISION_VERSION = 1
@@ -559,17 +562,56 @@ def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
         out = _cache_target(root, out.name, "collision geometry")
     if _cached(out):  # in the cache, or in this process's folder from an earlier call
         return out
-    failed = _FAILED_DECOMPOSITIONS.get(out.name)
-    if failed is not None:  # this process already tried (a timeout costs minutes): fail at once
-        raise RuntimeError(failed)
     try:
-        parts = decompose(obj, s)
+        failed = _FAILED_DECOMPOSITIONS.get(out.name) or _recorded_failure(root, out, s)
+        if failed is not None:  # tried before (a timeout costs minutes): fail at once
+            raise RuntimeError(failed)
+        try:
+            parts = decompose(obj, s)
+        except RuntimeError as exc:
+            _FAILED_DECOMPOSITIONS[out.name] = str(exc)
+            _record_failure(root, out, s, str(exc))
+            raise
     except RuntimeError as exc:
-        _FAILED_DECOMPOSITIONS[out.name] = str(exc)
-        raise
+        if s.collision_fallback == "none" or s.collision_fallback == s.collision:
+            raise
+        log.warning(
+            "%s; object %r uses sim.collision_fallback=%s instead", exc, obj.name, s.collision_fallback
+        )
+        return _decomposition_file(
+            obj, dataclasses.replace(s, collision=s.collision_fallback, collision_fallback="none")
+        )
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out
+
+
+def _failure_file(root: Path, out: Path) -> Path:
+    return root / f"{Path(out.name).stem}.failed.json"
+
+
+def _recorded_failure(root: Path, out: Path, s: SimSettings) -> str | None:
+    """The message of an earlier process's failed decomposition (`<key>.failed.json`) that would fail
+    again: a crash, or a timeout no shorter than this `sim.decomposition_timeout` (longer: try again)."""
+    try:
+        record = json.loads(_failure_file(root, out).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    timeout = record.get("timeout_s")
+    if timeout is not None and float(timeout) < float(s.decomposition_timeout):
+        return None
+    return str(record.get("error", "an earlier decomposition failed"))
+
+
+def _record_failure(root: Path, out: Path, s: SimSettings, error: str) -> None:
+    timed_out = "sim.decomposition_timeout" in error
+    record = {"error": error, "timeout_s": float(s.decomposition_timeout) if timed_out else None}
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        with atomic_path(_failure_file(root, out)) as dst:
+            Path(dst).write_text(json.dumps(record))
+    except OSError as exc:  # a read-only cache: only this process remembers
+        cache_write_failed("decomposition failure record", _failure_file(root, out), exc)
 
 
 def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
