@@ -271,9 +271,11 @@ def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplo
     obj = SimObject.from_mesh(ell, name="crashing_ell")
     s = SimSettings(collision="coacd", cache_dir=str(tmp_path))
     assert s.collision_fallback == "vhacd"  # the default
+    monkeypatch.setattr(assets, "_FALLBACK_WARNED", set())
     with caplog.at_level(logging.WARNING, logger="fingan.sim.assets"):
         path = assets.collision_file(obj, s)
-    assert path.name.startswith("vhacd-") and "crashing_ell" in caplog.text
+        assert assets.collision_file(obj, s) == path  # every grasp asks again: one warning
+    assert path.name.startswith("vhacd-") and caplog.text.count("crashing_ell' uses") == 1
     parts = assets.read_parts(path)
     assert len(parts) >= 2  # VHACD's parts keep the notch, unlike one hull
     with pytest.raises(RuntimeError, match="crashed on object 'crashing_ell'"):

@@ -575,9 +575,11 @@ def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
     except RuntimeError as exc:
         if s.collision_fallback == "none" or s.collision_fallback == s.collision:
             raise
-        log.warning(
-            "%s; object %r uses sim.collision_fallback=%s instead", exc, obj.name, s.collision_fallback
-        )
+        if out.name not in _FALLBACK_WARNED:  # once per object and process, not once per grasp
+            _FALLBACK_WARNED.add(out.name)
+            log.warning(
+                "%s; object %r uses sim.collision_fallback=%s instead", exc, obj.name, s.collision_fallback
+            )
         return _decomposition_file(
             obj, dataclasses.replace(s, collision=s.collision_fallback, collision_fallback="none")
         )
@@ -641,6 +643,7 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
 # Decompositions that failed or timed out in this process, by cache file name: every later grasp of
 # the object fails with the same message instead of waiting for the same timeout again.
 _FAILED_DECOMPOSITIONS: dict[str, str] = {}
+_FALLBACK_WARNED: set[str] = set()
 
 
 def collision_parts(obj: SimObject, settings: SimSettings | None = None) -> list[Part]:
