@@ -113,3 +113,62 @@ def test_wilson_interval():
     lo, hi = wilson_interval(12, 12)
     assert hi == 1.0 and lo == pytest.approx(12 / (12 + z * z))
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_paired_success_test_is_the_exact_discordant_tail():
+    """Hand-computed: 3 objects only the treatment held, 1 only the baseline, 2 both, 1 neither:
+    P(X >= 3 | X ~ Bin(4, 1/2)) = (4 + 1) / 16. Concordant pairs do not move p; no discordant
+    pair: nan; 14 to 0: 2^-14."""
+    from fingan.report.stats import paired_success_test
+
+    a = [1, 1, 1, 0, 1, 1, 0]
+    b = [0, 0, 0, 1, 1, 1, 0]
+    assert paired_success_test(a, b) == (3, 1, pytest.approx(5 / 16))
+    assert paired_success_test(a + [1] * 10, b + [1] * 10)[2] == pytest.approx(5 / 16)
+    assert paired_success_test(b, a) == (1, 3, pytest.approx(15 / 16))
+    assert math.isnan(paired_success_test([1, 0], [1, 0])[2])
+    assert paired_success_test([1] * 14, [0] * 14)[2] == pytest.approx(2.0**-14)
+    with pytest.raises(ValueError, match="same shape"):
+        paired_success_test([1, 0], [1])
+
+
+def test_pick_pairs_table_pairs_by_object_and_leaves_out_errors():
+    import pandas as pd
+
+    from fingan.report.tables import pick_pairs_table
+
+    rows = []
+    outcomes = {"o1": (True, False), "o2": (True, True), "o3": (False, True), "o4": (True, False)}
+    for obj, (m, a) in outcomes.items():
+        rows.append(
+            dict(dataset="egad", object=obj, shape="cnn", method="multifingan", sim_success=m, sim_reason="x")
+        )
+        rows.append(
+            dict(dataset="egad", object=obj, shape="cnn", method="annealing", sim_success=a, sim_reason="x")
+        )
+    # an object whose planner pick errored is not a pair
+    rows.append(
+        dict(
+            dataset="egad",
+            object="o5",
+            shape="cnn",
+            method="multifingan",
+            sim_success=True,
+            sim_reason="success",
+        )
+    )
+    rows.append(
+        dict(
+            dataset="egad",
+            object="o5",
+            shape="cnn",
+            method="annealing",
+            sim_success=False,
+            sim_reason="error",
+        )
+    )
+    t = pick_pairs_table(pd.DataFrame(rows))
+    assert len(t.rows) == 1
+    cells = [c.text for c in t.rows[0]]
+    assert cells[2:7] == ["4", "1", "2", "1", "0"]
+    assert t.rows[0][7].value == pytest.approx(0.5)  # P(X >= 2 | Bin(3, 1/2)) = 4/8

@@ -94,14 +94,16 @@ def write_pick_report(
     figure_shape: str = "cnn",
     figure_method: str = "multifingan",
 ) -> list[Path]:
-    """pick_table.md / .tex, pick.csv and (with `views`) figure1.png in `out_dir`; returns the files."""
+    """pick_table.md / .tex (Table III and the outcomes paired by object), pick.csv and (with `views`)
+    figure1.png in `out_dir`; returns the files."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = tables.pick_table(df, ranking=ranking, setup=setup)
+    pairs = tables.pick_pairs_table(df)
     written = []
     for name, text in (
-        ("pick_table.md", tables.to_markdown(table)),
-        ("pick_table.tex", tables.to_latex(table)),
+        ("pick_table.md", tables.to_markdown(table) + "\n" + tables.to_markdown(pairs)),
+        ("pick_table.tex", tables.to_latex(table) + "\n" + tables.to_latex(pairs)),
     ):
         atomic_write_text(out / name, text)
         written.append(out / name)

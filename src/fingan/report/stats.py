@@ -188,3 +188,18 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
         confidence_level=confidence, method="wilson"
     )
     return (float(ci.low), float(ci.high))
+
+
+def paired_success_test(treatment, baseline) -> tuple[int, int, float]:
+    """Exact one-sided McNemar test on paired binary outcomes (one pair per object): (only the
+    treatment succeeded, only the baseline succeeded, p) with H1 "the treatment succeeds more often".
+    Under H0 each discordant pair goes either way with probability 1/2, so p is the binomial upper
+    tail of the treatment's discordant count; p = nan without discordant pairs."""
+    a = np.asarray(treatment, dtype=bool)
+    b = np.asarray(baseline, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"paired outcomes need the same shape, got {a.shape} and {b.shape}")
+    n10, n01 = int((a & ~b).sum()), int((~a & b).sum())
+    if n10 + n01 == 0:
+        return n10, n01, math.nan
+    return n10, n01, float(scipy.stats.binomtest(n10, n10 + n01, 0.5, alternative="greater").pvalue)

@@ -16,7 +16,7 @@ import pandas as pd
 
 from ..results import error_rows
 from .compare import METRICS, PairedTest, metric, table1_baselines
-from .stats import ZERO_METHOD_DOC, wilson_interval
+from .stats import ZERO_METHOD_DOC, paired_success_test, wilson_interval
 
 METHOD_NAMES = {
     "annealing": "Annealing",
@@ -524,6 +524,53 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
         "reachability test. "
         "Shape IoU / Chamfer: the completed shape against the true mesh. Wilson score interval at 95%; "
         "best rate per dataset in bold."
+    )
+    return table
+
+
+def pick_pairs_table(df: pd.DataFrame, treatment: str = "multifingan", baseline: str = "annealing") -> Table:
+    """The pick test's outcomes paired by object: per dataset (and all), shape: objects where both
+    methods' picks ran (errors apart), both held, only `treatment` held, only `baseline` held, neither,
+    and the exact one-sided McNemar p (`stats.paired_success_test`, H1: `treatment` holds more often)."""
+    t_name, b_name = method_name(treatment), method_name(baseline)
+    columns = ["dataset", "shape", "objects", "both held", f"only {t_name}", f"only {b_name}", "neither", "p"]
+    table = Table("pick_pairs", f"Pick outcomes paired by object: {t_name} vs {b_name}", columns)
+    work = df[df["method"].isin([treatment, baseline])].copy()
+    work = work[work["sim_reason"].fillna("").astype(str) != "error"]
+    if work.empty or set(work["method"]) != {treatment, baseline}:
+        table.empty = f"No objects picked by both {t_name} and {b_name}."
+        return table
+    work["sim_success"] = work["sim_success"].fillna(False).astype(bool)
+    groups = [(DATASET_NAMES.get(d, d), work[work["dataset"] == d]) for d in sorted(work["dataset"].unique())]
+    if len(groups) > 1:
+        groups.append(("all", work))
+    shapes = [s for s in ("cnn", "mirror", "none", "true_mesh") if s in set(work["shape"])]
+    shapes += sorted(set(work["shape"]) - set(shapes))
+    for label, here in groups:
+        for shape in shapes:
+            wide = here[here["shape"] == shape].pivot_table(
+                index=["dataset", "object"], columns="method", values="sim_success", aggfunc="first"
+            )
+            wide = wide.dropna()
+            if wide.empty or treatment not in wide or baseline not in wide:
+                continue
+            a, b = wide[treatment].astype(bool).to_numpy(), wide[baseline].astype(bool).to_numpy()
+            n10, n01, p = paired_success_test(a, b)
+            table.rows.append(
+                [
+                    Cell(label),
+                    Cell(PICK_SHAPE_NAMES.get(shape, shape)),
+                    Cell(str(len(wide))),
+                    Cell(str(int((a & b).sum()))),
+                    Cell(str(n10)),
+                    Cell(str(n01)),
+                    Cell(str(int((~a & ~b).sum()))),
+                    Cell(DASH if math.isnan(p) else fmt_p(p), value=p),
+                ]
+            )
+    table.notes.append(
+        "Objects where both methods' picks ran (errors apart), by who held. p: exact one-sided McNemar "
+        f"test (the binomial tail of the discordant objects at 1/2), H1: {t_name} holds more often."
     )
     return table
 
