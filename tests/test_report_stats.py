@@ -137,36 +137,15 @@ def test_pick_pairs_table_pairs_by_object_and_leaves_out_errors():
 
     from fingan.report.tables import pick_pairs_table
 
-    rows = []
+    def row(obj, method, success, reason="x"):
+        return dict(
+            dataset="egad", object=obj, shape="cnn", method=method, sim_success=success, sim_reason=reason
+        )
+
     outcomes = {"o1": (True, False), "o2": (True, True), "o3": (False, True), "o4": (True, False)}
-    for obj, (m, a) in outcomes.items():
-        rows.append(
-            dict(dataset="egad", object=obj, shape="cnn", method="multifingan", sim_success=m, sim_reason="x")
-        )
-        rows.append(
-            dict(dataset="egad", object=obj, shape="cnn", method="annealing", sim_success=a, sim_reason="x")
-        )
+    rows = [r for o, (m, a) in outcomes.items() for r in (row(o, "multifingan", m), row(o, "annealing", a))]
     # an object whose planner pick errored is not a pair
-    rows.append(
-        dict(
-            dataset="egad",
-            object="o5",
-            shape="cnn",
-            method="multifingan",
-            sim_success=True,
-            sim_reason="success",
-        )
-    )
-    rows.append(
-        dict(
-            dataset="egad",
-            object="o5",
-            shape="cnn",
-            method="annealing",
-            sim_success=False,
-            sim_reason="error",
-        )
-    )
+    rows += [row("o5", "multifingan", True, "success"), row("o5", "annealing", False, "error")]
     t = pick_pairs_table(pd.DataFrame(rows))
     assert len(t.rows) == 1
     cells = [c.text for c in t.rows[0]]

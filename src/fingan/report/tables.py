@@ -440,6 +440,17 @@ def _mean_cell(values: pd.Series, decimals: int) -> Cell:
     return Cell(fmt(float(v.mean()), decimals), value=float(v.mean())) if len(v) else Cell(DASH)
 
 
+def _pick_groups(work: pd.DataFrame) -> tuple[list[tuple[str, pd.DataFrame]], list[str]]:
+    """The pick tables' blocks: [(dataset label, its rows)] (and "all" with more than one dataset),
+    and the shapes in table order (completions first, the true mesh last)."""
+    groups = [(DATASET_NAMES.get(d, d), work[work["dataset"] == d]) for d in sorted(work["dataset"].unique())]
+    if len(groups) > 1:
+        groups.append(("all", work))
+    shapes = [s for s in ("cnn", "mirror", "none", "true_mesh") if s in set(work["shape"])]
+    shapes += sorted(set(work["shape"]) - set(shapes))
+    return groups, shapes
+
+
 def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
     """Table III in the paper's form (the pick test, `fingan.evaluation.pick`): per dataset (and all
     datasets together), shape the grasps were planned on and method: objects, successes over the picks
@@ -475,11 +486,7 @@ def pick_table(df: pd.DataFrame, *, ranking: str, setup: str) -> Table:
     work["sim_reason"] = work["sim_reason"].fillna("").astype(str)
     work["_error"] = work["sim_reason"] == "error"
     work["sim_success"] = work["sim_success"].fillna(False).astype(bool)
-    groups = [(DATASET_NAMES.get(d, d), work[work["dataset"] == d]) for d in sorted(work["dataset"].unique())]
-    if len(groups) > 1:
-        groups.append(("all", work))
-    shapes = [s for s in ("cnn", "mirror", "none", "true_mesh") if s in set(work["shape"])]
-    shapes += sorted(set(work["shape"]) - set(shapes))
+    groups, shapes = _pick_groups(work)
     for label, here in groups:
         rows, rates = [], []
         for shape in shapes:
@@ -541,11 +548,7 @@ def pick_pairs_table(df: pd.DataFrame, treatment: str = "multifingan", baseline:
         table.empty = f"No objects picked by both {t_name} and {b_name}."
         return table
     work["sim_success"] = work["sim_success"].fillna(False).astype(bool)
-    groups = [(DATASET_NAMES.get(d, d), work[work["dataset"] == d]) for d in sorted(work["dataset"].unique())]
-    if len(groups) > 1:
-        groups.append(("all", work))
-    shapes = [s for s in ("cnn", "mirror", "none", "true_mesh") if s in set(work["shape"])]
-    shapes += sorted(set(work["shape"]) - set(shapes))
+    groups, shapes = _pick_groups(work)
     for label, here in groups:
         for shape in shapes:
             wide = here[here["shape"] == shape].pivot_table(
