@@ -32,8 +32,7 @@ from fingan.objects import load_object
 from fingan.paths import shared_dir
 from fingan.runtime import atomic_write_text
 from fingan.sim import SimObject, SimSettings
-from fingan.paths import cache_dir, resolve
-from fingan.sim.assets import collision_bulge, collision_file, collision_key, read_parts
+from fingan.sim.assets import collision_bulge, collision_file, decomposition_path, read_parts
 
 METHODS = ("vhacd", "coacd")
 
@@ -60,8 +59,9 @@ def measure(
     so = SimObject.from_grasp_object(obj)
     rows = []
     for method in methods:
-        s = SimSettings(collision=method, cache_dir=cache)
-        existed = _cache_path(so, s).is_file()
+        # no fallback: a method that fails on an object is that method's error row, not another's parts
+        s = SimSettings(collision=method, cache_dir=cache, collision_fallback="none")
+        existed = decomposition_path(so, s).is_file()
         if cached_only and not existed:
             continue
         t0 = time.perf_counter()
@@ -92,11 +92,6 @@ def measure(
             }
         )
     return rows
-
-
-def _cache_path(obj: SimObject, s: SimSettings) -> Path:
-    root = resolve(s.cache_dir, must_exist=False) if s.cache_dir else cache_dir() / "collision"
-    return root / f"{collision_key(obj, s)}.obj"
 
 
 def summary(rows: list[dict]) -> list[dict]:

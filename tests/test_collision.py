@@ -278,6 +278,11 @@ def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplo
     assert path.name.startswith("vhacd-") and caplog.text.count("crashing_ell' uses") == 1
     parts = assets.read_parts(path)
     assert len(parts) >= 2  # VHACD's parts keep the notch, unlike one hull
+    # a simulated grasp says which geometry it ran on (the sim_collision column)
+    from fingan.sim import HandSpec, simulate_grasp
+
+    res = simulate_grasp(HandSpec.from_cfg("bh280"), obj, [0.3, 0.0, 0.0], [0, 0, 0], [0.0] * 7, s)
+    assert res.reason == "close_failed" and res.collision == "vhacd"
     with pytest.raises(RuntimeError, match="crashed on object 'crashing_ell'"):
         assets.collision_file(
             obj, SimSettings(collision="coacd", cache_dir=str(tmp_path), collision_fallback="none")

@@ -159,6 +159,7 @@ def test_firm_power_grasp_succeeds(firm, box):
     # Each finger's proximal joint stopped on the box (latched), well short of its 2.44 rad limit ...
     assert np.all((q[1:4] > 0.5) & (q[1:4] < 2.3))
     assert firm.penetration < 1e-3
+    assert firm.collision == "hull"  # which geometry the object had (sim.collision=hull here)
     # ... and squeezes it: 3 fingers x ~15 N at the tips, more on links nearer the joints, the palm
     # pushing back as hard: tens to a few hundred newtons in all.
     assert 30.0 < firm.squeeze_force < 600.0

@@ -124,6 +124,7 @@ PICK_COLUMNS = [
     "sim_detail",
     "sim_engine",
     "sim_protocol",
+    "sim_collision",
     "mask_iou",
     "shape_iou",
     "chamfer_mm",
@@ -440,6 +441,7 @@ def pick_object(
                         sim_detail=res.detail,
                         sim_engine=ctx.sim.engine,
                         sim_protocol=ctx.sim.protocol,
+                        sim_collision=res.collision,
                     )
             except Exception as exc:  # noqa: BLE001 - a failing method keeps its row, as an error
                 log.debug("pick %s/%s/%s: %s", obj.name, shape, method, traceback.format_exc())
@@ -454,7 +456,17 @@ def pick_object(
 
 def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     df = pd.DataFrame(rows).reindex(columns=PICK_COLUMNS)
-    for col in ("error", "sim_detail", "sim_engine", "sim_protocol", "sim_reason", "pose_t", "pose_r", "q"):
+    for col in (
+        "error",
+        "sim_detail",
+        "sim_engine",
+        "sim_protocol",
+        "sim_collision",
+        "sim_reason",
+        "pose_t",
+        "pose_r",
+        "q",
+    ):
         df[col] = df[col].astype(object).where(df[col].notna(), None)
     df["sim_success"] = df["sim_success"].fillna(False).astype(bool)
     return df

@@ -550,14 +550,21 @@ def _cached(path: Path) -> bool:
     return path.is_file() and path.stat().st_size > 0
 
 
+def decomposition_path(obj: SimObject, s: SimSettings) -> Path:
+    """Where `s.collision`'s decomposition of `obj` is cached (full hulls, before `thin_hull`):
+    `<sim.cache_dir, default fingan.paths.cache_dir()/collision>/<collision_key>.obj`."""
+    root = resolve(s.cache_dir, must_exist=False) if s.cache_dir else cache_dir() / "collision"
+    return root / f"{collision_key(obj, s)}.obj"
+
+
 def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
     """The cached decomposition by `s.collision` (full hulls, before `thin_hull`); see `collision_file`."""
-    root = resolve(s.cache_dir, must_exist=False) if s.cache_dir else cache_dir() / "collision"
+    out = decomposition_path(obj, s)
+    root = out.parent
     if s.collision == "coacd" and s.coacd_hull_first:
         hull = hull_if_tight(obj, s, root)
         if hull is not None:
             return hull
-    out = root / f"{collision_key(obj, s)}.obj"
     if not _cached(out):
         out = _cache_target(root, out.name, "collision geometry")
     if _cached(out):  # in the cache, or in this process's folder from an earlier call
@@ -638,6 +645,13 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out
+
+
+def collision_method(obj: SimObject, settings: SimSettings | None = None) -> str:
+    """Which geometry `collision_file` gives `obj`: "coacd", "hull" (`sim.coacd_hull_first` found the
+    hull tight, or `sim.collision=hull`) or "vhacd" (asked for, or `sim.collision_fallback` after a
+    failed decomposition): the cached file's method prefix."""
+    return collision_file(obj, settings).name.split("-", 1)[0]
 
 
 # Decompositions that failed or timed out in this process, by cache file name: every later grasp of

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from ..geometry import axis_angle_to_matrix
-from .assets import HandSpec, SimObject, Table
+from .assets import HandSpec, SimObject, Table, collision_method
 from .engine import SimScene, make_scene
 from .scene import rotation_angle, rotation_between
 from .settings import (
@@ -83,6 +83,7 @@ class SimResult:
     squeeze_force: float = math.nan
     resisted: tuple[bool, ...] | None = None
     final_q: tuple[float, ...] = field(default_factory=tuple)
+    collision: str = ""  # the object's collision geometry: coacd, hull or vhacd (`collision_method`)
 
 
 class _Stop(Exception):
@@ -393,6 +394,7 @@ def simulate_grasp(
             T_world_obj[:3, 3] = -T_world_obj[:3, :3] @ obj.center_of_mass  # COM at the world origin
         T_grasp = T_world_obj @ T_obj_palm
         scene = make_scene(hand, obj, s, T_world_obj, T_grasp, q, table=table)
+        extra["collision"] = collision_method(obj, s)  # the scene's file (cached), by its method
 
         # 1. the scored grasp as it is: palm pose and q
         extra["penetration"] = penetration = scene.penetration()
