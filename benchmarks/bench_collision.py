@@ -60,7 +60,7 @@ def measure(
     rows = []
     for method in methods:
         # no fallback: a method that fails on an object is that method's error row, not another's parts
-        s = SimSettings(collision=method, cache_dir=cache, collision_fallback="none")
+        s = SimSettings(collision=method, cache_dir=cache, collision_fallback=[])
         existed = decomposition_path(so, s).is_file()
         if cached_only and not existed:
             continue

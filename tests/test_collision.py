@@ -225,7 +225,7 @@ def test_a_failed_decomposition_is_not_tried_again_in_the_process(monkeypatch, t
     )  # not convex: the hull-first test sends it to CoACD
     obj = SimObject.from_mesh(box, name="stuck_ell")
     s = SimSettings(
-        collision="coacd", decomposition_timeout=1.0, cache_dir=str(tmp_path), collision_fallback="none"
+        collision="coacd", decomposition_timeout=1.0, cache_dir=str(tmp_path), collision_fallback=[]
     )
     with pytest.raises(RuntimeError, match="took over 1 s") as first:
         assets.collision_file(obj, s)
@@ -245,14 +245,15 @@ def test_a_failed_decomposition_is_not_tried_again_in_the_process(monkeypatch, t
     monkeypatch.setattr(assets, "_coacd_parts", lambda o, st: calls.append(1) or assets._hull_parts(o, st))
     monkeypatch.setattr(assets, "_isolated", lambda fn, o, st: fn(o, st))
     longer = SimSettings(
-        collision="coacd", decomposition_timeout=2.0, cache_dir=str(tmp_path), collision_fallback="none"
+        collision="coacd", decomposition_timeout=2.0, cache_dir=str(tmp_path), collision_fallback=[]
     )
     assert assets.collision_file(obj, longer).is_file() and calls == [1]
 
 
 def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplog):
-    """sim.collision_fallback: where CoACD crashes, the object still gets collision geometry, VHACD's
-    (its own cache key), with a warning naming the object; `none` keeps the error."""
+    """sim.collision_fallback: where CoACD crashes (at both its settings), the object still gets
+    collision geometry, VHACD's (its own cache key), with a warning naming the object; [] keeps the
+    error."""
     import logging
 
     from fingan.sim import assets
@@ -270,12 +271,15 @@ def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplo
     )
     obj = SimObject.from_mesh(ell, name="crashing_ell")
     s = SimSettings(collision="coacd", cache_dir=str(tmp_path))
-    assert s.collision_fallback == "vhacd"  # the default
+    assert s.collision_fallback == ["coacd_coarse", "vhacd"]  # the default: the coarse CoACD crashes too
     monkeypatch.setattr(assets, "_FALLBACK_WARNED", set())
     with caplog.at_level(logging.WARNING, logger="fingan.sim.assets"):
         path = assets.collision_file(obj, s)
         assert assets.collision_file(obj, s) == path  # every grasp asks again: one warning
-    assert path.name.startswith("vhacd-") and caplog.text.count("crashing_ell' uses") == 1
+    # one warning per fallback step (CoACD -> coarse CoACD -> VHACD), not one per ask
+    assert path.name.startswith("vhacd-") and caplog.text.count("crashing_ell' uses") == 2
+    assert "fallback coacd_coarse" in caplog.text and "fallback vhacd" in caplog.text
+    assert assets.collision_method(obj, s) == "vhacd"
     parts = assets.read_parts(path)
     assert len(parts) >= 2  # VHACD's parts keep the notch, unlike one hull
     # a simulated grasp says which geometry it ran on (the sim_collision column)
@@ -285,10 +289,39 @@ def test_a_failed_decomposition_falls_back_to_vhacd(monkeypatch, tmp_path, caplo
     assert res.reason == "close_failed" and res.collision == "vhacd"
     with pytest.raises(RuntimeError, match="crashed on object 'crashing_ell'"):
         assets.collision_file(
-            obj, SimSettings(collision="coacd", cache_dir=str(tmp_path), collision_fallback="none")
+            obj, SimSettings(collision="coacd", cache_dir=str(tmp_path), collision_fallback=[])
         )
     with pytest.raises(ValueError, match="collision_fallback"):
-        SimSettings(collision_fallback="coacd")
+        SimSettings(collision_fallback=["coacd"])
+
+
+def test_a_decomposition_too_slow_at_full_settings_falls_back_to_coarse_coacd(monkeypatch, tmp_path):
+    """The first fallback: CoACD at the coacd_coarse_* settings (where the full search runs out of
+    time), cached under its own key and reported as coacd_coarse; its parts hug the mesh."""
+    from fingan.sim import assets
+
+    full = SimSettings(cache_dir=str(tmp_path), coacd_hull_first=False)
+    real = assets._isolated
+
+    def slow_full(fn, o, st):
+        if fn is assets._coacd_parts and st.coacd_threshold == full.coacd_threshold:
+            raise RuntimeError(
+                f"the coacd decomposition of object {o.name!r} took over 300 s (sim.decomposition_timeout)"
+            )
+        return real(fn, o, st)
+
+    monkeypatch.setattr(assets, "_FAILED_DECOMPOSITIONS", {})
+    monkeypatch.setattr(assets, "_isolated", slow_full)
+    ell = trimesh.boolean.union(
+        [trimesh.creation.box((0.08, 0.03, 0.03)), trimesh.creation.box((0.03, 0.08, 0.03))],
+        engine="manifold",
+    )
+    obj = SimObject.from_mesh(ell, name="slow_ell")
+    path = assets.collision_file(obj, full)
+    assert path.name.startswith("coacd-") and not path.name.startswith(assets.collision_key(obj, full))
+    assert assets.collision_method(obj, full) == "coacd_coarse"
+    b = assets.collision_bulge(obj, assets.read_parts(path), n_samples=4000)
+    assert b["bulge_p90_m"] <= 0.001 and b["covered_fraction"] > 0.98
 
 
 def test_coacd_takes_the_hull_where_the_hull_is_tight(tmp_path):

@@ -55,7 +55,11 @@ contact_breaking_threshold: 0.01   # m, Bullet's contact-keeping distance (its d
                              # the hand and a 400-part cup). With hull_tolerance: 86 stored grasps 2.70 -> 1.70 s each,
                              # 4 of 86 outcomes changed (halving the step changes 5; benchmarks/results/sim_settings.json)
 decomposition_timeout: 300.0 # s per object (the decomposition runs in a child process)
-collision_fallback: vhacd    # where the decomposition fails (timeout, crash): vhacd's instead, with a warning | hull | none (rows are errors)
+collision_fallback: [coacd_coarse, vhacd]  # where the decomposition fails (timeout, crash): these instead, in order, with a warning;
+                             # [] = its rows are errors. coacd_coarse: CoACD at the settings below (seconds, not 30+ min)
+coacd_coarse_threshold: 0.05
+coacd_coarse_mcts_iterations: 20
+coacd_coarse_mcts_nodes: 8
 cache_dir: null              # null = fingan.paths.cache_dir()/collision
 mujoco_margin: null          # m on MuJoCo's convex geoms (engine=mujoco); null = PyBullet's margins (same surfaces), 0 = exact geometry
 # invalid_grasp: penetration (m) of the hand at the scored pose and q into the collision geometry. The

@@ -842,6 +842,9 @@ class Disturbance:
     max_rotation: float = 0.2617993877991494  # rad (15 deg)
 
 
+COLLISION_FALLBACKS = ("coacd_coarse", "vhacd", "hull")  # sim.collision_fallback entries
+
+
 @dataclass
 class SimSettings:
     """All knobs of `fingan.sim` (defaults = `conf/sim/lift_rotate.yaml`)."""
@@ -893,10 +896,14 @@ class SimSettings:
     contact_breaking_threshold: float = 0.01
     # s a decomposition may take (it runs in a child process); longer: that object's rows are errors
     decomposition_timeout: float = 300.0
-    # where `collision`'s decomposition fails (timeout, crash, no part): this method's instead, with a
-    # warning (vhacd: voxel based, seconds, bulges 2-3 mm; hull; none, or `collision` itself: the
-    # object's rows are errors)
-    collision_fallback: str = "vhacd"
+    # where `collision`'s decomposition fails (timeout, crash, no part): these instead, in order, with a
+    # warning. coacd_coarse: CoACD at the coacd_coarse_* settings (seconds where the full search takes
+    # over 30 min; p90 bulge 0.1-0.3 mm on 4 such random_urdfs objects); vhacd: voxel based, seconds,
+    # bulges 1-3 mm; hull. [] = the object's rows are errors.
+    collision_fallback: List[str] = field(default_factory=lambda: ["coacd_coarse", "vhacd"])
+    coacd_coarse_threshold: float = 0.05
+    coacd_coarse_mcts_iterations: int = 20
+    coacd_coarse_mcts_nodes: int = 8
     cache_dir: Optional[str] = None  # null = fingan.paths.cache_dir() / "collision"
     # sim.engine=mujoco: contact margin (m) of the hand's convex geoms and the object's parts (MuJoCo adds
     # the two; a contact pushes and counts as penetration from there). null = PyBullet's own margins
@@ -952,8 +959,11 @@ class SimSettings:
             raise ValueError(f"sim.gravity_direction={self.gravity_direction!r}: use approach or object_z")
         if self.collision not in ("coacd", "vhacd", "hull"):
             raise ValueError(f"sim.collision={self.collision!r}: use coacd, vhacd or hull")
-        if self.collision_fallback not in ("none", "vhacd", "hull"):
-            raise ValueError(f"sim.collision_fallback={self.collision_fallback!r}: use vhacd, hull or none")
+        bad = [m for m in self.collision_fallback if m not in COLLISION_FALLBACKS]
+        if bad:
+            raise ValueError(
+                f"sim.collision_fallback: unknown {bad}; use a list of {', '.join(COLLISION_FALLBACKS)} ([] = none)"
+            )
         if self.coacd_preprocess not in ("off", "on", "auto"):
             raise ValueError(f"sim.coacd_preprocess={self.coacd_preprocess!r}: use off, on or auto")
         if not 0 < self.coacd_threshold <= 1:

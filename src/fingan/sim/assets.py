@@ -580,19 +580,40 @@ def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
             _record_failure(root, out, s, str(exc))
             raise
     except RuntimeError as exc:
-        if s.collision_fallback == "none" or s.collision_fallback == s.collision:
+        rest = [m for m in s.collision_fallback if m != s.collision]
+        if s.collision == "coacd" and _is_coarse(s):
+            rest = [m for m in rest if m != "coacd_coarse"]  # this already is the coarse search
+        if not rest:
             raise
         if out.name not in _FALLBACK_WARNED:  # once per object and process, not once per grasp
             _FALLBACK_WARNED.add(out.name)
-            log.warning(
-                "%s; object %r uses sim.collision_fallback=%s instead", exc, obj.name, s.collision_fallback
-            )
-        return _decomposition_file(
-            obj, dataclasses.replace(s, collision=s.collision_fallback, collision_fallback="none")
-        )
+            log.warning("%s; object %r uses sim.collision_fallback %s instead", exc, obj.name, rest[0])
+        return _decomposition_file(obj, _fallback_settings(s, rest[0], rest[1:]))
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out
+
+
+def _is_coarse(s: SimSettings) -> bool:
+    return (
+        float(s.coacd_threshold) == float(s.coacd_coarse_threshold)
+        and int(s.coacd_mcts_iterations) == int(s.coacd_coarse_mcts_iterations)
+        and int(s.coacd_mcts_nodes) == int(s.coacd_coarse_mcts_nodes)
+    )
+
+
+def _fallback_settings(s: SimSettings, method: str, rest: list[str]) -> SimSettings:
+    """`s` for the fallback `method` (a `sim.collision_fallback` entry), with `rest` to try after it."""
+    if method == "coacd_coarse":
+        return dataclasses.replace(
+            s,
+            collision="coacd",
+            coacd_threshold=s.coacd_coarse_threshold,
+            coacd_mcts_iterations=s.coacd_coarse_mcts_iterations,
+            coacd_mcts_nodes=s.coacd_coarse_mcts_nodes,
+            collision_fallback=list(rest),
+        )
+    return dataclasses.replace(s, collision=method, collision_fallback=list(rest))
 
 
 def _failure_file(root: Path, out: Path) -> Path:
@@ -649,9 +670,14 @@ def collision_file(obj: SimObject, settings: SimSettings | None = None) -> Path:
 
 def collision_method(obj: SimObject, settings: SimSettings | None = None) -> str:
     """Which geometry `collision_file` gives `obj`: "coacd", "hull" (`sim.coacd_hull_first` found the
-    hull tight, or `sim.collision=hull`) or "vhacd" (asked for, or `sim.collision_fallback` after a
-    failed decomposition): the cached file's method prefix."""
-    return collision_file(obj, settings).name.split("-", 1)[0]
+    hull tight, or `sim.collision=hull`), or, after a failed decomposition (`sim.collision_fallback`),
+    "coacd_coarse" or "vhacd" (also when asked for)."""
+    s = settings or SimSettings()
+    name = collision_file(obj, s).name
+    method = name.split("-", 1)[0]
+    if method == "coacd" and not name.startswith(collision_key(obj, s)):
+        return "coacd_coarse"  # a CoACD file under other settings than the configured ones
+    return method
 
 
 # Decompositions that failed or timed out in this process, by cache file name: every later grasp of
