@@ -580,9 +580,8 @@ def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
             _record_failure(root, out, s, str(exc))
             raise
     except RuntimeError as exc:
+        # (a coarse entry equal to the failed settings fails at once from the recorded failure)
         rest = [m for m in s.collision_fallback if m != s.collision]
-        if s.collision == "coacd" and _is_coarse(s):
-            rest = [m for m in rest if m != "coacd_coarse"]  # this already is the coarse search
         if not rest:
             raise
         if out.name not in _FALLBACK_WARNED:  # once per object and process, not once per grasp
@@ -592,14 +591,6 @@ def _decomposition_file(obj: SimObject, s: SimSettings) -> Path:
     with atomic_path(out) as dst:
         write_parts(dst, parts)
     return out
-
-
-def _is_coarse(s: SimSettings) -> bool:
-    return (
-        float(s.coacd_threshold) == float(s.coacd_coarse_threshold)
-        and int(s.coacd_mcts_iterations) == int(s.coacd_coarse_mcts_iterations)
-        and int(s.coacd_mcts_nodes) == int(s.coacd_coarse_mcts_nodes)
-    )
 
 
 def _fallback_settings(s: SimSettings, method: str, rest: list[str]) -> SimSettings:

@@ -83,7 +83,9 @@ class SimResult:
     squeeze_force: float = math.nan
     resisted: tuple[bool, ...] | None = None
     final_q: tuple[float, ...] = field(default_factory=tuple)
-    collision: str = ""  # the object's collision geometry: coacd, hull or vhacd (`collision_method`)
+    collision: str = (
+        ""  # the object's collision geometry (`collision_method`: coacd, hull, coacd_coarse, vhacd)
+    )
 
 
 class _Stop(Exception):
