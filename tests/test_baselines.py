@@ -24,6 +24,8 @@ from fingan.grasp.approach import (
     contact_group_bounds,
     contact_point_groups,
     contact_points,
+    fingers_to_first_contact,
+    guarded_approach,
     retreat_to_contact,
 )
 from fingan.hand import cached_hand
@@ -138,6 +140,68 @@ def test_batched_first_contact_matches_a_per_grasp_reference(setup):
     # a direction that leads away from the object: a miss within the travel limit
     away = first_contact(obj.sdf, pts[:2], -d[:2], 0.05)
     assert not away.hit.any() and (away.travel == 0).all()
+
+
+def test_guarded_approach_stops_at_the_first_contact_or_the_plan(setup):
+    """A robot's guarded move: planned poses 6 mm past the open hand's first contact stop at the
+    contact (clear there, touching 0.1 mm on), 6 mm short; poses 2 mm before it reach the plan."""
+    cfg, hand, objs, q_c = setup
+    obj = objs["box"]
+    out = _sample(setup, "box", 12, 5)  # open hands BACKOFF before their first contact
+    d = hand.approach_direction(out["pose"])
+    deep = out["pose"].clone()
+    deep[:, :3, 3] += (BACKOFF + 0.006) * d
+    q_closed = out["q_open"].clone()
+    q_closed[:, 1:4] = 1.2  # the joints passed in: only the spread counts, the hand moves open
+    stop = guarded_approach(hand, obj.sdf, deep, q_closed, 0.1)
+    assert stop.hit.all()
+    assert torch.allclose(stop.short, torch.full_like(stop.short, 0.006), atol=2e-4)
+    assert torch.allclose(stop.pose[:, :3, :3], deep[:, :3, :3])
+    assert torch.allclose(stop.pose[:, :3, 3], deep[:, :3, 3] - stop.short[:, None] * d, atol=1e-6)
+    assert float(_min_sdf(hand, obj, stop.pose, out["q_open"]).min()) >= -1e-5
+    on = stop.pose.clone()
+    on[:, :3, 3] += 1e-4 * d
+    assert float(_min_sdf(hand, obj, on, out["q_open"]).max()) < 0.0
+    # planned short of the contact: the hand gets there untouched
+    clear = guarded_approach(hand, obj.sdf, out["pose"], q_closed, 0.1)
+    assert not clear.hit.any() and (clear.short == 0).all()
+    assert torch.equal(clear.pose, hand.pose_matrix(out["pose"]).to(hand.dtype))
+    with pytest.raises(ValueError, match="distance"):
+        guarded_approach(hand, obj.sdf, deep, q_closed, 0.0)
+
+
+def test_fingers_stop_one_step_before_their_first_contact(setup):
+    """fingers_to_first_contact against a per-finger loop over the same path: each finger ends at
+    the last clear step before it first touches the box, or at the target when it never does."""
+    cfg, hand, objs, q_c = setup
+    obj = objs["box"]
+    out = _sample(setup, "box", 8, 7)
+    pose, q_open = out["pose"], out["q_open"]
+    q_to = q_open.clone()
+    q_to[:, 1:] = hand.joint_upper[1:]  # closed to the limits: through the box unless stopped
+    steps = 12
+    got = fingers_to_first_contact(hand, obj.sdf, pose, q_open, q_to, steps)
+    assert torch.equal(got[:, 0], q_to[:, 0].to(got))
+    link = torch.cat([hand.surface_link, hand.feature_link])
+    stopped = 0
+    for b in range(len(pose)):
+        for f in hand.fingers:
+            ids = [hand.link_names.index(f.proximal_link), hand.link_names.index(f.distal_link)]
+            mine = torch.isin(link, torch.tensor(ids))
+            want = q_to[b].clone()
+            for k in range(steps + 1):
+                qk = q_open[b] + (k / steps) * (q_to[b] - q_open[b])
+                qk[0] = q_to[b, 0]
+                d = obj.sdf.distance(contact_points(hand, pose[b : b + 1], qk[None])[0, mine])
+                if float(d.min()) <= 0:
+                    want = q_open[b] + (max(k - 1, 0) / steps) * (q_to[b] - q_open[b])
+                    stopped += 1
+                    break
+            j = [f.proximal_q, f.distal_q]
+            assert torch.allclose(got[b, j], want[j].to(got), atol=1e-6), (b, f.name)
+    assert stopped >= len(pose)  # most fingers meet the box on the way to the limits
+    with pytest.raises(ValueError, match="steps"):
+        fingers_to_first_contact(hand, obj.sdf, pose, q_open, q_to, 0)
 
 
 def test_cached_group_spheres_hold_every_sample_of_their_group(setup):

@@ -148,6 +148,46 @@ def test_a_top_grasp_on_a_box_on_the_table_holds(engine):
     assert res.translation < 0.02
 
 
+def test_a_guarded_move_executes_a_grasp_planned_on_too_small_a_shape(hand):
+    """A grasp planned on a completion 12 mm short of the true box: executed as planned, the palm
+    starts 12 mm inside the box (invalid_grasp); after the guarded move it stops at the box's top,
+    the fingers (planned closed through the box) stop before their first contact, and it holds."""
+    pytest.importorskip("pybullet")
+    from fingan.grasp.approach import fingers_to_first_contact, guarded_approach
+    from fingan.objects import build_object
+    from fingan.sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
+
+    mesh = trimesh.creation.box((0.08, 0.06, 0.16))
+    true_box = build_object(mesh.vertices, mesh.faces, name="tall_box", dataset="test", cache=False)
+    T_wo = np.eye(4)
+    T_wo[2, 3] = 0.08  # resting on the table top (z = 0)
+    T_op = np.linalg.inv(T_wo) @ _palm(0.16 - 0.012 + PALM_Z, approach_down=True).numpy()
+    q_plan = torch.tensor([[0.0, 1.3, 1.3, 1.3, 0.8, 0.8, 0.8]], dtype=torch.float64)
+    stop = guarded_approach(hand, true_box.sdf, torch.as_tensor(T_op)[None], q_plan, 0.1)
+    assert bool(stop.hit[0]) and abs(float(stop.short[0]) - 0.012) < 1e-3
+    q_exec = fingers_to_first_contact(hand, true_box.sdf, stop.pose, hand.open_fingers(q_plan), q_plan)
+    assert (q_exec[0, 1:4] < 1.3).all()  # each finger met the box before its planned closure
+    s = SimSettings(
+        collision="hull",
+        squeeze_time=0.15,
+        gravity_ramp_time=0.15,
+        settle_time=0.1,
+        lift_time=0.3,
+        rotate_time=0.3,
+        hold_time=0.15,
+    )
+    spec, box = HandSpec.from_cfg("bh280"), SimObject.from_grasp_object(true_box)
+
+    def run(T, q):
+        r = matrix_to_axis_angle(torch.as_tensor(T[None, :3, :3]))[0].numpy()
+        return simulate_grasp(spec, box, T[:3, 3], r, q, s, T_world_object=T_wo, table=Table())
+
+    planned = run(T_op, q_plan[0].numpy())
+    assert planned.reason == "invalid_grasp", planned
+    guarded = run(stop.pose[0].numpy(), q_exec[0].numpy())
+    assert guarded.success, guarded
+
+
 def test_the_crop_puts_the_object_on_the_optical_axis():
     """The network's view: the crop is square, centred on the object's projection, the object's
     silhouette fills about `fill` of it, and the turned camera looks straight at the object centre."""
@@ -209,17 +249,21 @@ def test_pick_command_end_to_end_on_a_primitive(tmp_path):
     assert (df["mask_iou"] > 0.85).all()
     chose = df["pose_t"].notna()
     # a chosen grasp cleared the table and kept the depth limit; the others are no_grasp
-    assert (df.loc[chose, "min_height_mm"] >= 5.0).all()
+    clearance = 1000.0 * float(compose("pick", over).pick.reach.table_clearance)
+    assert (df.loc[chose, "min_height_mm"] >= clearance - 1e-6).all()
     assert (df.loc[chose, "penetration_depth_mm"] <= 2.0).all()
     assert set(df.loc[~chose, "sim_reason"]) <= {"no_grasp"}
     # the chosen grasps were fitted above the table: a backoff from the configured list
     assert df.loc[chose, "backoff_mm"].isin([0, 10, 20, 30, 40, 50, 60, 80, 100]).all()
     assert df.loc[chose, "sim_reason"].notna().all() and df.loc[chose, "sim_s"].gt(0).all()
+    # executed after a guarded move: how far short of the plan the open hand met the true box
+    assert df.loc[chose, "approach_short_mm"].between(0.0, 100.0).all()
     for name in ("pick.parquet", "pick.csv", "pick_table.md", "pick_table.tex", "run.json"):
         assert (tmp_path / name).is_file(), name
     text = (tmp_path / "pick_table.md").read_text()
     assert "best reachable grasp" in text and "penetration depth ≤ 2 mm" in text
     assert "fitted above the table" in text and "| table fit time (s) |" in text
+    assert "after a guarded move" in text
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["metrics"]["rows"] == 2 and run["metrics"]["errors"] == 0
     # again: the finished object is reused, not picked again
@@ -242,6 +286,8 @@ def test_pick_command_end_to_end_on_a_primitive(tmp_path):
             assert (a is None and b is None) or np.allclose(a, b)
     with pytest.raises(ValueError, match="pick.shapes"):
         run_pick(compose("pick", [*over, "pick.shapes=[crystal_ball]"]))
+    with pytest.raises(ValueError, match="pick.execution"):
+        run_pick(compose("pick", [*over, "pick.execution=teleport"]))
     # the report stage joins pick runs into a report of their own
     from fingan.report.build import run_report
 

@@ -480,7 +480,7 @@ class PerceptionConfig:
 class ReachConfig:
     """`pick.reach`: which grasps a robot at the table could execute (fingan.evaluation.reachability)."""
 
-    table_clearance: float = 0.005  # m: every hand surface sample stays this far above the table top
+    table_clearance: float = 0.002  # m: every hand surface sample stays this far above the table top
     pregrasp_distance: float = 0.1  # m: the open hand backed off along -approach must clear the table too
     closing_steps: int = 4  # hand configurations checked between the open and the closed fingers
     workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
@@ -506,6 +506,10 @@ class PickConfig:
     rank_by: str = "execution"  # the ranking among reachable grasps (fingan.results.RANK_BY)
     reach: ReachConfig = field(default_factory=ReachConfig)
     simulate: bool = True  # execute the chosen grasp on the true object (sim config group)
+    # how the robot executes it: "guarded" (the open hand moves from the pre-grasp along the approach
+    # and stops at its first contact with the true object or at the plan, then closes from open:
+    # a guarded move) or "planned" (the sim's start as the physics protocol: the scored pose and joints)
+    execution: str = "guarded"
     resume: bool = True  # reuse finished objects in <run>/objects/ when the config is the same
     figures: int = 6  # objects drawn in figure1.png (input image, completed shape, chosen grasp)
 
@@ -936,7 +940,7 @@ class SimSettings:
     max_rotation: float = 0.785  # rad, object rotation in the palm frame under load
     max_speed: float = 10.0  # m/s: faster means the simulation exploded (unstable)
     max_hand_error: float = 0.02  # m: palm this far from its commanded path = unstable
-    max_wall_s: float = 60.0  # s of wall time per grasp before it is called unstable
+    max_wall_s: float = 60.0  # s of wall time per simulated grasp (after its scene is built) -> unstable
     check_every: int = 4  # steps between outcome checks
     jitter_translation: float = 0.0  # m, std of a seeded perturbation of the grasp pose (0 = none)
     jitter_rotation: float = 0.0  # rad

@@ -52,6 +52,7 @@ from ..baseline.planning import palm_facing_poses
 from ..data.candidates import plan_and_score
 from ..geometry import matrix_to_axis_angle
 from ..grasp import evaluate_grasps
+from ..grasp.approach import fingers_to_first_contact, guarded_approach
 from ..hand import cached_hand
 from ..jobs import config_hash
 from ..model.sampling import sample_grasps
@@ -96,6 +97,7 @@ from .reachability import fit_above_table, reachability, workspace_rotations
 log = logging.getLogger(__name__)
 
 PICK_METHODS = ("multifingan", "annealing")
+PICK_EXECUTIONS = ("guarded", "planned")
 TRUE_SHAPE = "true_mesh"
 PERCEPTION_FAILED = "perception_failed"
 NO_GRASP = "no_grasp"
@@ -116,6 +118,7 @@ PICK_COLUMNS = [
     "true_depth_mm",
     "min_height_mm",
     "backoff_mm",
+    "approach_short_mm",
     "pose_t",
     "pose_r",
     "q",
@@ -199,6 +202,10 @@ class PickMethods:
         if int(self.pick.grasps) < 1:
             raise ValueError(f"pick.grasps must be >= 1, got {self.pick.grasps}")
         check_rank_by(self.pick.rank_by, "pick.rank_by")
+        if self.pick.execution not in PICK_EXECUTIONS:
+            raise ValueError(
+                f"pick.execution={self.pick.execution!r}: use {' or '.join(PICK_EXECUTIONS)}"
+            )
         self.limits = settings(RankingLimits, cfg.get("ranking"))
         self.hand = cached_hand(cfg.hand)
         self.hand_spec = HandSpec.from_cfg(cfg.hand)
@@ -297,6 +304,9 @@ def pick_object(
     cam = settings(CameraConfig, cfg.get("camera"))
     pick = ctx.pick
     seed = int(cfg.seed) + int(index)
+    # any draw from the global generators depends on this object's seed alone, not on the run's seed
+    # or on the objects before it, so a run split into parts (seed = the part's offset) picks the same
+    seed_everything(seed)
     base = {"dataset": obj.dataset, "object": obj.name, "seed": seed}
     combos = [(s, m) for s in pick.shapes for m in pick.methods]
     try:
@@ -422,13 +432,25 @@ def pick_object(
                 )
                 if pick.simulate:
                     t = time.perf_counter()
-                    T = T_obj_palm[0].double().numpy()
+                    T_exec, q_exec = T_obj_palm, record.q_closed[i : i + 1]
+                    if pick.execution == "guarded":
+                        # the world stops the hand and its fingers: the true object, not the shape
+                        # the grasp was planned on
+                        stop = guarded_approach(
+                            ctx.hand, obj.sdf, T_obj_palm, record.q[i : i + 1], pick.reach.pregrasp_distance
+                        )
+                        T_exec = stop.pose
+                        q_exec = fingers_to_first_contact(
+                            ctx.hand, obj.sdf, T_exec, ctx.hand.open_fingers(record.q[i : i + 1]), q_exec
+                        )
+                        row["approach_short_mm"] = 1000.0 * float(stop.short[0])
+                    T = T_exec[0].double().numpy()
                     res = simulate_grasp(
                         ctx.hand_spec,
                         true_sim,
                         T[:3, 3],
                         matrix_to_axis_angle(torch.as_tensor(T[None, :3, :3]))[0].numpy(),
-                        record.q_closed[i].double().numpy(),
+                        q_exec[0].double().numpy(),
                         ctx.sim,
                         seed=seed,
                         T_world_object=T_world_object,

@@ -373,3 +373,86 @@ def retreat_to_contact(
     out = pose.clone()
     out[idx, :3, 3] -= torch.nan_to_num(moved, nan=0.0)[:, None] * d
     return out, retreat
+
+
+class GuardedStop(NamedTuple):
+    """pose (B, 4, 4) where the open hand stopped; short (B,) m how far before the planned pose it
+    stopped (0: it reached the plan); hit (B,) bool: it touched the object before the plan."""
+
+    pose: Tensor
+    short: Tensor
+    hit: Tensor
+
+
+@torch.no_grad()
+def guarded_approach(
+    hand,
+    sdf,
+    pose: Tensor,
+    q: Tensor,
+    distance: float,
+    *,
+    min_step: float = 5e-4,
+    precision: float = 1e-5,
+) -> GuardedStop:
+    """A robot's guarded move: the open hand (q's spread, fingers at their lower limits) starts
+    `distance` m back along the approach from each planned palm pose (B, 4, 4) and moves toward it,
+    stopping at its first contact with the object (`sdf`, the object's field) or at the plan,
+    whichever comes first. The world decides where the hand stops, so `sdf` is the true object's
+    when a grasp planned on an estimated shape is executed. A start that already touches stops
+    there (short = distance)."""
+    if not distance > 0:
+        raise ValueError(f"guarded_approach: distance must be > 0 m, got {distance}")
+    pose = hand.pose_matrix(pose).to(hand.dtype)
+    q_open = hand.open_fingers(q)
+    d = (pose[:, :3, :3] @ hand.approach_local.to(pose)).contiguous()  # (B, 3)
+    start = pose.clone()
+    start[:, :3, 3] -= float(distance) * d
+    T = hand.link_transforms(start, q_open)
+    centre, radius = contact_group_bounds(hand, T)
+    contact = first_contact(
+        sdf,
+        contact_points(hand, start, q_open, T),
+        d,
+        float(distance),
+        min_step=min_step,
+        precision=precision,
+        groups=contact_point_groups(hand),
+        bounds=(centre, radius),
+    )
+    hit = contact.hit & (contact.travel < float(distance))
+    short = torch.where(hit, float(distance) - contact.travel, torch.zeros_like(contact.travel))
+    out = pose.clone()
+    out[:, :3, 3] -= short[:, None] * d
+    return GuardedStop(out, short, hit)
+
+
+@torch.no_grad()
+def fingers_to_first_contact(hand, sdf, pose: Tensor, q_from: Tensor, q_to: Tensor, steps: int = 24) -> Tensor:
+    """Each finger moved from q_from toward q_to (B, dof) rad, both joints linearly in `steps` equal
+    steps, and stopped one step before its first contact with the object (`sdf`), at the palm pose
+    (B, 4, 4): a closing hand's finger stops where it meets the object, however the plan closed it.
+    A finger that never touches ends at q_to; one touching already at q_from stays there. The spread
+    (and any joint outside the fingers) is q_to's. Returns q (B, dof)."""
+    if steps < 1:
+        raise ValueError(f"fingers_to_first_contact: steps must be >= 1, got {steps}")
+    pose = hand.pose_matrix(pose).to(hand.dtype)
+    q_from, q_to = q_from.to(hand.dtype), q_to.to(hand.dtype)
+    B, K = pose.shape[0], int(steps) + 1
+    u = torch.linspace(0.0, 1.0, K, dtype=hand.dtype)  # 0: q_from, 1: q_to
+    qk = q_from[:, None] + u[None, :, None] * (q_to - q_from)[:, None]  # (B, K, dof)
+    others = [j for j in range(q_to.shape[1]) if j not in hand.finger_joints]
+    qk[..., others] = q_to[:, None, others]  # the spread: as planned throughout
+    pts = contact_points(hand, pose.repeat_interleave(K, 0), qk.reshape(B * K, -1))  # (B K, N, 3)
+    dist = sdf.distance(pts).reshape(B, K, -1)
+    link = torch.cat([hand.surface_link, hand.feature_link])
+    out = q_to.clone()
+    for f in hand.fingers:  # 3 fingers: a loop over the hand's fingers, not over grasps
+        ids = [hand.link_names.index(f.proximal_link), hand.link_names.index(f.distal_link)]
+        moving = torch.isin(link, torch.tensor(ids))
+        touch = dist[:, :, moving].amin(-1) <= 0  # (B, K)
+        first = torch.where(touch.any(1), touch.float().argmax(1), torch.full((B,), K, dtype=torch.long))
+        k = (first - 1).clamp(min=0, max=K - 1)  # one step before the contact (K - 1: never touches)
+        for j in (f.proximal_q, f.distal_q):
+            out[:, j] = qk[torch.arange(B), k, j]
+    return out

@@ -56,9 +56,17 @@ def pick_texts(cfg: Any) -> tuple[str, str]:
         if r.sample_in_workspace
         else " Both start from uniformly random approaches."
     )
+    how = (
+        " after a guarded move (the open hand from the pre-grasp along the approach, stopped at its first"
+        " contact with the true object or at the plan; each finger from open toward the planned closure,"
+        " stopped before its first contact)"
+        # a run from before `pick.execution` existed executed the plan
+        if ((get("pick") or {}).get("execution") or "planned") == "guarded"
+        else " from the planned pose and joints"
+    )
     setup = (
         f"{int(pick.grasps)} grasps per object and method{budget}; executed on the true object on the "
-        f"table: {sim.protocol} in {sim.engine}, μ = {sim.friction:g}.{start}"
+        f"table{how}: {sim.protocol} in {sim.engine}, μ = {sim.friction:g}.{start}"
     )
     return ranking, setup
 

@@ -412,7 +412,8 @@ def simulate_grasp(
         for pi, di in hand.fingers:
             q_start[[pi, di]] = np.maximum(q[[pi, di]] - s.finger_backoff, lower[[pi, di]])
         scene.reset_joints(q_start)
-        runner = _Runner(scene, s, started)
+        # the wall budget is the simulation's: building the scene (a first decomposition) can take minutes
+        runner = _Runner(scene, s, time.perf_counter())
         runner.q_target = q_start.copy()
         runner.force = np.full(hand.dof, s.hand.hold_force)  # the spread holds the scored angle
         runner.ref = runner.relative()
