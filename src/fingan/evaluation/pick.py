@@ -20,6 +20,13 @@ Per object of `dataset` / `split` (scene seed = `seed` + the object's index, as 
    within the penetration-depth limit, highest epsilon);
 7. the chosen grasp executed on the TRUE object on the table (`fingan.sim.simulate_grasp`, the `sim`
    group's protocol, with the table), and scored on the true mesh as well (true_epsilon, true_depth_mm).
+   `pick.execution=guarded` (default) executes it as a robot would: a guarded move
+   (`fingan.grasp.approach.guarded_approach`: the open hand from the pre-grasp along the approach,
+   stopped at its first contact with the true object or at the plan; `approach_short_mm` says how far
+   short) and each finger from open toward the planned closure, stopped before its first contact
+   (`fingers_to_first_contact`); the protocol starts from there. A grasp planned on a completion
+   that under-fills the unseen side then closes on the object instead of starting inside it
+   (`invalid_grasp`); `planned` starts the protocol from the scored pose and joints.
 
 Every stage's wall time is recorded per row: render_s, segment_s, complete_s (completion and
 surface), build_s (the grasp object), grasp_s (the paper's "grasp evaluation time": generating

@@ -8,6 +8,9 @@ contact for rotations about an object centre; the heuristic baseline
 (`fingan.evaluation.heuristic`) and the first-contact start of training (`train.t_init=first_contact`,
 `fingan.model.sampling`) both use it. `retreat_to_contact` moves grasps whose open hand is inside
 the object back along their approach to the first contact (the test-time `refine.palm=retreat`).
+Executing a grasp on the true object (`fingan.pick`, `pick.execution=guarded`): `guarded_approach`
+moves the open hand from the pre-grasp toward the planned pose and stops it at its first contact,
+and `fingers_to_first_contact` stops each finger on its way from open to the planned closure.
 """
 
 from __future__ import annotations
