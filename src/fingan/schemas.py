@@ -480,7 +480,9 @@ class PerceptionConfig:
 class ReachConfig:
     """`pick.reach`: which grasps a robot at the table could execute (fingan.evaluation.reachability)."""
 
-    table_clearance: float = 0.002  # m: every hand surface sample stays this far above the table top
+    # m: every hand surface sample stays this far above the table top (2 mm picked 42 of 60 training
+    # objects, 5 mm 40: lower fingers reach flat objects)
+    table_clearance: float = 0.002
     pregrasp_distance: float = 0.1  # m: the open hand backed off along -approach must clear the table too
     closing_steps: int = 4  # hand configurations checked between the open and the closed fingers
     workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
@@ -506,9 +508,10 @@ class PickConfig:
     rank_by: str = "execution"  # the ranking among reachable grasps (fingan.results.RANK_BY)
     reach: ReachConfig = field(default_factory=ReachConfig)
     simulate: bool = True  # execute the chosen grasp on the true object (sim config group)
-    # how the robot executes it: "guarded" (the open hand moves from the pre-grasp along the approach
-    # and stops at its first contact with the true object or at the plan, then closes from open:
-    # a guarded move) or "planned" (the sim's start as the physics protocol: the scored pose and joints)
+    # how the robot executes it: "guarded" (a guarded move: the open hand goes from the pre-grasp along
+    # the approach and stops at its first contact with the true object or at the plan; each finger goes
+    # from open toward the planned closure and stops before its first contact) or "planned" (the
+    # physics protocol's own start: the scored pose and joints)
     execution: str = "guarded"
     resume: bool = True  # reuse finished objects in <run>/objects/ when the config is the same
     figures: int = 6  # objects drawn in figure1.png (input image, completed shape, chosen grasp)
