@@ -147,6 +147,31 @@ def test_voxeliser_and_surface_round_trip_a_sphere():
     assert np.abs(radii - r).max() < grid.pitch  # within a voxel
 
 
+def test_surface_offset_moves_a_sphere_along_its_normals():
+    """offset_surface: a sphere's vertices move radially by the distance, inward or outward, and the
+    mesh stays watertight; `complete` applies surface_offset_voxels x the grid pitch."""
+    from fingan.perception.completion import offset_surface
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    for d in (-0.002, 0.003):
+        out = offset_surface(sphere, d)
+        assert out.is_watertight
+        assert np.allclose(np.linalg.norm(out.vertices, axis=1), 0.05 + d, atol=2e-4)
+    assert np.allclose(sphere.vertices, trimesh.creation.icosphere(subdivisions=3, radius=0.05).vertices)
+
+
+def test_complete_offsets_the_surface_by_voxels(box_view):
+    view, seg = box_view
+    partial = PartialView(seg.cloud, view.depth, seg.mask, view.camera, seg.plane)
+    plain = complete(partial, "none")
+    inward = complete(partial, "none", {"surface_offset_voxels": -0.5})
+    assert inward.mesh.is_watertight and np.array_equal(inward.occupancy, plain.occupancy)
+    moved = np.asarray(inward.mesh.vertices) - np.asarray(plain.mesh.vertices)
+    along = (moved * np.asarray(plain.mesh.vertex_normals)).sum(1)
+    assert np.allclose(along, -0.5 * plain.grid.pitch, atol=1e-9)
+    assert inward.mesh.volume < plain.mesh.volume
+
+
 @pytest.mark.parametrize("method,iou_bound", [("none", 0.45), ("mirror", 0.75)])
 def test_completion_of_a_box_seen_from_one_side(box_view, method, iou_bound):
     view, seg = box_view

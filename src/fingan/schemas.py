@@ -425,6 +425,9 @@ class CompletionConfig:
     build: bool = True  # fingan.objects.build_object on each completed mesh (SDF, samples, centre)
     checkpoint: Optional[str] = None  # the `cnn` completer's checkpoint (.pt or a run folder)
     cnn_threshold: float = 0.5  # `cnn`: occupied where the predicted probability exceeds this
+    # the extracted surface moved along its normals by this many voxels (< 0: inward). Occupied voxels
+    # reach half a voxel past the points that occupy them, so the surface sits that far outside
+    surface_offset_voxels: float = 0.0
 
 
 @dataclass

@@ -85,8 +85,19 @@ def complete(
     grid = VoxelGrid.from_cloud(view.cloud, c) if grid is None else grid
     occ, info = COMPLETERS[method](view, grid, c)
     mesh = occupancy_to_mesh(occ, grid, view.camera, smooth=c.smooth)
+    if c.surface_offset_voxels:
+        mesh = offset_surface(mesh, c.surface_offset_voxels * grid.pitch)
     occ = np.asarray(occ) > 0.5
     return Completion(method, mesh, occ, grid, time.perf_counter() - t0, info)
+
+
+def offset_surface(mesh: trimesh.Trimesh, distance: float) -> trimesh.Trimesh:
+    """The mesh with every vertex moved `distance` m along its (area-weighted) vertex normal:
+    outward for distance > 0, inward for < 0; the connectivity is kept, so a watertight mesh stays
+    watertight."""
+    out = mesh.copy()
+    out.vertices = np.asarray(mesh.vertices) + float(distance) * np.asarray(mesh.vertex_normals)
+    return out
 
 
 def completed_object(
