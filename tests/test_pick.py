@@ -20,6 +20,7 @@ from fingan.geometry import matrix_to_axis_angle
 from fingan.hand import load_hand
 from fingan.results import ranking_score, top_k
 from fingan.runtime import compose
+from sim_settings import fast
 
 PALM_Z = 0.0795  # palm frame origin to the palm surface along the approach (bh280)
 
@@ -124,7 +125,7 @@ def test_a_top_grasp_on_a_box_on_the_table_holds(engine):
     pytest.importorskip("pybullet")
     if engine == "mujoco":
         pytest.importorskip("mujoco")
-    from fingan.sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
+    from fingan.sim import HandSpec, SimObject, Table, simulate_grasp
 
     spec = HandSpec.from_cfg("bh280")
     box = SimObject.from_mesh(trimesh.creation.box((0.08, 0.06, 0.16)), name="tall_box")
@@ -133,16 +134,7 @@ def test_a_top_grasp_on_a_box_on_the_table_holds(engine):
     T_wp = _palm(0.16 + 0.002 + PALM_Z, approach_down=True).numpy()
     T_op = np.linalg.inv(T_wo) @ T_wp
     r = matrix_to_axis_angle(torch.as_tensor(T_op[None, :3, :3]))[0].numpy()
-    s = SimSettings(
-        collision="hull",
-        engine=engine,
-        squeeze_time=0.15,
-        gravity_ramp_time=0.15,
-        settle_time=0.1,
-        lift_time=0.3,
-        rotate_time=0.3,
-        hold_time=0.15,
-    )
+    s = fast(engine=engine)
     res = simulate_grasp(spec, box, T_op[:3, 3], r, [0.0] * 7, s, T_world_object=T_wo, table=Table())
     assert res.success, res
     assert res.translation < 0.02
@@ -155,7 +147,7 @@ def test_a_guarded_move_executes_a_grasp_planned_on_too_small_a_shape(hand):
     pytest.importorskip("pybullet")
     from fingan.grasp.approach import fingers_to_first_contact, guarded_approach
     from fingan.objects import build_object
-    from fingan.sim import HandSpec, SimObject, SimSettings, Table, simulate_grasp
+    from fingan.sim import HandSpec, SimObject, Table, simulate_grasp
 
     mesh = trimesh.creation.box((0.08, 0.06, 0.16))
     true_box = build_object(mesh.vertices, mesh.faces, name="tall_box", dataset="test", cache=False)
@@ -167,15 +159,7 @@ def test_a_guarded_move_executes_a_grasp_planned_on_too_small_a_shape(hand):
     assert bool(stop.hit[0]) and abs(float(stop.short[0]) - 0.012) < 1e-3
     q_exec = fingers_to_first_contact(hand, true_box.sdf, stop.pose, hand.open_fingers(q_plan), q_plan)
     assert (q_exec[0, 1:4] < 1.3).all()  # each finger met the box before its planned closure
-    s = SimSettings(
-        collision="hull",
-        squeeze_time=0.15,
-        gravity_ramp_time=0.15,
-        settle_time=0.1,
-        lift_time=0.3,
-        rotate_time=0.3,
-        hold_time=0.15,
-    )
+    s = fast()
     spec, box = HandSpec.from_cfg("bh280"), SimObject.from_grasp_object(true_box)
 
     def run(T, q):

@@ -26,6 +26,7 @@ from fingan.sim import (
 )
 from fingan.sim.scene import GraspScene, rotation_between  # noqa: E402
 from fingan.sim.protocols import grasp_matrix  # noqa: E402
+from sim_settings import fast  # noqa: E402
 
 HALF = 0.03  # box half-size along y and z
 PALM_Z = 0.0795
@@ -33,21 +34,6 @@ FIRM_T = [0.0, 0.0, -(HALF + PALM_Z + 0.002)]  # palm surface 2 mm below the box
 Q0 = [0.0] * 7
 
 
-def fast(**kw) -> SimSettings:
-    """Shorter phases than conf/sim (same physics and step, fewer steps)."""
-    base = dict(
-        collision="hull",
-        close_time=1.5,
-        squeeze_time=0.15,
-        gravity_ramp_time=0.15,
-        settle_time=0.1,
-        lift_time=0.3,
-        rotate_time=0.3,
-        hold_time=0.15,
-        disturbance={"duration": 0.2},
-    )
-    base.update(kw)
-    return SimSettings(**base)
 
 
 @pytest.fixture(scope="module")
