@@ -119,6 +119,29 @@ def test_same_seed_same_scene():
     assert not np.array_equal(a.T_world_object, c.T_world_object)
 
 
+def test_a_grasp_simulated_between_two_scenes_does_not_change_the_second():
+    """Bullet keeps the contact-breaking threshold per process: a grasp simulation on its own client
+    (as `fingan.pick` runs between objects) must not change how the next scene settles."""
+    import pybullet
+
+    from fingan.render import Renderer
+    from fingan.schemas import CameraConfig, settings
+
+    cam = settings(CameraConfig, CAMERA)
+    box = trimesh.creation.box(BOX)
+    with Renderer(cam.width, cam.height, cam.fov_deg, cam.near, cam.far) as renderer:
+        a = render_scene(box, cam, seed=3, renderer=renderer)
+        other = pybullet.connect(pybullet.DIRECT)
+        try:
+            pybullet.setPhysicsEngineParameter(contactBreakingThreshold=0.001, physicsClientId=other)
+            b = render_scene(box, cam, seed=3, renderer=renderer)
+        finally:
+            pybullet.setPhysicsEngineParameter(contactBreakingThreshold=0.02, physicsClientId=other)
+            pybullet.disconnect(physicsClientId=other)
+    np.testing.assert_array_equal(a.T_world_object, b.T_world_object)
+    np.testing.assert_array_equal(a.depth, b.depth)
+
+
 def test_stereo_noise_grows_with_the_square_of_depth():
     K = intrinsics(424, 240, 58.0)
     cfg = {"model": "stereo", "edge_dropout": 0.0}

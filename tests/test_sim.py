@@ -34,8 +34,6 @@ FIRM_T = [0.0, 0.0, -(HALF + PALM_Z + 0.002)]  # palm surface 2 mm below the box
 Q0 = [0.0] * 7
 
 
-
-
 @pytest.fixture(scope="module")
 def hand() -> HandSpec:
     return HandSpec.from_cfg("bh280")

@@ -391,6 +391,9 @@ class TableSceneConfig:
     friction: float = 0.8
     rest_speed: float = 0.002  # m/s (and rad/s x object radius): at rest below this for 0.1 s
     density: float = 500.0  # kg/m^3, for the drop only
+    # m, Bullet's default. Set on every scene: Bullet keeps this one value per process, and a grasp
+    # simulated in the same process (fingan.pick) sets its own, which changed the next scene's settling
+    contact_breaking_threshold: float = 0.02
 
 
 @dataclass

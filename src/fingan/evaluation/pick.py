@@ -210,9 +210,7 @@ class PickMethods:
             raise ValueError(f"pick.grasps must be >= 1, got {self.pick.grasps}")
         check_rank_by(self.pick.rank_by, "pick.rank_by")
         if self.pick.execution not in PICK_EXECUTIONS:
-            raise ValueError(
-                f"pick.execution={self.pick.execution!r}: use {' or '.join(PICK_EXECUTIONS)}"
-            )
+            raise ValueError(f"pick.execution={self.pick.execution!r}: use {' or '.join(PICK_EXECUTIONS)}")
         self.limits = settings(RankingLimits, cfg.get("ranking"))
         self.hand = cached_hand(cfg.hand)
         self.hand_spec = HandSpec.from_cfg(cfg.hand)

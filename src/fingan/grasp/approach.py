@@ -431,7 +431,9 @@ def guarded_approach(
 
 
 @torch.no_grad()
-def fingers_to_first_contact(hand, sdf, pose: Tensor, q_from: Tensor, q_to: Tensor, steps: int = 24) -> Tensor:
+def fingers_to_first_contact(
+    hand, sdf, pose: Tensor, q_from: Tensor, q_to: Tensor, steps: int = 24
+) -> Tensor:
     """Each finger moved from q_from toward q_to (B, dof) rad, both joints linearly in `steps` equal
     steps, and stopped one step before its first contact with the object (`sdf`), at the palm pose
     (B, 4, 4): a closing hand's finger stops where it meets the object, however the plan closed it.

@@ -163,7 +163,10 @@ def render_scene(
         p.resetSimulation(physicsClientId=cid)
         p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
         p.setPhysicsEngineParameter(
-            fixedTimeStep=float(sc.time_step), deterministicOverlappingPairs=1, physicsClientId=cid
+            fixedTimeStep=float(sc.time_step),
+            deterministicOverlappingPairs=1,
+            contactBreakingThreshold=float(sc.contact_breaking_threshold),
+            physicsClientId=cid,
         )
         add_table(p, cid, sc)
         with tempfile.TemporaryDirectory(prefix="fingan-scene-") as tmp:
