@@ -172,6 +172,19 @@ def test_a_guarded_move_executes_a_grasp_planned_on_too_small_a_shape(hand):
     assert guarded.success, guarded
 
 
+def test_the_pick_node_is_the_schema_defaults():
+    """conf/pick.yaml shows the values the command runs with; they must be the typed schema's, or a
+    changed default in one place silently does nothing."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    from fingan.schemas import PickConfig
+
+    cfg = compose("pick")
+    assert OmegaConf.to_container(cfg.pick, resolve=True) == dataclasses.asdict(PickConfig())
+
+
 def test_the_crop_puts_the_object_on_the_optical_axis():
     """The network's view: the crop is square, centred on the object's projection, the object's
     silhouette fills about `fill` of it, and the turned camera looks straight at the object centre."""

@@ -487,8 +487,8 @@ class ReachConfig:
     """`pick.reach`: which grasps a robot at the table could execute (fingan.evaluation.reachability)."""
 
     # m: every hand surface sample stays this far above the table top (2 mm picked 42 of 60 training
-    # objects, 5 mm 40: lower fingers reach flat objects)
-    table_clearance: float = 0.002
+    # objects, 5 mm 40: within the run-to-run spread of the pick test, so 5 mm stays)
+    table_clearance: float = 0.005
     pregrasp_distance: float = 0.1  # m: the open hand backed off along -approach must clear the table too
     closing_steps: int = 4  # hand configurations checked between the open and the closed fingers
     workspace: str = "camera"  # camera: the palm on the camera's side of the object (the robot's); any
