@@ -448,14 +448,17 @@ def fingers_to_first_contact(
     qk = q_from[:, None] + u[None, :, None] * (q_to - q_from)[:, None]  # (B, K, dof)
     others = [j for j in range(q_to.shape[1]) if j not in hand.finger_joints]
     qk[..., others] = q_to[:, None, others]  # the spread: as planned throughout
-    pts = contact_points(hand, pose.repeat_interleave(K, 0), qk.reshape(B * K, -1))  # (B K, N, 3)
-    dist = sdf.distance(pts).reshape(B, K, -1)
     link = torch.cat([hand.surface_link, hand.feature_link])
+    finger_ids = [
+        [hand.link_names.index(f.proximal_link), hand.link_names.index(f.distal_link)] for f in hand.fingers
+    ]
+    moves = torch.isin(link, torch.tensor(sum(finger_ids, [])))  # only the finger links' samples move
+    pts = contact_points(hand, pose.repeat_interleave(K, 0), qk.reshape(B * K, -1))[:, moves]
+    dist = sdf.distance(pts).reshape(B, K, -1)
+    link = link[moves]
     out = q_to.clone()
-    for f in hand.fingers:  # 3 fingers: a loop over the hand's fingers, not over grasps
-        ids = [hand.link_names.index(f.proximal_link), hand.link_names.index(f.distal_link)]
-        moving = torch.isin(link, torch.tensor(ids))
-        touch = dist[:, :, moving].amin(-1) <= 0  # (B, K)
+    for f, ids in zip(hand.fingers, finger_ids):  # 3 fingers: a loop over the hand's fingers, not grasps
+        touch = dist[:, :, torch.isin(link, torch.tensor(ids))].amin(-1) <= 0  # (B, K)
         first = torch.where(touch.any(1), touch.float().argmax(1), torch.full((B,), K, dtype=torch.long))
         k = (first - 1).clamp(min=0, max=K - 1)  # one step before the contact (K - 1: never touches)
         for j in (f.proximal_q, f.distal_q):
