@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from fingan.evaluation import run_evaluate
 from fingan.geometry import axis_angle_to_matrix
@@ -255,6 +256,41 @@ def test_retreat_backs_a_palm_inside_out_to_first_contact(setup):
     assert torch.allclose(pose, back) and torch.allclose(rec.pose, back.float())
     with pytest.raises(ValueError, match="refine.palm"):
         refine_and_score(hand, obj, inside, out["q_open"], refine_cfg={"palm": "push"})
+
+
+def test_planner_candidates_retreat_like_the_samplers(setup):
+    """method=annealing with refine.palm=retreat (`plan_and_score(retreat_backoff=...)`): the same
+    plan (same seed); each candidate that overlaps the box moved back along its approach only, to
+    `BACKOFF` short of its first contact; the others left where they are."""
+    from fingan.data.candidates import plan_and_score, surface_facing_poses
+
+    cfg, hand, objs, q_c = setup
+    obj = objs["box"]
+    tol = 0.008  # a lenient planner started with palms 2 mm inside, so that candidates overlap the box
+    base = OmegaConf.merge(cfg.baseline, {"collision": {"tolerance": tol}})
+    start = surface_facing_poses(hand, obj, -0.002)
+    keep = plan_and_score(hand, obj, base, cfg.grasp, seed=3, initial_pose=start)
+    back = plan_and_score(hand, obj, base, cfg.grasp, seed=3, initial_pose=start, retreat_backoff=BACKOFF)
+    assert len(keep) == len(back) > 0 and torch.equal(keep.plan.poses, back.plan.poses)
+    plan = back.plan
+    before = plan.poses[keep.order]  # planner order -> each run's rank order
+    after = back.record.pose[torch.argsort(back.order)][keep.order].to(before)
+    q_open = hand.open_fingers(plan.q[keep.order].to(hand.dtype))
+    inside = _min_sdf(hand, obj, before.to(hand.dtype), q_open) < 0
+    assert bool(inside.any())  # the planner tolerates overlap, so the test has something to move
+    assert torch.allclose(after[:, :3, :3], before[:, :3, :3])
+    d = hand.approach_direction(before.to(hand.dtype)).to(before)
+    shift = after[:, :3, 3] - before[:, :3, 3]
+    moved = -(shift * d).sum(-1)
+    assert torch.allclose(shift, -moved[:, None] * d, atol=1e-6)  # along the approach only
+    assert bool((moved[~inside].abs() < 1e-7).all())  # clear hands stay
+    assert bool((moved[inside] > 0).all())
+    assert float(_min_sdf(hand, obj, after.to(hand.dtype), q_open).min()) >= -1e-6
+    ahead = after.clone()
+    ahead[:, :3, 3] += (BACKOFF + 1e-4) * d
+    assert bool(
+        (_min_sdf(hand, obj, ahead[inside].to(hand.dtype), q_open[inside]) < 0).all()
+    )  # at first contact
 
 
 def test_heuristic_is_reproducible_with_the_seed(setup):

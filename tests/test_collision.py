@@ -411,3 +411,17 @@ def test_thinning_is_cached_beside_the_decomposition_and_never_reruns_it(tmp_pat
     full, thinned = read_parts(src), read_parts(thin)
     assert len(full) == len(thinned) and all(len(a[0]) >= len(b[0]) for a, b in zip(full, thinned))
     assert collision_file(obj, s) == thin and calls == []
+
+
+def test_simulated_mass_is_clamped_measured_or_not():
+    """A measured mass is simulated as it is inside [mass_min, mass_max] and clamped outside (the
+    solver drops a 6 g object between 33-58 g finger links); a density mass the same way."""
+    import dataclasses
+
+    box = SimObject.from_mesh(trimesh.creation.box((0.1, 0.1, 0.1)))  # 1e-3 m^3
+    s = SimSettings()
+    assert dataclasses.replace(box, mass_kg=0.411).mass(s.density, s.mass_min, s.mass_max) == 0.411
+    assert dataclasses.replace(box, mass_kg=0.0062).mass(s.density, s.mass_min, s.mass_max) == s.mass_min
+    assert dataclasses.replace(box, mass_kg=5.0).mass(s.density, s.mass_min, s.mass_max) == s.mass_max
+    assert box.mass(500.0, s.mass_min, s.mass_max) == pytest.approx(0.5)
+    assert box.mass(1.0, s.mass_min, s.mass_max) == s.mass_min

@@ -27,8 +27,8 @@ friction: ${oc.select:grasp.friction,0.5}   # object-hand Coulomb coefficient (=
 spinning_friction: 0.002     # m, torsional friction (Bullet spinningFriction)
 rolling_friction: 0.0001     # m
 density: 500.0               # kg/m^3 x mesh volume = mass (household objects are hollow: 300-700)
-mass_min: 0.01
-mass_max: 2.0
+mass_min: 0.01               # kg: every simulated mass clamped to [mass_min, mass_max], measured ones too: the solver
+mass_max: 2.0                # drops YCB's 6.2 g sponge from a grasp that holds it at 10 g (links weigh 33-58 g)
 # coacd: CoACD convex decomposition of the mesh (parts hug the surface: 90th-percentile bulge <= 1 mm,
 # benchmarks/results/collision.json; handles and cavities kept; tens of seconds to minutes per 16k-face
 # mesh, once: cached in cache_dir by mesh hash + settings). vhacd: pybullet.vhacd (voxel based, fast,

@@ -877,7 +877,7 @@ class SimSettings:
     spinning_friction: float = 0.002  # m (torsional friction length, Bullet's spinningFriction)
     rolling_friction: float = 0.0001  # m
     density: float = 500.0  # kg/m^3 (hollow household objects: 300-700)
-    mass_min: float = 0.01  # kg: clamp so tiny or huge meshes stay simulable
+    mass_min: float = 0.01  # kg: every simulated mass (measured or from density) clamped to stay simulable
     mass_max: float = 2.0
     # Object collision geometry (`fingan.sim.assets.collision_parts`): coacd (CoACD convex decomposition
     # of the mesh itself: parts hug the surface, handles and cavities are kept), vhacd (pybullet.vhacd,

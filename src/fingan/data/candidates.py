@@ -20,6 +20,7 @@ import torch
 
 from ..geometry import pose_matrix, random_rotations
 from ..grasp import GraspRecord, evaluate_grasps
+from ..grasp.approach import retreat_to_contact
 from ..baseline import plan_grasps
 from ..results import grasp_table, rank_order
 
@@ -76,12 +77,16 @@ def plan_and_score(
     initial_pose: Tensor | Callable | None = None,
     eval_batch: int | None = 128,
     joint_limits=None,
+    retreat_backoff: float | None = None,
 ) -> ScoredCandidates:
     """Plan on `obj`, close and score every candidate, rank by epsilon (see module doc).
 
     cfg_baseline: the `baseline=annealing` node; cfg_grasp: the `grasp` node; initial_q (7,) or
-    (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  With no candidate (every state collided) the
-    result is empty (K = 0).
+    (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  retreat_backoff (m): when
+    given, a candidate whose open hand is inside the object is first backed out along its approach
+    to `retreat_backoff` short of first contact (`retreat_to_contact`, the samplers'
+    `refine.palm=retreat`); the planner tolerates `baseline.collision.tolerance` of overlap.  With
+    no candidate (every state collided) the result is empty (K = 0).
     """
     start = time.perf_counter()
     plan = plan_grasps(
@@ -99,7 +104,11 @@ def plan_and_score(
         record = evaluate_grasps(hand, obj, torch.eye(4).expand(0, 4, 4), torch.zeros(0, 7), cfg_grasp)
         order = torch.zeros(0, dtype=torch.long)
     else:
-        record = evaluate_in_batches(hand, obj, plan.poses, plan.q, cfg_grasp, eval_batch)
+        poses = plan.poses
+        if retreat_backoff is not None:
+            poses, _ = retreat_to_contact(hand, obj.sdf, poses, plan.q, backoff=float(retreat_backoff))
+            poses = poses.to(plan.poses.dtype)
+        record = evaluate_in_batches(hand, obj, poses, plan.q, cfg_grasp, eval_batch)
         order = torch.as_tensor(rank_order(record.epsilon, plan.energies))
         record = record.select(order)
     score_s = time.perf_counter() - start

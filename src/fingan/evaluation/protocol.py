@@ -9,7 +9,8 @@ Per object of the chosen dataset split(s):
   view sample `eval.grasps_per_view` (paper: 110) grasps: encode, classify, generate, refine,
   close and score (`fingan.model.sampling.sample_grasps`).
 - ``method=annealing``: one planner run (`baseline` config, paper budget 75000 steps), every
-  candidate closed and scored (`fingan.data.candidates.plan_and_score`); view = -1.
+  candidate closed and scored (`fingan.data.candidates.plan_and_score`; with `refine.palm=retreat`,
+  a candidate inside the object is first backed out to first contact, as the samplers'); view = -1.
 - ``method=untrained``: Multi-FinGAN's sampling on the same fresh views with a freshly
   initialised model (no checkpoint; class prior q_c from `method.class_joints`): the class-mean
   spread and uniformly random palm-facing approaches, refined, closed and scored the same way.
@@ -124,7 +125,9 @@ class ViewResult:
 
 
 class AnnealingMethod:
-    """The GraspIt!-style planner: one run per object, every candidate closed and scored."""
+    """The GraspIt!-style planner: one run per object, every candidate closed and scored. With
+    `refine.palm=retreat` (as the samplers), a candidate whose open hand overlaps the object by up to
+    the planner's collision tolerance is backed out to first contact before it is closed."""
 
     name = "annealing"
 
@@ -132,6 +135,10 @@ class AnnealingMethod:
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
         self.variant = ""
+        palm = with_overrides(None, cfg.get("refine")).get("palm", "keep")
+        self.retreat_backoff = (
+            float(settings(GraspConfig, cfg.grasp).contact_tolerance) if palm == "retreat" else None
+        )
 
     def run(self, obj, seed: int) -> list[ViewResult]:
         t = time.perf_counter()
@@ -142,6 +149,7 @@ class AnnealingMethod:
             self.cfg.grasp,
             seed=int(seed),
             eval_batch=self.cfg.eval.get("eval_batch", 128),
+            retreat_backoff=self.retreat_backoff,
         )
         dt = time.perf_counter() - t
         return [
@@ -171,6 +179,7 @@ class AnnealingMethod:
             "k0": int(b.get("k0", 0)),
             "n_chains": int(b.n_chains),
             "keep_best": int(b.keep_best),
+            "palm": "keep" if self.retreat_backoff is None else "retreat",
         }
 
 

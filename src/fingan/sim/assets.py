@@ -199,10 +199,12 @@ class SimObject:
         )
 
     def mass(self, density: float, mass_min: float, mass_max: float) -> float:
-        """kg: `mass_kg` when known, else `density` x volume clamped to [mass_min, mass_max]."""
-        if self.mass_kg is not None:
-            return float(self.mass_kg)
-        return float(np.clip(self.volume * density, mass_min, mass_max))
+        """kg, simulated: `mass_kg` when known, else `density` x volume; clamped to [mass_min,
+        mass_max] either way. The solver cannot hold an object much lighter than the finger links
+        (33-58 g): YCB's sponge (6.2 g) drops from a grasp that holds it at 10 g, and a heavier
+        object is only a stricter load. The grasp metrics (`required_force_n`) keep the real mass."""
+        m = float(self.mass_kg) if self.mass_kg is not None else float(self.volume * density)
+        return float(np.clip(m, mass_min, mass_max))
 
     @property
     def trimesh(self) -> trimesh.Trimesh:
