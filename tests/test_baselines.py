@@ -258,7 +258,7 @@ def test_retreat_backs_a_palm_inside_out_to_first_contact(setup):
         refine_and_score(hand, obj, inside, out["q_open"], refine_cfg={"palm": "push"})
 
 
-def test_planner_candidates_retreat_like_the_samplers(setup):
+def test_planner_candidates_retreat_like_the_samplers(setup, tmp_path):
     """method=annealing with refine.palm=retreat (`plan_and_score(retreat_backoff=...)`): the same
     plan (same seed); each candidate that overlaps the box moved back along its approach only, to
     `BACKOFF` short of its first contact; the others left where they are."""
@@ -288,9 +288,13 @@ def test_planner_candidates_retreat_like_the_samplers(setup):
     assert float(_min_sdf(hand, obj, after.to(hand.dtype), q_open).min()) >= -1e-6
     ahead = after.clone()
     ahead[:, :3, 3] += (BACKOFF + 1e-4) * d
-    assert bool(
-        (_min_sdf(hand, obj, ahead[inside].to(hand.dtype), q_open[inside]) < 0).all()
-    )  # at first contact
+    touching = _min_sdf(hand, obj, ahead[inside].to(hand.dtype), q_open[inside]) < 0
+    assert bool(touching.all())  # at first contact
+    with pytest.raises(ValueError, match="refine.palm"):  # the planner checks the mode as the samplers do
+        run_evaluate(
+            compose("evaluate", ["profile=tiny", "tracking=none", "method=annealing", "refine.palm=push"]),
+            tmp_path,
+        )
 
 
 def test_heuristic_is_reproducible_with_the_seed(setup):

@@ -70,7 +70,7 @@ from ..jobs import config_hash
 from ..model import build_model
 from ..model.checkpoint import checkpoint_file, load_checkpoint
 from ..model.classes import GRASP_CLASSES
-from ..model.refinement import with_overrides
+from ..model.refinement import refine_settings, with_overrides
 from ..model.sampling import sample_grasps
 from ..objects import ObjectLoadError, load_dataset, select_names
 from ..paths import safe_filename
@@ -135,7 +135,7 @@ class AnnealingMethod:
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
         self.variant = ""
-        palm = with_overrides(None, cfg.get("refine")).get("palm", "keep")
+        palm = refine_settings(with_overrides(None, cfg.get("refine")))["palm"]  # checks the value
         self.retreat_backoff = (
             float(settings(GraspConfig, cfg.grasp).contact_tolerance) if palm == "retreat" else None
         )
