@@ -343,7 +343,7 @@ def retreat_to_contact(
     idx = (depth > 0).nonzero().squeeze(-1)
     if not idx.numel():
         return pose, retreat
-    d = (pose[idx, :3, :3] @ hand.approach_local.to(pose)).contiguous()  # (P, 3) approach
+    d = hand.approach_direction(pose[idx]).to(pose).contiguous()  # (P, 3) approach
     p = pts[idx]
     back = 2.0 * depth[idx] + 1e-3
     while True:
@@ -408,7 +408,7 @@ def guarded_approach(
         raise ValueError(f"guarded_approach: distance must be > 0 m, got {distance}")
     pose = hand.pose_matrix(pose).to(hand.dtype)
     q_open = hand.open_fingers(q)
-    d = (pose[:, :3, :3] @ hand.approach_local.to(pose)).contiguous()  # (B, 3)
+    d = hand.approach_direction(pose).to(pose).contiguous()  # (B, 3)
     start = pose.clone()
     start[:, :3, 3] -= float(distance) * d
     T = hand.link_transforms(start, q_open)
