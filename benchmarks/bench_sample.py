@@ -9,7 +9,8 @@ interpenetration). An untrained small-encoder model on a 256 px rendered view of
 `--checkpoint` takes a trained model instead, sampled as `fingan.evaluate` samples it (its hand,
 refinement settings and `train.t_init`: with first_contact the generate stage includes the
 first-contact search); its grasps touch with more contacts, which costs more to score. `--palm
-retreat` adds the test-time palm retreat (`refine.palm`, stage retreat_s). The timed runs follow
+retreat` or `contact` adds the test-time palm placement (`refine.palm`, stage palm_s; results
+written before `contact` existed call it retreat_s). The timed runs follow
 one untimed warm-up call (and the start of the hull worker it triggers). Timings on the shared
 2-core machine are inflated by contention.
 """
@@ -130,7 +131,9 @@ if __name__ == "__main__":
     ap.add_argument("--n", type=int, default=110)
     ap.add_argument("--checkpoint", default=None, help="a training run folder or .pt (default: untrained)")
     ap.add_argument(
-        "--palm", default=None, help="refine.palm override: keep | retreat (default: the checkpoint's)"
+        "--palm",
+        default=None,
+        help="refine.palm override: keep | retreat | contact (default: the checkpoint's)",
     )
     a = ap.parse_args()
     main(a.repeats, a.threads, a.n, a.checkpoint, a.palm)

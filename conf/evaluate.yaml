@@ -31,7 +31,8 @@ seed: 0
 checkpoint: null     # method=multifingan: a training run folder or a .pt file (python -m fingan.train)
 refine: {}           # method=multifingan: overrides of the checkpoint's refinement settings (e.g. refine.steps=32;
                      # null = the checkpoint's), the same key as in conf/train.yaml and conf/sample.yaml; the
-                     # heuristic and untrained samplers take them over the defaults, the planner only refine.palm
+                     # heuristic and untrained samplers take them over the defaults, the planner only refine.palm and
+                     # refine.approach_travel
 output_dir: null     # run folder when called in process (fingan.runtime.output_dir)
 
 hydra:

@@ -72,7 +72,9 @@ refine:              # the finger refinement layer (fingan.model.refinement)
   sample_spacing: 0.005
   start: open        # open: open the fingers, then close (real hand / autoGrasp); coarse: sweep from q_r (paper text)
   palm: keep         # keep (the paper) | retreat: at test time (sampling, validation, evaluation), a palm whose open hand
-                     # is inside the object backs out along its approach to first contact before the fingers close
+                     # is inside the object backs out along its approach to first contact before the fingers close |
+                     # contact: every open hand moves along its approach to first contact, forward or back
+  approach_travel: 0.1  # m: palm=contact moves a clear hand forward at most this far
 
 val:                 # held-out views of the training objects
   every: 10          # epochs between validations (and at the end); 0 = never

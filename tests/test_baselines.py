@@ -22,6 +22,8 @@ from fingan.evaluation import run_evaluate
 from fingan.geometry import axis_angle_to_matrix
 from fingan.evaluation.heuristic import class_joint_table, first_contact, heuristic_grasps
 from fingan.grasp.approach import (
+    approach_to_contact,
+    place_palm,
     contact_group_bounds,
     contact_point_groups,
     contact_points,
@@ -258,10 +260,55 @@ def test_retreat_backs_a_palm_inside_out_to_first_contact(setup):
         refine_and_score(hand, obj, inside, out["q_open"], refine_cfg={"palm": "push"})
 
 
+def test_approach_to_contact_moves_every_open_hand_to_first_contact(setup):
+    """refine.palm=contact: heuristic hands (at first contact, BACKOFF short) pulled back 1-60 mm
+    along their approach come forward, along the approach only, to a first contact BACKOFF short
+    (never past where they were; the open hand nowhere inside and touching BACKOFF further on);
+    pulled back beyond max_travel they stay; hands inside back out exactly as `retreat_to_contact`
+    moves them; a hand facing away from the object stays where it is."""
+    cfg, hand, objs, q_c = setup
+    obj = objs["box"]
+    out = _sample(setup, "box", 24, 5)
+    q = out["q_open"]
+    d = hand.approach_direction(out["pose"])
+    pull = torch.linspace(0.001, 0.06, 24)
+    far = out["pose"].clone()
+    far[:, :3, 3] -= pull[:, None] * d
+    near, travel = approach_to_contact(hand, obj.sdf, far, q, backoff=BACKOFF, max_travel=0.1)
+    assert torch.all(travel > 0) and torch.all(travel <= pull + 1e-4)
+    assert int(((travel - pull).abs() < 1e-4).sum()) >= 12  # most back where they were
+    assert torch.allclose(near[:, :3, 3], far[:, :3, 3] + travel[:, None] * d, atol=1e-6)
+    assert torch.equal(near[:, :3, :3], far[:, :3, :3])  # along the approach only
+    assert float(_min_sdf(hand, obj, near, q).min()) >= 0.0
+    ahead = near.clone()
+    ahead[:, :3, 3] += (BACKOFF + 1e-4) * d
+    assert float(_min_sdf(hand, obj, ahead, q).max()) < 0.0  # a contact just ahead
+    # a travel limit shorter than the gap: nothing reached, nothing moved
+    short, none = approach_to_contact(hand, obj.sdf, far[12:], q[12:], backoff=BACKOFF, max_travel=0.02)
+    assert torch.equal(short, far[12:]) and (none == 0).all()
+    # inside: the retreat, unchanged
+    inside = out["pose"].clone()
+    inside[:, :3, 3] += (BACKOFF + 0.004) * d
+    back, moved = retreat_to_contact(hand, obj.sdf, inside, q, backoff=BACKOFF)
+    same, neg = approach_to_contact(hand, obj.sdf, inside, q, backoff=BACKOFF)
+    assert torch.equal(same, back) and torch.equal(neg, -moved)
+    # facing away: the palm turned about its own x axis by pi, approach pointing out of the box
+    flip = out["pose"].clone()
+    flip[:, :3, :3] = flip[:, :3, :3] @ torch.diag(torch.tensor([1.0, -1.0, -1.0]))
+    flip[:, :3, 3] -= 0.05 * d
+    assert float(_min_sdf(hand, obj, flip, q).min()) > BACKOFF
+    stay, zero = approach_to_contact(hand, obj.sdf, flip, q, backoff=BACKOFF, max_travel=0.1)
+    assert torch.equal(stay, flip) and (zero == 0).all()
+    with pytest.raises(ValueError, match="refine.palm"):
+        place_palm(hand, obj.sdf, far, q, "push", backoff=BACKOFF, max_travel=0.1)
+
+
 def test_planner_candidates_retreat_like_the_samplers(setup, tmp_path):
-    """method=annealing with refine.palm=retreat (`plan_and_score(retreat_backoff=...)`): the same
-    plan (same seed); each candidate that overlaps the box moved back along its approach only, to
-    `BACKOFF` short of its first contact; the others left where they are."""
+    """method=annealing with refine.palm=retreat (`plan_and_score(palm="retreat")`): the same plan
+    (same seed); each candidate that overlaps the box moved back along its approach only, to
+    `BACKOFF` short of its first contact; the others left where they are. With palm="contact" the
+    overlapping ones move the same way, and every clear one either moves forward to a first contact
+    `BACKOFF` short or, when nothing is ahead within the travel (or it already touches), stays."""
     from fingan.data.candidates import plan_and_score, surface_facing_poses
 
     cfg, hand, objs, q_c = setup
@@ -270,7 +317,9 @@ def test_planner_candidates_retreat_like_the_samplers(setup, tmp_path):
     base = OmegaConf.merge(cfg.baseline, {"collision": {"tolerance": tol}})
     start = surface_facing_poses(hand, obj, -0.002)
     keep = plan_and_score(hand, obj, base, cfg.grasp, seed=3, initial_pose=start)
-    back = plan_and_score(hand, obj, base, cfg.grasp, seed=3, initial_pose=start, retreat_backoff=BACKOFF)
+    back = plan_and_score(
+        hand, obj, base, cfg.grasp, seed=3, initial_pose=start, palm="retreat", backoff=BACKOFF
+    )
     assert len(keep) == len(back) > 0 and torch.equal(keep.plan.poses, back.plan.poses)
     plan = back.plan
     before = plan.poses[keep.order]  # planner order -> each run's rank order
@@ -290,6 +339,20 @@ def test_planner_candidates_retreat_like_the_samplers(setup, tmp_path):
     ahead[:, :3, 3] += (BACKOFF + 1e-4) * d
     touching = _min_sdf(hand, obj, ahead[inside].to(hand.dtype), q_open[inside]) < 0
     assert bool(touching.all())  # at first contact
+    contact = plan_and_score(
+        hand, obj, base, cfg.grasp, seed=3, initial_pose=start, palm="contact", backoff=BACKOFF
+    )
+    assert torch.equal(contact.plan.poses, plan.poses)
+    placed = contact.record.pose[torch.argsort(contact.order)][keep.order].to(before)
+    assert torch.allclose(placed[inside], after[inside], atol=1e-6)  # overlapping: the retreat
+    step = ((placed - before)[:, :3, 3] * d).sum(-1)
+    assert torch.allclose(placed[:, :3, 3], before[:, :3, 3] + step[:, None] * d, atol=1e-6)
+    fwd = ~inside & (step > 1e-7)
+    assert bool(fwd.any()) and bool((step[~inside] > -1e-7).all())  # clear ones only go forward
+    ahead = placed.clone()
+    ahead[:, :3, 3] += (BACKOFF + 1e-4) * d
+    assert bool((_min_sdf(hand, obj, ahead[fwd].to(hand.dtype), q_open[fwd]) < 0).all())
+    assert float(_min_sdf(hand, obj, placed[fwd].to(hand.dtype), q_open[fwd]).min()) >= -1e-6
     with pytest.raises(ValueError, match="refine.palm"):  # the planner checks the mode as the samplers do
         run_evaluate(
             compose("evaluate", ["profile=tiny", "tracking=none", "method=annealing", "refine.palm=push"]),

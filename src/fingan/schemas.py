@@ -684,6 +684,8 @@ class RefineConfig:
     sample_spacing: float = 0.005
     start: str = "open"
     palm: str = "keep"  # keep (the paper) | retreat: at test time, a palm inside the object backs out to first contact
+    # | contact: every open hand moves along its approach to first contact (GraspIt's approach to contact)
+    approach_travel: float = 0.1  # m: the furthest refine.palm=contact moves a clear hand forward
 
 
 @dataclass
@@ -698,6 +700,7 @@ class RefineOverrides:
     sample_spacing: Optional[float] = None
     start: Optional[str] = None
     palm: Optional[str] = None
+    approach_travel: Optional[float] = None
 
 
 @dataclass

@@ -20,7 +20,7 @@ import torch
 
 from ..geometry import pose_matrix, random_rotations
 from ..grasp import GraspRecord, evaluate_grasps
-from ..grasp.approach import retreat_to_contact
+from ..grasp.approach import place_palm
 from ..baseline import plan_grasps
 from ..results import grasp_table, rank_order
 
@@ -77,15 +77,19 @@ def plan_and_score(
     initial_pose: Tensor | Callable | None = None,
     eval_batch: int | None = 128,
     joint_limits=None,
-    retreat_backoff: float | None = None,
+    palm: str = "keep",
+    backoff: float = 0.002,
+    approach_travel: float = 0.1,
 ) -> ScoredCandidates:
     """Plan on `obj`, close and score every candidate, rank by epsilon (see module doc).
 
     cfg_baseline: the `baseline=annealing` node; cfg_grasp: the `grasp` node; initial_q (7,) or
-    (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  retreat_backoff (m): when
-    given, a candidate whose open hand is inside the object is first backed out along its approach
-    to `retreat_backoff` short of first contact (`retreat_to_contact`, the samplers'
-    `refine.palm=retreat`); the planner tolerates `baseline.collision.tolerance` of overlap.  With
+    (n_chains, 7), initial_pose and joint_limits as `plan_grasps`.  palm: the samplers'
+    `refine.palm` mode for every candidate before it is closed (`place_palm`, `backoff` m short of
+    first contact): "keep" (the paper), "retreat" (an open hand inside the object, which the
+    planner tolerates up to `baseline.collision.tolerance`, backed out along its approach) or
+    "contact" (every open hand moved along its approach to first contact, forward at most
+    `approach_travel` m: GraspIt's approach to contact before the auto-grasp).  With
     no candidate (every state collided) the result is empty (K = 0).
     """
     start = time.perf_counter()
@@ -105,8 +109,10 @@ def plan_and_score(
         order = torch.zeros(0, dtype=torch.long)
     else:
         poses = plan.poses
-        if retreat_backoff is not None:
-            poses, _ = retreat_to_contact(hand, obj.sdf, poses, plan.q, backoff=float(retreat_backoff))
+        if palm != "keep":
+            poses, _ = place_palm(
+                hand, obj.sdf, poses, plan.q, palm, backoff=float(backoff), max_travel=float(approach_travel)
+            )
             poses = poses.to(plan.poses.dtype)
         record = evaluate_in_batches(hand, obj, poses, plan.q, cfg_grasp, eval_batch)
         order = torch.as_tensor(rank_order(record.epsilon, plan.energies))

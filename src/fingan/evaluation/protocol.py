@@ -9,8 +9,9 @@ Per object of the chosen dataset split(s):
   view sample `eval.grasps_per_view` (paper: 110) grasps: encode, classify, generate, refine,
   close and score (`fingan.model.sampling.sample_grasps`).
 - ``method=annealing``: one planner run (`baseline` config, paper budget 75000 steps), every
-  candidate closed and scored (`fingan.data.candidates.plan_and_score`; with `refine.palm=retreat`,
-  a candidate inside the object is first backed out to first contact, as the samplers'); view = -1.
+  candidate closed and scored (`fingan.data.candidates.plan_and_score`; the palm placed by `refine.palm`
+  as the samplers': with retreat, a candidate inside the object is first backed out to first
+  contact; with contact, every candidate moves along its approach to first contact); view = -1.
 - ``method=untrained``: Multi-FinGAN's sampling on the same fresh views with a freshly
   initialised model (no checkpoint; class prior q_c from `method.class_joints`): the class-mean
   spread and uniformly random palm-facing approaches, refined, closed and scored the same way.
@@ -125,9 +126,11 @@ class ViewResult:
 
 
 class AnnealingMethod:
-    """The GraspIt!-style planner: one run per object, every candidate closed and scored. With
-    `refine.palm=retreat` (as the samplers), a candidate whose open hand overlaps the object by up to
-    the planner's collision tolerance is backed out to first contact before it is closed."""
+    """The GraspIt!-style planner: one run per object, every candidate closed and scored. Its palm is
+    placed by `refine.palm` as the samplers' (`fingan.grasp.approach.place_palm`): with retreat, a
+    candidate whose open hand overlaps the object by up to the planner's collision tolerance is
+    backed out to first contact before it is closed; with contact, every candidate's open hand
+    moves along its approach to first contact (GraspIt's approach to contact), forward or back."""
 
     name = "annealing"
 
@@ -135,10 +138,9 @@ class AnnealingMethod:
         self.cfg = cfg
         self.hand = cached_hand(cfg.hand)
         self.variant = ""
-        palm = refine_settings(with_overrides(None, cfg.get("refine")))["palm"]  # checks the value
-        self.retreat_backoff = (
-            float(settings(GraspConfig, cfg.grasp).contact_tolerance) if palm == "retreat" else None
-        )
+        rs = refine_settings(with_overrides(None, cfg.get("refine")))  # checks the values
+        self.palm, self.approach_travel = str(rs["palm"]), float(rs["approach_travel"])
+        self.backoff = float(settings(GraspConfig, cfg.grasp).contact_tolerance)
 
     def run(self, obj, seed: int) -> list[ViewResult]:
         t = time.perf_counter()
@@ -149,7 +151,9 @@ class AnnealingMethod:
             self.cfg.grasp,
             seed=int(seed),
             eval_batch=self.cfg.eval.get("eval_batch", 128),
-            retreat_backoff=self.retreat_backoff,
+            palm=self.palm,
+            backoff=self.backoff,
+            approach_travel=self.approach_travel,
         )
         dt = time.perf_counter() - t
         return [
@@ -179,7 +183,8 @@ class AnnealingMethod:
             "k0": int(b.get("k0", 0)),
             "n_chains": int(b.n_chains),
             "keep_best": int(b.keep_best),
-            "palm": "keep" if self.retreat_backoff is None else "retreat",
+            "palm": self.palm,
+            **({"approach_travel": self.approach_travel} if self.palm == "contact" else {}),
         }
 
 

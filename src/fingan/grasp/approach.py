@@ -7,7 +7,9 @@ samples that can touch within it). `approach_standoff` gives the palm-centre dis
 contact for rotations about an object centre; the heuristic baseline
 (`fingan.evaluation.heuristic`) and the first-contact start of training (`train.t_init=first_contact`,
 `fingan.model.sampling`) both use it. `retreat_to_contact` moves grasps whose open hand is inside
-the object back along their approach to the first contact (the test-time `refine.palm=retreat`).
+the object back along their approach to the first contact (the test-time `refine.palm=retreat`);
+`approach_to_contact` moves every open hand to its first contact, forward as well as back
+(`refine.palm=contact`, GraspIt's approach to contact); `place_palm` applies a `refine.palm` mode.
 Executing a grasp on the true object (`fingan.pick`, `pick.execution=guarded`): `guarded_approach`
 moves the open hand from the pre-grasp toward the planned pose and stops it at its first contact,
 and `fingers_to_first_contact` stops each finger on its way from open to the planned closure.
@@ -376,6 +378,82 @@ def retreat_to_contact(
     out = pose.clone()
     out[idx, :3, 3] -= torch.nan_to_num(moved, nan=0.0)[:, None] * d
     return out, retreat
+
+
+@torch.no_grad()
+def approach_to_contact(
+    hand,
+    sdf,
+    pose: Tensor,
+    q: Tensor,
+    *,
+    backoff: float = 0.002,
+    max_travel: float = 0.1,
+    min_step: float = 5e-4,
+    precision: float = 1e-5,
+) -> tuple[Tensor, Tensor]:
+    """Every grasp's open hand moved along its approach to its first contact, `backoff` m short of
+    it (GraspIt's approach to contact, `Hand::approachToContact`, before the fingers close): a hand
+    inside the object backs out (`retreat_to_contact`), a clear one moves forward at most
+    `max_travel` m; a clear hand whose way forward meets nothing within `max_travel`, or that is
+    already within `backoff`, stays where it is.
+
+    pose (B, 4, 4) T_object_palm; q (B, 7) rad (the hand moved is q's spread with the fingers open,
+    `hand.open_fingers`). Returns (pose (B, 4, 4), travel (B,) m along the approach: > 0 forward,
+    < 0 backed out, 0 unmoved; NaN where `retreat_to_contact` found no clear start)."""
+    if not max_travel > 0:
+        raise ValueError(f"approach_to_contact: max_travel must be > 0 m, got {max_travel}")
+    pose, back = retreat_to_contact(
+        hand, sdf, pose, q, backoff=backoff, min_step=min_step, precision=precision
+    )
+    travel = -back
+    idx = (back == 0).nonzero().squeeze(-1)  # clear from the start (a NaN retreat stays as it is)
+    if not idx.numel():
+        return pose, travel
+    q_open = hand.open_fingers(q[idx].to(hand.dtype))
+    d = hand.approach_direction(pose[idx]).to(pose).contiguous()
+    T = hand.link_transforms(pose[idx], q_open)
+    centre, radius = contact_group_bounds(hand, T)
+    contact = first_contact(
+        sdf,
+        contact_points(hand, pose[idx], q_open, T),
+        d,
+        float(max_travel),
+        min_step=min_step,
+        precision=precision,
+        groups=contact_point_groups(hand),
+        bounds=(centre, radius),
+    )
+    forward = torch.where(
+        contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), torch.zeros_like(contact.travel)
+    )
+    travel[idx] = forward.to(travel.dtype)
+    out = pose.clone()
+    out[idx, :3, 3] += forward[:, None].to(out.dtype) * d
+    return out, travel
+
+
+# refine.palm (the samplers' test-time tail and the planner's candidates): "keep" leaves the palm
+# where the sampler or planner put it (the paper); "retreat" backs a palm whose open hand is inside
+# the object out to first contact; "contact" moves every open hand along its approach to first
+# contact (`approach_to_contact`), forward as well as back.
+PALM_MODES = ("keep", "retreat", "contact")
+
+
+def place_palm(
+    hand, sdf, pose: Tensor, q: Tensor, mode: str, *, backoff: float, max_travel: float
+) -> tuple[Tensor, Tensor]:
+    """The palm of B grasps placed by `refine.palm` `mode` (PALM_MODES) before the fingers close:
+    pose (B, 4, 4), q (B, 7) -> (pose (B, 4, 4), travel (B,) m along the approach, + forward)."""
+    if mode == "keep":
+        pose = hand.pose_matrix(pose).to(hand.dtype)
+        return pose, torch.zeros(pose.shape[0], dtype=pose.dtype)
+    if mode == "retreat":
+        pose, back = retreat_to_contact(hand, sdf, pose, q, backoff=backoff)
+        return pose, -back
+    if mode == "contact":
+        return approach_to_contact(hand, sdf, pose, q, backoff=backoff, max_travel=max_travel)
+    raise ValueError(f"refine.palm must be one of {PALM_MODES}, got {mode!r}")
 
 
 class GuardedStop(NamedTuple):

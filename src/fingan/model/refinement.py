@@ -31,15 +31,15 @@ import torch
 from torch import Tensor
 
 from ..grasp import as_field, close_fingers
+from ..grasp.approach import PALM_MODES
 from ..schemas import RefineConfig, RefineOverrides, settings
 
 
-# refine.palm: "keep" leaves the palm where the sampler put it (the paper); "retreat" moves a palm
-# whose open hand is inside the object back along its approach to first contact before the fingers
-# close (`fingan.grasp.approach.retreat_to_contact`), so that no sampler's grasp starts inside. A
-# test-time step of the shared tail (`fingan.model.sampling.refine_and_score`): training's losses
-# see the generated pose.
-PALM_MODES = ("keep", "retreat")
+# refine.palm (`fingan.grasp.approach.PALM_MODES`, `place_palm`): "keep" leaves the palm where the
+# sampler put it (the paper); "retreat" moves a palm whose open hand is inside the object back along
+# its approach to first contact before the fingers close, so that no sampler's grasp starts inside;
+# "contact" moves every open hand to its first contact, forward as well as back. A test-time step of
+# the shared tail (`fingan.model.sampling.refine_and_score`): training's losses see the generated pose.
 
 
 class Refined(NamedTuple):
@@ -57,6 +57,8 @@ def refine_settings(cfg: Mapping | None) -> dict[str, Any]:
         raise ValueError(f"refine: need 0 <= offset < t_d, got offset={out['offset']} t_d={out['t_d']}")
     if out["palm"] not in PALM_MODES:
         raise ValueError(f"refine.palm must be one of {PALM_MODES}, got {out['palm']!r}")
+    if not float(out["approach_travel"]) > 0:
+        raise ValueError(f"refine.approach_travel must be > 0 m, got {out['approach_travel']}")
     return out
 
 

@@ -22,7 +22,7 @@ from torch import Tensor
 
 from ..geometry import axis_angle_to_matrix, invert_pose, matrix_to_axis_angle, pose_matrix, transform_points
 from ..grasp import GraspRecord, evaluate_grasps
-from ..grasp.approach import approach_standoff, retreat_to_contact
+from ..grasp.approach import approach_standoff, place_palm
 from ..schemas import GraspConfig, TrainConfig, settings
 from .generator import sample_r0_test
 from .refinement import refine_fingers, refine_settings
@@ -157,22 +157,26 @@ def refine_and_score(
     timings: dict[str, float] | None = None,
 ):
     """The test-time tail every sampler shares (Multi-FinGAN, the heuristic and untrained baselines):
-    with `refine.palm=retreat`, palms inside the object backed out to first contact
-    (`retreat_to_contact`, `grasp.contact_tolerance` short of it); the refinement layer
+    the palm placed by `refine.palm` (`place_palm`: with retreat, palms inside the object backed out
+    to first contact; with contact, every open hand moved to first contact; `grasp.contact_tolerance`
+    short of it); the refinement layer
     (`refine_fingers`, `refine_cfg`); then closing and scoring (`evaluate_grasps`, `grasp_cfg`) of
     B grasps on one object.
 
     pose (B, 4, 4) T_object_palm; q (B, 7) rad coarse joints. Returns (pose (B, 4, 4) the palm
     poses refined and scored, Refined, GraspRecord or None when `score=False`); `timings` (if
-    given) gets retreat_s (with palm=retreat), refine_s, score_s and the score's own split
+    given) gets palm_s (with palm=retreat or contact), refine_s, score_s and the score's own split
     (`score.<stage>`), seconds."""
     tm = timings if timings is not None else {}
     pose = pose.to(hand.dtype)
-    if refine_settings(refine_cfg)["palm"] == "retreat":
+    rs = refine_settings(refine_cfg)
+    if rs["palm"] != "keep":
         t = time.perf_counter()
         backoff = float(settings(GraspConfig, grasp_cfg).contact_tolerance)
-        pose, _ = retreat_to_contact(hand, obj.sdf, pose, q, backoff=backoff)
-        tm["retreat_s"] = time.perf_counter() - t
+        pose, _ = place_palm(
+            hand, obj.sdf, pose, q, rs["palm"], backoff=backoff, max_travel=float(rs["approach_travel"])
+        )
+        tm["palm_s"] = time.perf_counter() - t
     t = time.perf_counter()
     ref = refine_fingers(hand, obj.sdf, pose, q.to(hand.dtype), refine_cfg)
     tm["refine_s"] = time.perf_counter() - t
