@@ -10,8 +10,9 @@ settings should be compared with.
 The grasps are dealt out in chunks and every chunk is run under every variant in turn by `--jobs`
 worker processes (one PyBullet client each), so each variant sees the same machine load.
 
-Writes benchmarks/results/sim_settings.json.
-Run: `python benchmarks/bench_sim_settings.py --input RUN[:ROOT] [--input ...] [--protocol lift_rotate]`
+Writes benchmarks/results/sim_settings.json (or `--out`).
+Run: `python benchmarks/bench_sim_settings.py --input RUN[:ROOT] [--input ...] [--protocol lift_rotate]
+[--variants default,half_step,...] [--every N] [--out PATH]` (`--every N`: every N-th stored grasp)
 (RUN: a `fingan.simulate` output folder or its grasps_sim.parquet; ROOT: the dataset root, default the
 shared data's datasets/<dataset>).
 """
@@ -112,15 +113,23 @@ def main() -> dict:
     ap.add_argument("--protocol", default="lift_rotate", choices=["lift_rotate", "disturbance"])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--chunk", type=int, default=4)
+    ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated names (default: all)")
+    ap.add_argument("--every", type=int, default=1, help="replay every N-th stored grasp")
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "sim_settings.json"))
     args = ap.parse_args()
-    rows = load_rows(args.input, args.protocol)
+    variants = [v for v in args.variants.split(",") if v]
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or "default" not in variants:
+        raise SystemExit(f"--variants: need 'default' and names from {sorted(VARIANTS)}; got {variants}")
+    reference = REFERENCE if REFERENCE in variants else "default"
+    rows = load_rows(args.input, args.protocol).iloc[:: max(args.every, 1)]
     if rows.empty:
         raise SystemExit(f"no PyBullet {args.protocol} rows in the inputs")
     names = {ds: sorted(g["object"].astype(str).unique()) for ds, g in rows.groupby("dataset")}
     cols = ["id", "dataset", "root", "object", "pose_t", "pose_r", "q"]
     chunks = [rows[cols].iloc[i : i + args.chunk] for i in range(0, len(rows), args.chunk)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(_run_chunk, v, args.protocol, c, names) for c in chunks for v in VARIANTS]
+        futures = [pool.submit(_run_chunk, v, args.protocol, c, names) for c in chunks for v in variants]
         res = pd.concat([f.result() for f in futures], ignore_index=True)
     ok = res.assign(success=res["reason"] == "success").pivot(index="id", columns="variant", values="success")
     stored = rows.set_index("id")["sim_reason"].eq("success")
@@ -135,7 +144,7 @@ def main() -> dict:
                 "median_wall_s": round(float(g["wall_s"].median()), 3),
                 "ms_per_step": round(1000 * float(g["wall_s"].sum()) / max(int(g["steps"].sum()), 1), 3),
                 "success": round(float(ok[v].mean()), 3),
-                f"flips_vs_{REFERENCE}": int((ok[v] != ok[REFERENCE]).sum()),
+                f"flips_vs_{reference}": int((ok[v] != ok[reference]).sum()),
                 "flips_vs_default": int((ok[v] != ok["default"]).sum()),
                 "flips_vs_stored": int((ok[v] != stored.loc[ok.index]).sum()),
             }
@@ -149,7 +158,7 @@ def main() -> dict:
         "jobs": args.jobs,
         "variants": table.to_dict("records"),
     }
-    out = Path(__file__).resolve().parent / "results" / "sim_settings.json"
+    out = Path(args.out)
     atomic_write_text(out, json.dumps(result, indent=2, default=str))
     print(f"{len(rows)} stored PyBullet {args.protocol} grasps, {args.jobs} worker processes -> {out}\n")
     print(table.to_string(index=False))

@@ -4,7 +4,8 @@
 # other datasets on the command line, e.g. 'dataset=primitives,random_urdfs'.
 # Optional second axis, the planner's budget (GraspIt steps; the paper: 75000):
 #   ... --config-name baseline 'baseline.steps=45000,75000,105000'   (or uncomment below)
-# reports/planner adds refine.palm=retreat: candidates inside the object backed out, as the samplers'.
+# reports/planner adds refine.palm=contact: every candidate's open hand moved along its approach to
+# first contact before it is closed (GraspIt's approach to contact; retreat only backs out those inside).
 # Local parallel jobs: hydra/launcher=joblib hydra.launcher.n_jobs=2; Slurm: see loss_ablation_slurm.yaml
 # (the same `defaults: override hydra/launcher: submitit_slurm` + `hydra.launcher` block works here).
 # Re-running skips finished jobs; a failing job is recorded (job.json) and the others go on.
