@@ -27,6 +27,9 @@ generate:
   max_interpenetration_cm3: 1.0  # kept grasps interpenetrate less than this
   max_grasps_per_class: 50 # per object and class, best epsilon first (null: every passing grasp)
   eval_batch: 128
+  palm: keep               # each planner candidate before closing, as refine.palm: keep (the paper) | retreat |
+                           # contact (its open hand moved along its approach to first contact: GraspIt's approach to contact)
+  approach_travel: 0.1     # m: palm=contact moves a clear hand forward at most this far
   val_views: 10            # the last val_views views of every object are the validation views
   # Not part of the content hash:
   n_jobs: 1                # joblib processes over objects

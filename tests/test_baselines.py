@@ -360,6 +360,30 @@ def test_planner_candidates_retreat_like_the_samplers(setup, tmp_path):
         )
 
 
+def test_generation_places_the_planner_palm_like_the_evaluation(setup):
+    """generate.palm=contact (`label_object(palm="contact")`): the same class-seeded runs (same
+    seed, same candidates tried), each candidate's open hand moved to first contact before it is
+    closed, so every kept grasp starts clear of the object and most touch it BACKOFF ahead."""
+    from fingan.data.labelling import label_object
+
+    _, hand, objs, _ = setup
+    obj = objs["box"]
+    gen = compose("generate", ["profile=tiny", "grasp.contact_tolerance=0.002"])
+    kw = dict(seed=0, classes=["power_sphere", "large_wrap"], max_grasps_per_class=None)
+    keep = label_object(hand, obj, gen.baseline, gen.grasp, gen.labels, **kw)
+    near = label_object(hand, obj, gen.baseline, gen.grasp, gen.labels, palm="contact", **kw)
+    assert {c: s["tried"] for c, s in keep.stats.items()} == {c: s["tried"] for c, s in near.stats.items()}
+    assert len(near) > 0
+    q_open = hand.open_fingers(near.q_open.to(hand.dtype))
+    pose = near.pose.to(hand.dtype)
+    assert float(_min_sdf(hand, obj, pose, q_open).min()) >= -1e-6
+    ahead = pose.clone()
+    ahead[:, :3, 3] += (BACKOFF + 1e-4) * hand.approach_direction(pose)
+    assert float((_min_sdf(hand, obj, ahead, q_open) < 0).float().mean()) >= 0.5
+    with pytest.raises(ValueError, match="generate.palm"):
+        label_object(hand, obj, gen.baseline, gen.grasp, gen.labels, palm="push", **kw)
+
+
 def test_heuristic_is_reproducible_with_the_seed(setup):
     a = _sample(setup, "box", 16, 5)
     b = _sample(setup, "box", 16, 5)

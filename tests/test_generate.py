@@ -106,8 +106,12 @@ def test_changed_config_gives_new_folder(tmp_path):
         "labels.wrap_width=[0.04,0.08]",
         "grasp.friction=0.4",
         "generate.max_interpenetration_cm3=2.0",
+        "generate.palm=contact",
     ):
         assert generation.dataset_folder(_cfg(tmp_path, ov)) != a, ov
+    # generate.palm came after datasets were generated: at keep the hash is the one from before it
+    assert generation.dataset_folder(_cfg(tmp_path, "generate.approach_travel=0.05")) == a
+    assert "palm" not in generation.content_config(_cfg(tmp_path))["generate"]
 
 
 def test_stored_grasps_satisfy_their_class_rules(shared_cache):

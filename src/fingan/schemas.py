@@ -741,6 +741,9 @@ class GenerateConfig:
     max_interpenetration_cm3: float = 1.0
     max_grasps_per_class: Optional[int] = 50  # null: every passing grasp
     eval_batch: int = 128
+    # the planner's candidates before closing, as refine.palm: keep (the paper) | retreat | contact
+    palm: str = "keep"
+    approach_travel: float = 0.1  # m: palm=contact moves a clear hand forward at most this far
     val_views: int = 10
     n_jobs: int = 1
     progress: bool = True

@@ -87,6 +87,10 @@ def content_config(cfg: DictConfig) -> dict[str, Any]:
     for key, default in zip(("min_extent", "max_extent"), DEFAULT_EXTENT_RANGE):
         if key in out["dataset"] and float(out["dataset"][key]) == default:
             del out["dataset"][key]
+    # So did generate.palm: at "keep" the candidates are scored where the planner left them, as before.
+    if out["generate"].get("palm", "keep") == "keep":
+        out["generate"].pop("palm", None)
+        out["generate"].pop("approach_travel", None)
     out["format_version"] = FORMAT_VERSION
     out["hand_sha256"] = hand_description_sha256(cfg.hand)
     return out
@@ -342,6 +346,8 @@ def _label(hand, obj, cfg: DictConfig):
         max_grasps_per_class=g.max_grasps_per_class,
         jitter=g.jitter,
         eval_batch=g.eval_batch,
+        palm=g.palm,
+        approach_travel=g.approach_travel,
     )
 
 

@@ -8,7 +8,8 @@ Spread choice (`generate.spread`):
   (`plan_grasps(joint_limits=...)`; the flexion and the pose search freely), so each run
   explores only grasps that can be of type c;
 - ``free``: the spread is only seeded, not held; the rule filter below discards the rest.
-Every candidate is closed and scored (`score_staged`: `evaluate_grasps`' steps, cheapest
+With `generate.palm=contact` (or retreat) every candidate's open hand is first moved along its
+approach to first contact, as the evaluation's `refine.palm`. Every candidate is closed and scored (`score_staged`: `evaluate_grasps`' steps, cheapest
 filters first) and kept for class c when it
 1. satisfies c's rule (`class_rule_mask` on the contacts of the closed grasp),
 2. is force-closure (epsilon > `min_epsilon`, default 0), and
@@ -32,6 +33,7 @@ import torch
 
 from ..geometry import invert_pose, transform_points
 from ..grasp import close_fingers, find_contacts, interpenetration_volume
+from ..grasp.approach import PALM_MODES, place_palm
 from ..grasp.quality import epsilon_quality_batch
 from ..grasp.scoring import _settings
 from ..baseline import plan_grasps
@@ -220,11 +222,19 @@ def label_object(
     max_grasps_per_class: int | None = 50,
     jitter: float = 0.01,
     eval_batch: int | None = 128,
+    palm: str = "keep",
+    approach_travel: float = 0.1,
 ) -> LabelledGrasps:
     """Class-seeded planner grasps of `obj` that pass their class rule (see module doc).
 
     classes: names to try (default all 7); seed: the run seed (class c uses seed * 1000 + c).
+    palm: every candidate's palm placed as the samplers' `refine.palm` before it is closed
+    (`place_palm`, `grasp.contact_tolerance` short of first contact; "contact": GraspIt's approach
+    to contact, forward at most `approach_travel` m); "keep" (the paper) scores the planner's states.
     """
+    if palm not in PALM_MODES:
+        raise ValueError(f"generate.palm must be one of {PALM_MODES}, got {palm!r}")
+    backoff = float(_settings(cfg_grasp)["contact_tolerance"])
     names = list(GRASP_CLASSES) if classes is None else [str(c) for c in classes]
     unknown = [c for c in names if c not in GRASP_CLASSES]
     if unknown:
@@ -257,10 +267,16 @@ def label_object(
             initial_pose=surface_facing_poses(hand, obj, standoff, jitter=jitter),
             joint_limits=limits,
         )
+        poses = plan.poses
+        if palm != "keep" and len(plan):
+            poses, _ = place_palm(
+                hand, obj.sdf, poses, plan.q, palm, backoff=backoff, max_travel=float(approach_travel)
+            )
+            poses = poses.to(plan.poses.dtype)
         sg = score_staged(
             hand,
             obj,
-            plan.poses,
+            poses,
             plan.q,
             cfg_grasp,
             cfg_labels,
@@ -280,7 +296,7 @@ def label_object(
         idx = ok_sorted
         if max_grasps_per_class:
             idx = idx[: int(max_grasps_per_class)]
-        parts["pose"].append(plan.poses[idx].float())
+        parts["pose"].append(poses[idx].float())
         parts["q"].append(rec["q_closed"][idx].float())
         parts["q_open"].append(plan.q[idx].float())
         parts["cls"].append(torch.full((len(idx),), c, dtype=torch.long))
