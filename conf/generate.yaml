@@ -28,7 +28,10 @@ generate:
   max_grasps_per_class: 50 # per object and class, best epsilon first (null: every passing grasp)
   eval_batch: 128
   palm: keep               # each planner candidate before closing, as refine.palm: keep (the paper) | retreat |
-                           # contact (its open hand moved along its approach to first contact: GraspIt's approach to contact)
+                           # contact (its open hand moved along its approach to first contact: GraspIt's approach to contact).
+                           # contact on 8 random_urdfs objects at profile=standard: 252 grasps instead of 112 (mean eps
+                           # 0.076 vs 0.074), but all large_wrap / power_sphere: the palm reaches the object first, so the
+                           # fingertip-only classes (precision, medium_wrap: 17 grasps with keep) vanish
   approach_travel: 0.1     # m: palm=contact moves a clear hand forward at most this far
   val_views: 10            # the last val_views views of every object are the validation views
   # Not part of the content hash:
