@@ -380,6 +380,34 @@ def retreat_to_contact(
     return out, retreat
 
 
+def open_hand_contact(
+    hand,
+    sdf,
+    pose: Tensor,
+    q_open: Tensor,
+    direction: Tensor,
+    max_travel: float,
+    *,
+    min_step: float,
+    precision: float,
+) -> Contact:
+    """`first_contact` of the open hands (pose (B, 4, 4), q_open (B, dof)) moving along `direction`
+    (B, 3) at most `max_travel` m, searched with their contact points and the cached link-group
+    bounding spheres (`contact_group_bounds`)."""
+    T = hand.link_transforms(pose, q_open)
+    centre, radius = contact_group_bounds(hand, T)
+    return first_contact(
+        sdf,
+        contact_points(hand, pose, q_open, T),
+        direction,
+        float(max_travel),
+        min_step=min_step,
+        precision=precision,
+        groups=contact_point_groups(hand),
+        bounds=(centre, radius),
+    )
+
+
 @torch.no_grad()
 def approach_to_contact(
     hand,
@@ -412,17 +440,8 @@ def approach_to_contact(
         return pose, travel
     q_open = hand.open_fingers(q[idx].to(hand.dtype))
     d = hand.approach_direction(pose[idx]).to(pose).contiguous()
-    T = hand.link_transforms(pose[idx], q_open)
-    centre, radius = contact_group_bounds(hand, T)
-    contact = first_contact(
-        sdf,
-        contact_points(hand, pose[idx], q_open, T),
-        d,
-        float(max_travel),
-        min_step=min_step,
-        precision=precision,
-        groups=contact_point_groups(hand),
-        bounds=(centre, radius),
+    contact = open_hand_contact(
+        hand, sdf, pose[idx], q_open, d, max_travel, min_step=min_step, precision=precision
     )
     forward = torch.where(
         contact.hit, (contact.travel - float(backoff)).clamp(min=0.0), torch.zeros_like(contact.travel)
@@ -489,18 +508,7 @@ def guarded_approach(
     d = hand.approach_direction(pose).to(pose).contiguous()  # (B, 3)
     start = pose.clone()
     start[:, :3, 3] -= float(distance) * d
-    T = hand.link_transforms(start, q_open)
-    centre, radius = contact_group_bounds(hand, T)
-    contact = first_contact(
-        sdf,
-        contact_points(hand, start, q_open, T),
-        d,
-        float(distance),
-        min_step=min_step,
-        precision=precision,
-        groups=contact_point_groups(hand),
-        bounds=(centre, radius),
-    )
+    contact = open_hand_contact(hand, sdf, start, q_open, d, distance, min_step=min_step, precision=precision)
     hit = contact.hit & (contact.travel < float(distance))
     short = torch.where(hit, float(distance) - contact.travel, torch.zeros_like(contact.travel))
     out = pose.clone()
