@@ -9,8 +9,9 @@ Spread choice (`generate.spread`):
   explores only grasps that can be of type c;
 - ``free``: the spread is only seeded, not held; the rule filter below discards the rest.
 With `generate.palm=contact` (or retreat) every candidate's open hand is first moved along its
-approach to first contact, as the evaluation's `refine.palm`. Every candidate is closed and scored (`score_staged`: `evaluate_grasps`' steps, cheapest
-filters first) and kept for class c when it
+approach to first contact, as the evaluation's `refine.palm`. Every candidate is closed and
+scored (`score_staged`: `evaluate_grasps`' steps, cheapest filters first) and kept for class c
+when it
 1. satisfies c's rule (`class_rule_mask` on the contacts of the closed grasp),
 2. is force-closure (epsilon > `min_epsilon`, default 0), and
 3. interpenetrates less than `max_interpenetration_cm3`;
