@@ -34,16 +34,17 @@ generate:
 # the first contact along r0, L_int is a barrier on the depth, L_cont a per-class per-finger soft-min,
 # a quarter of each batch has a test-time (uniform) r0, the critic sees the image, and the checkpoint
 # kept is the best validation top-10 eps under the execution ranking. At test time a palm inside the
-# object backs out to first contact (refine.palm=retreat, every sampler alike).
-# Measured (issue 16) on a fresh cache: generation 2512 s for 320 objects + 10 reused (the same 5781
-# grasps as the table above), training 3755 s (seed 0) and 3726 s (seed 1), two trainings side by side
-# on one thread each; both selected epoch 40. Unseen objects, execution ranking, top-10 eps, every
-# sampler with refine.palm=contact (reports/shared), seed 0 / seed 1: EGAD 0.281 / 0.277 (heuristic
-# 0.266, untrained 0.268, planner 0.238; above the heuristic on 12 / 11 of 14, p = 8.5e-04 / 4.3e-03),
-# random_urdfs 0.225 / 0.226 (heuristic 0.218, untrained 0.221, planner 0.158; 17 / 17 of 23, p =
-# 5.1e-03 / 8.2e-03). Earlier trainings of this profile (refine.palm=retreat, older revisions): EGAD
-# 0.286, 0.279, 0.285; random_urdfs 0.234, 0.224, 0.227. The margin over the heuristic is 0.01-0.02
-# eps: p <= 0.001 on EGAD in 3 of 5 trainings, on random_urdfs in 1 of 5.
+# object backs out to first contact (refine.palm=retreat, every sampler alike; reports/shared
+# evaluates every method with refine.palm=contact instead: the open hand moved to first contact).
+# Measured (issue 16): generation 2512 s for 320 objects + 10 reused (the same 5781 grasps as the
+# table above; on this machine's cache), training 3755 s (seed 0) and 3726 s (seed 1), two trainings
+# side by side on one thread each; both selected epoch 40. Unseen objects, execution ranking, top-10
+# eps, every method with refine.palm=contact (reports/shared), seed 0 / seed 1: EGAD 0.281 / 0.277
+# (heuristic 0.266, untrained 0.268, planner 0.238; above the heuristic on 12 / 11 of 14, p = 8.5e-04
+# / 4.3e-03), random_urdfs 0.225 / 0.226 (heuristic 0.218, untrained 0.221, planner 0.158; 17 / 17 of
+# 23, p = 5.1e-03 / 8.2e-03). Earlier trainings of this profile (refine.palm=retreat, older
+# revisions): EGAD 0.286, 0.279, 0.285; random_urdfs 0.234, 0.224, 0.227. The margin over the
+# heuristic is 0.01-0.02 eps: p <= 0.001 on EGAD in 3 of 5 trainings, on random_urdfs in 1 of 5.
 train:
   epochs: 120
   lr_decay_epochs: 60
