@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from .fields import hand_cache
+from .groups import LinkGroups, expand_runs, group_spheres, link_cell_groups, place_spheres, sorted_groups
 
 
 class Contact(NamedTuple):
@@ -46,33 +47,24 @@ def _min_distance(sdf, points: Tensor, direction: Tensor, s: Tensor) -> Tensor:
     return sdf.distance(points + s[:, None, None] * direction[:, None, :]).amin(-1)
 
 
-def _group_spheres(points: Tensor, groups: Tensor) -> tuple[Tensor, Tensor]:
-    """Bounding spheres of each group of samples: centres (B, G, 3) (the group's mean) and radii
-    (B, G) (its farthest sample), points (B, N, 3), groups (N,) long in [0, G)."""
-    G = int(groups.max()) + 1
-    B = points.shape[0]
-    count = torch.zeros(G, dtype=points.dtype).index_add_(
-        0, groups, torch.ones_like(groups, dtype=points.dtype)
-    )
-    centre = (
-        torch.zeros(B, G, 3, dtype=points.dtype).index_add_(1, groups, points) / count.clamp(min=1)[:, None]
-    )
-    gap = (points - centre[:, groups]).norm(dim=-1)  # (B, N)
-    radius = torch.zeros(B, G, dtype=points.dtype).scatter_reduce_(
-        1, groups[None].expand(B, -1), gap, "amax", include_self=False
-    )
-    return centre, radius
+def _near_samples(near: Tensor, members: tuple[Tensor, Tensor, Tensor]) -> tuple[Tensor, Tensor]:
+    """The (row, sample) pairs of the groups marked in near (A, G) bool: (a (M,) long, n (M,) long),
+    members = `sorted_groups(groups)`; costs the near groups' samples, not A x N."""
+    order, start, count = members
+    a, g = near.nonzero(as_tuple=True)
+    pair, at = expand_runs(start[g], count[g])
+    return a[pair], order[at]
 
 
-def _bounded_min_distance(sdf, points, direction, s, idx, groups, bounds, near_band: float) -> Tensor:
+def _bounded_min_distance(sdf, points, direction, s, idx, members, bounds, near_band: float) -> Tensor:
     """(A,) a lower bound of min_i sdf(points[b, i] + s_b d_b) over the active rows idx (A,):
     exact over the groups whose bounding sphere comes within `near_band`, the sphere's distance
-    (centre distance minus radius) for the others."""
+    (centre distance minus radius) for the others. members: `sorted_groups` of the samples' groups."""
     centre, radius = bounds
     shift = s[idx, None] * direction[idx]  # (A, 3)
     lb = sdf.distance(centre[idx] + shift[:, None]) - radius[idx]  # (A, G)
     near = lb < near_band
-    a, n = near[:, groups].nonzero(as_tuple=True)
+    a, n = _near_samples(near, members)
     exact = torch.full((idx.numel(),), math.inf, dtype=points.dtype)
     if a.numel():
         d = sdf.distance(points[idx[a], n] + shift[a])
@@ -130,7 +122,8 @@ def first_contact(
     active = torch.ones(B, dtype=torch.bool, device=dev)
     s = torch.zeros(B, dtype=dt, device=dev)
     if groups is not None and bounds is None:
-        bounds = _group_spheres(points, groups)
+        bounds = group_spheres(points, groups)
+    members = None if groups is None else sorted_groups(groups, bounds[0].shape[1])
     n_steps = 0
     while bool(active.any()) and n_steps < max_steps:
         n_steps += 1
@@ -138,7 +131,7 @@ def first_contact(
         if bounds is None:
             D = _min_distance(sdf, points[idx], direction[idx], s[idx])
         else:
-            D = _bounded_min_distance(sdf, points, direction, s, idx, groups, bounds, near_band)
+            D = _bounded_min_distance(sdf, points, direction, s, idx, members, bounds, near_band)
         touch = D <= 0
         hi[idx[touch]] = s[idx[touch]]
         go = idx[~touch]
@@ -160,7 +153,7 @@ def first_contact(
         else:  # only the groups whose sphere can come within the band are looked up
             centre, radius = bounds
             lb = sdf.distance(centre[b] + shift[:, None]) - _LIPSCHITZ * radius[b]  # (H, G)
-            a, n = (lb <= band)[:, groups].nonzero(as_tuple=True)
+            a, n = _near_samples(lb <= band, members)
             Dp = torch.full((b.numel(), points.shape[1]), math.inf, dtype=dt, device=dev)
             Dp[a, n] = sdf.distance(points[b[a], n] + shift[a]).to(dt)
         near = Dp <= band
@@ -195,29 +188,23 @@ def contact_points(hand, pose: Tensor, q: Tensor, T_links: Tensor | None = None)
 CONTACT_GROUP_CELL = 0.02
 
 
-def _contact_group_tables(hand) -> dict:
-    """Cached on the hand: `groups` (N,) long, each of `contact_points`' samples' group (its link
-    and CONTACT_GROUP_CELL cell in the link's frame), and `spheres` (link (G,) long, centre (G, 3) m,
-    radius (G,) m): each group's bounding sphere in its link's frame (the group's mean, its
-    farthest sample)."""
+def _contact_group_tables(hand) -> LinkGroups:
+    """Cached on the hand: `contact_points`' samples grouped by link and CONTACT_GROUP_CELL cell of
+    the link's frame (`groups.link_cell_groups`), with each group's bounding sphere there."""
     cache = hand_cache(hand)
     if "contact_groups" not in cache:
         link = torch.cat([hand.surface_link, hand.feature_link])
         T = hand.link_transforms(torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]  # (L, 4, 4)
         world = contact_points(hand, torch.eye(4, dtype=hand.dtype)[None], hand.joint_lower[None])[0]
         local = torch.einsum("nj,nji->ni", world - T[link, :3, 3], T[link, :3, :3])  # R^T (p - t)
-        key = torch.cat([link[:, None], torch.floor(local / CONTACT_GROUP_CELL).long()], 1)
-        groups = torch.unique(key, dim=0, return_inverse=True)[1]
-        centre, radius = _group_spheres(local[None], groups)
-        glink = torch.zeros(int(groups.max()) + 1, dtype=torch.long).scatter_(0, groups, link)
-        cache["contact_groups"] = {"groups": groups, "spheres": (glink, centre[0], radius[0])}
+        cache["contact_groups"] = link_cell_groups(local, link, CONTACT_GROUP_CELL)
     return cache["contact_groups"]
 
 
 def contact_point_groups(hand) -> Tensor:
     """(N,) long: a group per hand link and CONTACT_GROUP_CELL cell (link frame) of each of
     `contact_points`' samples (cached on the hand)."""
-    return _contact_group_tables(hand)["groups"]
+    return _contact_group_tables(hand).groups
 
 
 def contact_group_bounds(hand, T_links: Tensor) -> tuple[Tensor, Tensor]:
@@ -225,10 +212,7 @@ def contact_group_bounds(hand, T_links: Tensor) -> tuple[Tensor, Tensor]:
     (`link_transforms`): centre (B, G, 3) m and radius (B, G) m, from spheres cached in the links'
     frames (the groups are rigid with their links), so a first-contact search skips computing
     them over every sample (`first_contact(bounds=...)`). The radius carries 1 um for rounding."""
-    link, centre, radius = _contact_group_tables(hand)["spheres"]
-    T = T_links[:, link]  # (B, G, 4, 4)
-    world = (T[..., :3, :3] @ centre.to(T)[None, :, :, None]).squeeze(-1) + T[..., :3, 3]
-    return world, (radius.to(T) + 1e-6).expand(T_links.shape[0], -1)
+    return place_spheres(_contact_group_tables(hand), T_links)
 
 
 def start_distance(hand, points: Tensor, palm_center: Tensor, max_radius: float, margin: float) -> Tensor:

@@ -24,7 +24,7 @@ import torch
 import trimesh
 from scipy.spatial import cKDTree
 
-from ..geometry import invert_pose, matrix_to_axis_angle
+from ..geometry import invert_pose, matrix_to_axis_angle, skew
 from ..objects.native import native_grouped_min, native_posed_min
 from .fields import DistanceField, as_field, hand_cache, per_grid
 
@@ -41,6 +41,8 @@ class _FingerGeometry:
     dist_q: Tensor  # (F,) q index of each distal joint
     axis_prox: Tensor  # (F, 3) unit axis, proximal link frame, of increasing q
     axis_dist: Tensor  # (F, 3) unit axis, distal link frame
+    gen_prox: Tensor  # (F, 2, 4, 4) the proximal axes' rotation generators (`_rotation_generators`)
+    gen_dist: Tensor  # (F, 2, 4, 4) the distal axes'
     prox_pts: Tensor  # (F, P, 3) samples on the proximal link, link frame
     prox_valid: Tensor  # (F, P) bool
     dist_pts: Tensor  # (F, D, 3) samples on the distal link, link frame
@@ -158,17 +160,21 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
     def pad_m(x):  # pad the per-group sample axis (dim 2) to M (zeros / False are masked)
         return torch.nn.functional.pad(x, (0, 0, 0, M - x.shape[2]) if x.dim() == 4 else (0, M - x.shape[2]))
 
+    axis_prox = torch.stack(
+        [_joint_axis(hand, prox_link[i], hand.fingers[i].proximal_q, dtype) for i in range(F)]
+    )
+    axis_dist = torch.stack(
+        [_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]
+    )
     geo = _FingerGeometry(
         prox_link=torch.tensor(prox_link),
         dist_link=torch.tensor(dist_link),
         prox_q=torch.tensor([f.proximal_q for f in hand.fingers]),
         dist_q=torch.tensor([f.distal_q for f in hand.fingers]),
-        axis_prox=torch.stack(
-            [_joint_axis(hand, prox_link[i], hand.fingers[i].proximal_q, dtype) for i in range(F)]
-        ),
-        axis_dist=torch.stack(
-            [_joint_axis(hand, dist_link[i], hand.fingers[i].distal_q, dtype) for i in range(F)]
-        ),
+        axis_prox=axis_prox,
+        axis_dist=axis_dist,
+        gen_prox=_rotation_generators(axis_prox),
+        gen_dist=_rotation_generators(axis_dist),
         prox_pts=dense["prox"][0],
         prox_valid=dense["prox"][1],
         dist_pts=dense["dist"][0],
@@ -191,37 +197,24 @@ def finger_geometry(hand, *, spacing: float = 0.005, seed: int = 0) -> _FingerGe
     return geo
 
 
-def _rot4(axis: Tensor, angle: Tensor) -> Tensor:
-    """Homogeneous rotations (S, 4, 4) about unit axes (S, 3) by angles (S,): Rodrigues'
-    R = c I + s [a]x + (1 - c) a a^T written out entry by entry (one stack, no matrix products)."""
-    x, y, z = axis.unbind(-1)
-    s, c = torch.sin(angle), torch.cos(angle)
-    C = 1.0 - c
-    xs, ys, zs = x * s, y * s, z * s
-    xC, yC, zC = x * C, y * C, z * C
-    xyC, yzC, zxC = x * yC, y * zC, z * xC
-    o, i = torch.zeros_like(angle), torch.ones_like(angle)
-    return torch.stack(
-        [
-            x * xC + c,
-            xyC - zs,
-            zxC + ys,
-            o,
-            xyC + zs,
-            y * yC + c,
-            yzC - xs,
-            o,
-            zxC - ys,
-            yzC + xs,
-            z * zC + c,
-            o,
-            o,
-            o,
-            o,
-            i,
-        ],
-        -1,
-    ).reshape(angle.shape + (4, 4))
+def _rotation_generators(axis: Tensor) -> Tensor:
+    """(F, 2, 4, 4): [K, K^2] per unit axis (F, 3), K its cross-product matrix padded to 4 x 4, for
+    `_rot4`."""
+    K = torch.zeros(axis.shape[0], 4, 4, dtype=axis.dtype)
+    K[:, :3, :3] = skew(axis)
+    return torch.stack([K, K @ K], 1)
+
+
+def _rot4(gen: Tensor, angle: Tensor) -> Tensor:
+    """Homogeneous rotations (S, 4, 4) by angles (S,) about unit axes given by their generators
+    gen (S, 2, 4, 4) (`_rotation_generators`): Rodrigues' R = I + sin(angle) K + (1 - cos(angle)) K^2,
+    three broadcast products (the sweep builds thousands of these per grasp batch)."""
+    eye = torch.eye(4, dtype=gen.dtype)
+    return (
+        eye
+        + torch.sin(angle)[:, None, None] * gen[:, 0]
+        + (1.0 - torch.cos(angle))[:, None, None] * gen[:, 1]
+    )
 
 
 def _apply(T: Tensor, p: Tensor) -> Tensor:
@@ -287,8 +280,8 @@ class _Sweep:
         with the proximal joint turned by d_prox and the distal by d_dist (rad)."""
         g = self.geo
         rows = b * self.T_prox.shape[1] + f  # one flat index: index_select beats 2-D indexing
-        A = self.T_prox.flatten(0, 1).index_select(0, rows) @ _rot4(g.axis_prox.index_select(0, f), d_prox)
-        D = A @ self.T_pd.flatten(0, 1).index_select(0, rows) @ _rot4(g.axis_dist.index_select(0, f), d_dist)
+        A = self.T_prox.flatten(0, 1).index_select(0, rows) @ _rot4(g.gen_prox.index_select(0, f), d_prox)
+        D = A @ self.T_pd.flatten(0, 1).index_select(0, rows) @ _rot4(g.gen_dist.index_select(0, f), d_dist)
         return A, D
 
     def _grouped_min(self, b, f, frames, groups, stop: float) -> Tensor:

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from .fields import DistanceField, as_field, hand_cache, inside_boxes
+from .groups import LinkGroups, link_cell_groups, padded_groups, place_spheres, sorted_groups
 from .interpenetration import cell_table
 
 Tensor = torch.Tensor
@@ -34,29 +35,63 @@ Tensor = torch.Tensor
 DEPTH_CELL = 0.0125
 
 
+# the link solids' samples are grouped by link and by cubic cells this wide (m) in the link's frame,
+# so `hand_depth` looks only at the groups whose bounding sphere reaches the object's box
+SOLID_GROUP_CELL = 0.02
+
+
+def solid_sample_groups(hand) -> LinkGroups:
+    """`hand.solid_samples` grouped by link and SOLID_GROUP_CELL cell of the link's frame, with
+    each group's bounding sphere there (`groups.link_cell_groups`); cached on the hand."""
+    cache = hand_cache(hand)
+    if "solid_groups" not in cache:
+        local = solid_local_samples(hand)
+        cache["solid_groups"] = link_cell_groups(local, hand.solid_sample_link, SOLID_GROUP_CELL)
+    return cache["solid_groups"]
+
+
 @torch.no_grad()
 def hand_depth(hand, obj_or_field, pose: Tensor, q: Tensor, T_links: Tensor | None = None) -> Tensor:
     """(B,) m: the deepest hand sample inside the object (0 when none is), pose (B, 4, 4), q (B, dof);
     `T_links` (B, L, 4, 4), `hand.link_transforms(pose, q)`, when the caller has them.
 
     Only the samples inside the object's field box (`fields.inside_boxes`: outside it the field is
-    >= 0) are looked up: a grasp that does not penetrate has almost none there."""
+    >= 0) are looked up, and only the sample groups (`solid_sample_groups`) whose bounding sphere
+    reaches that box are placed at all: a grasp that does not penetrate costs a few spheres."""
     field: DistanceField = as_field(obj_or_field)
     T = hand.link_transforms(pose, q) if T_links is None else T_links
-    pts = hand.solid_samples(T)  # (B, N, 3)
-    B, N = pts.shape[:2]
-    box = inside_boxes(field, B, pts.dtype)
+    B = T.shape[0]
+    box = inside_boxes(field, B, T.dtype)
+    out = torch.zeros(B, dtype=T.dtype)
     if box is None:
+        pts = hand.solid_samples(T)  # (B, N, 3)
+        N = pts.shape[1]
         b = torch.arange(B)[:, None].expand(B, N).reshape(-1)
         sel = pts.reshape(-1, 3)
     else:
-        b, n = ((pts >= box[:, None, 0]) & (pts <= box[:, None, 1])).all(-1).nonzero(as_tuple=True)
-        sel = pts[b, n]
-    out = torch.zeros(B, dtype=pts.dtype)
+        tab = solid_sample_groups(hand)
+        centre, radius = place_spheres(tab, T)  # (B, G, 3), (B, G)
+        gap = (centre - centre.clamp(box[:, None, 0], box[:, None, 1])).norm(dim=-1)
+        gb, g = (gap <= radius).nonzero(as_tuple=True)  # (grasp, group) pairs that reach the box
+        Tg = T.flatten(0, 1).index_select(0, gb * T.shape[1] + tab.link.index_select(0, g))  # (P, 4, 4)
+        pts = tab.points.index_select(0, g) @ Tg[:, :3, :3].transpose(1, 2) + Tg[:, None, :3, 3]
+        bx = box.index_select(0, gb)[:, None]  # (P, 1, 2, 3)
+        inside = ((pts >= bx[..., 0, :]) & (pts <= bx[..., 1, :])).all(-1) & tab.valid.index_select(0, g)
+        p, m = inside.nonzero(as_tuple=True)
+        b, sel = gb[p], pts[p, m]
     if not b.numel():
         return out
     depth = (-field.distance(sel, b)).clamp_min(0.0)
     return out.scatter_reduce(0, b, depth.to(out.dtype), "amax")
+
+
+def solid_local_samples(hand) -> Tensor:
+    """(N, 3) m: `hand.solid_samples` in their own links' frames (cached on the hand)."""
+    cache = hand_cache(hand)
+    if "solid_local" not in cache:
+        eye = torch.eye(4, dtype=hand.dtype).expand(1, len(hand.link_names), 4, 4)
+        cache["solid_local"] = hand.solid_samples(eye)[0]
+    return cache["solid_local"]
 
 
 def link_boxes(hand) -> tuple[Tensor, Tensor]:
@@ -68,15 +103,14 @@ def link_boxes(hand) -> tuple[Tensor, Tensor]:
     return cache["link_boxes"]
 
 
-def point_cells(points: Tensor, cell: float = DEPTH_CELL) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """Group points (S, 3) into cubic cells `cell` m wide: (order (S,) long: the points sorted by
-    cell, start (K,) long and count (K,) long: each cell's run in `order`, centre (K, 3) m). Every
-    point lies within sqrt(3)/2 * cell of its cell's centre."""
+def point_cells(points: Tensor, cell: float = DEPTH_CELL) -> tuple[Tensor, Tensor, Tensor]:
+    """Group points (S, 3) into cubic cells `cell` m wide: (padded (K, M, 3) each cell's points,
+    padded with zeros; valid (K, M) bool, False for the padding; centre (K, 3) m). Every point lies
+    within sqrt(3)/2 * cell of its cell's centre."""
     key = torch.floor(points / cell).long()
-    uniq, inverse, count = torch.unique(key, dim=0, return_inverse=True, return_counts=True)
-    order = torch.argsort(inverse, stable=True)
-    start = torch.cumsum(count, 0) - count
-    return order, start, count, (uniq.to(points.dtype) + 0.5) * cell
+    uniq, inverse = torch.unique(key, dim=0, return_inverse=True)
+    padded, valid = padded_groups(points, sorted_groups(inverse, len(uniq)))
+    return padded, valid, (uniq.to(points.dtype) + 0.5) * cell
 
 
 @torch.no_grad()
@@ -101,7 +135,7 @@ def object_depth(
     out = torch.zeros(B, dtype=hand.dtype)
     if not len(P):
         return out
-    order, start, count, centre = point_cells(P)
+    padded, valid, centre = point_cells(P)
     reach = 0.5 * math.sqrt(3.0) * DEPTH_CELL + 1e-6  # a cell's points lie within this of its centre
     R, t = T[..., :3, :3], T[..., :3, 3]
     lo, hi = link_boxes(hand)
@@ -114,18 +148,14 @@ def object_depth(
         k, b = (gap <= reach).nonzero(as_tuple=True)
         if not k.numel():
             continue
-        # expand the kept (cell, grasp) pairs to their points
-        n = count[k]
-        pair = torch.repeat_interleave(torch.arange(k.numel()), n)
-        within = torch.arange(int(n.sum())) - torch.repeat_interleave(torch.cumsum(n, 0) - n, n)
-        pts = P[order[start[k][pair] + within]]
-        bb = b[pair]
-        local = torch.einsum("pi,pij->pj", pts - tl[bb], Rl[bb])  # R^T (p - t), per point
-        inside = ((local >= lo[li]) & (local <= hi[li])).all(-1)
-        if not bool(inside.any()):
+        # the kept (cell, grasp) pairs' points in the link frame, R^T (p - t): one batched product
+        local = (padded.index_select(0, k) - tl.index_select(0, b)[:, None]) @ Rl.index_select(0, b)
+        inside = ((local >= lo[li]) & (local <= hi[li])).all(-1) & valid.index_select(0, k)
+        pk, pm = inside.nonzero(as_tuple=True)
+        if not pk.numel():
             continue
-        depth = (-tab.link_sdf[li].distance(local[inside])).clamp_min(0.0)
-        out = torch.maximum(out, torch.zeros_like(out).scatter_reduce(0, bb[inside], depth, "amax"))
+        depth = (-tab.link_sdf[li].distance(local[pk, pm])).clamp_min(0.0)
+        out = torch.maximum(out, torch.zeros_like(out).scatter_reduce(0, b[pk], depth, "amax"))
     return out
 
 
