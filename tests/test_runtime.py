@@ -76,3 +76,22 @@ def test_sha256_sidecar_round_trip(tmp_path):
     digest = write_sha256_sidecar(path)
     assert digest == file_sha256(path) == hashlib.sha256(b"weights").hexdigest() == read_sha256_sidecar(path)
     assert sha256_sidecar(path).read_text() == f"{digest}  w.pt\n"  # `sha256sum -c` reads it
+
+
+def test_git_revision_is_the_one_at_the_first_call(monkeypatch):
+    """run.json, written when a long run ends, names the revision the run started from: later
+    commits (here: git failing outright) do not relabel it."""
+    from fingan import runtime
+
+    runtime.git_revision.cache_clear()
+    first = runtime.git_revision()
+
+    def moved(*args, **kwargs):
+        raise RuntimeError("HEAD moved")
+
+    monkeypatch.setattr(runtime.subprocess, "run", moved)
+    assert runtime.git_revision() == first
+    runtime.git_revision.cache_clear()
+    assert runtime.git_revision() == "unknown"  # uncached, the failure is seen
+    monkeypatch.undo()
+    runtime.git_revision.cache_clear()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import functools
 import json
 import logging
 import os
@@ -47,8 +48,11 @@ def seed_everything(seed: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str:
-    """The repository's commit (with '-dirty' when the tree has changes), or 'unknown'."""
+    """The repository's commit (with '-dirty' when the tree has changes), or 'unknown', as of the
+    first call in this process (a job asks at its start, `jobs.start_record`): the code the
+    process runs, not a commit made while a long run went on."""
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"],
