@@ -33,18 +33,18 @@ generate:
 # With issue 16's levers against penetration, measured together (not one by one): the hand starts at
 # the first contact along r0, L_int is a barrier on the depth, L_cont a per-class per-finger soft-min,
 # a quarter of each batch has a test-time (uniform) r0, the critic sees the image, and the checkpoint
-# kept is the best validation top-10 eps under the execution ranking. At test time a palm inside the
-# object backs out to first contact (refine.palm=retreat, every sampler alike; reports/shared
-# evaluates every method with refine.palm=contact instead: the open hand moved to first contact).
-# Measured (issue 16): generation 2512 s for 320 objects + 10 reused (the same 5781 grasps as the
-# table above; on this machine's cache), training 3755 s (seed 0) and 3726 s (seed 1), two trainings
-# side by side on one thread each; both selected epoch 40. Unseen objects, execution ranking, top-10
-# eps, every method with refine.palm=contact (reports/shared), seed 0 / seed 1: EGAD 0.281 / 0.277
-# (heuristic 0.266, untrained 0.268, planner 0.238; above the heuristic on 12 / 11 of 14, p = 8.5e-04
-# / 4.3e-03), random_urdfs 0.225 / 0.226 (heuristic 0.218, untrained 0.221, planner 0.158; 17 / 17 of
-# 23, p = 5.1e-03 / 8.2e-03). Earlier trainings of this profile (refine.palm=retreat, older
-# revisions): EGAD 0.286, 0.279, 0.285; random_urdfs 0.234, 0.224, 0.227. The margin over the
-# heuristic is 0.01-0.02 eps: p <= 0.001 on EGAD in 3 of 5 trainings, on random_urdfs in 1 of 5.
+# kept is the best validation top-10 eps under the execution ranking, sampled as the reports evaluate:
+# every open hand moved to first contact (refine.palm=contact), 64 held-out views (one per object) x 55
+# grasps every 10 epochs (8 x 40 with refine.palm=retreat swung by up to 0.04 eps between validations).
+# Measured (issue 16; generation 2512 s for 320 objects + 10 reused, the 5781 grasps of the table above):
+# training 3365 s alone with train.threads=2 (21-23 s per epoch, 21-37 s per validation); it selected
+# epoch 20; validation top-10 eps 0.137 at epoch 0 and 0.136-0.145 at every later one. Unseen objects,
+# execution ranking, top-10 eps (reports/shared): EGAD 0.278 (heuristic 0.266, untrained 0.268,
+# planner 0.238; above the heuristic on 11 of 14, p = 1.5e-03), random_urdfs 0.227 (heuristic 0.218,
+# untrained 0.221, planner 0.158; 18 of 23, p = 6.4e-04). Earlier trainings (validation 8 x 40 with
+# retreat): EGAD 0.281, 0.277, 0.286, 0.279, 0.285; random_urdfs 0.225, 0.226, 0.234, 0.224, 0.227.
+# The margin over the heuristic is 0.01-0.02 eps: p <= 0.001 on EGAD in 3 of 6 trainings, on
+# random_urdfs in 2 of 6.
 train:
   epochs: 120
   lr_decay_epochs: 60
@@ -59,14 +59,14 @@ loss:
   int_form: barrier
   cont_form: softmin
 refine:
-  palm: retreat         # a palm inside the object backs out to first contact (test time: validation, evaluate)
+  palm: contact         # every open hand moved along its approach to first contact (validation, evaluate)
 model:
   critic:
     condition_on_image: true
 val:
-  every: 20
-  n_views: 8
-  grasps_per_view: 40
+  every: 10
+  n_views: 64
+  grasps_per_view: 55
   top_k: 10
   select: execution
 
