@@ -45,7 +45,8 @@ def solid_sample_groups(hand) -> LinkGroups:
     each group's bounding sphere there (`groups.link_cell_groups`); cached on the hand."""
     cache = hand_cache(hand)
     if "solid_groups" not in cache:
-        local = solid_local_samples(hand)
+        eye = torch.eye(4, dtype=hand.dtype).expand(1, len(hand.link_names), 4, 4)
+        local = hand.solid_samples(eye)[0]  # identity transforms: each sample in its link's frame
         cache["solid_groups"] = link_cell_groups(local, hand.solid_sample_link, SOLID_GROUP_CELL)
     return cache["solid_groups"]
 
@@ -83,15 +84,6 @@ def hand_depth(hand, obj_or_field, pose: Tensor, q: Tensor, T_links: Tensor | No
         return out
     depth = (-field.distance(sel, b)).clamp_min(0.0)
     return out.scatter_reduce(0, b, depth.to(out.dtype), "amax")
-
-
-def solid_local_samples(hand) -> Tensor:
-    """(N, 3) m: `hand.solid_samples` in their own links' frames (cached on the hand)."""
-    cache = hand_cache(hand)
-    if "solid_local" not in cache:
-        eye = torch.eye(4, dtype=hand.dtype).expand(1, len(hand.link_names), 4, 4)
-        cache["solid_local"] = hand.solid_samples(eye)[0]
-    return cache["solid_local"]
 
 
 def link_boxes(hand) -> tuple[Tensor, Tensor]:
